@@ -1,0 +1,290 @@
+//! Loading WGSL kernels (with their shared prelude), explicit bind-group
+//! layouts, and typed upload/readback buffers.
+
+use bytemuck::Pod;
+use wgpu::util::DeviceExt;
+
+use super::GpuContext;
+use crate::error::{Error, Result};
+
+/// A shared WGSL snippet from `shaders/shared/`.
+pub struct SharedSnippet {
+    pub file: &'static str,
+    pub source: &'static str,
+}
+
+/// A kernel's WGSL file plus the shared snippets it needs, in order.
+pub struct KernelSource {
+    /// File name under `shaders/`, e.g. `depth_render.wgsl`.
+    pub file: &'static str,
+    pub source: &'static str,
+    pub shared: &'static [&'static SharedSnippet],
+}
+
+impl KernelSource {
+    /// The complete module text handed to naga/wgpu: shared snippets, then the kernel.
+    pub fn full_source(&self) -> String {
+        let mut s = String::new();
+        for snippet in self.shared {
+            s.push_str(&format!("// ---- shared/{} ----\n", snippet.file));
+            s.push_str(snippet.source);
+            s.push('\n');
+        }
+        s.push_str(&format!("// ---- {} ----\n", self.file));
+        s.push_str(self.source);
+        s
+    }
+
+    /// Parses and validates the module with naga, returning a readable error.
+    pub fn validate(&self) -> Result<naga::Module> {
+        let text = self.full_source();
+        let module = naga::front::wgsl::parse_str(&text).map_err(|e| {
+            Error::gpu(
+                format!("parsing shaders/{}", self.file),
+                e.emit_to_string(&text),
+            )
+        })?;
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::empty(),
+        )
+        .validate(&module)
+        .map_err(|e| {
+            Error::gpu(
+                format!("validating shaders/{}", self.file),
+                e.emit_to_string(&text),
+            )
+        })?;
+        Ok(module)
+    }
+}
+
+/// How a kernel binds one buffer. Bindings are numbered 0.. in group 0, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Access {
+    Uniform,
+    Read,
+    ReadWrite,
+}
+
+/// A compiled compute pipeline with its explicit bind-group layout.
+pub struct Kernel {
+    pub name: &'static str,
+    pipeline: wgpu::ComputePipeline,
+    layout: wgpu::BindGroupLayout,
+    bindings: Vec<Access>,
+}
+
+impl Kernel {
+    /// Compiles `entry_point` of `source`; GPU validation errors become [`Error::Gpu`].
+    pub fn new(
+        ctx: &GpuContext,
+        source: &KernelSource,
+        entry_point: &'static str,
+        bindings: &[Access],
+    ) -> Result<Self> {
+        source.validate()?;
+        let device = &ctx.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let entries: Vec<wgpu::BindGroupLayoutEntry> = bindings
+            .iter()
+            .enumerate()
+            .map(|(i, access)| wgpu::BindGroupLayoutEntry {
+                binding: i as u32,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: match access {
+                        Access::Uniform => wgpu::BufferBindingType::Uniform,
+                        Access::Read => wgpu::BufferBindingType::Storage { read_only: true },
+                        Access::ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
+                    },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            })
+            .collect();
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some(source.file),
+            entries: &entries,
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(source.file),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(source.file),
+            source: wgpu::ShaderSource::Wgsl(source.full_source().into()),
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry_point),
+            layout: Some(&pipeline_layout),
+            module: &module,
+            entry_point: Some(entry_point),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        if let Some(err) = pollster::block_on(scope.pop()) {
+            return Err(Error::gpu(
+                format!("compiling shaders/{} ({entry_point})", source.file),
+                err,
+            ));
+        }
+        Ok(Self {
+            name: entry_point,
+            pipeline,
+            layout,
+            bindings: bindings.to_vec(),
+        })
+    }
+
+    /// Records one dispatch of `workgroups` with `buffers` bound at 0.. in order.
+    pub fn record(
+        &self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        buffers: &[&wgpu::Buffer],
+        workgroups: [u32; 3],
+    ) {
+        assert_eq!(
+            buffers.len(),
+            self.bindings.len(),
+            "kernel {} binds {} buffers",
+            self.name,
+            self.bindings.len()
+        );
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(self.name),
+            layout: &self.layout,
+            entries: &entries,
+        });
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(self.name),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &bind_group, &[]);
+        pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
+    }
+}
+
+/// Number of workgroups of size `group` needed to cover `n` items.
+pub fn groups(n: u32, group: u32) -> u32 {
+    n.div_ceil(group)
+}
+
+/// Checks a storage binding's size against the device limit, naming what it holds.
+pub fn check_binding_size(ctx: &GpuContext, what: &str, bytes: u64) -> Result<()> {
+    let max = ctx.max_storage_binding();
+    if bytes > max {
+        return Err(Error::gpu(
+            what,
+            format!(
+                "needs a {bytes}-byte buffer but this adapter allows at most {max} bytes per binding; \
+                 use smaller batches"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A storage buffer initialised from `data` (at least 16 bytes, so empty inputs still bind).
+pub fn storage_from<T: Pod>(ctx: &GpuContext, label: &str, data: &[T]) -> Result<wgpu::Buffer> {
+    let bytes: &[u8] = bytemuck::cast_slice(data);
+    check_binding_size(ctx, label, bytes.len() as u64)?;
+    let mut padded;
+    let contents = if bytes.len() < 16 {
+        padded = bytes.to_vec();
+        padded.resize(16, 0);
+        &padded[..]
+    } else {
+        bytes
+    };
+    Ok(ctx
+        .device
+        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents,
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+        }))
+}
+
+/// A zero-filled storage buffer of `bytes` bytes (rounded up to 16).
+pub fn storage_zeroed(ctx: &GpuContext, label: &str, bytes: u64) -> Result<wgpu::Buffer> {
+    check_binding_size(ctx, label, bytes)?;
+    Ok(ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: bytes.max(16).next_multiple_of(16),
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    }))
+}
+
+/// A uniform buffer holding `value`.
+pub fn uniform_from<T: Pod>(ctx: &GpuContext, label: &str, value: &T) -> wgpu::Buffer {
+    ctx.device
+        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: bytemuck::bytes_of(value),
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        })
+}
+
+/// Submits `encoder` and copies the first `len` elements of `buffer` back to the CPU.
+pub fn submit_and_read<T: Pod>(
+    ctx: &GpuContext,
+    mut encoder: wgpu::CommandEncoder,
+    buffer: &wgpu::Buffer,
+    len: usize,
+) -> Result<Vec<T>> {
+    let bytes = (len * size_of::<T>()) as u64;
+    if bytes == 0 {
+        ctx.queue.submit([encoder.finish()]);
+        return Ok(Vec::new());
+    }
+    let staging_size = bytes.next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
+    let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("readback"),
+        size: staging_size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, staging_size);
+    ctx.queue.submit([encoder.finish()]);
+    let slice = staging.slice(..);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    ctx.device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| Error::gpu("waiting for the GPU", e))?;
+    rx.recv()
+        .map_err(|e| Error::gpu("reading back a buffer", e))?
+        .map_err(|e| Error::gpu("mapping a readback buffer", e))?;
+    let data = {
+        let view = slice
+            .get_mapped_range()
+            .map_err(|e| Error::gpu("mapping a readback buffer", e))?;
+        bytemuck::cast_slice::<u8, T>(&view[..bytes as usize]).to_vec()
+    };
+    staging.unmap();
+    Ok(data)
+}
+
+/// A fresh command encoder.
+pub fn encoder(ctx: &GpuContext, label: &str) -> wgpu::CommandEncoder {
+    ctx.device
+        .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) })
+}

@@ -1,0 +1,9 @@
+//! GPU plumbing: the shared device, kernel loading and the Pod types the
+//! WGSL kernels read and write.
+
+pub mod context;
+pub mod kernel;
+pub mod shaders;
+pub mod types;
+
+pub use context::{GpuContext, GpuOptions};

@@ -1,0 +1,48 @@
+//! `#[repr(C)]` mirrors of the structs in `shaders/shared/types.wgsl`.
+//! Keep in sync: field order, sizes and padding must match the WGSL side;
+//! the size assertions below fail the build if one drifts.
+
+use bytemuck::{Pod, Zeroable};
+
+/// One BVH2 node (32 bytes). Inner node: `count == 0`, children at
+/// `first` and `first + 1`. Leaf: triangles `first .. first + count`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuBvhNode {
+    pub min: [f32; 3],
+    pub first: u32,
+    pub max: [f32; 3],
+    pub count: u32,
+}
+
+/// One triangle prepared for Möller–Trumbore (48 bytes): corner `v0` and
+/// edges `e1 = v1 - v0`, `e2 = v2 - v0`, world frame, metres. `w` unused.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuTriangle {
+    pub v0: [f32; 4],
+    pub e1: [f32; 4],
+    pub e2: [f32; 4],
+}
+
+/// Pinhole camera shared by every pose of a batch (32 bytes).
+/// Pixel (u, v) looks along camera-frame direction
+/// `((u + 0.5 - cx) / fx, (v + 0.5 - cy) / fy, 1)`: x right, y down, z forward.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuCamera {
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+    pub width: u32,
+    pub height: u32,
+    /// Largest z-depth reported, metres; farther surfaces read as 0 (no return).
+    pub max_depth_m: f32,
+    /// Number of poses in the batch.
+    pub pose_count: u32,
+}
+
+const _: () = assert!(size_of::<GpuBvhNode>() == 32);
+const _: () = assert!(size_of::<GpuTriangle>() == 48);
+const _: () = assert!(size_of::<GpuCamera>() == 32);

@@ -1,0 +1,266 @@
+//! `scage` command line: parses flags, calls the library, prints one-line errors.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+use scage::gpu::{GpuContext, GpuOptions, context};
+use scage::jobs;
+use scage::scene::Scene;
+use scage::scene::load::{LoadOptions, UpAxis};
+use scage::scene::procedural::ApartmentSpec;
+use scage::sensor::camera::{self, Intrinsics, Pose};
+use scage::sensor::noise::DepthNoise;
+use scage::{Error, Result};
+
+/// SCAGE: scene-anomaly guided exploration with a GPU depth/mapping pipeline.
+///
+/// Scenes are named as a mesh file (.glb/.gltf/.ply/.obj), `proc:NAME` for a
+/// named procedural scene (see `scage scene list`) or `proc:seed=N`.
+/// World frame: +Z up, metres.
+#[derive(Parser)]
+#[command(name = "scage", version, about, long_about)]
+struct Cli {
+    /// GPU adapter to use: case-insensitive substring of its name (see `scage adapters`).
+    #[arg(long, global = true, env = context::ADAPTER_ENV)]
+    adapter: Option<String>,
+    /// GPU backends to consider: vulkan, gl, metal, dx12 or all (comma separated).
+    #[arg(long, global = true, env = context::BACKEND_ENV)]
+    backend: Option<String>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the GPU adapters wgpu can see.
+    Adapters,
+    /// Generate, inspect and export scenes.
+    #[command(subcommand)]
+    Scene(SceneCommand),
+    /// Render depth images (16-bit mm PNG + colour PNG) and world points (PLY).
+    Render(RenderArgs),
+    /// Measure throughput, GPU kernels beside their CPU twins.
+    #[command(subcommand)]
+    Profile(ProfileCommand),
+}
+
+#[derive(Args, Clone)]
+struct SceneArgs {
+    /// Scene: mesh file, proc:NAME or proc:seed=N.
+    #[arg(long, default_value = "proc:default")]
+    scene: String,
+    /// Up axis of a mesh file (default: y for glTF, z for PLY/OBJ).
+    #[arg(long)]
+    up: Option<UpAxis>,
+    /// Factor from file units to metres (e.g. 0.001 for millimetres).
+    #[arg(long, default_value_t = 1.0)]
+    scale: f32,
+}
+
+impl SceneArgs {
+    fn load(&self) -> Result<Scene> {
+        Scene::load(&self.scene, &LoadOptions { up: self.up, scale: self.scale })
+    }
+}
+
+#[derive(Subcommand)]
+enum SceneCommand {
+    /// List the named procedural scenes (default, tiny and the proc-10 suite).
+    List,
+    /// Print a scene's size, bounds, start poses and rooms as JSON.
+    Info(SceneArgs),
+    /// Generate a random apartment and write it as .ply or .glb.
+    Generate {
+        /// Seed of the apartment.
+        #[arg(long)]
+        seed: u64,
+        /// Number of rooms (default: drawn from the seed).
+        #[arg(long)]
+        rooms: Option<usize>,
+        /// Interior size WxL in metres, e.g. 9x7 (default: drawn from the seed).
+        #[arg(long)]
+        size: Option<String>,
+        /// Output file (.ply or .glb).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Write a scene's mesh as .ply or .glb.
+    Export {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Output file (.ply or .glb).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Args, Clone)]
+struct CameraArgs {
+    /// Image width, pixels.
+    #[arg(long, default_value_t = camera::DEFAULT_WIDTH)]
+    width: u32,
+    /// Image height, pixels.
+    #[arg(long, default_value_t = camera::DEFAULT_HEIGHT)]
+    height: u32,
+    /// Horizontal field of view, degrees (square pixels).
+    #[arg(long, default_value_t = camera::DEFAULT_FOV_DEG)]
+    fov_deg: f32,
+    /// Sensor range (largest z-depth reported), metres.
+    #[arg(long, default_value_t = camera::DEFAULT_MAX_DEPTH_M)]
+    max_depth: f32,
+}
+
+impl CameraArgs {
+    fn intrinsics(&self) -> Result<Intrinsics> {
+        if !(self.fov_deg > 1.0 && self.fov_deg < 179.0) {
+            return Err(Error::invalid("--fov-deg", format!("{}; expected 1..179 degrees", self.fov_deg)));
+        }
+        let k = Intrinsics::from_fov(self.width, self.height, self.fov_deg.to_radians(), self.max_depth);
+        k.validate()?;
+        Ok(k)
+    }
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Camera pose x,y,z[,yaw_deg[,pitch_deg]] (metres, degrees; yaw 0 looks along +X).
+    /// Repeat for several frames. Default: the scene's start poses.
+    #[arg(long = "pose", allow_hyphen_values = true)]
+    poses: Vec<String>,
+    #[command(flatten)]
+    camera: CameraArgs,
+    /// Apply the noisy-depth model (monocular-estimate stand-in).
+    #[arg(long)]
+    noise: bool,
+    /// Seed of the depth noise.
+    #[arg(long, default_value_t = 0)]
+    noise_seed: u64,
+    /// Render with the GPU kernels or their CPU twins.
+    #[arg(long, value_enum, default_value = "gpu")]
+    device: jobs::Device,
+    /// Output folder.
+    #[arg(long, default_value = "out/render")]
+    out: PathBuf,
+}
+
+#[derive(Subcommand)]
+enum ProfileCommand {
+    /// Depth rendering rays/s: GPU kernel vs CPU twin on the same scene and poses.
+    Render {
+        #[command(flatten)]
+        scene: SceneArgs,
+        #[command(flatten)]
+        camera: CameraArgs,
+        /// Poses per batch (yaw steps around the start poses).
+        #[arg(long, default_value_t = 8)]
+        poses: usize,
+        /// Timed GPU batches (after one warm-up).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
+}
+
+fn gpu(cli: &Cli) -> Result<GpuContext> {
+    let options = GpuOptions::default().with_overrides(cli.adapter.clone(), cli.backend.clone())?;
+    let ctx = GpuContext::new(&options)?;
+    eprintln!("scage: using GPU adapter {}", ctx.describe());
+    Ok(ctx)
+}
+
+fn print_json<T: serde::Serialize>(value: &T) {
+    use std::io::Write;
+    // A closed pipe (e.g. `| head`) is not an error worth a panic.
+    let _ = writeln!(std::io::stdout(), "{}", serde_json::to_string_pretty(value).expect("serialisable"));
+}
+
+fn parse_size(s: &str) -> Result<[f32; 2]> {
+    let parts: Vec<&str> = s.split(['x', 'X']).collect();
+    let bad = || Error::invalid("--size", format!("{s:?}; expected WxL in metres, e.g. 9x7"));
+    if parts.len() != 2 {
+        return Err(bad());
+    }
+    Ok([parts[0].trim().parse().map_err(|_| bad())?, parts[1].trim().parse().map_err(|_| bad())?])
+}
+
+fn run(cli: &Cli) -> Result<()> {
+    match &cli.command {
+        Command::Adapters => {
+            let options = GpuOptions::default().with_overrides(None, cli.backend.clone())?;
+            let adapters = context::list_adapters(options.backends);
+            if adapters.is_empty() {
+                return Err(Error::NoAdapter { details: "none listed".into() });
+            }
+            for a in adapters {
+                println!("{}", context::describe_adapter(&a));
+            }
+        }
+        Command::Scene(SceneCommand::List) => {
+            for s in scage::scene::suite::all_named() {
+                println!(
+                    "proc:{:<10} {:>5.1} x {:>4.1} m, {} rooms, budget {:>3} steps — {}",
+                    s.name, s.spec.size_m[0], s.spec.size_m[1], s.spec.rooms, s.step_budget, s.description
+                );
+            }
+        }
+        Command::Scene(SceneCommand::Info(args)) => print_json(&jobs::scene_info(&args.load()?)),
+        Command::Scene(SceneCommand::Generate { seed, rooms, size, out }) => {
+            let mut spec = ApartmentSpec::random(*seed);
+            if let Some(r) = rooms {
+                spec.rooms = *r;
+            }
+            if let Some(s) = size {
+                spec.size_m = parse_size(s)?;
+            }
+            let scene = Scene::from_spec(&format!("proc:seed={seed}"), &spec, scage::scene::DEFAULT_STEP_BUDGET)?;
+            jobs::scene_export(&scene, out)?;
+            print_json(&jobs::scene_info(&scene));
+        }
+        Command::Scene(SceneCommand::Export { scene, out }) => {
+            jobs::scene_export(&scene.load()?, out)?;
+            eprintln!("scage: wrote {}", out.display());
+        }
+        Command::Render(args) => {
+            let scene = args.scene.load()?;
+            let poses = args.poses.iter().map(|p| Pose::parse(p)).collect::<Result<Vec<_>>>()?;
+            let ctx = match args.device {
+                jobs::Device::Gpu => Some(gpu(cli)?),
+                jobs::Device::Cpu => None,
+            };
+            let job = jobs::RenderJob {
+                poses,
+                intrinsics: args.camera.intrinsics()?,
+                noise: args.noise.then_some((DepthNoise::default(), args.noise_seed)),
+                device: args.device,
+                out_dir: args.out.clone(),
+            };
+            let summary = jobs::render(ctx.as_ref(), &scene, &job)?;
+            eprintln!(
+                "scage: wrote {} frame(s) of {} to {}",
+                summary.frames.len(),
+                scene.name,
+                args.out.display()
+            );
+        }
+        Command::Profile(ProfileCommand::Render { scene, camera, poses, repeats }) => {
+            let scene = scene.load()?;
+            let ctx = gpu(cli)?;
+            print_json(&jobs::profile_render(&ctx, &scene, &camera.intrinsics()?, *poses, *repeats)?);
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("scage: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,221 @@
+//! Triangle BVH: built on the CPU with `obvhs` (PLOC + SAH-driven reinsertion
+//! and leaf collapse), flattened into the Pod arrays the GPU traverses, plus
+//! the CPU traversal that is the reference for `shaders/shared/bvh.wgsl`.
+//! Keep `cast_ray` in sync with `bvh_closest_hit` there: same node order,
+//! same tests, same tie-breaking.
+
+use std::time::Duration;
+
+use glam::{Vec3, Vec3A};
+use obvhs::BvhBuildParams;
+use obvhs::bvh2::builder::build_bvh2_from_tris;
+
+use super::mesh::TriangleMesh;
+use crate::error::{Error, Result};
+use crate::gpu::types::{GpuBvhNode, GpuTriangle};
+
+/// Traversal stack size in the shader; trees deeper than this are rejected.
+pub const MAX_STACK: usize = 64;
+
+/// A flattened BVH over a mesh's triangles, ready for upload.
+#[derive(Clone, Debug)]
+pub struct FlatBvh {
+    pub nodes: Vec<GpuBvhNode>,
+    /// Triangles in leaf order.
+    pub triangles: Vec<GpuTriangle>,
+    /// For each entry of `triangles`, its index in the source mesh.
+    pub source_triangle: Vec<u32>,
+    /// Deepest leaf (root = 1).
+    pub depth: usize,
+}
+
+/// A ray hit: z-depth/parameter `t` along the (unnormalised) direction, and the source triangle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub t: f32,
+    pub triangle: u32,
+}
+
+impl FlatBvh {
+    /// Builds the BVH. Errors if the mesh is empty or the tree is too deep for the GPU stack.
+    pub fn build(mesh: &TriangleMesh) -> Result<Self> {
+        if mesh.triangles.is_empty() {
+            return Err(Error::invalid("scene", "cannot build a BVH over zero triangles"));
+        }
+        let tris: Vec<obvhs::triangle::Triangle> = (0..mesh.triangles.len())
+            .map(|i| {
+                let [a, b, c] = mesh.corners(i);
+                obvhs::triangle::Triangle {
+                    v0: a.into(),
+                    v1: b.into(),
+                    v2: c.into(),
+                }
+            })
+            .collect();
+        let mut params = BvhBuildParams::medium_build();
+        params.max_prims_per_leaf = 4;
+        let bvh = build_bvh2_from_tris(&tris, params, &mut Duration::default());
+
+        let nodes: Vec<GpuBvhNode> = bvh
+            .nodes
+            .iter()
+            .map(|n| GpuBvhNode {
+                min: n.aabb.min.to_array(),
+                first: n.first_index,
+                max: n.aabb.max.to_array(),
+                count: n.prim_count,
+            })
+            .collect();
+        let source_triangle = bvh.primitive_indices.clone();
+        let triangles = source_triangle
+            .iter()
+            .map(|&i| {
+                let [a, b, c] = mesh.corners(i as usize);
+                GpuTriangle {
+                    v0: a.extend(0.0).to_array(),
+                    e1: (b - a).extend(0.0).to_array(),
+                    e2: (c - a).extend(0.0).to_array(),
+                }
+            })
+            .collect();
+        let depth = tree_depth(&nodes);
+        if depth > MAX_STACK {
+            return Err(Error::invalid(
+                "scene",
+                format!("BVH depth {depth} exceeds the traversal stack ({MAX_STACK})"),
+            ));
+        }
+        Ok(Self {
+            nodes,
+            triangles,
+            source_triangle,
+            depth,
+        })
+    }
+
+    /// Closest hit with `0 < t <= t_max` along `origin + t * dir` (dir need not be unit).
+    pub fn cast_ray(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<Hit> {
+        let o = Vec3A::from(origin);
+        let d = Vec3A::from(dir);
+        let inv = safe_inverse(d);
+        let mut best_t = t_max;
+        let mut best: Option<u32> = None;
+        let mut stack = [0u32; MAX_STACK];
+        let mut sp = 0usize;
+        let mut node = 0u32;
+        // Popped nodes (and the root) still need their box tested against best_t.
+        let mut test_box = true;
+        loop {
+            let n = &self.nodes[node as usize];
+            if test_box && slab(n, o, inv, best_t).is_none() {
+                if sp == 0 {
+                    break;
+                }
+                sp -= 1;
+                node = stack[sp];
+                continue;
+            }
+            if n.count > 0 {
+                for i in n.first..n.first + n.count {
+                    if let Some(t) = intersect_triangle(&self.triangles[i as usize], o, d)
+                        && t <= best_t
+                    {
+                        best_t = t;
+                        best = Some(i);
+                    }
+                }
+            } else {
+                let (c0, c1) = (n.first, n.first + 1);
+                let h0 = slab(&self.nodes[c0 as usize], o, inv, best_t);
+                let h1 = slab(&self.nodes[c1 as usize], o, inv, best_t);
+                match (h0, h1) {
+                    (Some(t0), Some(t1)) => {
+                        let (near, far) = if t0 <= t1 { (c0, c1) } else { (c1, c0) };
+                        stack[sp] = far;
+                        sp += 1;
+                        node = near;
+                        test_box = false;
+                        continue;
+                    }
+                    (Some(_), None) | (None, Some(_)) => {
+                        node = if h0.is_some() { c0 } else { c1 };
+                        test_box = false;
+                        continue;
+                    }
+                    (None, None) => {}
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            node = stack[sp];
+            test_box = true;
+        }
+        best.map(|i| Hit {
+            t: best_t,
+            triangle: self.source_triangle[i as usize],
+        })
+    }
+}
+
+fn tree_depth(nodes: &[GpuBvhNode]) -> usize {
+    let mut max = 0;
+    let mut stack = vec![(0u32, 1usize)];
+    while let Some((i, d)) = stack.pop() {
+        max = max.max(d);
+        let n = &nodes[i as usize];
+        if n.count == 0 {
+            stack.push((n.first, d + 1));
+            stack.push((n.first + 1, d + 1));
+        }
+    }
+    max
+}
+
+/// Component-wise 1/d with zeros replaced by a huge value of the right sign
+/// (keeps the slab test free of 0·∞). Mirrors `safe_inverse` in bvh.wgsl.
+pub fn safe_inverse(d: Vec3A) -> Vec3A {
+    let f = |x: f32| {
+        if x.abs() < 1e-20 {
+            if x.is_sign_negative() { -1e20 } else { 1e20 }
+        } else {
+            1.0 / x
+        }
+    };
+    Vec3A::new(f(d.x), f(d.y), f(d.z))
+}
+
+/// Entry parameter of the ray into the node's box if it is hit before `t_max`.
+fn slab(n: &GpuBvhNode, o: Vec3A, inv: Vec3A, t_max: f32) -> Option<f32> {
+    let t0 = (Vec3A::from(n.min) - o) * inv;
+    let t1 = (Vec3A::from(n.max) - o) * inv;
+    let near = t0.min(t1).max_element().max(0.0);
+    let far = t0.max(t1).min_element().min(t_max);
+    (near <= far).then_some(near)
+}
+
+/// Möller–Trumbore, two-sided. Returns t > 0 on a hit. Mirrors `intersect_triangle` in bvh.wgsl.
+fn intersect_triangle(tri: &GpuTriangle, o: Vec3A, d: Vec3A) -> Option<f32> {
+    let v0 = Vec3A::from_slice(&tri.v0[..3]);
+    let e1 = Vec3A::from_slice(&tri.e1[..3]);
+    let e2 = Vec3A::from_slice(&tri.e2[..3]);
+    let p = d.cross(e2);
+    let det = e1.dot(p);
+    if det.abs() < 1e-14 {
+        return None;
+    }
+    let inv_det = 1.0 / det;
+    let s = o - v0;
+    let u = s.dot(p) * inv_det;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(e1);
+    let v = d.dot(q) * inv_det;
+    if v < 0.0 || u + v > 1.0 {
+        return None;
+    }
+    let t = e2.dot(q) * inv_det;
+    (t > 1e-6).then_some(t)
+}

@@ -1,0 +1,123 @@
+//! Scenes: triangle meshes in the world frame (metres, +Z up) from files or
+//! the procedural generator, with start poses and a step budget.
+//!
+//! A scene is named on the command line as
+//! - a mesh file: `path/to/scene.glb` (`.gltf`, `.ply`, `.obj`);
+//! - `proc:NAME`: a named procedural scene (`default`, `tiny`, or one of the
+//!   `proc-10` suite, see `scage scene list`);
+//! - `proc:seed=N`: a random apartment drawn from seed `N`.
+
+pub mod bvh;
+pub mod furniture;
+pub mod load;
+pub mod load_gltf;
+pub mod load_obj;
+pub mod load_ply;
+pub mod mesh;
+pub mod procedural;
+pub mod solid;
+pub mod suite;
+
+use std::path::Path;
+
+use glam::Vec3;
+
+use crate::error::{Error, Result};
+use crate::sensor::camera::Pose;
+use load::LoadOptions;
+use mesh::{Aabb, MeshStats, TriangleMesh};
+use procedural::ApartmentSpec;
+
+/// Height of generated start poses above the floor, metres.
+pub const START_HEIGHT_M: f32 = 1.2;
+/// Clearance of generated start poses from any surface, metres.
+pub const START_CLEARANCE_M: f32 = 0.6;
+/// Step budget for scenes that do not declare one.
+pub const DEFAULT_STEP_BUDGET: u32 = 300;
+
+/// A scene ready for sensing and exploration.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// How it was named (`proc:default`, a file path, ...).
+    pub name: String,
+    pub mesh: TriangleMesh,
+    pub stats: MeshStats,
+    /// Space an explorer may visit (and coverage is measured in).
+    pub explore_bounds: Aabb,
+    /// Start poses in free space (empty for mesh files without a suite entry).
+    pub start_poses: Vec<Pose>,
+    pub step_budget: u32,
+    /// The generator's spec, for procedural scenes.
+    pub procedural: Option<procedural::Apartment>,
+}
+
+impl Scene {
+    /// Loads a scene by its command-line name.
+    pub fn load(name: &str, options: &LoadOptions) -> Result<Scene> {
+        match name.strip_prefix("proc:") {
+            Some(rest) => {
+                if let Some(seed) = rest.strip_prefix("seed=") {
+                    let seed: u64 = seed.parse().map_err(|_| {
+                        Error::invalid("--scene", format!("{name:?}: seed must be an unsigned integer"))
+                    })?;
+                    Scene::from_spec(name, &ApartmentSpec::random(seed), DEFAULT_STEP_BUDGET)
+                } else {
+                    let named = suite::named_scene(rest).ok_or_else(|| {
+                        Error::invalid(
+                            "--scene",
+                            format!(
+                                "unknown procedural scene {rest:?}; known: {} (or proc:seed=N)",
+                                suite::all_named().iter().map(|s| s.name).collect::<Vec<_>>().join(", ")
+                            ),
+                        )
+                    })?;
+                    Scene::from_spec(name, &named.spec, named.step_budget)
+                }
+            }
+            None => Scene::from_file(Path::new(name), options),
+        }
+    }
+
+    /// Generates a procedural scene with 3 start poses.
+    pub fn from_spec(name: &str, spec: &ApartmentSpec, step_budget: u32) -> Result<Scene> {
+        let apartment = procedural::generate(spec)?;
+        let (mesh, stats) = apartment.mesh.clone().validated(name)?;
+        let start_poses = procedural::start_poses(&apartment, 3, START_HEIGHT_M, START_CLEARANCE_M, spec.seed)
+            .into_iter()
+            .map(|(p, yaw)| Pose::new(p, yaw, 0.0))
+            .collect();
+        Ok(Scene {
+            name: name.to_string(),
+            mesh,
+            stats,
+            explore_bounds: apartment.interior,
+            start_poses,
+            step_budget,
+            procedural: Some(apartment),
+        })
+    }
+
+    /// Loads a mesh file; the explorable bounds are the mesh bounds.
+    pub fn from_file(path: &Path, options: &LoadOptions) -> Result<Scene> {
+        let (mesh, stats) = load::load_mesh(path, options)?;
+        Ok(Scene {
+            name: path.display().to_string(),
+            explore_bounds: stats.bounds,
+            stats,
+            mesh,
+            start_poses: Vec::new(),
+            step_budget: DEFAULT_STEP_BUDGET,
+            procedural: None,
+        })
+    }
+
+    /// A pose to look from when none is given: the scene's first start pose,
+    /// else the bounds' centre at [`START_HEIGHT_M`] above its floor, looking along +X.
+    pub fn default_pose(&self) -> Pose {
+        self.start_poses.first().copied().unwrap_or_else(|| {
+            let b = self.explore_bounds;
+            let c = b.center();
+            Pose::new(Vec3::new(c.x, c.y, (b.min.z + START_HEIGHT_M).min(b.max.z - 0.1)), 0.0, 0.0)
+        })
+    }
+}

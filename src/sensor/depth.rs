@@ -1,0 +1,117 @@
+//! scene → depth on the GPU (`shaders/depth_render.wgsl`).
+//! CPU twin: [`super::depth_cpu::render_depth_cpu`], same inputs and outputs.
+
+use glam::Mat4;
+
+use super::camera::{Intrinsics, validate_world_from_camera};
+use crate::error::{Error, Result};
+use crate::gpu::kernel::{self, Access, Kernel};
+use crate::gpu::{GpuContext, shaders};
+use crate::scene::bvh::FlatBvh;
+
+/// One depth frame: z-depth in metres per pixel (row-major, v down), 0 = no
+/// return within `intrinsics.max_depth_m`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DepthImage {
+    pub depth_m: Vec<f32>,
+    pub intrinsics: Intrinsics,
+    pub world_from_camera: Mat4,
+}
+
+impl DepthImage {
+    pub fn width(&self) -> u32 {
+        self.intrinsics.width
+    }
+    pub fn height(&self) -> u32 {
+        self.intrinsics.height
+    }
+    pub fn at(&self, u: u32, v: u32) -> f32 {
+        self.depth_m[(v * self.intrinsics.width + u) as usize]
+    }
+    /// Fraction of pixels with a return.
+    pub fn valid_fraction(&self) -> f32 {
+        let n = self.depth_m.iter().filter(|d| d.is_finite() && **d > 0.0).count();
+        n as f32 / self.depth_m.len().max(1) as f32
+    }
+}
+
+/// Uploads a scene's BVH once and renders batches of poses.
+pub struct DepthRenderer {
+    kernel: Kernel,
+    nodes: wgpu::Buffer,
+    triangles: wgpu::Buffer,
+}
+
+impl DepthRenderer {
+    pub fn new(ctx: &GpuContext, bvh: &FlatBvh) -> Result<Self> {
+        let kernel = Kernel::new(
+            ctx,
+            &shaders::DEPTH_RENDER,
+            "render_depth",
+            &[Access::Uniform, Access::Read, Access::Read, Access::Read, Access::ReadWrite],
+        )?;
+        Ok(Self {
+            kernel,
+            nodes: kernel::storage_from(ctx, "bvh nodes", &bvh.nodes)?,
+            triangles: kernel::storage_from(ctx, "bvh triangles", &bvh.triangles)?,
+        })
+    }
+
+    /// Renders one depth image per `world_from_camera` pose, batching as many
+    /// poses per dispatch as the device's binding size allows.
+    pub fn render(
+        &self,
+        ctx: &GpuContext,
+        intrinsics: &Intrinsics,
+        world_from_camera: &[Mat4],
+    ) -> Result<Vec<DepthImage>> {
+        intrinsics.validate()?;
+        for (i, m) in world_from_camera.iter().enumerate() {
+            validate_world_from_camera(m, &format!("pose {i}"))?;
+        }
+        let frame_bytes = intrinsics.pixel_count() as u64 * 4;
+        let per_batch = (ctx.max_storage_binding() / frame_bytes).clamp(1, 256) as usize;
+        let mut out = Vec::with_capacity(world_from_camera.len());
+        for batch in world_from_camera.chunks(per_batch) {
+            let depth = self.render_batch(ctx, intrinsics, batch)?;
+            for (pose, frame) in batch.iter().zip(depth.chunks_exact(intrinsics.pixel_count())) {
+                out.push(DepthImage {
+                    depth_m: frame.to_vec(),
+                    intrinsics: *intrinsics,
+                    world_from_camera: *pose,
+                });
+            }
+        }
+        Ok(out)
+    }
+
+    /// One dispatch: returns depth for all poses, [pose][v][u].
+    pub fn render_batch(
+        &self,
+        ctx: &GpuContext,
+        intrinsics: &Intrinsics,
+        world_from_camera: &[Mat4],
+    ) -> Result<Vec<f32>> {
+        if world_from_camera.is_empty() {
+            return Ok(Vec::new());
+        }
+        let n = world_from_camera.len();
+        let camera = kernel::uniform_from(ctx, "camera", &intrinsics.to_gpu(n as u32));
+        let poses: Vec<[f32; 16]> = world_from_camera.iter().map(|m| m.to_cols_array()).collect();
+        let poses = kernel::storage_from(ctx, "poses", &poses)?;
+        let len = intrinsics.pixel_count() * n;
+        let depth = kernel::storage_zeroed(ctx, "depth", len as u64 * 4)?;
+        let mut enc = kernel::encoder(ctx, "render_depth");
+        self.kernel.record(
+            ctx,
+            &mut enc,
+            &[&camera, &poses, &self.nodes, &self.triangles, &depth],
+            [
+                kernel::groups(intrinsics.width, 8),
+                kernel::groups(intrinsics.height, 8),
+                u32::try_from(n).map_err(|_| Error::invalid("poses", "too many poses"))?,
+            ],
+        );
+        kernel::submit_and_read(ctx, enc, &depth, len)
+    }
+}
