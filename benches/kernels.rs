@@ -1,1 +1,69 @@
-fn main(){}
+//! Kernel throughput, GPU kernel beside its CPU twin on the same inputs
+//! (criterion reports elements/s = rays/s or pixels/s for each).
+//! `cargo bench --bench kernels`; set SCAGE_ADAPTER to pick an adapter.
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use scage::gpu::GpuContext;
+use scage::jobs::profile_poses;
+use scage::scene::Scene;
+use scage::scene::bvh::FlatBvh;
+use scage::sensor::back_project::{BackProjector, back_project_cpu};
+use scage::sensor::camera::Intrinsics;
+use scage::sensor::depth::DepthRenderer;
+use scage::sensor::depth_cpu::render_depth_cpu;
+
+fn scenes() -> Vec<Scene> {
+    let mut out = vec![Scene::load("proc:default", &Default::default()).unwrap()];
+    let van_gogh = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/data/real/van_gogh_room/van-gogh-room.mesh.ply"
+    );
+    if std::path::Path::new(van_gogh).exists() {
+        out.push(Scene::load(van_gogh, &Default::default()).unwrap());
+    }
+    out
+}
+
+fn depth_render(c: &mut Criterion) {
+    let ctx = GpuContext::from_env().expect("GPU adapter");
+    eprintln!("adapter: {}", ctx.describe());
+    let k = Intrinsics::default();
+    for scene in scenes() {
+        let bvh = FlatBvh::build(&scene.mesh).unwrap();
+        let poses = profile_poses(&scene, 4);
+        let renderer = DepthRenderer::new(&ctx, &bvh).unwrap();
+        let label = scene.name.rsplit('/').next().unwrap().to_string();
+        let mut g = c.benchmark_group(format!("depth_render/{label}"));
+        g.throughput(Throughput::Elements((k.pixel_count() * poses.len()) as u64));
+        g.sample_size(10);
+        g.bench_function("gpu", |b| {
+            b.iter(|| renderer.render_batch(&ctx, &k, &poses).unwrap())
+        });
+        g.bench_function("cpu_twin", |b| {
+            b.iter(|| render_depth_cpu(&bvh, &k, &poses).unwrap())
+        });
+        g.finish();
+    }
+}
+
+fn back_project(c: &mut Criterion) {
+    let ctx = GpuContext::from_env().expect("GPU adapter");
+    let scene = Scene::load("proc:default", &Default::default()).unwrap();
+    let bvh = FlatBvh::build(&scene.mesh).unwrap();
+    let k = Intrinsics::default();
+    let frames = render_depth_cpu(&bvh, &k, &profile_poses(&scene, 4)).unwrap();
+    let bp = BackProjector::new(&ctx).unwrap();
+    let mut g = c.benchmark_group("back_project");
+    g.throughput(Throughput::Elements(
+        (k.pixel_count() * frames.len()) as u64,
+    ));
+    g.sample_size(10);
+    g.bench_function("gpu", |b| b.iter(|| bp.run(&ctx, &frames).unwrap()));
+    g.bench_function("cpu_twin", |b| {
+        b.iter(|| back_project_cpu(&frames).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, depth_render, back_project);
+criterion_main!(benches);

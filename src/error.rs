@@ -19,7 +19,9 @@ pub enum Error {
     NoAdapter { details: String },
 
     /// The user asked for an adapter by name and none matched.
-    #[error("no GPU adapter matches {wanted:?} (set by {source_of_choice}); available: {available}")]
+    #[error(
+        "no GPU adapter matches {wanted:?} (set by {source_of_choice}); available: {available}"
+    )]
     AdapterNotFound {
         wanted: String,
         source_of_choice: String,

@@ -54,7 +54,12 @@ pub fn scene_info(scene: &Scene) -> SceneInfo {
 
 /// Writes the scene mesh as `.ply` or `.glb` (chosen by the extension).
 pub fn scene_export(scene: &Scene, out: &Path) -> Result<()> {
-    match out.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+    match out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .as_deref()
+    {
         Some("ply") => export::ply::write_mesh_ply(out, &scene.mesh),
         Some("glb") => export::glb::write_mesh_glb(out, &scene.mesh),
         _ => Err(Error::invalid(
@@ -135,10 +140,16 @@ pub fn render(ctx: Option<&GpuContext>, scene: &Scene, job: &RenderJob) -> Resul
             (frames, points)
         }
         (Device::Gpu, None) => {
-            return Err(Error::invalid("--device", "gpu rendering needs a GPU context"));
+            return Err(Error::invalid(
+                "--device",
+                "gpu rendering needs a GPU context",
+            ));
         }
         (Device::Cpu, _) => {
-            let frames = add_noise(render_depth_cpu(&bvh, &job.intrinsics, &matrices)?, job.noise)?;
+            let frames = add_noise(
+                render_depth_cpu(&bvh, &job.intrinsics, &matrices)?,
+                job.noise,
+            )?;
             let points = crate::sensor::back_project::back_project_cpu(&frames)?;
             (frames, points)
         }
@@ -191,7 +202,11 @@ fn add_noise(frames: Vec<DepthImage>, noise: Option<(DepthNoise, u64)>) -> Resul
 
 /// Poses for profiling: `n` yaw steps around each start pose (or the default pose).
 pub fn profile_poses(scene: &Scene, n: usize) -> Vec<Mat4> {
-    let bases = if scene.start_poses.is_empty() { vec![scene.default_pose()] } else { scene.start_poses.clone() };
+    let bases = if scene.start_poses.is_empty() {
+        vec![scene.default_pose()]
+    } else {
+        scene.start_poses.clone()
+    };
     (0..n)
         .map(|k| {
             let b = bases[k % bases.len()];
@@ -226,7 +241,13 @@ pub struct RenderProfile {
 
 /// Renders `poses` poses `repeats` times on the GPU (one batched dispatch
 /// each, readback included) and once on the CPU twin, and compares.
-pub fn profile_render(ctx: &GpuContext, scene: &Scene, intrinsics: &Intrinsics, poses: usize, repeats: usize) -> Result<RenderProfile> {
+pub fn profile_render(
+    ctx: &GpuContext,
+    scene: &Scene,
+    intrinsics: &Intrinsics,
+    poses: usize,
+    repeats: usize,
+) -> Result<RenderProfile> {
     let bvh = FlatBvh::build(&scene.mesh)?;
     let matrices = profile_poses(scene, poses.max(1));
     // CPU twin first: llvmpipe's worker threads may keep spinning briefly after GPU work.
@@ -244,7 +265,11 @@ pub fn profile_render(ctx: &GpuContext, scene: &Scene, intrinsics: &Intrinsics, 
     bar.finish_and_clear();
     let gpu_s = t.elapsed().as_secs_f64() / repeats.max(1) as f64;
     let cpu_flat: Vec<f32> = cpu.iter().flat_map(|f| f.depth_m.iter().copied()).collect();
-    let mismatches = gpu_first.iter().zip(&cpu_flat).filter(|(a, b)| (*a - *b).abs() > 1e-3).count();
+    let mismatches = gpu_first
+        .iter()
+        .zip(&cpu_flat)
+        .filter(|(a, b)| (*a - *b).abs() > 1e-3)
+        .count();
     let rays = (intrinsics.pixel_count() * matrices.len()) as f64;
     Ok(RenderProfile {
         scene: scene.name.clone(),
@@ -270,9 +295,11 @@ pub fn profile_render(ctx: &GpuContext, scene: &Scene, intrinsics: &Intrinsics, 
 pub fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
     let bar = indicatif::ProgressBar::new(len);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>14} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}")
-            .expect("static template")
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template(
+            "{msg:>14} [{bar:30}] {pos}/{len} {elapsed_precise} eta {eta}",
+        )
+        .expect("static template")
+        .progress_chars("=> "),
     );
     bar.set_message(what.to_string());
     bar

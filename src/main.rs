@@ -61,7 +61,13 @@ struct SceneArgs {
 
 impl SceneArgs {
     fn load(&self) -> Result<Scene> {
-        Scene::load(&self.scene, &LoadOptions { up: self.up, scale: self.scale })
+        Scene::load(
+            &self.scene,
+            &LoadOptions {
+                up: self.up,
+                scale: self.scale,
+            },
+        )
     }
 }
 
@@ -115,9 +121,17 @@ struct CameraArgs {
 impl CameraArgs {
     fn intrinsics(&self) -> Result<Intrinsics> {
         if !(self.fov_deg > 1.0 && self.fov_deg < 179.0) {
-            return Err(Error::invalid("--fov-deg", format!("{}; expected 1..179 degrees", self.fov_deg)));
+            return Err(Error::invalid(
+                "--fov-deg",
+                format!("{}; expected 1..179 degrees", self.fov_deg),
+            ));
         }
-        let k = Intrinsics::from_fov(self.width, self.height, self.fov_deg.to_radians(), self.max_depth);
+        let k = Intrinsics::from_fov(
+            self.width,
+            self.height,
+            self.fov_deg.to_radians(),
+            self.max_depth,
+        );
         k.validate()?;
         Ok(k)
     }
@@ -174,7 +188,11 @@ fn gpu(cli: &Cli) -> Result<GpuContext> {
 fn print_json<T: serde::Serialize>(value: &T) {
     use std::io::Write;
     // A closed pipe (e.g. `| head`) is not an error worth a panic.
-    let _ = writeln!(std::io::stdout(), "{}", serde_json::to_string_pretty(value).expect("serialisable"));
+    let _ = writeln!(
+        std::io::stdout(),
+        "{}",
+        serde_json::to_string_pretty(value).expect("serialisable")
+    );
 }
 
 fn parse_size(s: &str) -> Result<[f32; 2]> {
@@ -183,7 +201,10 @@ fn parse_size(s: &str) -> Result<[f32; 2]> {
     if parts.len() != 2 {
         return Err(bad());
     }
-    Ok([parts[0].trim().parse().map_err(|_| bad())?, parts[1].trim().parse().map_err(|_| bad())?])
+    Ok([
+        parts[0].trim().parse().map_err(|_| bad())?,
+        parts[1].trim().parse().map_err(|_| bad())?,
+    ])
 }
 
 fn run(cli: &Cli) -> Result<()> {
@@ -192,7 +213,9 @@ fn run(cli: &Cli) -> Result<()> {
             let options = GpuOptions::default().with_overrides(None, cli.backend.clone())?;
             let adapters = context::list_adapters(options.backends);
             if adapters.is_empty() {
-                return Err(Error::NoAdapter { details: "none listed".into() });
+                return Err(Error::NoAdapter {
+                    details: "none listed".into(),
+                });
             }
             for a in adapters {
                 println!("{}", context::describe_adapter(&a));
@@ -202,12 +225,22 @@ fn run(cli: &Cli) -> Result<()> {
             for s in scage::scene::suite::all_named() {
                 println!(
                     "proc:{:<10} {:>5.1} x {:>4.1} m, {} rooms, budget {:>3} steps — {}",
-                    s.name, s.spec.size_m[0], s.spec.size_m[1], s.spec.rooms, s.step_budget, s.description
+                    s.name,
+                    s.spec.size_m[0],
+                    s.spec.size_m[1],
+                    s.spec.rooms,
+                    s.step_budget,
+                    s.description
                 );
             }
         }
         Command::Scene(SceneCommand::Info(args)) => print_json(&jobs::scene_info(&args.load()?)),
-        Command::Scene(SceneCommand::Generate { seed, rooms, size, out }) => {
+        Command::Scene(SceneCommand::Generate {
+            seed,
+            rooms,
+            size,
+            out,
+        }) => {
             let mut spec = ApartmentSpec::random(*seed);
             if let Some(r) = rooms {
                 spec.rooms = *r;
@@ -215,7 +248,11 @@ fn run(cli: &Cli) -> Result<()> {
             if let Some(s) = size {
                 spec.size_m = parse_size(s)?;
             }
-            let scene = Scene::from_spec(&format!("proc:seed={seed}"), &spec, scage::scene::DEFAULT_STEP_BUDGET)?;
+            let scene = Scene::from_spec(
+                &format!("proc:seed={seed}"),
+                &spec,
+                scage::scene::DEFAULT_STEP_BUDGET,
+            )?;
             jobs::scene_export(&scene, out)?;
             print_json(&jobs::scene_info(&scene));
         }
@@ -225,7 +262,11 @@ fn run(cli: &Cli) -> Result<()> {
         }
         Command::Render(args) => {
             let scene = args.scene.load()?;
-            let poses = args.poses.iter().map(|p| Pose::parse(p)).collect::<Result<Vec<_>>>()?;
+            let poses = args
+                .poses
+                .iter()
+                .map(|p| Pose::parse(p))
+                .collect::<Result<Vec<_>>>()?;
             let ctx = match args.device {
                 jobs::Device::Gpu => Some(gpu(cli)?),
                 jobs::Device::Cpu => None,
@@ -233,7 +274,9 @@ fn run(cli: &Cli) -> Result<()> {
             let job = jobs::RenderJob {
                 poses,
                 intrinsics: args.camera.intrinsics()?,
-                noise: args.noise.then_some((DepthNoise::default(), args.noise_seed)),
+                noise: args
+                    .noise
+                    .then_some((DepthNoise::default(), args.noise_seed)),
                 device: args.device,
                 out_dir: args.out.clone(),
             };
@@ -245,10 +288,21 @@ fn run(cli: &Cli) -> Result<()> {
                 args.out.display()
             );
         }
-        Command::Profile(ProfileCommand::Render { scene, camera, poses, repeats }) => {
+        Command::Profile(ProfileCommand::Render {
+            scene,
+            camera,
+            poses,
+            repeats,
+        }) => {
             let scene = scene.load()?;
             let ctx = gpu(cli)?;
-            print_json(&jobs::profile_render(&ctx, &scene, &camera.intrinsics()?, *poses, *repeats)?);
+            print_json(&jobs::profile_render(
+                &ctx,
+                &scene,
+                &camera.intrinsics()?,
+                *poses,
+                *repeats,
+            )?);
         }
     }
     Ok(())

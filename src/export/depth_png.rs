@@ -7,7 +7,12 @@ use super::write_atomic;
 use crate::error::{Error, Result};
 use crate::sensor::depth::DepthImage;
 
-fn encode_png(width: u32, height: u32, color: image::ExtendedColorType, data: &[u8]) -> Result<Vec<u8>> {
+fn encode_png(
+    width: u32,
+    height: u32,
+    color: image::ExtendedColorType,
+    data: &[u8],
+) -> Result<Vec<u8>> {
     use image::ImageEncoder;
     let mut out = Vec::new();
     image::codecs::png::PngEncoder::new(&mut out)
@@ -34,9 +39,13 @@ pub fn depth_to_mm(frame: &DepthImage) -> Vec<u16> {
 /// Writes a 16-bit grayscale PNG of depth in millimetres.
 pub fn write_depth_mm_png(path: &Path, frame: &DepthImage) -> Result<()> {
     let mm = depth_to_mm(frame);
-    // PNG stores 16-bit samples big-endian.
-    let bytes: Vec<u8> = mm.iter().flat_map(|v| v.to_be_bytes()).collect();
-    let png = encode_png(frame.width(), frame.height(), image::ExtendedColorType::L16, &bytes)?;
+    // The encoder takes 16-bit samples in native byte order (PNG itself stores big-endian).
+    let png = encode_png(
+        frame.width(),
+        frame.height(),
+        image::ExtendedColorType::L16,
+        bytemuck::cast_slice(&mm),
+    )?;
     write_atomic(path, &png)
 }
 
@@ -60,22 +69,38 @@ pub fn write_depth_color_png(path: &Path, frame: &DepthImage) -> Result<()> {
             }
         })
         .collect();
-    let png = encode_png(frame.width(), frame.height(), image::ExtendedColorType::Rgb8, &rgb)?;
+    let png = encode_png(
+        frame.width(),
+        frame.height(),
+        image::ExtendedColorType::Rgb8,
+        &rgb,
+    )?;
     write_atomic(path, &png)
 }
 
 /// Reads a 16-bit millimetre depth PNG back into metres (0 stays 0 = no return).
 pub fn read_depth_mm_png(path: &Path) -> Result<(u32, u32, Vec<f32>)> {
-    let img = image::open(path).map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
+    let img =
+        image::open(path).map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
     let img = match img {
         image::DynamicImage::ImageLuma16(i) => i,
         other => {
             return Err(Error::invalid(
                 path.display().to_string(),
-                format!("expected a 16-bit grayscale depth PNG (mm), got {:?}", other.color()),
+                format!(
+                    "expected a 16-bit grayscale depth PNG (mm), got {:?}",
+                    other.color()
+                ),
             ));
         }
     };
     let (w, h) = img.dimensions();
-    Ok((w, h, img.into_raw().into_iter().map(|mm| mm as f32 / 1000.0).collect()))
+    Ok((
+        w,
+        h,
+        img.into_raw()
+            .into_iter()
+            .map(|mm| mm as f32 / 1000.0)
+            .collect(),
+    ))
 }

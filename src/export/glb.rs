@@ -31,7 +31,7 @@ pub fn mesh_glb_bytes(mesh: &TriangleMesh) -> Vec<u8> {
         }
     }
     let indices_len = bin.len() - positions_len;
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     let json = serde_json::json!({
@@ -52,7 +52,7 @@ pub fn mesh_glb_bytes(mesh: &TriangleMesh) -> Vec<u8> {
         ]
     });
     let mut json_bytes = serde_json::to_vec(&json).expect("static JSON serialises");
-    while json_bytes.len() % 4 != 0 {
+    while !json_bytes.len().is_multiple_of(4) {
         json_bytes.push(b' ');
     }
     let total = 12 + 8 + json_bytes.len() + 8 + bin.len();

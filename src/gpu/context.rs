@@ -26,16 +26,20 @@ impl GpuOptions {
     pub fn from_env() -> Result<Self> {
         let adapter = std::env::var(ADAPTER_ENV).ok().filter(|s| !s.is_empty());
         let backends = match std::env::var(BACKEND_ENV) {
-            Ok(s) if !s.is_empty() => Some(parse_backends(&s).map_err(|e| {
-                Error::invalid(BACKEND_ENV, e)
-            })?),
+            Ok(s) if !s.is_empty() => {
+                Some(parse_backends(&s).map_err(|e| Error::invalid(BACKEND_ENV, e))?)
+            }
             _ => None,
         };
         Ok(Self { adapter, backends })
     }
 
     /// Overrides fields with explicitly given values (CLI flags win over env vars).
-    pub fn with_overrides(mut self, adapter: Option<String>, backends: Option<String>) -> Result<Self> {
+    pub fn with_overrides(
+        mut self,
+        adapter: Option<String>,
+        backends: Option<String>,
+    ) -> Result<Self> {
         if let Some(a) = adapter {
             self.adapter = Some(a);
         }
@@ -124,7 +128,7 @@ impl GpuContext {
 
     /// Largest storage buffer binding this device accepts, in bytes.
     pub fn max_storage_binding(&self) -> u64 {
-        self.device.limits().max_storage_buffer_binding_size as u64
+        self.device.limits().max_storage_buffer_binding_size
     }
 }
 

@@ -40,7 +40,10 @@ impl FlatBvh {
     /// Builds the BVH. Errors if the mesh is empty or the tree is too deep for the GPU stack.
     pub fn build(mesh: &TriangleMesh) -> Result<Self> {
         if mesh.triangles.is_empty() {
-            return Err(Error::invalid("scene", "cannot build a BVH over zero triangles"));
+            return Err(Error::invalid(
+                "scene",
+                "cannot build a BVH over zero triangles",
+            ));
         }
         let tris: Vec<obvhs::triangle::Triangle> = (0..mesh.triangles.len())
             .map(|i| {

@@ -41,25 +41,42 @@ fn legs(parts: &mut Vec<Solid>, w: f32, d: f32, s: f32, h: f32) {
 }
 
 pub fn bed(rng: &mut ChaCha8Rng) -> Item {
-    let w = if rng.random_bool(0.5) { rng.random_range(0.9..1.1) } else { rng.random_range(1.4..1.8) };
+    let w = if rng.random_bool(0.5) {
+        rng.random_range(0.9..1.1)
+    } else {
+        rng.random_range(1.4..1.8)
+    };
     let l = rng.random_range(1.95..2.1);
     let (hw, hl) = (0.5 * w, 0.5 * l);
     let mut parts = Vec::new();
     legs(&mut parts, w, l, 0.07, 0.12);
     parts.push(bx(vec3(-hw, -hl, 0.12), vec3(hw, hl, 0.3)));
-    parts.push(bx(vec3(-hw + 0.03, -hl + 0.03, 0.3), vec3(hw - 0.03, hl - 0.03, 0.52)));
+    parts.push(bx(
+        vec3(-hw + 0.03, -hl + 0.03, 0.3),
+        vec3(hw - 0.03, hl - 0.03, 0.52),
+    ));
     // Headboard at the back (against the wall).
-    parts.push(bx(vec3(-hw, -hl - 0.06, 0.0), vec3(hw, -hl, rng.random_range(0.9..1.2))));
+    parts.push(bx(
+        vec3(-hw, -hl - 0.06, 0.0),
+        vec3(hw, -hl, rng.random_range(0.9..1.2)),
+    ));
     let pillows = if w > 1.3 { 2 } else { 1 };
     for k in 0..pillows {
         let pw = (w - 0.2) / pillows as f32 - 0.05;
         let x0 = -hw + 0.1 + k as f32 * (pw + 0.05);
-        parts.push(bx(vec3(x0, -hl + 0.08, 0.52), vec3(x0 + pw, -hl + 0.45, 0.64)));
+        parts.push(bx(
+            vec3(x0, -hl + 0.08, 0.52),
+            vec3(x0 + pw, -hl + 0.45, 0.64),
+        ));
     }
     if rng.random_bool(0.4) {
         parts.push(bx(vec3(-hw, hl, 0.0), vec3(hw, hl + 0.05, 0.55)));
     }
-    Item { parts, half: Vec2::new(hw, hl + 0.06), supports: vec![] }
+    Item {
+        parts,
+        half: Vec2::new(hw, hl + 0.06),
+        supports: vec![],
+    }
 }
 
 /// A closed box-like unit (nightstand, cabinet, wardrobe, sideboard) with handles on the front.
@@ -67,13 +84,28 @@ pub fn cabinet(rng: &mut ChaCha8Rng, w: f32, d: f32, h: f32) -> Item {
     let (hw, hd) = (0.5 * w, 0.5 * d);
     let mut parts = vec![bx(vec3(-hw, -hd, 0.0), vec3(hw, hd, h))];
     let doors = ((w / 0.5).round() as i32).max(1);
-    let handle_z = if h > 1.2 { rng.random_range(0.9..1.1) } else { h - 0.08 };
+    let handle_z = if h > 1.2 {
+        rng.random_range(0.9..1.1)
+    } else {
+        h - 0.08
+    };
     for k in 0..doors {
         let x = -hw + (k as f32 + 0.5) * w / doors as f32;
-        parts.push(bx(vec3(x - 0.06, hd, handle_z - 0.015), vec3(x + 0.06, hd + 0.03, handle_z + 0.015)));
+        parts.push(bx(
+            vec3(x - 0.06, hd, handle_z - 0.015),
+            vec3(x + 0.06, hd + 0.03, handle_z + 0.015),
+        ));
     }
-    let supports = vec![Support { center: Vec2::ZERO, half: Vec2::new(hw - 0.05, hd - 0.05), z: h }];
-    Item { parts, half: Vec2::new(hw, hd + 0.03), supports }
+    let supports = vec![Support {
+        center: Vec2::ZERO,
+        half: Vec2::new(hw - 0.05, hd - 0.05),
+        z: h,
+    }];
+    Item {
+        parts,
+        half: Vec2::new(hw, hd + 0.03),
+        supports,
+    }
 }
 
 pub fn bookshelf(rng: &mut ChaCha8Rng) -> Item {
@@ -93,24 +125,48 @@ pub fn bookshelf(rng: &mut ChaCha8Rng) -> Item {
         let z = 0.05 + k as f32 * (h - 0.1) / shelves as f32;
         parts.push(bx(vec3(-hw + t, -hd + t, z - t), vec3(hw - t, hd, z)));
         if z < h - 0.2 {
-            supports.push(Support { center: Vec2::new(0.0, 0.01), half: Vec2::new(hw - 0.04, hd - 0.05), z });
+            supports.push(Support {
+                center: Vec2::new(0.0, 0.01),
+                half: Vec2::new(hw - 0.04, hd - 0.05),
+                z,
+            });
         }
     }
     parts.push(bx(vec3(-hw, -hd, h - t), vec3(hw, hd, h)));
-    Item { parts, half: Vec2::new(hw, hd), supports }
+    Item {
+        parts,
+        half: Vec2::new(hw, hd),
+        supports,
+    }
 }
 
 pub fn table(rng: &mut ChaCha8Rng, w: f32, d: f32, h: f32) -> Item {
     let (hw, hd) = (0.5 * w, 0.5 * d);
     let mut parts = vec![bx(vec3(-hw, -hd, h - 0.04), vec3(hw, hd, h))];
     if rng.random_bool(0.25) && w < 1.3 {
-        parts.push(Solid::Cylinder { base: Vec3::ZERO, radius: 0.05, height: h - 0.04 });
-        parts.push(Solid::Cylinder { base: Vec3::ZERO, radius: 0.25, height: 0.03 });
+        parts.push(Solid::Cylinder {
+            base: Vec3::ZERO,
+            radius: 0.05,
+            height: h - 0.04,
+        });
+        parts.push(Solid::Cylinder {
+            base: Vec3::ZERO,
+            radius: 0.25,
+            height: 0.03,
+        });
     } else {
         legs(&mut parts, w, d, 0.05, h - 0.04);
     }
-    let supports = vec![Support { center: Vec2::ZERO, half: Vec2::new(hw - 0.08, hd - 0.08), z: h }];
-    Item { parts, half: Vec2::new(hw, hd), supports }
+    let supports = vec![Support {
+        center: Vec2::ZERO,
+        half: Vec2::new(hw - 0.08, hd - 0.08),
+        z: h,
+    }];
+    Item {
+        parts,
+        half: Vec2::new(hw, hd),
+        supports,
+    }
 }
 
 pub fn chair(rng: &mut ChaCha8Rng) -> Item {
@@ -126,11 +182,21 @@ pub fn chair(rng: &mut ChaCha8Rng) -> Item {
     } else {
         // Two posts and a top rail.
         for x0 in [-hw, hw - 0.04] {
-            parts.push(bx(vec3(x0, -hd, seat_h), vec3(x0 + 0.04, -hd + 0.04, back_h)));
+            parts.push(bx(
+                vec3(x0, -hd, seat_h),
+                vec3(x0 + 0.04, -hd + 0.04, back_h),
+            ));
         }
-        parts.push(bx(vec3(-hw, -hd, back_h - 0.12), vec3(hw, -hd + 0.04, back_h)));
+        parts.push(bx(
+            vec3(-hw, -hd, back_h - 0.12),
+            vec3(hw, -hd + 0.04, back_h),
+        ));
     }
-    Item { parts, half: Vec2::new(hw, hd), supports: vec![] }
+    Item {
+        parts,
+        half: Vec2::new(hw, hd),
+        supports: vec![],
+    }
 }
 
 pub fn sofa(rng: &mut ChaCha8Rng, seats: u32) -> Item {
@@ -142,24 +208,42 @@ pub fn sofa(rng: &mut ChaCha8Rng, seats: u32) -> Item {
     let mut parts = Vec::new();
     legs(&mut parts, w, d, 0.05, 0.08);
     parts.push(bx(vec3(-hw, -hd, 0.08), vec3(hw, hd, 0.3)));
-    parts.push(bx(vec3(-hw, -hd, 0.3), vec3(hw, -hd + 0.2, rng.random_range(0.75..0.9))));
+    parts.push(bx(
+        vec3(-hw, -hd, 0.3),
+        vec3(hw, -hd + 0.2, rng.random_range(0.75..0.9)),
+    ));
     for sx in [-1.0f32, 1.0] {
         let x0 = if sx < 0.0 { -hw } else { hw - arm };
         parts.push(bx(vec3(x0, -hd, 0.3), vec3(x0 + arm, hd, 0.6)));
     }
     for k in 0..seats {
         let x0 = -hw + arm + k as f32 * seat_w + 0.01;
-        parts.push(bx(vec3(x0, -hd + 0.2, 0.3), vec3(x0 + seat_w - 0.02, hd - 0.02, 0.44)));
+        parts.push(bx(
+            vec3(x0, -hd + 0.2, 0.3),
+            vec3(x0 + seat_w - 0.02, hd - 0.02, 0.44),
+        ));
     }
-    Item { parts, half: Vec2::new(hw, hd), supports: vec![] }
+    Item {
+        parts,
+        half: Vec2::new(hw, hd),
+        supports: vec![],
+    }
 }
 
 pub fn ceiling_fan(rng: &mut ChaCha8Rng, ceiling_z: f32) -> Vec<Solid> {
     let drop = rng.random_range(0.2..0.4);
     let hub_z = ceiling_z - drop - 0.12;
     let mut parts = vec![
-        Solid::Cylinder { base: vec3(0.0, 0.0, hub_z + 0.12), radius: 0.02, height: drop },
-        Solid::Cylinder { base: vec3(0.0, 0.0, hub_z), radius: 0.11, height: 0.12 },
+        Solid::Cylinder {
+            base: vec3(0.0, 0.0, hub_z + 0.12),
+            radius: 0.02,
+            height: drop,
+        },
+        Solid::Cylinder {
+            base: vec3(0.0, 0.0, hub_z),
+            radius: 0.11,
+            height: 0.12,
+        },
     ];
     let blades = if rng.random_bool(0.5) { 4 } else { 5 };
     let len = rng.random_range(0.45..0.65);
@@ -179,11 +263,27 @@ pub fn ceiling_fan(rng: &mut ChaCha8Rng, ceiling_z: f32) -> Vec<Solid> {
 pub fn floor_lamp(rng: &mut ChaCha8Rng) -> Item {
     let h = rng.random_range(1.4..1.7);
     let parts = vec![
-        Solid::Cylinder { base: Vec3::ZERO, radius: 0.15, height: 0.03 },
-        Solid::Cylinder { base: vec3(0.0, 0.0, 0.03), radius: 0.015, height: h - 0.25 },
-        Solid::Cylinder { base: vec3(0.0, 0.0, h - 0.25), radius: 0.2, height: 0.25 },
+        Solid::Cylinder {
+            base: Vec3::ZERO,
+            radius: 0.15,
+            height: 0.03,
+        },
+        Solid::Cylinder {
+            base: vec3(0.0, 0.0, 0.03),
+            radius: 0.015,
+            height: h - 0.25,
+        },
+        Solid::Cylinder {
+            base: vec3(0.0, 0.0, h - 0.25),
+            radius: 0.2,
+            height: 0.25,
+        },
     ];
-    Item { parts, half: Vec2::splat(0.2), supports: vec![] }
+    Item {
+        parts,
+        half: Vec2::splat(0.2),
+        supports: vec![],
+    }
 }
 
 pub fn plant(rng: &mut ChaCha8Rng) -> Item {
@@ -191,11 +291,27 @@ pub fn plant(rng: &mut ChaCha8Rng) -> Item {
     let h = rng.random_range(0.25..0.4);
     let fh = rng.random_range(0.4..0.9);
     let parts = vec![
-        Solid::Cylinder { base: Vec3::ZERO, radius: r, height: h },
-        Solid::Box { center: vec3(0.0, 0.0, h + 0.5 * fh), half: vec3(1.4 * r, 1.4 * r, 0.5 * fh), yaw_rad: 0.6 },
-        Solid::Box { center: vec3(0.0, 0.0, h + 0.4 * fh), half: vec3(1.2 * r, 1.2 * r, 0.35 * fh), yaw_rad: 0.0 },
+        Solid::Cylinder {
+            base: Vec3::ZERO,
+            radius: r,
+            height: h,
+        },
+        Solid::Box {
+            center: vec3(0.0, 0.0, h + 0.5 * fh),
+            half: vec3(1.4 * r, 1.4 * r, 0.5 * fh),
+            yaw_rad: 0.6,
+        },
+        Solid::Box {
+            center: vec3(0.0, 0.0, h + 0.4 * fh),
+            half: vec3(1.2 * r, 1.2 * r, 0.35 * fh),
+            yaw_rad: 0.0,
+        },
     ];
-    Item { parts, half: Vec2::splat(1.9 * r), supports: vec![] }
+    Item {
+        parts,
+        half: Vec2::splat(1.9 * r),
+        supports: vec![],
+    }
 }
 
 /// Kitchen run: base cabinets with a counter, optional wall cabinets above, optional fridge at one end.
@@ -210,19 +326,35 @@ pub fn kitchen_counter(rng: &mut ChaCha8Rng, w: f32) -> Item {
     if rng.random_bool(0.7) {
         parts.push(bx(vec3(-hw, -hd, 1.45), vec3(hw, -hd + 0.35, 2.15)));
     }
-    let supports = vec![Support { center: Vec2::ZERO, half: Vec2::new(hw - 0.1, hd - 0.1), z: 0.92 }];
+    let supports = vec![Support {
+        center: Vec2::ZERO,
+        half: Vec2::new(hw - 0.1, hd - 0.1),
+        z: 0.92,
+    }];
     if rng.random_bool(0.6) {
         // A fridge at the right end; recentre so the footprint stays centred.
         parts.push(bx(vec3(hw, -hd, 0.0), vec3(hw + 0.7, hd, 1.8)));
         parts.push(bx(vec3(hw + 0.6, hd, 0.9), vec3(hw + 0.63, hd + 0.04, 1.3)));
-        let item = Item { parts, half: Vec2::new(hw + 0.35, hd + 0.04), supports };
+        let item = Item {
+            parts,
+            half: Vec2::new(hw + 0.35, hd + 0.04),
+            supports,
+        };
         return item.recentered(Vec2::new(0.35, 0.0));
     }
-    Item { parts, half: Vec2::new(hw, hd + 0.02), supports }
+    Item {
+        parts,
+        half: Vec2::new(hw, hd + 0.02),
+        supports,
+    }
 }
 
 pub fn bathtub(rng: &mut ChaCha8Rng) -> Item {
-    let (w, d, h) = (rng.random_range(1.5..1.75), rng.random_range(0.7..0.8), 0.55);
+    let (w, d, h) = (
+        rng.random_range(1.5..1.75),
+        rng.random_range(0.7..0.8),
+        0.55,
+    );
     let (hw, hd, t) = (0.5 * w, 0.5 * d, 0.07);
     let parts = vec![
         bx(vec3(-hw, -hd, 0.0), vec3(hw, hd, 0.1)),
@@ -231,16 +363,28 @@ pub fn bathtub(rng: &mut ChaCha8Rng) -> Item {
         bx(vec3(-hw + t, -hd, 0.1), vec3(hw - t, -hd + t, h)),
         bx(vec3(-hw + t, hd - t, 0.1), vec3(hw - t, hd, h)),
     ];
-    Item { parts, half: Vec2::new(hw, hd), supports: vec![] }
+    Item {
+        parts,
+        half: Vec2::new(hw, hd),
+        supports: vec![],
+    }
 }
 
 pub fn toilet(_rng: &mut ChaCha8Rng) -> Item {
     let parts = vec![
         bx(vec3(-0.19, -0.35, 0.0), vec3(0.19, -0.17, 0.8)),
-        Solid::Cylinder { base: vec3(0.0, 0.05, 0.0), radius: 0.16, height: 0.4 },
+        Solid::Cylinder {
+            base: vec3(0.0, 0.05, 0.0),
+            radius: 0.16,
+            height: 0.4,
+        },
         bx(vec3(-0.12, -0.17, 0.0), vec3(0.12, 0.0, 0.38)),
     ];
-    Item { parts, half: Vec2::new(0.2, 0.35), supports: vec![] }
+    Item {
+        parts,
+        half: Vec2::new(0.2, 0.35),
+        supports: vec![],
+    }
 }
 
 /// A TV on a stand, for placing on a sideboard top at height `z`.
@@ -250,7 +394,10 @@ pub fn tv(rng: &mut ChaCha8Rng, z: f32) -> Vec<Solid> {
     vec![
         bx(vec3(-0.15, -0.1, z), vec3(0.15, 0.1, z + 0.02)),
         bx(vec3(-0.03, -0.03, z + 0.02), vec3(0.03, 0.0, z + 0.12)),
-        bx(vec3(-0.5 * w, -0.04, z + 0.1), vec3(0.5 * w, 0.0, z + 0.1 + h)),
+        bx(
+            vec3(-0.5 * w, -0.04, z + 0.1),
+            vec3(0.5 * w, 0.0, z + 0.1 + h),
+        ),
     ]
 }
 
@@ -263,7 +410,11 @@ pub fn clutter_object(rng: &mut ChaCha8Rng, p: Vec3, max_half: Vec2) -> Solid {
             rng.random_range(0.03..0.12f32).min(lim),
             rng.random_range(0.02..0.14),
         );
-        Solid::Box { center: p + Vec3::Z * half.z, half, yaw_rad: rng.random_range(-0.6..0.6) }
+        Solid::Box {
+            center: p + Vec3::Z * half.z,
+            half,
+            yaw_rad: rng.random_range(-0.6..0.6),
+        }
     } else {
         Solid::Cylinder {
             base: p,

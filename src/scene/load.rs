@@ -18,7 +18,9 @@ use crate::error::{Error, Result};
 pub const MAX_FILE_BYTES: u64 = 2 << 30;
 
 /// Which axis of the file points up.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 pub enum UpAxis {
     #[value(name = "x")]
     X,
@@ -113,7 +115,10 @@ pub fn load_mesh(path: &Path, options: &LoadOptions) -> Result<(TriangleMesh, Me
     if meta.len() > MAX_FILE_BYTES {
         return Err(Error::mesh(
             path,
-            format!("file is {} bytes, more than the {MAX_FILE_BYTES}-byte limit", meta.len()),
+            format!(
+                "file is {} bytes, more than the {MAX_FILE_BYTES}-byte limit",
+                meta.len()
+            ),
         ));
     }
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;

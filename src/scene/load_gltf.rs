@@ -42,8 +42,8 @@ pub fn parse(bytes: &[u8], origin: &Path, base_dir: Option<&Path>) -> Result<Tri
             "not a glTF file: expected the binary 'glTF' magic or a JSON object",
         ));
     }
-    let gltf = gltf::Gltf::from_slice_without_validation(bytes)
-        .map_err(|e| fail("malformed glTF", &e))?;
+    let gltf =
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| fail("malformed glTF", &e))?;
     let blob = gltf.blob;
     let mut root = gltf.document.into_json();
 
@@ -67,17 +67,21 @@ pub fn parse(bytes: &[u8], origin: &Path, base_dir: Option<&Path>) -> Result<Tri
             "EXT_mesh_gpu_instancing" => "GPU-instanced meshes are not supported",
             _ => "this required extension is not supported",
         };
-        return Err(Error::mesh(origin, format!("glTF requires extension {e}: {why}")));
+        return Err(Error::mesh(
+            origin,
+            format!("glTF requires extension {e}: {why}"),
+        ));
     }
     // Our own checks above replace the crate's required-extension check.
     root.extensions_required.clear();
-    let document =
-        gltf::Document::from_json(root).map_err(|e| fail("invalid glTF", &e))?;
+    let document = gltf::Document::from_json(root).map_err(|e| fail("invalid glTF", &e))?;
     let buffers = gltf::import_buffers(&document, base_dir, blob)
         .map_err(|e| fail("reading glTF buffers", &e))?;
 
     let mut mesh = TriangleMesh::default();
-    let scene = document.default_scene().or_else(|| document.scenes().next());
+    let scene = document
+        .default_scene()
+        .or_else(|| document.scenes().next());
     match scene {
         Some(scene) => {
             for node in scene.nodes() {
@@ -129,21 +133,33 @@ fn add_mesh(
     for (pi, prim) in m.primitives().enumerate() {
         let what = format!("mesh {} primitive {pi}", m.index());
         let mode = prim.mode();
-        if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
+        if !matches!(
+            mode,
+            Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
+        ) {
             continue; // points and lines carry no surface
         }
         let Some(pos_acc) = prim.get(&gltf::Semantic::Positions) else {
-            return Err(Error::mesh(origin, format!("{what} has no POSITION attribute")));
+            return Err(Error::mesh(
+                origin,
+                format!("{what} has no POSITION attribute"),
+            ));
         };
         let pos = read_accessor(&pos_acc, buffers, origin, &what)?;
         if pos_acc.dimensions().multiplicity() != 3 {
-            return Err(Error::mesh(origin, format!("{what}: POSITION is not a VEC3")));
+            return Err(Error::mesh(
+                origin,
+                format!("{what}: POSITION is not a VEC3"),
+            ));
         }
         let n = pos_acc.count();
         let idx: Vec<u32> = match prim.indices() {
             Some(acc) => {
                 if acc.dimensions().multiplicity() != 1 {
-                    return Err(Error::mesh(origin, format!("{what}: indices are not scalars")));
+                    return Err(Error::mesh(
+                        origin,
+                        format!("{what}: indices are not scalars"),
+                    ));
                 }
                 read_accessor(&acc, buffers, origin, &what)?
                     .into_iter()
@@ -203,7 +219,10 @@ fn read_accessor(
     let elem = dims * comp;
     let Some(view) = acc.view() else {
         // Per the spec an accessor without a view is all zeros.
-        return Ok(vec![0.0; count.saturating_mul(dims).min(1 << 28)]);
+        if count > 1 << 24 {
+            return Err(err(format!("{count} elements without a buffer view")));
+        }
+        return Ok(vec![0.0; count * dims]);
     };
     let data: &[u8] = &buffers[view.buffer().index()];
     let stride = view.stride().unwrap_or(elem);
@@ -241,7 +260,11 @@ fn read_accessor(
                 }
                 DataType::I16 => {
                     let v = i16::from_le_bytes([b[0], b[1]]) as f64;
-                    if normalized { (v / 32767.0).max(-1.0) } else { v }
+                    if normalized {
+                        (v / 32767.0).max(-1.0)
+                    } else {
+                        v
+                    }
                 }
                 DataType::U8 => {
                     let v = b[0] as f64;

@@ -26,7 +26,10 @@ pub fn parse(bytes: &[u8], origin: &Path) -> Result<TriangleMesh> {
     for model in &models {
         let m = &model.mesh;
         if m.positions.len() % 3 != 0 {
-            return Err(Error::mesh(origin, "malformed OBJ: vertex with fewer than 3 coordinates"));
+            return Err(Error::mesh(
+                origin,
+                "malformed OBJ: vertex with fewer than 3 coordinates",
+            ));
         }
         let part = TriangleMesh::new(
             m.positions
@@ -39,7 +42,11 @@ pub fn parse(bytes: &[u8], origin: &Path) -> Result<TriangleMesh> {
                 .collect(),
         );
         let n = part.positions.len();
-        if let Some(t) = part.triangles.iter().find(|t| t.iter().any(|&i| i as usize >= n)) {
+        if let Some(t) = part
+            .triangles
+            .iter()
+            .find(|t| t.iter().any(|&i| i as usize >= n))
+        {
             return Err(Error::mesh(
                 origin,
                 format!(

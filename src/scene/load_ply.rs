@@ -8,7 +8,9 @@ use std::path::Path;
 
 use glam::Vec3;
 use ply_rs_bw::parser::{Parser, Reader};
-use ply_rs_bw::ply::{ElementDef, Encoding, Property, PropertyAccess, PropertyAccessResult, PropertyType};
+use ply_rs_bw::ply::{
+    ElementDef, Encoding, Property, PropertyAccess, PropertyAccessResult, PropertyType,
+};
 
 use super::mesh::TriangleMesh;
 use crate::error::{Error, Result};
@@ -119,7 +121,10 @@ fn scalar_bytes(s: &ply_rs_bw::ply::ScalarType) -> u64 {
 /// Parses a PLY file's bytes (file frame, file units).
 pub fn parse(bytes: &[u8], origin: &Path) -> Result<TriangleMesh> {
     if !bytes.starts_with(b"ply") {
-        return Err(Error::mesh(origin, "not a PLY file: it does not start with the 'ply' magic line"));
+        return Err(Error::mesh(
+            origin,
+            "not a PLY file: it does not start with the 'ply' magic line",
+        ));
     }
     let fail = |what: &str, e: &dyn std::fmt::Display| Error::mesh(origin, format!("{what}: {e}"));
     let mut reader = Reader::new(Cursor::new(bytes));
@@ -196,7 +201,11 @@ pub fn parse(bytes: &[u8], origin: &Path) -> Result<TriangleMesh> {
             ));
         }
         for k in 2..f.indices.len() {
-            triangles.push([f.indices[0] as u32, f.indices[k - 1] as u32, f.indices[k] as u32]);
+            triangles.push([
+                f.indices[0] as u32,
+                f.indices[k - 1] as u32,
+                f.indices[k] as u32,
+            ]);
         }
     }
     Ok(TriangleMesh::new(positions, triangles))

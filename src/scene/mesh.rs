@@ -61,7 +61,10 @@ impl Aabb {
     }
 
     pub fn expanded(&self, margin: f32) -> Aabb {
-        Aabb::new(self.min - Vec3::splat(margin), self.max + Vec3::splat(margin))
+        Aabb::new(
+            self.min - Vec3::splat(margin),
+            self.max + Vec3::splat(margin),
+        )
     }
 }
 

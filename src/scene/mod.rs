@@ -58,7 +58,10 @@ impl Scene {
             Some(rest) => {
                 if let Some(seed) = rest.strip_prefix("seed=") {
                     let seed: u64 = seed.parse().map_err(|_| {
-                        Error::invalid("--scene", format!("{name:?}: seed must be an unsigned integer"))
+                        Error::invalid(
+                            "--scene",
+                            format!("{name:?}: seed must be an unsigned integer"),
+                        )
                     })?;
                     Scene::from_spec(name, &ApartmentSpec::random(seed), DEFAULT_STEP_BUDGET)
                 } else {
@@ -67,7 +70,11 @@ impl Scene {
                             "--scene",
                             format!(
                                 "unknown procedural scene {rest:?}; known: {} (or proc:seed=N)",
-                                suite::all_named().iter().map(|s| s.name).collect::<Vec<_>>().join(", ")
+                                suite::all_named()
+                                    .iter()
+                                    .map(|s| s.name)
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
                             ),
                         )
                     })?;
@@ -82,10 +89,11 @@ impl Scene {
     pub fn from_spec(name: &str, spec: &ApartmentSpec, step_budget: u32) -> Result<Scene> {
         let apartment = procedural::generate(spec)?;
         let (mesh, stats) = apartment.mesh.clone().validated(name)?;
-        let start_poses = procedural::start_poses(&apartment, 3, START_HEIGHT_M, START_CLEARANCE_M, spec.seed)
-            .into_iter()
-            .map(|(p, yaw)| Pose::new(p, yaw, 0.0))
-            .collect();
+        let start_poses =
+            procedural::start_poses(&apartment, 3, START_HEIGHT_M, START_CLEARANCE_M, spec.seed)
+                .into_iter()
+                .map(|(p, yaw)| Pose::new(p, yaw, 0.0))
+                .collect();
         Ok(Scene {
             name: name.to_string(),
             mesh,
@@ -117,7 +125,11 @@ impl Scene {
         self.start_poses.first().copied().unwrap_or_else(|| {
             let b = self.explore_bounds;
             let c = b.center();
-            Pose::new(Vec3::new(c.x, c.y, (b.min.z + START_HEIGHT_M).min(b.max.z - 0.1)), 0.0, 0.0)
+            Pose::new(
+                Vec3::new(c.x, c.y, (b.min.z + START_HEIGHT_M).min(b.max.z - 0.1)),
+                0.0,
+                0.0,
+            )
         })
     }
 }

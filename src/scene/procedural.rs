@@ -62,18 +62,34 @@ impl ApartmentSpec {
 
     pub fn validate(&self) -> Result<()> {
         let [w, l] = self.size_m;
-        if !(w.is_finite() && l.is_finite() && (2.0..=60.0).contains(&w) && (2.0..=60.0).contains(&l)) {
-            return Err(Error::invalid("apartment size", format!("{w} x {l} m; each side must be 2..=60 m")));
+        if !(w.is_finite()
+            && l.is_finite()
+            && (2.0..=60.0).contains(&w)
+            && (2.0..=60.0).contains(&l))
+        {
+            return Err(Error::invalid(
+                "apartment size",
+                format!("{w} x {l} m; each side must be 2..=60 m"),
+            ));
         }
         if !(1..=64).contains(&self.rooms) {
-            return Err(Error::invalid("apartment rooms", format!("{}; expected 1..=64", self.rooms)));
+            return Err(Error::invalid(
+                "apartment rooms",
+                format!("{}; expected 1..=64", self.rooms),
+            ));
         }
         if !(2.2..=5.0).contains(&self.ceiling_m) {
-            return Err(Error::invalid("apartment ceiling", format!("{} m; expected 2.2..=5 m", self.ceiling_m)));
+            return Err(Error::invalid(
+                "apartment ceiling",
+                format!("{} m; expected 2.2..=5 m", self.ceiling_m),
+            ));
         }
         for (name, v) in [("furniture", self.furniture), ("clutter", self.clutter)] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(Error::invalid(format!("apartment {name}"), format!("{v}; expected 0..=1")));
+                return Err(Error::invalid(
+                    format!("apartment {name}"),
+                    format!("{v}; expected 0..=1"),
+                ));
             }
         }
         Ok(())
@@ -156,7 +172,14 @@ pub fn generate(spec: &ApartmentSpec) -> Result<Apartment> {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let [w, l] = spec.size_m;
     let h = spec.ceiling_m;
-    let (rects, doors, walls) = partition(&mut rng, Rect { min: Vec2::ZERO, max: vec2(w, l) }, spec.rooms);
+    let (rects, doors, walls) = partition(
+        &mut rng,
+        Rect {
+            min: Vec2::ZERO,
+            max: vec2(w, l),
+        },
+        spec.rooms,
+    );
 
     let mut solids = Vec::new();
     // Floor, ceiling and outer walls.
@@ -197,7 +220,11 @@ struct Wall {
     to: f32,
 }
 
-fn partition(rng: &mut ChaCha8Rng, footprint: Rect, target: usize) -> (Vec<Rect>, Vec<Door>, Vec<Wall>) {
+fn partition(
+    rng: &mut ChaCha8Rng,
+    footprint: Rect,
+    target: usize,
+) -> (Vec<Rect>, Vec<Door>, Vec<Wall>) {
     let mut rects = vec![footprint];
     let mut doors: Vec<Door> = Vec::new();
     let mut walls = Vec::new();
@@ -205,7 +232,9 @@ fn partition(rng: &mut ChaCha8Rng, footprint: Rect, target: usize) -> (Vec<Rect>
     while rects.len() < target {
         // Split the largest rectangle that still can be split.
         let Some(i) = (0..rects.len())
-            .filter(|&i| !stuck[i] && rects[i].size().max_element() >= 2.0 * MIN_ROOM_M + INNER_WALL_M)
+            .filter(|&i| {
+                !stuck[i] && rects[i].size().max_element() >= 2.0 * MIN_ROOM_M + INNER_WALL_M
+            })
             .max_by(|&a, &b| rects[a].area().partial_cmp(&rects[b].area()).unwrap())
         else {
             break;
@@ -230,7 +259,10 @@ fn partition(rng: &mut ChaCha8Rng, footprint: Rect, target: usize) -> (Vec<Rect>
                 // Do not let the new wall end in an existing doorway of the rectangle's boundary.
                 let blocked = doors.iter().any(|d| {
                     d.axis == split_axis
-                        && (d.at - r.min[wall_axis]).abs().min((d.at - r.max[wall_axis]).abs()) < 0.01
+                        && (d.at - r.min[wall_axis])
+                            .abs()
+                            .min((d.at - r.max[wall_axis]).abs())
+                            < 0.01
                         && c > d.from - 0.5
                         && c < d.to + 0.5
                 });
@@ -251,11 +283,25 @@ fn partition(rng: &mut ChaCha8Rng, footprint: Rect, target: usize) -> (Vec<Rect>
         let (from, to) = (r.min[wall_axis], r.max[wall_axis]);
         let len = to - from;
         let wide = len > 3.2 && rng.random_bool(0.2);
-        let dw = if wide { rng.random_range(1.6..2.4f32).min(len - 1.0) } else { rng.random_range(0.8..1.0) };
+        let dw = if wide {
+            rng.random_range(1.6..2.4f32).min(len - 1.0)
+        } else {
+            rng.random_range(0.8..1.0)
+        };
         let margin = 0.35;
         let start = rng.random_range(from + margin..(to - margin - dw).max(from + margin + 1e-3));
-        doors.push(Door { axis: wall_axis, at: c, from: start, to: start + dw });
-        walls.push(Wall { axis: wall_axis, at: c, from, to });
+        doors.push(Door {
+            axis: wall_axis,
+            at: c,
+            from: start,
+            to: start + dw,
+        });
+        walls.push(Wall {
+            axis: wall_axis,
+            at: c,
+            from,
+            to,
+        });
         let mut a = r;
         let mut b = r;
         a.max[split_axis] = c;
@@ -298,7 +344,12 @@ fn wall_solids(wall: &Wall, doors: &[Door], h: f32, out: &mut Vec<Solid>) {
     };
     let mut openings: Vec<&Door> = doors
         .iter()
-        .filter(|d| d.axis == wall.axis && (d.at - wall.at).abs() < 1e-4 && d.from >= wall.from - 1e-3 && d.to <= wall.to + 1e-3)
+        .filter(|d| {
+            d.axis == wall.axis
+                && (d.at - wall.at).abs() < 1e-4
+                && d.from >= wall.from - 1e-3
+                && d.to <= wall.to + 1e-3
+        })
         .collect();
     openings.sort_by(|a, b| a.from.partial_cmp(&b.from).unwrap());
     let mut cursor = wall.from;
@@ -341,7 +392,11 @@ fn assign_kinds(rng: &mut ChaCha8Rng, rects: &[Rect]) -> Vec<Room> {
     rects
         .iter()
         .zip(kinds)
-        .map(|(r, kind)| Room { min: r.min, max: r.max, kind })
+        .map(|(r, kind)| Room {
+            min: r.min,
+            max: r.max,
+            kind,
+        })
         .collect()
 }
 
@@ -402,7 +457,11 @@ fn place(
     for sup in &item.supports {
         let n = (sup.half.x * sup.half.y * 8.0 * clutter).round() as i32;
         for _ in 0..n.min(6) {
-            let local = sup.center + vec2(rng.random_range(-1.0..1.0f32), rng.random_range(-1.0..1.0f32)) * sup.half;
+            let local = sup.center
+                + vec2(
+                    rng.random_range(-1.0..1.0f32),
+                    rng.random_range(-1.0..1.0f32),
+                ) * sup.half;
             let obj = furniture::clutter_object(rng, local.extend(sup.z), sup.half);
             out.push(obj.placed(yaw, offset));
         }
@@ -438,7 +497,11 @@ fn place_against_wall(
         let mut c = Vec2::ZERO;
         c[along_axis] = t;
         let other = 1 - along_axis;
-        c[other] = if n[other] > 0.0 { r.min[other] + depth } else { r.max[other] - depth };
+        c[other] = if n[other] > 0.0 {
+            r.min[other] + depth
+        } else {
+            r.max[other] - depth
+        };
         if place(rng, plan, item, c, yaw, clutter, 0.05, out) {
             return true;
         }
@@ -447,11 +510,21 @@ fn place_against_wall(
 }
 
 /// Tries to place `item` in the open part of the room, aligned to the walls.
-fn place_in_open(rng: &mut ChaCha8Rng, plan: &mut Floorplan, item: &Item, clutter: f32, margin: f32, out: &mut Vec<Solid>) -> Option<(Vec2, f32)> {
+fn place_in_open(
+    rng: &mut ChaCha8Rng,
+    plan: &mut Floorplan,
+    item: &Item,
+    clutter: f32,
+    margin: f32,
+    out: &mut Vec<Solid>,
+) -> Option<(Vec2, f32)> {
     let r = plan.room;
     for _ in 0..20 {
         let yaw = std::f32::consts::FRAC_PI_2 * rng.random_range(0..4) as f32;
-        let c = vec2(rng.random_range(r.min.x..r.max.x), rng.random_range(r.min.y..r.max.y));
+        let c = vec2(
+            rng.random_range(r.min.x..r.max.x),
+            rng.random_range(r.min.y..r.max.y),
+        );
         if place(rng, plan, item, c, yaw, clutter, margin, out) {
             return Some((c, yaw));
         }
@@ -459,8 +532,17 @@ fn place_in_open(rng: &mut ChaCha8Rng, plan: &mut Floorplan, item: &Item, clutte
     None
 }
 
-fn furnish(rng: &mut ChaCha8Rng, room: &Room, doors: &[Door], spec: &ApartmentSpec, out: &mut Vec<Solid>) {
-    let mut plan = Floorplan { taken: Vec::new(), room: *room };
+fn furnish(
+    rng: &mut ChaCha8Rng,
+    room: &Room,
+    doors: &[Door],
+    spec: &ApartmentSpec,
+    out: &mut Vec<Solid>,
+) {
+    let mut plan = Floorplan {
+        taken: Vec::new(),
+        room: *room,
+    };
     // Keep doorways passable: 1.1 m deep zones on both sides.
     for d in doors {
         let (mut min, mut max) = (Vec2::ZERO, Vec2::ZERO);
@@ -602,7 +684,13 @@ fn ceiling_fan_at(rng: &mut ChaCha8Rng, room: &Room, ceiling_m: f32) -> Vec<Soli
 }
 
 /// A table with chairs around it, placed as one item so the chairs get room too.
-fn dining_set(rng: &mut ChaCha8Rng, plan: &mut Floorplan, clutter: f32, out: &mut Vec<Solid>, f: f32) {
+fn dining_set(
+    rng: &mut ChaCha8Rng,
+    plan: &mut Floorplan,
+    clutter: f32,
+    out: &mut Vec<Solid>,
+    f: f32,
+) {
     let (w, d) = (rng.random_range(1.0..1.8), rng.random_range(0.75..0.95));
     let mut set = furniture::table(rng, w, d, 0.75);
     let per_side = if w > 1.4 { 2 } else { 1 };
@@ -614,9 +702,14 @@ fn dining_set(rng: &mut ChaCha8Rng, plan: &mut Floorplan, clutter: f32, out: &mu
             let x = (k as f32 + 0.5) / per_side as f32 * w - 0.5 * w;
             let chair = furniture::chair(rng);
             // Chair fronts face the table.
-            let yaw = if side > 0.0 { std::f32::consts::PI } else { 0.0 };
+            let yaw = if side > 0.0 {
+                std::f32::consts::PI
+            } else {
+                0.0
+            };
             let at = vec3(x, side * (0.5 * d + 0.15), 0.0);
-            set.parts.extend(chair.parts.iter().map(|s| s.placed(yaw, at)));
+            set.parts
+                .extend(chair.parts.iter().map(|s| s.placed(yaw, at)));
         }
     }
     set.half += Vec2::splat(0.45);
@@ -637,22 +730,40 @@ fn desk_set(rng: &mut ChaCha8Rng, plan: &mut Floorplan, clutter: f32, out: &mut 
         supports: desk
             .supports
             .iter()
-            .map(|s| furniture::Support { center: s.center + shift.truncate(), ..*s })
+            .map(|s| furniture::Support {
+                center: s.center + shift.truncate(),
+                ..*s
+            })
             .collect(),
     };
     let chair_at = vec3(0.0, desk.half.y + 0.2, 0.0) + shift;
-    set.parts
-        .extend(chair.parts.iter().map(|s| s.placed(std::f32::consts::PI, chair_at)));
+    set.parts.extend(
+        chair
+            .parts
+            .iter()
+            .map(|s| s.placed(std::f32::consts::PI, chair_at)),
+    );
     place_against_wall(rng, plan, &set, clutter, out);
 }
 
 /// Up to `n` start positions in free space: at `height_m`, at least
 /// `min_clearance_m` from every solid, spread over different rooms (largest
 /// first), each with a seeded yaw. Deterministic for a given apartment and seed.
-pub fn start_poses(apartment: &Apartment, n: usize, height_m: f32, min_clearance_m: f32, seed: u64) -> Vec<(Vec3, f32)> {
+pub fn start_poses(
+    apartment: &Apartment,
+    n: usize,
+    height_m: f32,
+    min_clearance_m: f32,
+    seed: u64,
+) -> Vec<(Vec3, f32)> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x57a2_7000);
     let mut order: Vec<usize> = (0..apartment.rooms.len()).collect();
-    order.sort_by(|&a, &b| apartment.rooms[b].area().partial_cmp(&apartment.rooms[a].area()).unwrap());
+    order.sort_by(|&a, &b| {
+        apartment.rooms[b]
+            .area()
+            .partial_cmp(&apartment.rooms[a].area())
+            .unwrap()
+    });
     let mut out: Vec<(Vec3, f32)> = Vec::new();
     let mut round = 0;
     while out.len() < n && round < 4 {
@@ -662,10 +773,17 @@ pub fn start_poses(apartment: &Apartment, n: usize, height_m: f32, min_clearance
             }
             let r = apartment.rooms[ri];
             for _ in 0..200 {
-                let p = vec3(rng.random_range(r.min.x..r.max.x), rng.random_range(r.min.y..r.max.y), height_m);
+                let p = vec3(
+                    rng.random_range(r.min.x..r.max.x),
+                    rng.random_range(r.min.y..r.max.y),
+                    height_m,
+                );
                 let spread = out.iter().all(|(q, _)| q.distance(p) > 1.0);
                 if spread && apartment.clearance(p) >= min_clearance_m {
-                    out.push((p, rng.random_range(-std::f32::consts::PI..std::f32::consts::PI)));
+                    out.push((
+                        p,
+                        rng.random_range(-std::f32::consts::PI..std::f32::consts::PI),
+                    ));
                     break;
                 }
             }

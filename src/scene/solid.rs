@@ -19,7 +19,11 @@ pub enum Solid {
         yaw_rad: f32,
     },
     /// Upright cylinder standing on `base` (centre of its bottom disc).
-    Cylinder { base: Vec3, radius: f32, height: f32 },
+    Cylinder {
+        base: Vec3,
+        radius: f32,
+        height: f32,
+    },
 }
 
 impl Solid {
@@ -134,10 +138,8 @@ impl Solid {
                     [4, 5, 7, 6],
                 ];
                 for q in QUADS {
-                    mesh.triangles
-                        .push([base + q[0], base + q[1], base + q[2]]);
-                    mesh.triangles
-                        .push([base + q[0], base + q[2], base + q[3]]);
+                    mesh.triangles.push([base + q[0], base + q[1], base + q[2]]);
+                    mesh.triangles.push([base + q[0], base + q[2], base + q[3]]);
                 }
             }
             Solid::Cylinder {
@@ -185,4 +187,59 @@ pub fn clearance(solids: &[Solid], p: Vec3) -> f32 {
         .iter()
         .map(|s| s.distance(p))
         .fold(f32::INFINITY, f32::min)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distances_match_geometry() {
+        let b = Solid::Box {
+            center: Vec3::ZERO,
+            half: Vec3::new(1.0, 0.5, 0.5),
+            yaw_rad: std::f32::consts::FRAC_PI_2,
+        };
+        // Rotated by 90°: the long side now runs along y.
+        assert!((b.distance(Vec3::new(0.0, 1.5, 0.0)) - 0.5).abs() < 1e-5);
+        assert!((b.distance(Vec3::new(1.5, 0.0, 0.0)) - 1.0).abs() < 1e-5);
+        assert_eq!(b.distance(Vec3::ZERO), 0.0);
+        let c = Solid::Cylinder {
+            base: Vec3::ZERO,
+            radius: 0.5,
+            height: 1.0,
+        };
+        assert!((c.distance(Vec3::new(1.5, 0.0, 0.5)) - 1.0).abs() < 1e-5);
+        assert!((c.distance(Vec3::new(0.0, 0.0, 2.0)) - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn meshes_are_closed_and_inside_bounds() {
+        for s in [
+            Solid::Box {
+                center: Vec3::new(1.0, 2.0, 3.0),
+                half: Vec3::new(0.3, 0.2, 0.1),
+                yaw_rad: 0.4,
+            },
+            Solid::Cylinder {
+                base: Vec3::ONE,
+                radius: 0.2,
+                height: 0.7,
+            },
+        ] {
+            let mut m = TriangleMesh::default();
+            s.mesh_into(&mut m);
+            let b = s.bounds().expanded(1e-5);
+            assert!(m.positions.iter().all(|p| b.contains(*p)));
+            // Closed surface: every edge is shared by exactly two triangles.
+            let mut edges = std::collections::HashMap::new();
+            for t in &m.triangles {
+                for k in 0..3 {
+                    let (a, c) = (t[k], t[(k + 1) % 3]);
+                    *edges.entry((a.min(c), a.max(c))).or_insert(0) += 1;
+                }
+            }
+            assert!(edges.values().all(|&n| n == 2));
+        }
+    }
 }

@@ -18,8 +18,23 @@ pub struct NamedScene {
     pub description: &'static str,
 }
 
-const fn apt(seed: u64, w: f32, l: f32, rooms: usize, ceiling_m: f32, furniture: f32, clutter: f32) -> ApartmentSpec {
-    ApartmentSpec { seed, size_m: [w, l], rooms, ceiling_m, furniture, clutter }
+const fn apt(
+    seed: u64,
+    w: f32,
+    l: f32,
+    rooms: usize,
+    ceiling_m: f32,
+    furniture: f32,
+    clutter: f32,
+) -> ApartmentSpec {
+    ApartmentSpec {
+        seed,
+        size_m: [w, l],
+        rooms,
+        ceiling_m,
+        furniture,
+        clutter,
+    }
 }
 
 /// The embedded default scene of the README's main command.
@@ -40,21 +55,74 @@ pub const TINY: NamedScene = NamedScene {
 
 /// The `proc-10` evaluation suite, ordered by size.
 pub const PROC_10: [NamedScene; 10] = [
-    NamedScene { name: "studio", spec: apt(10_000, 6.0, 5.0, 2, 2.6, 0.8, 0.5), step_budget: 150, description: "studio flat with a bathroom" },
-    NamedScene { name: "compact", spec: apt(10_001, 7.0, 6.0, 3, 2.5, 0.7, 0.4), step_budget: 200, description: "compact 3-room flat" },
-    NamedScene { name: "one-bed", spec: apt(10_002, 8.5, 6.5, 4, 2.6, 0.8, 0.6), step_budget: 250, description: "one-bedroom flat" },
-    NamedScene { name: "two-bed", spec: apt(10_003, 10.0, 7.0, 5, 2.7, 0.8, 0.6), step_budget: 300, description: "two-bedroom flat" },
-    NamedScene { name: "office", spec: apt(10_004, 11.0, 8.0, 5, 2.8, 0.9, 0.8), step_budget: 300, description: "office floor with shelves" },
-    NamedScene { name: "cluttered", spec: apt(10_005, 9.0, 7.5, 4, 2.6, 1.0, 1.0), step_budget: 300, description: "densely furnished and cluttered" },
-    NamedScene { name: "long", spec: apt(10_006, 14.0, 5.0, 5, 2.6, 0.7, 0.5), step_budget: 350, description: "long flat, rooms in a row" },
-    NamedScene { name: "family", spec: apt(10_007, 12.0, 9.0, 6, 2.7, 0.8, 0.7), step_budget: 400, description: "family flat, 6 rooms" },
-    NamedScene { name: "large", spec: apt(10_008, 14.0, 11.0, 7, 2.9, 0.7, 0.6), step_budget: 500, description: "large flat, 7 rooms" },
-    NamedScene { name: "warren", spec: apt(10_009, 13.0, 10.0, 9, 2.5, 0.6, 0.5), step_budget: 500, description: "many small rooms" },
+    NamedScene {
+        name: "studio",
+        spec: apt(10_000, 6.0, 5.0, 2, 2.6, 0.8, 0.5),
+        step_budget: 150,
+        description: "studio flat with a bathroom",
+    },
+    NamedScene {
+        name: "compact",
+        spec: apt(10_001, 7.0, 6.0, 3, 2.5, 0.7, 0.4),
+        step_budget: 200,
+        description: "compact 3-room flat",
+    },
+    NamedScene {
+        name: "one-bed",
+        spec: apt(10_002, 8.5, 6.5, 4, 2.6, 0.8, 0.6),
+        step_budget: 250,
+        description: "one-bedroom flat",
+    },
+    NamedScene {
+        name: "two-bed",
+        spec: apt(10_003, 10.0, 7.0, 5, 2.7, 0.8, 0.6),
+        step_budget: 300,
+        description: "two-bedroom flat",
+    },
+    NamedScene {
+        name: "office",
+        spec: apt(10_004, 11.0, 8.0, 5, 2.8, 0.9, 0.8),
+        step_budget: 300,
+        description: "office floor with shelves",
+    },
+    NamedScene {
+        name: "cluttered",
+        spec: apt(10_005, 9.0, 7.5, 4, 2.6, 1.0, 1.0),
+        step_budget: 300,
+        description: "densely furnished and cluttered",
+    },
+    NamedScene {
+        name: "long",
+        spec: apt(10_006, 14.0, 5.0, 5, 2.6, 0.7, 0.5),
+        step_budget: 350,
+        description: "long flat, rooms in a row",
+    },
+    NamedScene {
+        name: "family",
+        spec: apt(10_007, 12.0, 9.0, 6, 2.7, 0.8, 0.7),
+        step_budget: 400,
+        description: "family flat, 6 rooms",
+    },
+    NamedScene {
+        name: "large",
+        spec: apt(10_008, 14.0, 11.0, 7, 2.9, 0.7, 0.6),
+        step_budget: 500,
+        description: "large flat, 7 rooms",
+    },
+    NamedScene {
+        name: "warren",
+        spec: apt(10_009, 13.0, 10.0, 9, 2.5, 0.6, 0.5),
+        step_budget: 500,
+        description: "many small rooms",
+    },
 ];
 
 /// Looks up a named scene (`default`, `tiny` or a `proc-10` name).
 pub fn named_scene(name: &str) -> Option<NamedScene> {
-    [DEFAULT, TINY].into_iter().chain(PROC_10).find(|s| s.name == name)
+    [DEFAULT, TINY]
+        .into_iter()
+        .chain(PROC_10)
+        .find(|s| s.name == name)
 }
 
 /// Every named scene.

@@ -67,7 +67,11 @@ pub fn back_project_cpu(frames: &[DepthImage]) -> Result<Vec<Vec4>> {
 
 /// The valid points of `back_project_*` output.
 pub fn valid_points(points: &[Vec4]) -> Vec<Vec3> {
-    points.iter().filter(|p| p.w > 0.5).map(|p| p.truncate()).collect()
+    points
+        .iter()
+        .filter(|p| p.w > 0.5)
+        .map(|p| p.truncate())
+        .collect()
 }
 
 /// GPU back-projection; compiles its kernel once.
@@ -82,7 +86,12 @@ impl BackProjector {
                 ctx,
                 &shaders::BACK_PROJECT,
                 "back_project",
-                &[Access::Uniform, Access::Read, Access::Read, Access::ReadWrite],
+                &[
+                    Access::Uniform,
+                    Access::Read,
+                    Access::Read,
+                    Access::ReadWrite,
+                ],
             )?,
         })
     }
@@ -96,8 +105,14 @@ impl BackProjector {
         let k = first.intrinsics;
         let n = frames.len();
         let camera = kernel::uniform_from(ctx, "camera", &k.to_gpu(n as u32));
-        let poses: Vec<[f32; 16]> = frames.iter().map(|f| f.world_from_camera.to_cols_array()).collect();
-        let depth: Vec<f32> = frames.iter().flat_map(|f| f.depth_m.iter().copied()).collect();
+        let poses: Vec<[f32; 16]> = frames
+            .iter()
+            .map(|f| f.world_from_camera.to_cols_array())
+            .collect();
+        let depth: Vec<f32> = frames
+            .iter()
+            .flat_map(|f| f.depth_m.iter().copied())
+            .collect();
         let poses = kernel::storage_from(ctx, "poses", &poses)?;
         let depth_buf = kernel::storage_from(ctx, "depth", &depth)?;
         let points = kernel::storage_zeroed(ctx, "points", depth.len() as u64 * 16)?;
@@ -106,7 +121,11 @@ impl BackProjector {
             ctx,
             &mut enc,
             &[&camera, &poses, &depth_buf, &points],
-            [kernel::groups(k.width, 8), kernel::groups(k.height, 8), n as u32],
+            [
+                kernel::groups(k.width, 8),
+                kernel::groups(k.height, 8),
+                n as u32,
+            ],
         );
         let raw: Vec<[f32; 4]> = kernel::submit_and_read(ctx, enc, &points, depth.len())?;
         Ok(raw.into_iter().map(Vec4::from).collect())

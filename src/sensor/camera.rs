@@ -85,7 +85,10 @@ impl Intrinsics {
         if self.width == 0 || self.height == 0 || self.width > 8192 || self.height > 8192 {
             return Err(Error::invalid(
                 "camera size",
-                format!("{}x{} pixels; expected 1..=8192 on each side", self.width, self.height),
+                format!(
+                    "{}x{} pixels; expected 1..=8192 on each side",
+                    self.width, self.height
+                ),
             ));
         }
         for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
@@ -185,11 +188,19 @@ impl Pose {
             .split(',')
             .map(|p| p.trim().parse::<f32>())
             .collect::<std::result::Result<_, _>>()
-            .map_err(|e| Error::invalid("--pose", format!("{s:?}: {e}; expected x,y,z[,yaw_deg[,pitch_deg]]")))?;
+            .map_err(|e| {
+                Error::invalid(
+                    "--pose",
+                    format!("{s:?}: {e}; expected x,y,z[,yaw_deg[,pitch_deg]]"),
+                )
+            })?;
         if !(3..=5).contains(&vals.len()) {
             return Err(Error::invalid(
                 "--pose",
-                format!("{s:?} has {} numbers; expected x,y,z[,yaw_deg[,pitch_deg]]", vals.len()),
+                format!(
+                    "{s:?} has {} numbers; expected x,y,z[,yaw_deg[,pitch_deg]]",
+                    vals.len()
+                ),
             ));
         }
         let pose = Pose::new(
@@ -205,10 +216,17 @@ impl Pose {
 /// Checks a `world_from_camera` matrix is finite and rigid (orthonormal rotation).
 pub fn validate_world_from_camera(m: &Mat4, what: &str) -> Result<()> {
     if !m.is_finite() {
-        return Err(Error::invalid(what, "world_from_camera has NaN/inf entries"));
+        return Err(Error::invalid(
+            what,
+            "world_from_camera has NaN/inf entries",
+        ));
     }
     let r = glam::Mat3::from_mat4(*m);
-    let err = (r.transpose() * r - glam::Mat3::IDENTITY).to_cols_array().iter().map(|v| v.abs()).fold(0.0f32, f32::max);
+    let err = (r.transpose() * r - glam::Mat3::IDENTITY)
+        .to_cols_array()
+        .iter()
+        .map(|v| v.abs())
+        .fold(0.0f32, f32::max);
     if err > 1e-3 || (r.determinant() - 1.0).abs() > 1e-3 {
         return Err(Error::invalid(
             what,
@@ -216,4 +234,57 @@ pub fn validate_world_from_camera(m: &Mat4, what: &str) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_sensor_is_the_papers() {
+        let k = Intrinsics::default();
+        assert_eq!((k.width, k.height), (480, 480));
+        assert!((k.fx - 300.0).abs() < 0.01, "f = {}", k.fx);
+        assert!((k.hfov_rad().to_degrees() - 77.32).abs() < 1e-3);
+    }
+
+    #[test]
+    fn world_from_camera_is_rigid_and_looks_forward() {
+        for (yaw, pitch) in [(0.0, 0.0), (1.0, 0.3), (-2.5, -0.7)] {
+            let pose = Pose::new(Vec3::new(1.0, 2.0, 3.0), yaw, pitch);
+            let m = pose.world_from_camera();
+            validate_world_from_camera(&m, "test").unwrap();
+            // Camera +Z is the viewing direction, camera +Y points down-ish (never up).
+            assert!((m.transform_vector3(Vec3::Z) - pose.forward()).length() < 1e-6);
+            assert!(m.transform_vector3(Vec3::Y).z <= 1e-6);
+            assert!((m.transform_point3(Vec3::ZERO) - pose.position).length() < 1e-6);
+        }
+        let p = Pose::looking_at(Vec3::ZERO, Vec3::new(0.0, 2.0, 2.0));
+        assert!((p.yaw_rad - std::f32::consts::FRAC_PI_2).abs() < 1e-6);
+        assert!((p.pitch_rad - std::f32::consts::FRAC_PI_4).abs() < 1e-6);
+    }
+
+    #[test]
+    fn pose_parsing_names_the_flag() {
+        let p = Pose::parse("1,2,1.5,90,-10").unwrap();
+        assert!((p.yaw_rad - std::f32::consts::FRAC_PI_2).abs() < 1e-6);
+        assert!(
+            Pose::parse("1,2")
+                .unwrap_err()
+                .to_string()
+                .contains("--pose")
+        );
+        assert!(
+            Pose::parse("1,x,2")
+                .unwrap_err()
+                .to_string()
+                .contains("--pose")
+        );
+        assert!(
+            Pose::parse("nan,0,1")
+                .unwrap_err()
+                .to_string()
+                .contains("non-finite")
+        );
+    }
 }

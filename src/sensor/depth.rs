@@ -30,13 +30,19 @@ impl DepthImage {
     }
     /// Fraction of pixels with a return.
     pub fn valid_fraction(&self) -> f32 {
-        let n = self.depth_m.iter().filter(|d| d.is_finite() && **d > 0.0).count();
+        let n = self
+            .depth_m
+            .iter()
+            .filter(|d| d.is_finite() && **d > 0.0)
+            .count();
         n as f32 / self.depth_m.len().max(1) as f32
     }
 }
 
 /// Uploads a scene's BVH once and renders batches of poses.
 pub struct DepthRenderer {
+    /// Most poses rendered by one dispatch (also bounded by the device's binding size).
+    pub max_poses_per_dispatch: usize,
     kernel: Kernel,
     nodes: wgpu::Buffer,
     triangles: wgpu::Buffer,
@@ -48,9 +54,16 @@ impl DepthRenderer {
             ctx,
             &shaders::DEPTH_RENDER,
             "render_depth",
-            &[Access::Uniform, Access::Read, Access::Read, Access::Read, Access::ReadWrite],
+            &[
+                Access::Uniform,
+                Access::Read,
+                Access::Read,
+                Access::Read,
+                Access::ReadWrite,
+            ],
         )?;
         Ok(Self {
+            max_poses_per_dispatch: 64,
             kernel,
             nodes: kernel::storage_from(ctx, "bvh nodes", &bvh.nodes)?,
             triangles: kernel::storage_from(ctx, "bvh triangles", &bvh.triangles)?,
@@ -70,11 +83,15 @@ impl DepthRenderer {
             validate_world_from_camera(m, &format!("pose {i}"))?;
         }
         let frame_bytes = intrinsics.pixel_count() as u64 * 4;
-        let per_batch = (ctx.max_storage_binding() / frame_bytes).clamp(1, 256) as usize;
+        let per_batch = ((ctx.max_storage_binding() / frame_bytes) as usize)
+            .clamp(1, self.max_poses_per_dispatch.max(1));
         let mut out = Vec::with_capacity(world_from_camera.len());
         for batch in world_from_camera.chunks(per_batch) {
             let depth = self.render_batch(ctx, intrinsics, batch)?;
-            for (pose, frame) in batch.iter().zip(depth.chunks_exact(intrinsics.pixel_count())) {
+            for (pose, frame) in batch
+                .iter()
+                .zip(depth.chunks_exact(intrinsics.pixel_count()))
+            {
                 out.push(DepthImage {
                     depth_m: frame.to_vec(),
                     intrinsics: *intrinsics,
@@ -97,7 +114,10 @@ impl DepthRenderer {
         }
         let n = world_from_camera.len();
         let camera = kernel::uniform_from(ctx, "camera", &intrinsics.to_gpu(n as u32));
-        let poses: Vec<[f32; 16]> = world_from_camera.iter().map(|m| m.to_cols_array()).collect();
+        let poses: Vec<[f32; 16]> = world_from_camera
+            .iter()
+            .map(|m| m.to_cols_array())
+            .collect();
         let poses = kernel::storage_from(ctx, "poses", &poses)?;
         let len = intrinsics.pixel_count() * n;
         let depth = kernel::storage_zeroed(ctx, "depth", len as u64 * 4)?;

@@ -58,12 +58,21 @@ impl DepthNoise {
         ];
         for (name, v) in fields {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::invalid(format!("noise.{name}"), format!("{v}; expected ≥ 0")));
+                return Err(Error::invalid(
+                    format!("noise.{name}"),
+                    format!("{v}; expected ≥ 0"),
+                ));
             }
         }
-        for (name, v) in [("edge_dropout", self.edge_dropout), ("random_dropout", self.random_dropout)] {
+        for (name, v) in [
+            ("edge_dropout", self.edge_dropout),
+            ("random_dropout", self.random_dropout),
+        ] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(Error::invalid(format!("noise.{name}"), format!("{v}; expected a probability in [0, 1]")));
+                return Err(Error::invalid(
+                    format!("noise.{name}"),
+                    format!("{v}; expected a probability in [0, 1]"),
+                ));
             }
         }
         Ok(())
@@ -71,7 +80,12 @@ impl DepthNoise {
 }
 
 /// Returns a noisy copy of `frame`; `seed` and `frame_index` fix the noise.
-pub fn apply_depth_noise(frame: &DepthImage, noise: &DepthNoise, seed: u64, frame_index: u64) -> Result<DepthImage> {
+pub fn apply_depth_noise(
+    frame: &DepthImage,
+    noise: &DepthNoise,
+    seed: u64,
+    frame_index: u64,
+) -> Result<DepthImage> {
     noise.validate()?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ frame_index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let (w, h) = (frame.width() as usize, frame.height() as usize);
@@ -96,14 +110,16 @@ pub fn apply_depth_noise(frame: &DepthImage, noise: &DepthNoise, seed: u64, fram
             if !valid(z) {
                 continue;
             }
-            let is_edge = [(0i64, 1i64), (0, -1), (1, 0), (-1, 0)].iter().any(|&(du, dv)| {
-                let (uu, vv) = (u as i64 + du, v as i64 + dv);
-                if uu < 0 || vv < 0 || uu >= w as i64 || vv >= h as i64 {
-                    return false;
-                }
-                let n = src[vv as usize * w + uu as usize];
-                !valid(n) || (n - z).abs() > noise.edge_rel * z
-            });
+            let is_edge = [(0i64, 1i64), (0, -1), (1, 0), (-1, 0)]
+                .iter()
+                .any(|&(du, dv)| {
+                    let (uu, vv) = (u as i64 + du, v as i64 + dv);
+                    if uu < 0 || vv < 0 || uu >= w as i64 || vv >= h as i64 {
+                        return false;
+                    }
+                    let n = src[vv as usize * w + uu as usize];
+                    !valid(n) || (n - z).abs() > noise.edge_rel * z
+                });
             let drop_p = if is_edge { noise.edge_dropout } else { 0.0 } + noise.random_dropout;
             // Always draw the same number of samples per pixel so the noise
             // at one pixel does not depend on its neighbours' dropouts.

@@ -1,0 +1,9 @@
+//! Any bytes given to the gltf loader yield a mesh or an error, never a panic or hang.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use scage::scene::load::{LoadOptions, MeshFormat, load_mesh_bytes};
+
+fuzz_target!(|data: &[u8]| {
+    let _ = load_mesh_bytes(data, MeshFormat::Gltf, std::path::Path::new("fuzz"), None, &LoadOptions::default());
+});

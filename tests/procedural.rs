@@ -1,0 +1,142 @@
+//! The procedural apartment generator: determinism, structure, free start
+//! poses and connectivity of all rooms through doorways.
+
+use std::collections::VecDeque;
+
+use glam::{Vec2, Vec3};
+use scage::scene::Scene;
+use scage::scene::procedural::{ApartmentSpec, generate};
+use scage::scene::suite::{PROC_10, TRAINING_SEED_BASE, all_named};
+
+#[test]
+fn same_seed_same_mesh_different_seed_different_mesh() {
+    let spec = ApartmentSpec::random(TRAINING_SEED_BASE + 3);
+    let a = generate(&spec).unwrap();
+    let b = generate(&spec).unwrap();
+    assert_eq!(a.mesh, b.mesh);
+    let c = generate(&ApartmentSpec::random(TRAINING_SEED_BASE + 4)).unwrap();
+    assert_ne!(a.mesh, c.mesh);
+}
+
+#[test]
+fn proc_10_has_ten_distinct_scenes_with_three_free_start_poses() {
+    assert_eq!(PROC_10.len(), 10);
+    let mut seeds: Vec<u64> = all_named().iter().map(|s| s.spec.seed).collect();
+    seeds.sort();
+    seeds.dedup();
+    assert_eq!(seeds.len(), all_named().len(), "named scenes share a seed");
+    assert!(
+        seeds.iter().all(|&s| s < TRAINING_SEED_BASE),
+        "a named seed collides with training seeds"
+    );
+    for named in PROC_10 {
+        let scene = Scene::load(&format!("proc:{}", named.name), &Default::default()).unwrap();
+        let apt = scene.procedural.as_ref().unwrap();
+        assert_eq!(scene.start_poses.len(), 3, "{}", named.name);
+        assert!(scene.step_budget > 0);
+        for p in &scene.start_poses {
+            assert!(
+                apt.interior.contains(p.position),
+                "{}: start {p:?} outside",
+                named.name
+            );
+            assert!(
+                apt.clearance(p.position) >= 0.6 - 1e-4,
+                "{}: start {p:?} too close to a surface",
+                named.name
+            );
+            assert!((0.4..=1.8).contains(&p.position.z));
+        }
+        assert!(
+            apt.rooms.len() >= named.spec.rooms.min(2),
+            "{}: {} rooms",
+            named.name,
+            apt.rooms.len()
+        );
+    }
+}
+
+/// Cells (0.1 m) at the robot's height reachable from the first start pose
+/// keeping 0.2 m from every solid; every room must be reachable.
+#[test]
+fn every_room_is_reachable_through_doorways() {
+    let res = 0.1f32;
+    for name in ["default", "tiny", "two-bed", "warren", "long"] {
+        let scene = Scene::load(&format!("proc:{name}"), &Default::default()).unwrap();
+        let apt = scene.procedural.as_ref().unwrap();
+        let b = apt.interior;
+        let (nx, ny) = ((b.extent().x / res) as usize, (b.extent().y / res) as usize);
+        let z = scene.start_poses[0].position.z;
+        let cell_center = |i: usize, j: usize| {
+            Vec3::new(
+                b.min.x + (i as f32 + 0.5) * res,
+                b.min.y + (j as f32 + 0.5) * res,
+                z,
+            )
+        };
+        let free: Vec<bool> = (0..nx * ny)
+            .map(|k| apt.clearance(cell_center(k % nx, k / nx)) > 0.2)
+            .collect();
+        let start = scene.start_poses[0].position;
+        let s = (
+            ((start.x - b.min.x) / res) as usize,
+            ((start.y - b.min.y) / res) as usize,
+        );
+        let mut seen = vec![false; nx * ny];
+        let mut queue = VecDeque::from([s]);
+        seen[s.1 * nx + s.0] = true;
+        while let Some((i, j)) = queue.pop_front() {
+            for (di, dj) in [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)] {
+                let (a, c) = (i as i64 + di, j as i64 + dj);
+                if a < 0 || c < 0 || a >= nx as i64 || c >= ny as i64 {
+                    continue;
+                }
+                let k = c as usize * nx + a as usize;
+                if free[k] && !seen[k] {
+                    seen[k] = true;
+                    queue.push_back((a as usize, c as usize));
+                }
+            }
+        }
+        for room in &apt.rooms {
+            let reachable = (0..nx * ny).any(|k| {
+                let p = cell_center(k % nx, k / nx);
+                seen[k] && p.truncate().cmpge(room.min).all() && p.truncate().cmple(room.max).all()
+            });
+            assert!(
+                reachable,
+                "{name}: room {room:?} is not reachable from {start}"
+            );
+        }
+    }
+}
+
+#[test]
+fn rooms_tile_the_footprint_and_walls_are_solid() {
+    let scene = Scene::load("proc:two-bed", &Default::default()).unwrap();
+    let apt = scene.procedural.unwrap();
+    let area: f32 = apt.rooms.iter().map(|r| r.area()).sum();
+    let total = apt.spec.size_m[0] * apt.spec.size_m[1];
+    assert!(
+        area < total && area > 0.9 * total,
+        "rooms {area} of {total} m²"
+    );
+    // A point in an outer wall is inside a solid.
+    assert_eq!(apt.clearance(Vec3::new(-0.1, 1.0, 1.0)), 0.0);
+    // Just inside the floor slab is solid, just above it is not.
+    let r = apt.rooms[0];
+    let c = 0.5 * (r.min + r.max);
+    assert_eq!(apt.clearance(c.extend(-0.05)), 0.0);
+    assert!(apt.clearance(Vec2::new(r.min.x + 0.01, c.y).extend(0.5 * apt.spec.ceiling_m)) < 0.02);
+}
+
+#[test]
+fn bad_specs_are_clear_errors() {
+    let mut spec = ApartmentSpec::random(1);
+    spec.size_m = [0.5, 4.0];
+    let e = generate(&spec).unwrap_err().to_string();
+    assert!(e.contains("apartment size"), "{e}");
+    let mut spec = ApartmentSpec::random(1);
+    spec.rooms = 0;
+    assert!(generate(&spec).unwrap_err().to_string().contains("rooms"));
+}
