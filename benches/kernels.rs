@@ -58,9 +58,9 @@ fn back_project(c: &mut Criterion) {
         (k.pixel_count() * frames.len()) as u64,
     ));
     g.sample_size(10);
-    g.bench_function("gpu", |b| b.iter(|| bp.run(&ctx, &frames).unwrap()));
+    g.bench_function("gpu", |b| b.iter(|| bp.run(&ctx, &frames, true).unwrap()));
     g.bench_function("cpu_twin", |b| {
-        b.iter(|| back_project_cpu(&frames).unwrap())
+        b.iter(|| back_project_cpu(&frames, true).unwrap())
     });
     g.finish();
 }

@@ -1,13 +1,17 @@
 // depth → points: back-project every pixel of a batch of depth images into the world frame.
 // CPU twin: back_project_cpu in src/sensor/back_project.rs. Bindings match back_project_gpu there.
-// Output: one vec4 per pixel: xyz = world point (metres), w = 1 for a valid
-// return, 0 for none (depth 0, NaN/inf, negative, or beyond camera.max_depth_m).
+// Output: one vec4 per pixel (a "ray end"), world frame, metres:
+//   w = 1: a return; xyz = the surface point.
+//   w = 2: no return within range (depth exactly 0) and params.no_return_is_free != 0;
+//          xyz = the point at z-depth max_depth_m along the pixel ray (free space up to it).
+//   w = 0: no usable measurement (NaN/inf, negative, beyond range, or 0 when not carving); xyz = 0.
 
 @group(0) @binding(0) var<uniform> camera: Camera;
 @group(0) @binding(1) var<storage, read> world_from_camera: array<mat4x4<f32>>;
 // [pose][row v][column u], metres
 @group(0) @binding(2) var<storage, read> depth_m: array<f32>;
 @group(0) @binding(3) var<storage, read_write> points_world: array<vec4<f32>>;
+@group(0) @binding(4) var<uniform> params: BackProjectParams;
 
 // True for finite x: exponent bits not all ones (WGSL has no isnan/isinf).
 fn is_finite_f32(x: f32) -> bool {
@@ -22,11 +26,13 @@ fn back_project(@builtin(global_invocation_id) gid: vec3<u32>) {
     let index = (gid.z * camera.height + gid.y) * camera.width + gid.x;
     let d = depth_m[index];
     let valid = is_finite_f32(d) && d > 0.0 && d <= camera.max_depth_m;
-    if !valid {
+    let carve = d == 0.0 && params.no_return_is_free != 0u;
+    if !valid && !carve {
         points_world[index] = vec4<f32>(0.0);
         return;
     }
-    let p_cam = pixel_dir_camera(camera, gid.x, gid.y) * d;
+    let z = select(camera.max_depth_m, d, valid);
+    let p_cam = pixel_dir_camera(camera, gid.x, gid.y) * z;
     let p_world = world_from_camera[gid.z] * vec4<f32>(p_cam, 1.0);
-    points_world[index] = vec4<f32>(p_world.xyz, 1.0);
+    points_world[index] = vec4<f32>(p_world.xyz, select(2.0, 1.0, valid));
 }

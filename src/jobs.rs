@@ -136,7 +136,7 @@ pub fn render(ctx: Option<&GpuContext>, scene: &Scene, job: &RenderJob) -> Resul
         (Device::Gpu, Some(ctx)) => {
             let frames = DepthRenderer::new(ctx, &bvh)?.render(ctx, &job.intrinsics, &matrices)?;
             let frames = add_noise(frames, job.noise)?;
-            let points = BackProjector::new(ctx)?.run(ctx, &frames)?;
+            let points = BackProjector::new(ctx)?.run(ctx, &frames, false)?;
             (frames, points)
         }
         (Device::Gpu, None) => {
@@ -150,7 +150,7 @@ pub fn render(ctx: Option<&GpuContext>, scene: &Scene, job: &RenderJob) -> Resul
                 render_depth_cpu(&bvh, &job.intrinsics, &matrices)?,
                 job.noise,
             )?;
-            let points = crate::sensor::back_project::back_project_cpu(&frames)?;
+            let points = crate::sensor::back_project::back_project_cpu(&frames, false)?;
             (frames, points)
         }
     };

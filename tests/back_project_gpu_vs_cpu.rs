@@ -4,7 +4,7 @@ mod common;
 
 use glam::{Mat4, Vec3};
 use rand::{Rng, SeedableRng};
-use scage::sensor::back_project::{BackProjector, back_project_cpu};
+use scage::sensor::back_project::{BackProjector, RAY_FREE, RAY_HIT, back_project_cpu};
 use scage::sensor::camera::{Intrinsics, Pose};
 use scage::sensor::depth::DepthImage;
 
@@ -45,26 +45,55 @@ fn frames(seed: u64) -> Vec<DepthImage> {
 fn gpu_back_projection_matches_cpu_twin() {
     let ctx = common::gpu();
     let input = frames(5);
-    let gpu = BackProjector::new(&ctx).unwrap().run(&ctx, &input).unwrap();
-    let cpu = back_project_cpu(&input).unwrap();
-    assert_eq!(gpu.len(), cpu.len());
-    let mut valid = 0;
-    for (i, (g, c)) in gpu.iter().zip(&cpu).enumerate() {
-        assert_eq!(g.w, c.w, "validity differs at {i}: {g} vs {c}");
-        if c.w > 0.5 {
-            valid += 1;
-            assert!(
-                (g.truncate() - c.truncate()).length() < 1e-5 * (1.0 + c.truncate().length()),
-                "{i}: {g} vs {c}"
-            );
-        } else {
-            assert_eq!(*g, glam::Vec4::ZERO);
+    for carve in [false, true] {
+        let gpu = BackProjector::new(&ctx)
+            .unwrap()
+            .run(&ctx, &input, carve)
+            .unwrap();
+        let cpu = back_project_cpu(&input, carve).unwrap();
+        assert_eq!(gpu.len(), cpu.len());
+        let (mut hits, mut free) = (0, 0);
+        for (i, (g, c)) in gpu.iter().zip(&cpu).enumerate() {
+            assert_eq!(g.w, c.w, "kind differs at {i}: {g} vs {c}");
+            if c.w > 0.5 {
+                if c.w == RAY_HIT {
+                    hits += 1
+                } else {
+                    free += 1
+                }
+                let tol = 1e-5 * (1.0 + c.truncate().length());
+                assert!(
+                    (g.truncate() - c.truncate()).length() < tol,
+                    "{i}: {g} vs {c}"
+                );
+            } else {
+                assert_eq!(*g, glam::Vec4::ZERO);
+            }
         }
+        // Pixels with i % 17 >= 5 carry a valid depth; i % 17 == 0 are exact zeros.
+        let per_frame = input[0].depth_m.len();
+        let expected = input.len() * (0..per_frame).filter(|i| i % 17 >= 5).count();
+        assert_eq!(hits, expected);
+        let zeros = input.len() * (0..per_frame).filter(|i| i % 17 == 0).count();
+        assert_eq!(free, if carve { zeros } else { 0 });
     }
-    // Pixels with i % 17 >= 5 carry a valid depth.
-    let per_frame = input[0].depth_m.len();
-    let expected = input.len() * (0..per_frame).filter(|i| i % 17 >= 5).count();
-    assert_eq!(valid, expected);
+}
+
+#[test]
+fn no_return_rays_end_at_the_sensor_range() {
+    let k = Intrinsics::from_fov(5, 5, 1.2, 4.0);
+    let pose = Pose::new(Vec3::new(0.0, 0.0, 1.0), 0.3, 0.1);
+    let frame = DepthImage {
+        depth_m: vec![0.0; k.pixel_count()],
+        intrinsics: k,
+        world_from_camera: pose.world_from_camera(),
+    };
+    let ends = back_project_cpu(&[frame], true).unwrap();
+    let m = pose.world_from_camera().inverse();
+    for e in &ends {
+        assert_eq!(e.w, RAY_FREE);
+        assert!((m.transform_point3(e.truncate()).z - 4.0).abs() < 1e-4);
+    }
 }
 
 #[test]
@@ -77,7 +106,7 @@ fn back_projected_points_lie_on_the_camera_ray_at_the_given_depth() {
         intrinsics: k,
         world_from_camera: m,
     };
-    let pts = back_project_cpu(&[frame]).unwrap();
+    let pts = back_project_cpu(&[frame], false).unwrap();
     for (i, p) in pts.iter().enumerate() {
         let (u, v) = ((i % 9) as u32, (i / 9) as u32);
         let p_cam = m.inverse().transform_point3(p.truncate());
@@ -94,6 +123,6 @@ fn back_projected_points_lie_on_the_camera_ray_at_the_given_depth() {
 fn mismatched_frames_are_rejected() {
     let mut input = frames(1);
     input[1].depth_m.pop();
-    let err = back_project_cpu(&input).unwrap_err().to_string();
+    let err = back_project_cpu(&input, false).unwrap_err().to_string();
     assert!(err.contains("frame 1"), "{err}");
 }

@@ -161,5 +161,8 @@ fn no_adapter_says_what_to_install() {
     let o = scage(&["--backend", "dx12", "render", "--scene", "proc:tiny"]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("no GPU adapter") && err.contains("mesa-vulkan-drivers"), "{err}");
+    assert!(
+        err.contains("no GPU adapter") && err.contains("mesa-vulkan-drivers"),
+        "{err}"
+    );
 }

@@ -293,3 +293,26 @@ fn gltf_with_external_bin_resolves_relative_to_the_file() {
     let e = err(&serde_json::to_vec(&json).unwrap(), MeshFormat::Gltf);
     assert!(e.contains("buffers"), "{e}");
 }
+
+/// Inputs that once crashed a loader (found by `cargo fuzz`): each must now be
+/// a clean error or a mesh, never a panic.
+#[test]
+fn fuzz_regressions_do_not_panic() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/fuzz");
+    let mut n = 0;
+    for (dir, format) in [
+        ("fuzz_gltf", MeshFormat::Gltf),
+        ("fuzz_obj", MeshFormat::Obj),
+        ("fuzz_ply", MeshFormat::Ply),
+    ] {
+        let Ok(entries) = std::fs::read_dir(root.join(dir)) else {
+            continue;
+        };
+        for e in entries {
+            let bytes = std::fs::read(e.unwrap().path()).unwrap();
+            let _ = load(&bytes, format, &LoadOptions::default());
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "regression inputs missing");
+}

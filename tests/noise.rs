@@ -22,10 +22,14 @@ fn step_frame() -> DepthImage {
 fn same_seed_same_noise_other_seed_other_noise() {
     let f = step_frame();
     let n = DepthNoise::default();
-    let a = apply_depth_noise(&f, &n, 3, 0).unwrap();
-    assert_eq!(a, apply_depth_noise(&f, &n, 3, 0).unwrap());
-    assert_ne!(a.depth_m, apply_depth_noise(&f, &n, 4, 0).unwrap().depth_m);
-    assert_ne!(a.depth_m, apply_depth_noise(&f, &n, 3, 1).unwrap().depth_m);
+    // Bitwise comparison: dropouts are NaN.
+    let bits = |seed, frame| -> Vec<u32> {
+        let out = apply_depth_noise(&f, &n, seed, frame).unwrap();
+        out.depth_m.iter().map(|d| d.to_bits()).collect()
+    };
+    assert_eq!(bits(3, 0), bits(3, 0));
+    assert_ne!(bits(3, 0), bits(4, 0));
+    assert_ne!(bits(3, 0), bits(3, 1));
 }
 
 #[test]
@@ -42,7 +46,7 @@ fn noise_is_small_relative_error_and_drops_edges() {
         let out = apply_depth_noise(&f, &n, seed, 0).unwrap();
         for (i, (&clean, &noisy)) in f.depth_m.iter().zip(&out.depth_m).enumerate() {
             let on_edge = i % 64 == 31 || i % 64 == 32;
-            if noisy == 0.0 {
+            if noisy.is_nan() {
                 if on_edge {
                     edge_drops += 1
                 } else {

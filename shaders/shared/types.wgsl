@@ -29,3 +29,12 @@ struct Camera {
     max_depth_m: f32,
     pose_count: u32,
 }
+
+// Options of back_project.wgsl, 16 bytes.
+struct BackProjectParams {
+    // Nonzero: depth 0 means "no return within range" and yields a free-space ray end (w = 2).
+    no_return_is_free: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}

@@ -43,6 +43,16 @@ pub struct GpuCamera {
     pub pose_count: u32,
 }
 
+/// Options of `back_project.wgsl` (16 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuBackProjectParams {
+    /// Nonzero: depth 0 means no return within range (free space up to the range).
+    pub no_return_is_free: u32,
+    pub _pad: [u32; 3],
+}
+
 const _: () = assert!(size_of::<GpuBvhNode>() == 32);
+const _: () = assert!(size_of::<GpuBackProjectParams>() == 16);
 const _: () = assert!(size_of::<GpuTriangle>() == 48);
 const _: () = assert!(size_of::<GpuCamera>() == 32);

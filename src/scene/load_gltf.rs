@@ -74,6 +74,24 @@ pub fn parse(bytes: &[u8], origin: &Path, base_dir: Option<&Path>) -> Result<Tri
     }
     // Our own checks above replace the crate's required-extension check.
     root.extensions_required.clear();
+    // gltf-json's validation indexes POSITION accessors before checking them (a
+    // panic on hostile files, found by fuzzing): check those indices first.
+    for (mi, m) in root.meshes.iter().enumerate() {
+        for (pi, p) in m.primitives.iter().enumerate() {
+            for (semantic, index) in &p.attributes {
+                if index.value() >= root.accessors.len() {
+                    return Err(Error::mesh(
+                        origin,
+                        format!(
+                            "invalid glTF: mesh {mi} primitive {pi} attribute {semantic:?} names accessor {} of {}",
+                            index.value(),
+                            root.accessors.len()
+                        ),
+                    ));
+                }
+            }
+        }
+    }
     let document = gltf::Document::from_json(root).map_err(|e| fail("invalid glTF", &e))?;
     let buffers = gltf::import_buffers(&document, base_dir, blob)
         .map_err(|e| fail("reading glTF buffers", &e))?;

@@ -1,10 +1,17 @@
 //! depth → points: back-projection of depth images into world-frame points,
 //! on the GPU (`shaders/back_project.wgsl`) and its CPU twin.
 //!
-//! Output convention (both twins): one `[x, y, z, w]` per pixel, world frame,
-//! metres; `w = 1` for a valid return and `w = 0` (all zeros) for none.
-//! Invalid: depth 0, negative, NaN/inf or beyond `max_depth_m`. Real sensors
-//! report missing returns as NaN or 0, so these are data, not errors.
+//! Output convention (both twins): one "ray end" `[x, y, z, w]` per pixel,
+//! world frame, metres:
+//! - `w = 1` ([`RAY_HIT`]): a return, xyz = the surface point;
+//! - `w = 2` ([`RAY_FREE`]): depth exactly 0 read as "no return within range"
+//!   (only when `no_return_is_free`), xyz = the point at z-depth `max_depth_m`;
+//! - `w = 0`: no usable measurement (NaN/inf, negative, beyond range, or 0 when
+//!   not carving), xyz = 0.
+//!
+//! Rendered frames use 0 for "nothing within range", so they carve free space;
+//! real sensors use 0 or NaN for failed measurements, so they should not.
+//! Invalid values are data, not errors.
 
 use glam::{Vec3, Vec4};
 
@@ -12,6 +19,7 @@ use super::camera::validate_world_from_camera;
 use super::depth::DepthImage;
 use crate::error::{Error, Result};
 use crate::gpu::kernel::{self, Access, Kernel};
+use crate::gpu::types::GpuBackProjectParams;
 use crate::gpu::{GpuContext, shaders};
 
 fn check_frames(frames: &[DepthImage]) -> Result<()> {
@@ -39,13 +47,18 @@ fn check_frames(frames: &[DepthImage]) -> Result<()> {
     Ok(())
 }
 
+/// `w` of a ray end that hit a surface.
+pub const RAY_HIT: f32 = 1.0;
+/// `w` of a ray end with no return: free space up to the sensor range.
+pub const RAY_FREE: f32 = 2.0;
+
 /// True when `d` is a usable return for a sensor of range `max_depth_m`.
 pub fn is_valid_depth(d: f32, max_depth_m: f32) -> bool {
     d.is_finite() && d > 0.0 && d <= max_depth_m
 }
 
-/// CPU twin of `back_project.wgsl`: all frames' pixels, frame-major.
-pub fn back_project_cpu(frames: &[DepthImage]) -> Result<Vec<Vec4>> {
+/// CPU twin of `back_project.wgsl`: all frames' ray ends, frame-major.
+pub fn back_project_cpu(frames: &[DepthImage], no_return_is_free: bool) -> Result<Vec<Vec4>> {
     check_frames(frames)?;
     let mut out = Vec::with_capacity(frames.iter().map(|f| f.depth_m.len()).sum());
     for f in frames {
@@ -53,9 +66,13 @@ pub fn back_project_cpu(frames: &[DepthImage]) -> Result<Vec<Vec4>> {
         for v in 0..k.height {
             for u in 0..k.width {
                 let d = f.depth_m[(v * k.width + u) as usize];
-                out.push(if is_valid_depth(d, k.max_depth_m) {
-                    let p_cam = k.ray_dir_camera(u, v) * d;
-                    f.world_from_camera.transform_point3(p_cam).extend(1.0)
+                let valid = is_valid_depth(d, k.max_depth_m);
+                let carve = d == 0.0 && no_return_is_free;
+                out.push(if valid || carve {
+                    let z = if valid { d } else { k.max_depth_m };
+                    let p_cam = k.ray_dir_camera(u, v) * z;
+                    let w = if valid { RAY_HIT } else { RAY_FREE };
+                    f.world_from_camera.transform_point3(p_cam).extend(w)
                 } else {
                     Vec4::ZERO
                 });
@@ -91,16 +108,36 @@ impl BackProjector {
                     Access::Read,
                     Access::Read,
                     Access::ReadWrite,
+                    Access::Uniform,
                 ],
             )?,
         })
     }
 
-    /// All frames' pixels, frame-major (same layout as [`back_project_cpu`]).
-    pub fn run(&self, ctx: &GpuContext, frames: &[DepthImage]) -> Result<Vec<Vec4>> {
+    /// All frames' ray ends, frame-major (same layout as [`back_project_cpu`]).
+    pub fn run(
+        &self,
+        ctx: &GpuContext,
+        frames: &[DepthImage],
+        no_return_is_free: bool,
+    ) -> Result<Vec<Vec4>> {
+        let (points, len) = self.run_on_gpu(ctx, frames, no_return_is_free)?;
+        let raw: Vec<[f32; 4]> =
+            kernel::submit_and_read(ctx, kernel::encoder(ctx, "read ray ends"), &points, len)?;
+        Ok(raw.into_iter().map(Vec4::from).collect())
+    }
+
+    /// Like [`BackProjector::run`] but leaves the ray ends on the GPU (for the map).
+    /// Returns the buffer and its number of `vec4` entries.
+    pub fn run_on_gpu(
+        &self,
+        ctx: &GpuContext,
+        frames: &[DepthImage],
+        no_return_is_free: bool,
+    ) -> Result<(wgpu::Buffer, usize)> {
         check_frames(frames)?;
         let Some(first) = frames.first() else {
-            return Ok(Vec::new());
+            return Ok((kernel::storage_zeroed(ctx, "ray ends", 16)?, 0));
         };
         let k = first.intrinsics;
         let n = frames.len();
@@ -115,19 +152,27 @@ impl BackProjector {
             .collect();
         let poses = kernel::storage_from(ctx, "poses", &poses)?;
         let depth_buf = kernel::storage_from(ctx, "depth", &depth)?;
-        let points = kernel::storage_zeroed(ctx, "points", depth.len() as u64 * 16)?;
+        let points = kernel::storage_zeroed(ctx, "ray ends", depth.len() as u64 * 16)?;
+        let params = kernel::uniform_from(
+            ctx,
+            "back_project params",
+            &GpuBackProjectParams {
+                no_return_is_free: no_return_is_free as u32,
+                _pad: [0; 3],
+            },
+        );
         let mut enc = kernel::encoder(ctx, "back_project");
         self.kernel.record(
             ctx,
             &mut enc,
-            &[&camera, &poses, &depth_buf, &points],
+            &[&camera, &poses, &depth_buf, &points, &params],
             [
                 kernel::groups(k.width, 8),
                 kernel::groups(k.height, 8),
                 n as u32,
             ],
         );
-        let raw: Vec<[f32; 4]> = kernel::submit_and_read(ctx, enc, &points, depth.len())?;
-        Ok(raw.into_iter().map(Vec4::from).collect())
+        ctx.queue.submit([enc.finish()]);
+        Ok((points, depth.len()))
     }
 }

@@ -9,7 +9,8 @@
 //! 3. per-pixel axial noise `N(0, σ(z))`, `σ(z) = sigma_base_m + sigma_quad_per_m * z²`;
 //! 4. dropouts: pixels at depth edges (a 4-neighbour differs by more than
 //!    `edge_rel * z`) vanish with probability `edge_dropout`, any pixel with
-//!    probability `random_dropout`.
+//!    probability `random_dropout`. A dropped pixel becomes NaN ("no
+//!    measurement"), unlike 0 ("nothing within range"), so it carves no free space.
 //!
 //! Seeded per (seed, frame index): the same inputs give the same noise.
 
@@ -102,13 +103,13 @@ pub fn apply_depth_noise(
         .collect();
     let src = &frame.depth_m;
     let valid = |d: f32| d.is_finite() && d > 0.0;
-    let mut out = vec![0.0f32; src.len()];
+    let mut out = src.clone();
     for v in 0..h {
         for u in 0..w {
             let i = v * w + u;
             let z = src[i];
             if !valid(z) {
-                continue;
+                continue; // 0 (no return) and NaN stay as they are
             }
             let is_edge = [(0i64, 1i64), (0, -1), (1, 0), (-1, 0)]
                 .iter()
@@ -126,6 +127,7 @@ pub fn apply_depth_noise(
             let r_drop = rng.random::<f32>();
             let r_axial = gauss.sample(&mut rng);
             if r_drop < drop_p {
+                out[i] = f32::NAN;
                 continue;
             }
             let warp: f32 = waves
@@ -136,7 +138,7 @@ pub fn apply_depth_noise(
                 .sum();
             let sigma = noise.sigma_base_m + noise.sigma_quad_per_m * z * z;
             let noisy = z * scale * (1.0 + warp) + sigma * r_axial;
-            out[i] = if noisy > 0.0 { noisy } else { 0.0 };
+            out[i] = if noisy > 0.0 { noisy } else { f32::NAN };
         }
     }
     Ok(DepthImage {
