@@ -22,6 +22,7 @@ pub mod error;
 pub mod export;
 pub mod gpu;
 pub mod jobs;
+pub mod map;
 pub mod scene;
 pub mod sensor;
 

@@ -38,3 +38,66 @@ struct BackProjectParams {
     _pad1: u32,
     _pad2: u32,
 }
+
+// Voxel map parameters, 64 bytes. Keep in sync with GpuMapParams (src/gpu/types.rs).
+// Coordinates: voxel v = floor(p / voxel_size_m); fixed-point q = floor(p * fixed_per_m)
+// with 16 fixed units per voxel, so v = q >> 4 exactly.
+struct MapParams {
+    voxel_size_m: f32,
+    // 16 / voxel_size_m
+    fixed_per_m: f32,
+    // table capacity - 1 (capacities are powers of two)
+    block_mask: u32,
+    point_mask: u32,
+    // probes before a lookup/insert gives up (counts as overflow)
+    max_probes: u32,
+    // frame number stamped on touched entries (starts at 1)
+    frame_id: u32,
+    // log-odds updates and clamps, fixed point (1/1024)
+    l_hit: i32,
+    l_miss: i32,
+    l_min: i32,
+    l_max: i32,
+    // occupied when log-odds >= l_occ
+    l_occ: i32,
+    // rays first_ray .. ray_count of the bound ray-end buffer are processed
+    ray_count: u32,
+    // rays per frame (frame index = ray / rays_per_frame)
+    rays_per_frame: u32,
+    // longest allowed ray along one axis, fixed units
+    max_ray_fixed: u32,
+    first_ray: u32,
+    _pad0: u32,
+}
+
+// Ray grid of the information-gain kernel, 48 bytes. Keep in sync with GpuGainParams.
+struct GainParams {
+    // pinhole of the ray grid (x right, y down, z forward; z-depth parameterisation)
+    fx: f32,
+    fy: f32,
+    cx: f32,
+    cy: f32,
+    width: u32,
+    height: u32,
+    // rays end at this z-depth, metres
+    max_depth_m: f32,
+    pose_count: u32,
+    // solid angle of one ray, steradians
+    ray_solid_angle: f32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+// One batched map query, 48 bytes. Keep in sync with GpuMapQuery (src/gpu/types.rs).
+struct MapQuery {
+    // 0 state at a, 1 sphere at a free, 2 segment a→b free, 3 squared distance to nearest occupied
+    kind: u32,
+    // sphere / search radius, fixed units (16 per voxel)
+    radius_fixed: u32,
+    // kind 2: bit 0 lets unknown voxels pass (line of sight through unobserved space)
+    flags: u32,
+    _pad: u32,
+    a: vec4<f32>,
+    b: vec4<f32>,
+}

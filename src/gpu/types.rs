@@ -52,6 +52,80 @@ pub struct GpuBackProjectParams {
     pub _pad: [u32; 3],
 }
 
+/// Voxel map parameters (64 bytes); see `MapParams` in types.wgsl for field meanings.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuMapParams {
+    pub voxel_size_m: f32,
+    pub fixed_per_m: f32,
+    pub block_mask: u32,
+    pub point_mask: u32,
+    pub max_probes: u32,
+    pub frame_id: u32,
+    pub l_hit: i32,
+    pub l_miss: i32,
+    pub l_min: i32,
+    pub l_max: i32,
+    pub l_occ: i32,
+    pub ray_count: u32,
+    pub rays_per_frame: u32,
+    pub max_ray_fixed: u32,
+    pub first_ray: u32,
+    pub _pad: u32,
+}
+
+/// Ray grid of `info_gain.wgsl` (48 bytes); see `GainParams` in types.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuGainParams {
+    pub fx: f32,
+    pub fy: f32,
+    pub cx: f32,
+    pub cy: f32,
+    pub width: u32,
+    pub height: u32,
+    pub max_depth_m: f32,
+    pub pose_count: u32,
+    pub ray_solid_angle: f32,
+    pub _pad: [u32; 3],
+}
+
+/// One batched map query (48 bytes); see `MapQuery` in types.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuMapQuery {
+    pub kind: u32,
+    pub radius_fixed: u32,
+    pub flags: u32,
+    pub _pad: u32,
+    pub a: [f32; 4],
+    pub b: [f32; 4],
+}
+
+/// Parameters of `map_rehash.wgsl` (16 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuRehashParams {
+    pub old_capacity: u32,
+    pub new_mask: u32,
+    pub words_per_slot: u32,
+    pub max_probes: u32,
+}
+
+/// Parameters of `map_gather.wgsl` (16 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GpuGatherParams {
+    pub count: u32,
+    pub words_per_slot: u32,
+    pub _pad: [u32; 2],
+}
+
+const _: () = assert!(size_of::<GpuMapParams>() == 64);
+const _: () = assert!(size_of::<GpuGainParams>() == 48);
+const _: () = assert!(size_of::<GpuMapQuery>() == 48);
+const _: () = assert!(size_of::<GpuRehashParams>() == 16);
+const _: () = assert!(size_of::<GpuGatherParams>() == 16);
 const _: () = assert!(size_of::<GpuBvhNode>() == 32);
 const _: () = assert!(size_of::<GpuBackProjectParams>() == 16);
 const _: () = assert!(size_of::<GpuTriangle>() == 48);

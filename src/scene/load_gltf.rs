@@ -42,6 +42,22 @@ pub fn parse(bytes: &[u8], origin: &Path, base_dir: Option<&Path>) -> Result<Tri
             "not a glTF file: expected the binary 'glTF' magic or a JSON object",
         ));
     }
+    if is_glb {
+        // gltf 1.4 subtracts the 12-byte header from the declared length unchecked
+        // (an overflow panic found by fuzzing): check the header first.
+        let declared = bytes
+            .get(8..12)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        if !declared.is_some_and(|len| len >= 12 && len as usize <= bytes.len()) {
+            return Err(Error::mesh(
+                origin,
+                format!(
+                    "malformed glTF binary (GLB): header declares {declared:?} bytes, the file has {}",
+                    bytes.len()
+                ),
+            ));
+        }
+    }
     let gltf =
         gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| fail("malformed glTF", &e))?;
     let blob = gltf.blob;

@@ -1,0 +1,114 @@
+// points → map: integrate ray ends into the voxel-hashed occupancy map.
+// CPU twin: CpuVoxelMap::integrate (src/map/voxel_map_cpu.rs). Bindings match src/map/voxel_map.rs.
+//
+// traverse_rays (one invocation per ray): walks the exact voxel DDA from the
+// sensor to the ray end, creating blocks as needed, and ORs per-frame flags
+// into each voxel: "passed" for every voxel before the end, and for the end
+// voxel "ended" (a return) or "passed" (no return: free up to the range).
+// Idempotent, so the frame can be rerun after the table grows.
+// apply_frame (one workgroup per touched block): one OctoMap-style log-odds
+// update per voxel per frame: a voxel that ended any ray gets the hit update
+// ("occupied wins"), otherwise a passed voxel gets the miss update; clamped.
+
+@group(0) @binding(0) var<uniform> map: MapParams;
+@group(0) @binding(1) var<storage, read> ray_ends: array<vec4<f32>>;
+// Sensor origin per frame (xyz, metres).
+@group(0) @binding(2) var<storage, read> origins: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> table_keys: array<atomic<u32>>;
+// 512 voxel words per block slot.
+@group(0) @binding(4) var<storage, read_write> voxels: array<atomic<u32>>;
+// Last frame each block slot was touched in.
+@group(0) @binding(5) var<storage, read_write> stamps: array<atomic<u32>>;
+// Block slots touched this frame (each once).
+@group(0) @binding(6) var<storage, read_write> touched: array<u32>;
+// [0] used slots, [1] touched slots, [2] overflows (probe limit hit), [3] rays out of range
+@group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>>;
+
+const RAY_HIT: u32 = 1u;
+const RAY_FREE: u32 = 2u;
+
+fn touch(slot: u32) {
+    if atomicLoad(&stamps[slot]) != map.frame_id {
+        if atomicExchange(&stamps[slot], map.frame_id) != map.frame_id {
+            touched[atomicAdd(&counters[1], 1u)] = slot;
+        }
+    }
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn traverse_rays(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = map.first_ray + gid.x + gid.y * groups.x * 64u;
+    if i >= map.ray_count {
+        return;
+    }
+    let end = ray_ends[i];
+    let kind = u32(end.w);
+    if kind != RAY_HIT && kind != RAY_FREE {
+        return;
+    }
+    var qa: vec3<i32>;
+    var qb: vec3<i32>;
+    let origin = origins[i / map.rays_per_frame].xyz;
+    if !to_fixed(origin, map, &qa) || !to_fixed(end.xyz, map, &qb)
+        || any(vec3<u32>(abs(qb - qa)) > vec3<u32>(map.max_ray_fixed)) {
+        atomicAdd(&counters[3], 1u);
+        return;
+    }
+    var dda = dda_init(qa, qb);
+    var block = vec3<i32>(0x7fffffff);
+    var slot = NOT_FOUND;
+    var claims = 0u;
+    loop {
+        let b = block_of(dda.v);
+        if any(b != block) {
+            block = b;
+            var key: vec2<u32>;
+            if !pack_key(b, &key) {
+                atomicAdd(&counters[3], 1u);
+                break;
+            }
+            slot = table_insert(key, map.block_mask, map.max_probes, &claims);
+            if slot == NOT_FOUND {
+                atomicAdd(&counters[2], 1u);
+                break;
+            }
+            touch(slot);
+        }
+        let last = dda_done(dda);
+        let bit = select(VOXEL_FRAME_MISS, VOXEL_FRAME_HIT, last && kind == RAY_HIT);
+        let index = slot * VOXELS_PER_BLOCK + local_index(dda.v);
+        if (atomicLoad(&voxels[index]) & bit) == 0u {
+            atomicOr(&voxels[index], bit);
+        }
+        if last {
+            break;
+        }
+        dda_step(&dda);
+    }
+    if claims > 0u {
+        atomicAdd(&counters[0], claims);
+    }
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn apply_frame(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+) {
+    let t = wg.x + wg.y * groups.x;
+    if t >= atomicLoad(&counters[1]) {
+        return;
+    }
+    let base = touched[t] * VOXELS_PER_BLOCK;
+    for (var k = lane; k < VOXELS_PER_BLOCK; k += 64u) {
+        let word = atomicLoad(&voxels[base + k]);
+        if (word & (VOXEL_FRAME_MISS | VOXEL_FRAME_HIT)) == 0u {
+            continue;
+        }
+        var l = select(0, voxel_logodds(word), (word & VOXEL_OBSERVED) != 0u);
+        l += select(map.l_miss, map.l_hit, (word & VOXEL_FRAME_HIT) != 0u);
+        l = clamp(l, map.l_min, map.l_max);
+        atomicStore(&voxels[base + k], (bitcast<u32>(l) & 0xffffu) | VOXEL_OBSERVED);
+    }
+}

@@ -1,0 +1,82 @@
+// Voxel words, keys and fixed-point coordinates of the voxel map.
+// Keep in sync with src/map/voxel.rs.
+// Needs: types.wgsl.
+
+// One voxel is one u32: bits 0..15 log-odds (i16, 1/1024 units), bit 16 observed,
+// bit 17 "passed by a ray this frame", bit 18 "ended a ray this frame".
+const VOXEL_OBSERVED: u32 = 0x10000u;
+const VOXEL_FRAME_MISS: u32 = 0x20000u;
+const VOXEL_FRAME_HIT: u32 = 0x40000u;
+const VOXELS_PER_BLOCK: u32 = 512u;
+// Fixed-point units per voxel (q = v * 16 + sub-voxel offset).
+const FIXED_PER_VOXEL: i32 = 16;
+// Keys store coordinates biased by 2^20; usable coordinates lie strictly inside ±(2^20 - 2).
+const KEY_BIAS: i32 = 1048576;
+const KEY_LIMIT: i32 = 1048574;
+const EMPTY_KEY: u32 = 0xffffffffu;
+// Largest |q| that stays exact in f32 and inside the key range.
+const FIXED_LIMIT: f32 = 16777000.0;
+
+// Voxel states returned by queries.
+const STATE_UNKNOWN: u32 = 0u;
+const STATE_FREE: u32 = 1u;
+const STATE_OCCUPIED: u32 = 2u;
+
+fn voxel_logodds(word: u32) -> i32 {
+    // Sign-extend the low 16 bits.
+    return (bitcast<i32>(word << 16u)) >> 16u;
+}
+
+fn voxel_state(word: u32, params: MapParams) -> u32 {
+    if (word & VOXEL_OBSERVED) == 0u {
+        return STATE_UNKNOWN;
+    }
+    return select(STATE_FREE, STATE_OCCUPIED, voxel_logodds(word) >= params.l_occ);
+}
+
+// Fixed-point coordinates of a world point, or false when out of range.
+fn to_fixed(p: vec3<f32>, params: MapParams, out: ptr<function, vec3<i32>>) -> bool {
+    let s = p * params.fixed_per_m;
+    if any(abs(s) > vec3<f32>(FIXED_LIMIT)) || any(s != s) {
+        return false;
+    }
+    *out = vec3<i32>(floor(s));
+    return true;
+}
+
+// Packs a (block or voxel) coordinate into two key words; false when out of range.
+fn pack_key(c: vec3<i32>, key: ptr<function, vec2<u32>>) -> bool {
+    if any(abs(c) > vec3<i32>(KEY_LIMIT)) {
+        return false;
+    }
+    let b = vec3<u32>(c + vec3<i32>(KEY_BIAS));
+    *key = vec2<u32>(b.x | ((b.y & 0x7ffu) << 21u), (b.y >> 11u) | (b.z << 10u));
+    return true;
+}
+
+fn unpack_key(key: vec2<u32>) -> vec3<i32> {
+    let x = key.x & 0x1fffffu;
+    let y = (key.x >> 21u) | ((key.y & 0x3ffu) << 11u);
+    let z = key.y >> 10u;
+    return vec3<i32>(vec3<u32>(x, y, z)) - vec3<i32>(KEY_BIAS);
+}
+
+fn hash_key(key: vec2<u32>) -> u32 {
+    var h = key.x * 0x9e3779b1u ^ (key.y * 0x85ebca77u + 0x27d4eb2fu);
+    h ^= h >> 15u;
+    h *= 0x2c1b3c6du;
+    h ^= h >> 12u;
+    h *= 0x297a2d39u;
+    h ^= h >> 15u;
+    return h;
+}
+
+// Block of a voxel and the voxel's index inside it (x fastest).
+fn block_of(v: vec3<i32>) -> vec3<i32> {
+    return v >> vec3<u32>(3u);
+}
+
+fn local_index(v: vec3<i32>) -> u32 {
+    let l = vec3<u32>(v & vec3<i32>(7));
+    return l.x | (l.y << 3u) | (l.z << 6u);
+}

@@ -1,0 +1,189 @@
+//! Parameters of the voxel map (OctoMap's occupancy semantics by default).
+
+use crate::error::{Error, Result};
+use crate::gpu::types::GpuMapParams;
+
+use super::voxel::LOGODDS_SCALE;
+
+/// Longest ray the integer DDA accepts, in voxels per axis.
+pub const MAX_RAY_VOXELS: u32 = 2048;
+
+/// Voxel map settings. Probabilities are OctoMap's defaults.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MapConfig {
+    /// Edge of a voxel, metres (0.005..=1).
+    pub voxel_size_m: f32,
+    /// Occupancy probability update for a voxel a ray ended in.
+    pub prob_hit: f32,
+    /// Update for a voxel a ray passed through.
+    pub prob_miss: f32,
+    /// Clamping bounds of the occupancy probability.
+    pub clamp_min: f32,
+    pub clamp_max: f32,
+    /// A voxel is occupied when its probability is at least this.
+    pub occupied_threshold: f32,
+    /// Initial slots of the block table (8³ voxels each) and of the point store.
+    pub initial_blocks: u32,
+    pub initial_points: u32,
+    /// Tables grow (double) when more than this fraction of slots is used.
+    pub max_load: f32,
+    /// Refuse to grow the GPU map beyond this many bytes.
+    pub max_gpu_bytes: u64,
+    /// Hash probes before an insert gives up and the table grows.
+    pub max_probes: u32,
+}
+
+impl Default for MapConfig {
+    fn default() -> Self {
+        Self {
+            voxel_size_m: 0.05,
+            prob_hit: 0.7,
+            prob_miss: 0.4,
+            clamp_min: 0.12,
+            clamp_max: 0.97,
+            occupied_threshold: 0.5,
+            initial_blocks: 4096,
+            initial_points: 1 << 16,
+            max_load: 0.6,
+            max_gpu_bytes: 2 << 30,
+            max_probes: 256,
+        }
+    }
+}
+
+/// ln(p / (1 - p)) in 1/1024 units, rounded.
+pub fn logodds_fixed(p: f32) -> i32 {
+    ((p / (1.0 - p)).ln() * LOGODDS_SCALE).round() as i32
+}
+
+impl MapConfig {
+    /// Rejects values outside their documented ranges, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        let v = self.voxel_size_m;
+        if !(v.is_finite() && (0.005..=1.0).contains(&v)) {
+            return Err(Error::invalid(
+                "map.voxel_size_m",
+                format!("{v}; expected 0.005..=1 m"),
+            ));
+        }
+        for (name, p) in [
+            ("map.prob_hit", self.prob_hit),
+            ("map.prob_miss", self.prob_miss),
+            ("map.clamp_min", self.clamp_min),
+            ("map.clamp_max", self.clamp_max),
+            ("map.occupied_threshold", self.occupied_threshold),
+        ] {
+            if !(p > 0.0 && p < 1.0) {
+                return Err(Error::invalid(
+                    name,
+                    format!("{p}; expected a probability in (0, 1)"),
+                ));
+            }
+        }
+        if self.prob_hit <= 0.5 || self.prob_miss >= 0.5 {
+            return Err(Error::invalid(
+                "map.prob_hit/prob_miss",
+                "a hit must raise (> 0.5) and a miss lower (< 0.5) the occupancy",
+            ));
+        }
+        if self.clamp_min >= self.clamp_max {
+            return Err(Error::invalid(
+                "map.clamp_min",
+                "must be below map.clamp_max",
+            ));
+        }
+        if !(self.max_load > 0.05 && self.max_load <= 0.9) {
+            return Err(Error::invalid(
+                "map.max_load",
+                format!("{}; expected 0.05..=0.9", self.max_load),
+            ));
+        }
+        for (name, n) in [
+            ("map.initial_blocks", self.initial_blocks),
+            ("map.initial_points", self.initial_points),
+        ] {
+            if !(16..=1 << 28).contains(&n) {
+                return Err(Error::invalid(
+                    name,
+                    format!("{n}; expected 16..=2^28 slots"),
+                ));
+            }
+        }
+        if self.max_probes < 8 {
+            return Err(Error::invalid("map.max_probes", "expected at least 8"));
+        }
+        Ok(())
+    }
+
+    /// Fixed-point units per metre (16 per voxel).
+    pub fn fixed_per_m(&self) -> f32 {
+        16.0 / self.voxel_size_m
+    }
+
+    pub fn l_hit(&self) -> i32 {
+        logodds_fixed(self.prob_hit)
+    }
+    pub fn l_miss(&self) -> i32 {
+        logodds_fixed(self.prob_miss)
+    }
+    pub fn l_min(&self) -> i32 {
+        logodds_fixed(self.clamp_min)
+    }
+    pub fn l_max(&self) -> i32 {
+        logodds_fixed(self.clamp_max)
+    }
+    pub fn l_occ(&self) -> i32 {
+        logodds_fixed(self.occupied_threshold)
+    }
+
+    /// Checks a sensor range is short enough for the integer DDA.
+    pub fn check_range(&self, max_depth_m: f32) -> Result<()> {
+        if !(max_depth_m.is_finite() && max_depth_m > 0.0) {
+            return Err(Error::invalid(
+                "sensor range",
+                format!("{max_depth_m} m; expected > 0"),
+            ));
+        }
+        // Corner rays are up to ~2x longer than the z-depth range.
+        let voxels = 2.0 * max_depth_m / self.voxel_size_m;
+        if voxels > MAX_RAY_VOXELS as f32 {
+            return Err(Error::invalid(
+                "sensor range",
+                format!(
+                    "{max_depth_m} m is {voxels:.0} voxels of {} m; the map's rays are limited to {MAX_RAY_VOXELS} voxels",
+                    self.voxel_size_m
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// GPU parameters for table masks and a dispatch.
+    pub fn to_gpu(
+        &self,
+        block_capacity: u32,
+        point_capacity: u32,
+        frame_id: u32,
+        ray_count: u32,
+        rays_per_frame: u32,
+    ) -> GpuMapParams {
+        GpuMapParams {
+            voxel_size_m: self.voxel_size_m,
+            fixed_per_m: self.fixed_per_m(),
+            block_mask: block_capacity - 1,
+            point_mask: point_capacity - 1,
+            max_probes: self.max_probes,
+            frame_id,
+            l_hit: self.l_hit(),
+            l_miss: self.l_miss(),
+            l_min: self.l_min(),
+            l_max: self.l_max(),
+            l_occ: self.l_occ(),
+            ray_count,
+            rays_per_frame: rays_per_frame.max(1),
+            max_ray_fixed: MAX_RAY_VOXELS * 16,
+            first_ray: 0,
+            _pad: 0,
+        }
+    }
+}

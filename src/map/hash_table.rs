@@ -1,0 +1,178 @@
+//! GPU buffers of one open-addressing hash table (the layout the map kernels
+//! use, see `shaders/shared/hash.wgsl`): 2 key words per slot (empty =
+//! 0xffffffff), `words_per_slot` data words per slot, a per-slot frame stamp,
+//! the list of slots touched this frame, and 4 counters
+//! `[used slots, touched slots, overflows, rays out of range]`.
+//! Capacities are powers of two; growth doubles them via `map_rehash.wgsl`.
+
+use crate::error::{Error, Result};
+use crate::gpu::GpuContext;
+use crate::gpu::kernel::{self, Kernel};
+use crate::gpu::types::{GpuGatherParams, GpuRehashParams};
+
+/// Index of each counter in [`GpuTable::counters`].
+pub const USED: usize = 0;
+pub const TOUCHED: usize = 1;
+pub const OVERFLOW: usize = 2;
+pub const OUT_OF_RANGE: usize = 3;
+
+/// One hash table on the GPU.
+pub struct GpuTable {
+    pub label: &'static str,
+    pub capacity: u32,
+    pub words_per_slot: u32,
+    pub keys: wgpu::Buffer,
+    pub data: wgpu::Buffer,
+    pub stamps: wgpu::Buffer,
+    pub touched: wgpu::Buffer,
+    pub counters: wgpu::Buffer,
+}
+
+impl GpuTable {
+    /// GPU bytes a table of `capacity` slots needs.
+    pub fn bytes_for(capacity: u32, words_per_slot: u32) -> u64 {
+        capacity as u64 * (words_per_slot as u64 + 4) * 4 + 16
+    }
+
+    /// An empty table.
+    pub fn new(
+        ctx: &GpuContext,
+        label: &'static str,
+        capacity: u32,
+        words_per_slot: u32,
+    ) -> Result<Self> {
+        assert!(
+            capacity.is_power_of_two(),
+            "table capacity must be a power of two"
+        );
+        let data_bytes = capacity as u64 * words_per_slot as u64 * 4;
+        if data_bytes > ctx.max_storage_binding() {
+            return Err(Error::gpu(
+                format!("growing the map's {label} table"),
+                format!(
+                    "{capacity} slots need a {data_bytes}-byte buffer; this adapter binds at most {} bytes \
+                     (the map would exceed GPU memory limits: use a coarser voxel size)",
+                    ctx.max_storage_binding()
+                ),
+            ));
+        }
+        let keys = kernel::storage_zeroed(ctx, label, capacity as u64 * 8)?;
+        ctx.queue.write_buffer(
+            &keys,
+            0,
+            bytemuck::cast_slice(&vec![u32::MAX; capacity as usize * 2]),
+        );
+        Ok(Self {
+            label,
+            capacity,
+            words_per_slot,
+            keys,
+            data: kernel::storage_zeroed(ctx, label, data_bytes)?,
+            stamps: kernel::storage_zeroed(ctx, label, capacity as u64 * 4)?,
+            touched: kernel::storage_zeroed(ctx, label, capacity as u64 * 4)?,
+            counters: kernel::storage_zeroed(ctx, label, 16)?,
+        })
+    }
+
+    /// Zeroes the per-frame counters (touched, overflow, out of range), keeping `used`.
+    pub fn reset_frame_counters(&self, ctx: &GpuContext) {
+        ctx.queue
+            .write_buffer(&self.counters, 4, bytemuck::cast_slice(&[0u32; 3]));
+    }
+
+    /// Reads the four counters (waits for the GPU).
+    pub fn read_counters(&self, ctx: &GpuContext) -> Result<[u32; 4]> {
+        let v: Vec<u32> = kernel::submit_and_read(
+            ctx,
+            kernel::encoder(ctx, "read counters"),
+            &self.counters,
+            4,
+        )?;
+        Ok([v[0], v[1], v[2], v[3]])
+    }
+
+    /// A copy of this table with `new_capacity` slots (same keys and data; stamps cleared).
+    pub fn rehashed(
+        &self,
+        ctx: &GpuContext,
+        rehash: &Kernel,
+        new_capacity: u32,
+        max_probes: u32,
+    ) -> Result<Self> {
+        let new = GpuTable::new(ctx, self.label, new_capacity, self.words_per_slot)?;
+        let params = kernel::uniform_from(
+            ctx,
+            "rehash params",
+            &GpuRehashParams {
+                old_capacity: self.capacity,
+                new_mask: new_capacity - 1,
+                words_per_slot: self.words_per_slot,
+                max_probes,
+            },
+        );
+        let mut enc = kernel::encoder(ctx, "rehash");
+        rehash.record(
+            ctx,
+            &mut enc,
+            &[
+                &params,
+                &self.keys,
+                &self.data,
+                &new.keys,
+                &new.data,
+                &new.counters,
+            ],
+            grid_2d(self.capacity),
+        );
+        ctx.queue.submit([enc.finish()]);
+        let before = self.read_counters(ctx)?[USED];
+        let after = new.read_counters(ctx)?;
+        if after[OVERFLOW] != 0 || after[USED] != before {
+            return Err(Error::gpu(
+                format!("rehashing the map's {} table", self.label),
+                format!(
+                    "moved {} of {before} slots ({} overflowed)",
+                    after[USED], after[OVERFLOW]
+                ),
+            ));
+        }
+        Ok(new)
+    }
+
+    /// The slots touched this frame as `[key0, key1, data...]` records.
+    pub fn gather_touched(
+        &self,
+        ctx: &GpuContext,
+        gather: &Kernel,
+        count: u32,
+    ) -> Result<Vec<u32>> {
+        if count == 0 {
+            return Ok(Vec::new());
+        }
+        let stride = self.words_per_slot as u64 + 2;
+        let out = kernel::storage_zeroed(ctx, "gathered", count as u64 * stride * 4)?;
+        let params = kernel::uniform_from(
+            ctx,
+            "gather params",
+            &GpuGatherParams {
+                count,
+                words_per_slot: self.words_per_slot,
+                _pad: [0; 2],
+            },
+        );
+        let mut enc = kernel::encoder(ctx, "gather");
+        gather.record(
+            ctx,
+            &mut enc,
+            &[&params, &self.keys, &self.data, &self.touched, &out],
+            grid_2d(count),
+        );
+        kernel::submit_and_read(ctx, enc, &out, (count as u64 * stride) as usize)
+    }
+}
+
+/// Workgroup grid covering `n` workgroups (x ≤ 65535).
+pub fn grid_2d(n: u32) -> [u32; 3] {
+    let x = n.clamp(1, 65535);
+    [x, n.div_ceil(x).max(1), 1]
+}

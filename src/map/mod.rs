@@ -1,0 +1,15 @@
+//! The robot's memory: a voxel-hashed occupancy map (OctoMap semantics) and
+//! the voxel-downsampled point store P̃, on the GPU with an exact CPU twin,
+//! plus the queries planners ask of it and the information-gain kernel.
+
+pub mod config;
+pub mod dda;
+pub mod hash_table;
+pub mod voxel;
+pub mod voxel_map;
+pub mod voxel_map_cpu;
+
+pub use config::MapConfig;
+pub use voxel::VoxelState;
+pub use voxel_map::GpuVoxelMap;
+pub use voxel_map_cpu::{CpuVoxelMap, MapQuery, SurfacePoint};

@@ -1,0 +1,540 @@
+//! points → map on the GPU: the voxel-hashed occupancy map and point store
+//! P̃, integrated frame by frame with `occupancy_raycast.wgsl` and
+//! `voxel_hash.wgsl`, plus a CPU mirror ([`CpuVoxelMap`]) updated from the
+//! blocks each frame touched, which the planners query.
+//!
+//! Per frame: (1) traverse rays, creating blocks and OR-ing per-frame flags;
+//! (2) insert P̃ entries of hit voxels; if a table overflowed, grow it and
+//! rerun its pass (both are idempotent); (3) apply one log-odds update per
+//! flagged voxel; (4) accumulate returns into P̃; (5) copy touched blocks and
+//! points back into the mirror. Tables grow (double, by rehash) before a frame
+//! when their load exceeds `max_load`; growth beyond `max_gpu_bytes` or the
+//! adapter's binding size is an error, never silent loss.
+
+use glam::{IVec3, Vec3, Vec4};
+
+use super::config::MapConfig;
+use super::hash_table::{self, GpuTable, OUT_OF_RANGE, OVERFLOW, TOUCHED, USED};
+use super::voxel::{VOXELS_PER_BLOCK, unpack_key};
+use super::voxel_map_cpu::{CpuVoxelMap, PointEntry};
+use crate::error::{Error, Result};
+use crate::gpu::kernel::{self, Access, Kernel};
+use crate::gpu::{GpuContext, shaders};
+use crate::sensor::back_project::BackProjector;
+use crate::sensor::depth::DepthImage;
+
+/// Data words per point-store slot (see voxel_hash.wgsl).
+pub const POINT_WORDS: u32 = 7;
+
+/// Memory and work counters of the GPU map.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct MapStats {
+    pub frames: u32,
+    pub block_slots: u32,
+    pub blocks_used: u32,
+    pub point_slots: u32,
+    pub points_used: u32,
+    pub gpu_bytes: u64,
+    pub grows: u32,
+    pub reruns: u32,
+}
+
+struct MapKernels {
+    traverse: Kernel,
+    apply: Kernel,
+    insert_points: Kernel,
+    accumulate_points: Kernel,
+    rehash: Kernel,
+    gather: Kernel,
+}
+
+/// The occupancy map and P̃ on the GPU, with its CPU mirror.
+pub struct GpuVoxelMap {
+    pub config: MapConfig,
+    blocks: GpuTable,
+    points: GpuTable,
+    params: wgpu::Buffer,
+    kernels: MapKernels,
+    back_project: BackProjector,
+    frame_id: u32,
+    stats: MapStats,
+    /// Exact copy of the GPU map, updated every frame.
+    pub mirror: CpuVoxelMap,
+}
+
+const TABLE_BINDINGS: [Access; 8] = [
+    Access::Uniform,
+    Access::Read,
+    Access::Read,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::ReadWrite,
+];
+
+impl GpuVoxelMap {
+    pub fn new(ctx: &GpuContext, config: MapConfig) -> Result<Self> {
+        config.validate()?;
+        let k = |src, entry, bindings: &[Access]| Kernel::new(ctx, src, entry, bindings);
+        let kernels = MapKernels {
+            traverse: k(
+                &shaders::OCCUPANCY_RAYCAST,
+                "traverse_rays",
+                &TABLE_BINDINGS,
+            )?,
+            apply: k(&shaders::OCCUPANCY_RAYCAST, "apply_frame", &TABLE_BINDINGS)?,
+            insert_points: k(&shaders::VOXEL_HASH, "insert_points", &TABLE_BINDINGS)?,
+            accumulate_points: k(&shaders::VOXEL_HASH, "accumulate_points", &TABLE_BINDINGS)?,
+            rehash: k(
+                &shaders::MAP_REHASH,
+                "rehash",
+                &[
+                    Access::Uniform,
+                    Access::Read,
+                    Access::Read,
+                    Access::ReadWrite,
+                    Access::ReadWrite,
+                    Access::ReadWrite,
+                ],
+            )?,
+            gather: k(
+                &shaders::MAP_GATHER,
+                "gather",
+                &[
+                    Access::Uniform,
+                    Access::Read,
+                    Access::Read,
+                    Access::Read,
+                    Access::ReadWrite,
+                ],
+            )?,
+        };
+        let blocks = GpuTable::new(
+            ctx,
+            "blocks",
+            config.initial_blocks.next_power_of_two(),
+            VOXELS_PER_BLOCK as u32,
+        )?;
+        let points = GpuTable::new(
+            ctx,
+            "points",
+            config.initial_points.next_power_of_two(),
+            POINT_WORDS,
+        )?;
+        let map = Self {
+            config,
+            params: kernel::uniform_from(
+                ctx,
+                "map params",
+                &config.to_gpu(blocks.capacity, points.capacity, 0, 0, 1),
+            ),
+            blocks,
+            points,
+            kernels,
+            back_project: BackProjector::new(ctx)?,
+            frame_id: 0,
+            stats: MapStats::default(),
+            mirror: CpuVoxelMap::new(config)?,
+        };
+        map.check_memory(map.blocks.capacity, map.points.capacity)?;
+        Ok(map)
+    }
+
+    /// Current counters (slots, use, bytes).
+    pub fn stats(&self) -> MapStats {
+        MapStats {
+            block_slots: self.blocks.capacity,
+            point_slots: self.points.capacity,
+            gpu_bytes: GpuTable::bytes_for(self.blocks.capacity, self.blocks.words_per_slot)
+                + GpuTable::bytes_for(self.points.capacity, self.points.words_per_slot),
+            ..self.stats
+        }
+    }
+
+    fn check_memory(&self, block_cap: u32, point_cap: u32) -> Result<()> {
+        let bytes = GpuTable::bytes_for(block_cap, VOXELS_PER_BLOCK as u32)
+            + GpuTable::bytes_for(point_cap, POINT_WORDS);
+        if bytes > self.config.max_gpu_bytes {
+            return Err(Error::gpu(
+                "growing the voxel map",
+                format!(
+                    "{block_cap} block slots and {point_cap} point slots need {} MiB, over the {} MiB limit \
+                     (map.max_gpu_bytes); use a coarser voxel size or a smaller scene",
+                    bytes >> 20,
+                    self.config.max_gpu_bytes >> 20
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    fn grow_blocks(&mut self, ctx: &GpuContext) -> Result<()> {
+        let cap = self.blocks.capacity * 2;
+        self.check_memory(cap, self.points.capacity)?;
+        self.blocks =
+            self.blocks
+                .rehashed(ctx, &self.kernels.rehash, cap, self.config.max_probes)?;
+        self.stats.grows += 1;
+        Ok(())
+    }
+
+    fn grow_points(&mut self, ctx: &GpuContext) -> Result<()> {
+        let cap = self.points.capacity * 2;
+        self.check_memory(self.blocks.capacity, cap)?;
+        self.points =
+            self.points
+                .rehashed(ctx, &self.kernels.rehash, cap, self.config.max_probes)?;
+        self.stats.grows += 1;
+        Ok(())
+    }
+
+    /// Renders nothing: back-projects `frames` on the GPU and integrates them,
+    /// one frame at a time. `no_return_is_free`: depth 0 carves free space up
+    /// to the range (rendered frames) rather than being skipped (real sensors).
+    pub fn integrate_frames(
+        &mut self,
+        ctx: &GpuContext,
+        frames: &[DepthImage],
+        no_return_is_free: bool,
+    ) -> Result<()> {
+        for f in frames {
+            self.config.check_range(f.intrinsics.max_depth_m)?;
+        }
+        let (ends, n) = self
+            .back_project
+            .run_on_gpu(ctx, frames, no_return_is_free)?;
+        let origins: Vec<Vec3> = frames
+            .iter()
+            .map(|f| f.world_from_camera.w_axis.truncate())
+            .collect();
+        if frames.is_empty() {
+            return Ok(());
+        }
+        self.integrate_ends_buffer(ctx, &ends, n, &origins)
+    }
+
+    /// Integrates ray ends given on the CPU (`ends.len()` must be a multiple of `origins.len()`).
+    pub fn integrate_ray_ends(
+        &mut self,
+        ctx: &GpuContext,
+        ends: &[Vec4],
+        origins: &[Vec3],
+    ) -> Result<()> {
+        if origins.is_empty() {
+            return Ok(());
+        }
+        let raw: Vec<[f32; 4]> = ends.iter().map(|e| e.to_array()).collect();
+        let buf = kernel::storage_from(ctx, "ray ends", &raw)?;
+        self.integrate_ends_buffer(ctx, &buf, ends.len(), origins)
+    }
+
+    fn integrate_ends_buffer(
+        &mut self,
+        ctx: &GpuContext,
+        ends: &wgpu::Buffer,
+        n: usize,
+        origins: &[Vec3],
+    ) -> Result<()> {
+        if n % origins.len() != 0 {
+            return Err(Error::invalid(
+                "ray ends",
+                format!(
+                    "{n} ray ends do not split evenly into {} frames",
+                    origins.len()
+                ),
+            ));
+        }
+        if let Some(o) = origins.iter().find(|o| !o.is_finite()) {
+            return Err(Error::invalid(
+                "sensor origin",
+                format!("{o} is not finite"),
+            ));
+        }
+        let per_frame = n / origins.len();
+        let origin_buf = kernel::storage_from(
+            ctx,
+            "origins",
+            &origins
+                .iter()
+                .map(|o| o.extend(0.0).to_array())
+                .collect::<Vec<_>>(),
+        )?;
+        for f in 0..origins.len() {
+            self.integrate_one(
+                ctx,
+                ends,
+                &origin_buf,
+                f * per_frame,
+                (f + 1) * per_frame,
+                per_frame,
+            )?;
+        }
+        Ok(())
+    }
+
+    fn write_params(&self, ctx: &GpuContext, first: usize, end: usize, per_frame: usize) {
+        let mut p = self.config.to_gpu(
+            self.blocks.capacity,
+            self.points.capacity,
+            self.frame_id,
+            end as u32,
+            per_frame as u32,
+        );
+        p.first_ray = first as u32;
+        ctx.queue
+            .write_buffer(&self.params, 0, bytemuck::bytes_of(&p));
+    }
+
+    fn dispatch_rays(
+        &self,
+        ctx: &GpuContext,
+        kernel: &Kernel,
+        table: &GpuTable,
+        ends: &wgpu::Buffer,
+        origins: &wgpu::Buffer,
+        rays: usize,
+    ) {
+        let mut enc = kernel::encoder(ctx, kernel.name);
+        kernel.record(
+            ctx,
+            &mut enc,
+            &[
+                &self.params,
+                ends,
+                origins,
+                &table.keys,
+                &table.data,
+                &table.stamps,
+                &table.touched,
+                &table.counters,
+            ],
+            hash_table::grid_2d((rays as u32).div_ceil(64)),
+        );
+        ctx.queue.submit([enc.finish()]);
+    }
+
+    fn dispatch_slots(
+        &self,
+        ctx: &GpuContext,
+        kernel: &Kernel,
+        table: &GpuTable,
+        ends: &wgpu::Buffer,
+        origins: &wgpu::Buffer,
+        groups: [u32; 3],
+    ) {
+        let mut enc = kernel::encoder(ctx, kernel.name);
+        kernel.record(
+            ctx,
+            &mut enc,
+            &[
+                &self.params,
+                ends,
+                origins,
+                &table.keys,
+                &table.data,
+                &table.stamps,
+                &table.touched,
+                &table.counters,
+            ],
+            groups,
+        );
+        ctx.queue.submit([enc.finish()]);
+    }
+
+    fn integrate_one(
+        &mut self,
+        ctx: &GpuContext,
+        ends: &wgpu::Buffer,
+        origins: &wgpu::Buffer,
+        first: usize,
+        end: usize,
+        per_frame: usize,
+    ) -> Result<()> {
+        let max_load = self.config.max_load as f64;
+        // Grow before the frame when the tables are too full to probe well.
+        let used = self.blocks.read_counters(ctx)?[USED];
+        if used as f64 > max_load * self.blocks.capacity as f64 {
+            self.grow_blocks(ctx)?;
+        }
+        let used = self.points.read_counters(ctx)?[USED];
+        if used as f64 > max_load * self.points.capacity as f64 {
+            self.grow_points(ctx)?;
+        }
+        self.frame_id += 1;
+        let rays = end - first;
+
+        // Passes 1 and 2: idempotent, rerun after growth until nothing overflows.
+        let block_counts = loop {
+            self.write_params(ctx, first, end, per_frame);
+            self.blocks.reset_frame_counters(ctx);
+            self.dispatch_rays(
+                ctx,
+                &self.kernels.traverse,
+                &self.blocks,
+                ends,
+                origins,
+                rays,
+            );
+            let c = self.blocks.read_counters(ctx)?;
+            if c[OUT_OF_RANGE] > 0 {
+                return Err(Error::invalid(
+                    "ray ends",
+                    format!(
+                        "{} rays leave the map's representable range or exceed its ray length",
+                        c[OUT_OF_RANGE]
+                    ),
+                ));
+            }
+            if c[OVERFLOW] == 0 {
+                break c;
+            }
+            self.grow_blocks(ctx)?;
+            self.stats.reruns += 1;
+        };
+        let point_counts = loop {
+            self.write_params(ctx, first, end, per_frame);
+            self.points.reset_frame_counters(ctx);
+            self.dispatch_rays(
+                ctx,
+                &self.kernels.insert_points,
+                &self.points,
+                ends,
+                origins,
+                rays,
+            );
+            let c = self.points.read_counters(ctx)?;
+            if c[OVERFLOW] == 0 {
+                break c;
+            }
+            self.grow_points(ctx)?;
+            self.stats.reruns += 1;
+        };
+
+        // Passes 3 and 4: run exactly once per frame.
+        self.write_params(ctx, first, end, per_frame);
+        self.dispatch_slots(
+            ctx,
+            &self.kernels.apply,
+            &self.blocks,
+            ends,
+            origins,
+            hash_table::grid_2d(block_counts[TOUCHED]),
+        );
+        self.dispatch_rays(
+            ctx,
+            &self.kernels.accumulate_points,
+            &self.points,
+            ends,
+            origins,
+            rays,
+        );
+        let after = self.points.read_counters(ctx)?;
+        if after[OVERFLOW] != 0 {
+            return Err(Error::gpu(
+                "accumulating the point store",
+                "an inserted point was not found",
+            ));
+        }
+
+        // Pass 5: bring the touched slots into the CPU mirror.
+        let stride = VOXELS_PER_BLOCK + 2;
+        let gathered =
+            self.blocks
+                .gather_touched(ctx, &self.kernels.gather, block_counts[TOUCHED])?;
+        for rec in gathered.chunks_exact(stride) {
+            let b = unpack_key([rec[0], rec[1]]);
+            let mut words = Box::new([0u32; VOXELS_PER_BLOCK]);
+            words.copy_from_slice(&rec[2..]);
+            self.mirror.blocks.insert(b, words);
+        }
+        let stride = POINT_WORDS as usize + 2;
+        let gathered = self
+            .points
+            .gather_touched(ctx, &self.kernels.gather, after[TOUCHED])?;
+        for rec in gathered.chunks_exact(stride) {
+            let v: IVec3 = unpack_key([rec[0], rec[1]]);
+            self.mirror.points.insert(v, point_entry(&rec[2..]));
+        }
+        self.mirror.frames += 1;
+        self.stats.frames += 1;
+        self.stats.blocks_used = block_counts[USED];
+        self.stats.points_used = point_counts[USED];
+        Ok(())
+    }
+
+    /// The GPU buffers info-gain and query kernels read: (params, block keys, voxels).
+    pub(crate) fn block_buffers(&self) -> (&wgpu::Buffer, &wgpu::Buffer, &wgpu::Buffer) {
+        (&self.params, &self.blocks.keys, &self.blocks.data)
+    }
+
+    /// The parameter block for read-only kernels (no frame fields needed).
+    pub(crate) fn read_params(&self) -> crate::gpu::types::GpuMapParams {
+        self.config.to_gpu(
+            self.blocks.capacity,
+            self.points.capacity,
+            self.frame_id,
+            0,
+            1,
+        )
+    }
+
+    /// Reads every block slot back and rebuilds a map from it (slow; for tests and checks).
+    pub fn read_all(&self, ctx: &GpuContext) -> Result<CpuVoxelMap> {
+        let mut out = CpuVoxelMap::new(self.config)?;
+        let keys: Vec<u32> = kernel::submit_and_read(
+            ctx,
+            kernel::encoder(ctx, "read keys"),
+            &self.blocks.keys,
+            self.blocks.capacity as usize * 2,
+        )?;
+        let data: Vec<u32> = kernel::submit_and_read(
+            ctx,
+            kernel::encoder(ctx, "read voxels"),
+            &self.blocks.data,
+            self.blocks.capacity as usize * VOXELS_PER_BLOCK,
+        )?;
+        for s in 0..self.blocks.capacity as usize {
+            if keys[2 * s] == u32::MAX {
+                continue;
+            }
+            let mut words = Box::new([0u32; VOXELS_PER_BLOCK]);
+            words.copy_from_slice(&data[s * VOXELS_PER_BLOCK..(s + 1) * VOXELS_PER_BLOCK]);
+            out.blocks
+                .insert(unpack_key([keys[2 * s], keys[2 * s + 1]]), words);
+        }
+        let pw = POINT_WORDS as usize;
+        let keys: Vec<u32> = kernel::submit_and_read(
+            ctx,
+            kernel::encoder(ctx, "read keys"),
+            &self.points.keys,
+            self.points.capacity as usize * 2,
+        )?;
+        let data: Vec<u32> = kernel::submit_and_read(
+            ctx,
+            kernel::encoder(ctx, "read points"),
+            &self.points.data,
+            self.points.capacity as usize * pw,
+        )?;
+        for s in 0..self.points.capacity as usize {
+            if keys[2 * s] == u32::MAX {
+                continue;
+            }
+            out.points.insert(
+                unpack_key([keys[2 * s], keys[2 * s + 1]]),
+                point_entry(&data[s * pw..(s + 1) * pw]),
+            );
+        }
+        out.frames = self.mirror.frames;
+        Ok(out)
+    }
+}
+
+/// A point-store entry from its 7 data words.
+fn point_entry(d: &[u32]) -> PointEntry {
+    PointEntry {
+        offset_sum: [d[0], d[1], d[2]],
+        count: d[3],
+        origin_sum: [d[4] as i32, d[5] as i32, d[6] as i32],
+    }
+}

@@ -1,0 +1,211 @@
+//! occupancy_raycast.wgsl + voxel_hash.wgsl (the GPU map) against the CPU
+//! twin: identical voxel key sets and states, identical point-store sums,
+//! also across table growth.
+
+mod common;
+
+use glam::{Vec3, Vec4};
+use scage::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, VoxelState};
+use scage::scene::Scene;
+use scage::scene::bvh::FlatBvh;
+use scage::sensor::back_project::back_project_cpu;
+use scage::sensor::camera::{Intrinsics, Pose};
+use scage::sensor::depth_cpu::render_depth_cpu;
+
+/// Ray ends of a few rendered frames of `scene` (from its start poses, turning).
+pub fn frames_of(scene: &Scene, n: usize, k: &Intrinsics) -> (Vec<Vec4>, Vec<Vec3>) {
+    let bvh = FlatBvh::build(&scene.mesh).unwrap();
+    let poses: Vec<_> = (0..n)
+        .map(|i| {
+            let s = scene.start_poses[i % scene.start_poses.len()];
+            Pose::new(
+                s.position,
+                s.yaw_rad + i as f32 * 0.9,
+                0.2 * (i as f32).sin(),
+            )
+            .world_from_camera()
+        })
+        .collect();
+    let frames = render_depth_cpu(&bvh, k, &poses).unwrap();
+    let ends = back_project_cpu(&frames, true).unwrap();
+    (ends, poses.iter().map(|m| m.w_axis.truncate()).collect())
+}
+
+fn cpu_map(config: MapConfig, ends: &[Vec4], origins: &[Vec3]) -> CpuVoxelMap {
+    let mut map = CpuVoxelMap::new(config).unwrap();
+    let per = ends.len() / origins.len();
+    for (f, o) in origins.iter().enumerate() {
+        map.integrate_frame(&ends[f * per..(f + 1) * per], *o)
+            .unwrap();
+    }
+    map
+}
+
+fn assert_same_map(gpu: &CpuVoxelMap, cpu: &CpuVoxelMap) {
+    let (g, c) = (gpu.observed_voxels(), cpu.observed_voxels());
+    assert_eq!(g.len(), c.len(), "observed voxel counts differ");
+    assert!(g == c, "voxel states differ");
+    let mut gk: Vec<_> = gpu.points.iter().map(|(k, v)| (k.to_array(), *v)).collect();
+    let mut ck: Vec<_> = cpu.points.iter().map(|(k, v)| (k.to_array(), *v)).collect();
+    gk.sort_by_key(|(k, _)| *k);
+    ck.sort_by_key(|(k, _)| *k);
+    assert_eq!(gk.len(), ck.len(), "point store sizes differ");
+    if let Some((g, c)) = gk.iter().zip(&ck).find(|(g, c)| g != c) {
+        panic!("point stores differ: gpu {g:?} cpu {c:?}");
+    }
+    // Raw words too (log-odds values, not just states).
+    for (b, words) in &cpu.blocks {
+        let gw = gpu.blocks.get(b).expect("block missing on GPU");
+        assert_eq!(&gw[..], &words[..], "block {b} words differ");
+    }
+}
+
+#[test]
+fn gpu_map_equals_cpu_twin_exactly_including_growth() {
+    let ctx = common::gpu();
+    let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
+    let k = Intrinsics::from_fov(64, 48, 77.32f32.to_radians(), 5.0);
+    let (ends, origins) = frames_of(&scene, 4, &k);
+    // Tiny initial tables force several rehashes and reruns.
+    let config = MapConfig {
+        initial_blocks: 16,
+        initial_points: 16,
+        ..Default::default()
+    };
+    let mut gpu = GpuVoxelMap::new(&ctx, config).unwrap();
+    gpu.integrate_ray_ends(&ctx, &ends, &origins).unwrap();
+    let stats = gpu.stats();
+    assert!(stats.grows >= 4, "expected growth, got {stats:?}");
+    let cpu = cpu_map(config, &ends, &origins);
+    assert_same_map(&gpu.mirror, &cpu);
+    // The whole GPU table, read back, equals the mirror built from per-frame updates.
+    assert_same_map(&gpu.read_all(&ctx).unwrap(), &cpu);
+    let (free, occ) = cpu.counts();
+    assert!(free > 1000 && occ > 100, "free {free} occupied {occ}");
+    assert_eq!(stats.blocks_used as usize, cpu.blocks.len());
+    assert_eq!(stats.points_used as usize, cpu.points.len());
+}
+
+#[test]
+fn gpu_frame_integration_matches_cpu_on_rendered_depth() {
+    let ctx = common::gpu();
+    let scene = Scene::load("proc:default", &Default::default()).unwrap();
+    let k = Intrinsics::from_fov(48, 48, 77.32f32.to_radians(), 5.0);
+    let bvh = FlatBvh::build(&scene.mesh).unwrap();
+    let poses: Vec<_> = scene
+        .start_poses
+        .iter()
+        .map(|p| p.world_from_camera())
+        .collect();
+    let frames = render_depth_cpu(&bvh, &k, &poses).unwrap();
+    let mut gpu = GpuVoxelMap::new(&ctx, MapConfig::default()).unwrap();
+    // integrate_frames back-projects on the GPU; compare with the same on the CPU
+    // within one voxel boundary's worth of disagreement (float rounding of points).
+    gpu.integrate_frames(&ctx, &frames, true).unwrap();
+    let ends = back_project_cpu(&frames, true).unwrap();
+    let origins: Vec<Vec3> = poses.iter().map(|m| m.w_axis.truncate()).collect();
+    let cpu = cpu_map(MapConfig::default(), &ends, &origins);
+    let (g, c) = (gpu.mirror.observed_voxels(), cpu.observed_voxels());
+    let gs: std::collections::HashMap<_, _> = g.into_iter().collect();
+    let same = c.iter().filter(|(v, s)| gs.get(v) == Some(s)).count();
+    assert!(
+        same as f64 > 0.99 * c.len() as f64,
+        "{same} of {} voxels agree",
+        c.len()
+    );
+}
+
+#[test]
+fn occupied_wins_over_free_within_a_frame_and_log_odds_follow_octomap() {
+    let config = MapConfig::default();
+    let mut map = CpuVoxelMap::new(config).unwrap();
+    let origin = Vec3::new(0.01, 0.01, 0.01);
+    let target = Vec3::new(1.01, 0.01, 0.01);
+    // One ray ends at `target`, another passes through it to 2 m.
+    let ends = [target.extend(1.0), Vec3::new(2.01, 0.01, 0.01).extend(1.0)];
+    map.integrate_frame(&ends, origin).unwrap();
+    let v = map.voxel_at(target).unwrap();
+    assert_eq!(map.state(v), VoxelState::Occupied);
+    let l = scage::map::voxel::voxel_logodds(map.voxel_word(v));
+    assert_eq!(l, config.l_hit(), "one hit update, no miss");
+    // Repeated misses clamp at the minimum.
+    for _ in 0..20 {
+        map.integrate_frame(&[Vec3::new(2.01, 0.01, 0.01).extend(1.0)], origin)
+            .unwrap();
+    }
+    assert_eq!(
+        scage::map::voxel::voxel_logodds(map.voxel_word(v)),
+        config.l_min()
+    );
+    assert_eq!(map.state(v), VoxelState::Free);
+    // No-return rays carve free space up to the range end, which is free, not occupied.
+    let far = Vec3::new(0.01, 3.01, 0.01);
+    map.integrate_frame(&[far.extend(2.0)], origin).unwrap();
+    assert_eq!(map.state_at(far), VoxelState::Free);
+    assert_eq!(
+        map.state_at(Vec3::new(0.01, 3.2, 0.01)),
+        VoxelState::Unknown
+    );
+}
+
+#[test]
+fn bad_map_inputs_are_clear_errors() {
+    let ctx = common::gpu();
+    let e = MapConfig {
+        voxel_size_m: 0.0,
+        ..Default::default()
+    }
+    .validate()
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("voxel_size_m"), "{e}");
+    let e = MapConfig {
+        prob_hit: 0.3,
+        ..Default::default()
+    }
+    .validate()
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("prob_hit"), "{e}");
+    let mut map = CpuVoxelMap::new(MapConfig::default()).unwrap();
+    let e = map
+        .integrate_frame(&[Vec4::new(1.0, 0.0, 0.0, 1.0)], Vec3::NAN)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("origin"), "{e}");
+    let e = map
+        .integrate_frame(&[Vec4::new(1e7, 0.0, 0.0, 1.0)], Vec3::ZERO)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("range"), "{e}");
+    let mut gpu = GpuVoxelMap::new(&ctx, MapConfig::default()).unwrap();
+    let e = gpu
+        .integrate_ray_ends(&ctx, &[Vec4::new(1e7, 0.0, 0.0, 1.0)], &[Vec3::ZERO])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("range"), "{e}");
+    // NaN ray ends are skipped (w = 0 from back-projection), not errors.
+    map.integrate_frame(
+        &[Vec4::ZERO, Vec4::new(f32::NAN, 0.0, 0.0, 0.0)],
+        Vec3::ZERO,
+    )
+    .unwrap();
+    // A memory limit too small for the initial tables is refused up front.
+    let tight = MapConfig {
+        max_gpu_bytes: 1 << 20,
+        ..Default::default()
+    };
+    let e = GpuVoxelMap::new(&ctx, tight)
+        .err()
+        .expect("should refuse")
+        .to_string();
+    assert!(e.contains("max_gpu_bytes"), "{e}");
+    assert!(MapConfig::default().check_range(0.0).is_err());
+    assert!(
+        MapConfig::default()
+            .check_range(100.0)
+            .unwrap_err()
+            .to_string()
+            .contains("voxels")
+    );
+}
