@@ -3,8 +3,9 @@
 // One invocation per (pose, ray). A ray walks the exact voxel DDA from the
 // camera to max depth and stops at the first occupied voxel; every unknown
 // voxel it passes counts once (`count`) and adds ω·d²·s (`weight`): ω the
-// ray's solid angle, d the voxel's distance from the camera voxel and s the
-// ray length per visited voxel, all in voxel units. Summed over a pose's
+// ray's solid angle (cos³θ / (fx·fy) for a pixel θ off axis), d the voxel's
+// distance from the camera voxel and s the ray length per visited voxel, in
+// voxel units. Summed over a pose's
 // rays, weight × voxel³ estimates the unknown volume (m³) in the frustum
 // without counting a voxel once per ray that crosses it near the camera.
 // CPU twin: info_gain_cpu (src/map/info_gain.rs).
@@ -42,6 +43,8 @@ fn info_gain(@builtin(global_invocation_id) gid: vec3<u32>) {
         (f32(gid.y) + 0.5 - gain.cy) / gain.fy,
         1.0,
     );
+    let inv_len = inverseSqrt(dot(dir_cam, dir_cam));
+    let omega = gain.ray_solid_angle * inv_len * inv_len * inv_len;
     let origin = pose[3].xyz;
     let end = origin + (pose * vec4<f32>(dir_cam, 0.0)).xyz * gain.max_depth_m;
     var qa: vec3<i32>;
@@ -80,7 +83,7 @@ fn info_gain(@builtin(global_invocation_id) gid: vec3<u32>) {
         if state == STATE_UNKNOWN {
             let d = dda.v - v0;
             count += 1u;
-            weight += gain.ray_solid_angle * f32(dot(d, d)) * per_visit;
+            weight += omega * f32(dot(d, d)) * per_visit;
         }
         if dda_done(dda) {
             break;

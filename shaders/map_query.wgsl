@@ -66,24 +66,25 @@ fn scan_ball(q: vec3<i32>, r: u32, want_free: bool) -> u32 {
 }
 
 @compute @workgroup_size(64, 1, 1)
-fn map_query(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= arrayLength(&queries) {
+fn map_query(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = gid.x + gid.y * groups.x * 64u;
+    if i >= arrayLength(&queries) {
         return;
     }
-    let query = queries[gid.x];
+    let query = queries[i];
     var qa: vec3<i32>;
     var qb: vec3<i32>;
     if !to_fixed(query.a.xyz, map, &qa) || !to_fixed(query.b.xyz, map, &qb) {
         // Out of the map's range: nothing is known there.
-        answers[gid.x] = select(0u, NO_OCCUPIED, query.kind == 3u);
+        answers[i] = select(0u, NO_OCCUPIED, query.kind == 3u);
         return;
     }
     switch query.kind {
         case 0u: {
-            answers[gid.x] = state_at(qa >> vec3<u32>(4u));
+            answers[i] = state_at(qa >> vec3<u32>(4u));
         }
         case 1u: {
-            answers[gid.x] = scan_ball(qa, query.radius_fixed, true);
+            answers[i] = scan_ball(qa, query.radius_fixed, true);
         }
         case 2u: {
             let allow_unknown = (query.flags & 1u) != 0u;
@@ -100,10 +101,10 @@ fn map_query(@builtin(global_invocation_id) gid: vec3<u32>) {
                 }
                 dda_step(&dda);
             }
-            answers[gid.x] = ok;
+            answers[i] = ok;
         }
         default: {
-            answers[gid.x] = scan_ball(qa, query.radius_fixed, false);
+            answers[i] = scan_ball(qa, query.radius_fixed, false);
         }
     }
 }

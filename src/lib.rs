@@ -19,6 +19,7 @@
 //! z forward; matrices are named `target_from_source` (`world_from_camera`).
 
 pub mod error;
+pub mod eval;
 pub mod export;
 pub mod gpu;
 pub mod jobs;

@@ -292,6 +292,20 @@ fn gltf_with_external_bin_resolves_relative_to_the_file() {
     // From bytes, with no folder to resolve against, it is an error rather than a file read.
     let e = err(&serde_json::to_vec(&json).unwrap(), MeshFormat::Gltf);
     assert!(e.contains("buffers"), "{e}");
+    // Absolute paths and other schemes are refused; a bad percent-escape is an error.
+    for uri in [
+        "/etc/passwd",
+        "file:///etc/passwd",
+        "https://example.com/b.bin",
+        "%FF%FE.bin",
+    ] {
+        json["buffers"][0]["uri"] = serde_json::json!(uri);
+        std::fs::write(&path, serde_json::to_vec(&json).unwrap()).unwrap();
+        let e = load_mesh(&path, &LoadOptions::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("glTF buffer 0"), "{uri}: {e}");
+    }
 }
 
 /// Inputs that once crashed a loader (found by `cargo fuzz`): each must now be

@@ -82,7 +82,7 @@ struct GainParams {
     // rays end at this z-depth, metres
     max_depth_m: f32,
     pose_count: u32,
-    // solid angle of one ray, steradians
+    // 1 / (fx * fy): solid angle of the central ray's pixel, steradians
     ray_solid_angle: f32,
     _pad0: u32,
     _pad1: u32,

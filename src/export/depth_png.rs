@@ -3,23 +3,9 @@
 
 use std::path::Path;
 
-use super::write_atomic;
+use super::{encode_png, write_atomic};
 use crate::error::{Error, Result};
 use crate::sensor::depth::DepthImage;
-
-fn encode_png(
-    width: u32,
-    height: u32,
-    color: image::ExtendedColorType,
-    data: &[u8],
-) -> Result<Vec<u8>> {
-    use image::ImageEncoder;
-    let mut out = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut out)
-        .write_image(data, width, height, color)
-        .map_err(|e| Error::invalid("png", e.to_string()))?;
-    Ok(out)
-}
 
 /// Depth in millimetres, saturated to 65535 mm; invalid pixels 0.
 pub fn depth_to_mm(frame: &DepthImage) -> Vec<u16> {

@@ -23,3 +23,26 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }
+
+/// PNG bytes of an 8-bit RGB or 16-bit grayscale image (native-endian samples).
+pub fn encode_png(
+    width: u32,
+    height: u32,
+    color: image::ExtendedColorType,
+    data: &[u8],
+) -> Result<Vec<u8>> {
+    use image::ImageEncoder;
+    let mut out = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut out)
+        .write_image(data, width, height, color)
+        .map_err(|e| Error::invalid("png", e.to_string()))?;
+    Ok(out)
+}
+
+/// Writes an 8-bit RGB image (rows top to bottom) as PNG.
+pub fn write_rgb_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+    write_atomic(
+        path,
+        &encode_png(width, height, image::ExtendedColorType::Rgb8, rgb)?,
+    )
+}

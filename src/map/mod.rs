@@ -4,7 +4,10 @@
 
 pub mod config;
 pub mod dda;
+pub mod export;
 pub mod hash_table;
+pub mod info_gain;
+pub mod query;
 pub mod voxel;
 pub mod voxel_map;
 pub mod voxel_map_cpu;

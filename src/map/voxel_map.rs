@@ -236,7 +236,7 @@ impl GpuVoxelMap {
         n: usize,
         origins: &[Vec3],
     ) -> Result<()> {
-        if n % origins.len() != 0 {
+        if !n.is_multiple_of(origins.len()) {
             return Err(Error::invalid(
                 "ray ends",
                 format!(

@@ -252,10 +252,11 @@ impl CpuVoxelMap {
             .blocks
             .iter()
             .flat_map(|(b, words)| {
-                words.iter().enumerate().filter_map(move |(i, &w)| {
-                    (w & VOXEL_OBSERVED != 0)
-                        .then(|| (voxel_of_local(*b, i), voxel_state(w, l_occ)))
-                })
+                words
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, w)| **w & VOXEL_OBSERVED != 0)
+                    .map(move |(i, &w)| (voxel_of_local(*b, i), voxel_state(w, l_occ)))
             })
             .collect();
         out.sort_by_key(|(v, _)| (v.z, v.y, v.x));

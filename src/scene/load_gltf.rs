@@ -109,8 +109,7 @@ pub fn parse(bytes: &[u8], origin: &Path, base_dir: Option<&Path>) -> Result<Tri
         }
     }
     let document = gltf::Document::from_json(root).map_err(|e| fail("invalid glTF", &e))?;
-    let buffers = gltf::import_buffers(&document, base_dir, blob)
-        .map_err(|e| fail("reading glTF buffers", &e))?;
+    let buffers = read_buffers(&document, base_dir, blob, origin)?;
 
     let mut mesh = TriangleMesh::default();
     let scene = document
@@ -135,7 +134,7 @@ pub fn parse(bytes: &[u8], origin: &Path, base_dir: Option<&Path>) -> Result<Tri
 fn add_node(
     node: &gltf::Node,
     parent: Mat4,
-    buffers: &[gltf::buffer::Data],
+    buffers: &[Vec<u8>],
     out: &mut TriangleMesh,
     origin: &Path,
     depth: usize,
@@ -159,7 +158,7 @@ fn add_node(
 fn add_mesh(
     m: &gltf::Mesh,
     world: Mat4,
-    buffers: &[gltf::buffer::Data],
+    buffers: &[Vec<u8>],
     out: &mut TriangleMesh,
     origin: &Path,
 ) -> Result<()> {
@@ -238,7 +237,7 @@ fn add_mesh(
 /// with every offset and length checked against the buffers.
 fn read_accessor(
     acc: &gltf::Accessor,
-    buffers: &[gltf::buffer::Data],
+    buffers: &[Vec<u8>],
     origin: &Path,
     what: &str,
 ) -> Result<Vec<f64>> {
@@ -311,6 +310,81 @@ fn read_accessor(
             };
             out.push(v);
         }
+    }
+    Ok(out)
+}
+
+/// The bytes of every buffer: the GLB binary chunk, a base64 `data:` URI, or
+/// a file relative to the glTF file (`base_dir`). Other schemes and absolute
+/// paths are refused. (Written here rather than using gltf's importer, whose
+/// URI decoding panics on malformed input, found by fuzzing.)
+fn read_buffers(
+    document: &gltf::Document,
+    base_dir: Option<&Path>,
+    mut blob: Option<Vec<u8>>,
+    origin: &Path,
+) -> Result<Vec<Vec<u8>>> {
+    use base64::Engine;
+    let mut out = Vec::new();
+    for buffer in document.buffers() {
+        let what = format!("glTF buffer {}", buffer.index());
+        let data = match buffer.source() {
+            gltf::buffer::Source::Bin => blob.take().ok_or_else(|| {
+                Error::mesh(
+                    origin,
+                    format!("{what} refers to a missing GLB binary chunk"),
+                )
+            })?,
+            gltf::buffer::Source::Uri(uri) => {
+                if let Some(rest) = uri.strip_prefix("data:") {
+                    let Some((_, b64)) = rest.split_once(";base64,") else {
+                        return Err(Error::mesh(
+                            origin,
+                            format!("{what}: data URI is not base64"),
+                        ));
+                    };
+                    base64::engine::general_purpose::STANDARD
+                        .decode(b64)
+                        .map_err(|e| {
+                            Error::mesh(origin, format!("{what}: bad base64 data URI: {e}"))
+                        })?
+                } else {
+                    let rel = urlencoding::decode(uri).map_err(|e| {
+                        Error::mesh(origin, format!("{what}: bad URI {uri:?}: {e}"))
+                    })?;
+                    let rel = Path::new(rel.as_ref());
+                    if uri.contains(':') || rel.is_absolute() {
+                        return Err(Error::mesh(
+                            origin,
+                            format!(
+                                "{what}: URI {uri:?} must be a relative file path or a data URI"
+                            ),
+                        ));
+                    }
+                    let Some(dir) = base_dir else {
+                        return Err(Error::mesh(
+                            origin,
+                            format!(
+                                "{what} refers to an external file {uri:?}, but the glTF was given as bytes with no folder to resolve buffers against"
+                            ),
+                        ));
+                    };
+                    let path = dir.join(rel);
+                    std::fs::read(&path).map_err(|e| Error::io(&path, e))?
+                }
+            }
+        };
+        if data.len() < buffer.length() {
+            return Err(Error::mesh(
+                origin,
+                format!(
+                    "{what} declares {} bytes but holds {}",
+                    buffer.length(),
+                    data.len()
+                ),
+            ));
+        }
+        out.push(data);
     }
     Ok(out)
 }

@@ -1,0 +1,253 @@
+//! Ground truth for the metrics, computed from the scene mesh:
+//!
+//! - **GT free space**: the explorable bounds are voxelised at the map's voxel
+//!   size on the map's grid (voxel `v` spans `[v·s, (v+1)·s)`). Voxels
+//!   intersected by a triangle (exact triangle–box overlap) are surface; the
+//!   free space is every non-surface voxel 6-connected to a start pose, so
+//!   the inside of walls and closed furniture and anything outside the
+//!   building never count.
+//! - **GT surface**: points sampled uniformly by area on the mesh, keeping
+//!   only those on the observable surface (a GT free voxel next to the
+//!   sample's voxel), so faces buried inside walls or under objects do not count.
+
+use std::collections::VecDeque;
+
+use glam::{IVec3, UVec3, Vec3};
+
+use crate::error::{Error, Result};
+use crate::scene::Scene;
+use crate::scene::mesh::Aabb;
+
+/// Surface samples per square metre of mesh before the observability filter.
+pub const SURFACE_SAMPLES_PER_M2: f32 = 2000.0;
+
+/// GT free-space grid and observable surface samples of a scene.
+#[derive(Clone, Debug)]
+pub struct GroundTruth {
+    pub voxel_size_m: f32,
+    /// Voxel coordinate of the grid's first cell.
+    pub origin: IVec3,
+    pub dims: UVec3,
+    /// One flag per grid cell (x fastest): reachable free space.
+    pub free: Vec<bool>,
+    pub surface: Vec<bool>,
+    pub free_count: usize,
+    /// Observable surface samples, world frame.
+    pub surface_points: Vec<Vec3>,
+}
+
+impl GroundTruth {
+    /// Builds the ground truth inside `scene.explore_bounds`, seeded from the
+    /// start poses (or the default pose). Deterministic for a given `seed`.
+    pub fn build(scene: &Scene, voxel_size_m: f32, seed: u64) -> Result<Self> {
+        let b = scene.explore_bounds;
+        let origin = (b.min / voxel_size_m).floor().as_ivec3();
+        let hi = (b.max / voxel_size_m).ceil().as_ivec3();
+        let dims = (hi - origin).max(IVec3::ONE).as_uvec3();
+        let cells = dims.x as u64 * dims.y as u64 * dims.z as u64;
+        if cells > 400_000_000 {
+            return Err(Error::invalid(
+                "ground truth",
+                format!("{cells} voxels of {voxel_size_m} m in the explore bounds; too large"),
+            ));
+        }
+        let mut gt = GroundTruth {
+            voxel_size_m,
+            origin,
+            dims,
+            free: vec![false; cells as usize],
+            surface: vec![false; cells as usize],
+            free_count: 0,
+            surface_points: Vec::new(),
+        };
+        for i in 0..scene.mesh.triangles.len() {
+            gt.mark_triangle(scene.mesh.corners(i));
+        }
+        let seeds: Vec<Vec3> = if scene.start_poses.is_empty() {
+            vec![scene.default_pose().position]
+        } else {
+            scene.start_poses.iter().map(|p| p.position).collect()
+        };
+        gt.flood(&seeds)?;
+        let n = (scene.stats.surface_area_m2 as f32 * SURFACE_SAMPLES_PER_M2) as usize;
+        gt.surface_points = scene
+            .mesh
+            .sample_surface(n.clamp(1000, 4_000_000), seed)
+            .into_iter()
+            .filter(|p| gt.is_observable(*p))
+            .collect();
+        Ok(gt)
+    }
+
+    /// Grid index of voxel `v`, if inside the grid.
+    pub fn index(&self, v: IVec3) -> Option<usize> {
+        let l = v - self.origin;
+        if l.cmplt(IVec3::ZERO).any() || l.cmpge(self.dims.as_ivec3()).any() {
+            return None;
+        }
+        let l = l.as_uvec3();
+        Some((l.x + self.dims.x * (l.y + self.dims.y * l.z)) as usize)
+    }
+
+    fn voxel_of_index(&self, i: usize) -> IVec3 {
+        let i = i as u32;
+        let x = i % self.dims.x;
+        let y = (i / self.dims.x) % self.dims.y;
+        let z = i / (self.dims.x * self.dims.y);
+        self.origin + UVec3::new(x, y, z).as_ivec3()
+    }
+
+    /// Every GT free voxel's coordinate.
+    pub fn free_voxels(&self) -> impl Iterator<Item = IVec3> + '_ {
+        self.free
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| **f)
+            .map(|(i, _)| self.voxel_of_index(i))
+    }
+
+    /// GT free volume, m³.
+    pub fn free_volume_m3(&self) -> f64 {
+        self.free_count as f64 * (self.voxel_size_m as f64).powi(3)
+    }
+
+    fn mark_triangle(&mut self, tri: [Vec3; 3]) {
+        let s = self.voxel_size_m;
+        let mut bb = Aabb::EMPTY;
+        for p in tri {
+            bb.grow(p);
+        }
+        // One voxel of slack: a face exactly on a voxel boundary touches both sides,
+        // and floor(p / s) can round to either; the overlap test decides.
+        let lo = ((bb.min / s).floor().as_ivec3() - IVec3::ONE).max(self.origin);
+        let hi = ((bb.max / s).floor().as_ivec3() + IVec3::ONE)
+            .min(self.origin + self.dims.as_ivec3() - IVec3::ONE);
+        for z in lo.z..=hi.z {
+            for y in lo.y..=hi.y {
+                for x in lo.x..=hi.x {
+                    let v = IVec3::new(x, y, z);
+                    let center = (v.as_vec3() + 0.5) * s;
+                    if triangle_box_overlap(tri, center, Vec3::splat(0.5 * s))
+                        && let Some(i) = self.index(v)
+                    {
+                        self.surface[i] = true;
+                    }
+                }
+            }
+        }
+    }
+
+    fn flood(&mut self, seeds: &[Vec3]) -> Result<()> {
+        let mut queue = VecDeque::new();
+        for p in seeds {
+            let v = (*p / self.voxel_size_m).floor().as_ivec3();
+            let i = self.index(v).ok_or_else(|| {
+                Error::invalid(
+                    "ground truth",
+                    format!("start position {p} is outside the explore bounds"),
+                )
+            })?;
+            if self.surface[i] {
+                return Err(Error::invalid(
+                    "ground truth",
+                    format!("start position {p} lies on the scene's surface"),
+                ));
+            }
+            if !self.free[i] {
+                self.free[i] = true;
+                queue.push_back(v);
+            }
+        }
+        const N6: [IVec3; 6] = [
+            IVec3::X,
+            IVec3::NEG_X,
+            IVec3::Y,
+            IVec3::NEG_Y,
+            IVec3::Z,
+            IVec3::NEG_Z,
+        ];
+        while let Some(v) = queue.pop_front() {
+            for d in N6 {
+                let n = v + d;
+                if let Some(i) = self.index(n)
+                    && !self.free[i]
+                    && !self.surface[i]
+                {
+                    self.free[i] = true;
+                    queue.push_back(n);
+                }
+            }
+        }
+        self.free_count = self.free.iter().filter(|f| **f).count();
+        Ok(())
+    }
+
+    /// True if a GT free voxel lies next to `p`'s voxel: its 26-neighbourhood,
+    /// or two voxels away along an axis (faces mark the voxels on both sides,
+    /// so free space can start two voxels from a face).
+    fn is_observable(&self, p: Vec3) -> bool {
+        let v = (p / self.voxel_size_m).floor().as_ivec3();
+        let free_at = |d: IVec3| self.index(v + d).is_some_and(|i| self.free[i]);
+        if [
+            IVec3::X,
+            IVec3::NEG_X,
+            IVec3::Y,
+            IVec3::NEG_Y,
+            IVec3::Z,
+            IVec3::NEG_Z,
+        ]
+        .iter()
+        .any(|d| free_at(*d * 2))
+        {
+            return true;
+        }
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    if let Some(i) = self.index(v + IVec3::new(dx, dy, dz))
+                        && self.free[i]
+                    {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
+/// Triangle / axis-aligned box overlap (separating axis test, Akenine-Möller).
+pub fn triangle_box_overlap(tri: [Vec3; 3], center: Vec3, half: Vec3) -> bool {
+    let v = [tri[0] - center, tri[1] - center, tri[2] - center];
+    let e = [v[1] - v[0], v[2] - v[1], v[0] - v[2]];
+    // 9 edge-cross-axis tests.
+    for edge in e {
+        for axis in [Vec3::X, Vec3::Y, Vec3::Z] {
+            let a = axis.cross(edge);
+            if a.length_squared() < 1e-20 {
+                continue;
+            }
+            let p = [a.dot(v[0]), a.dot(v[1]), a.dot(v[2])];
+            let r = half.x * a.x.abs() + half.y * a.y.abs() + half.z * a.z.abs();
+            let (mn, mx) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+            if mn > r || mx < -r {
+                return false;
+            }
+        }
+    }
+    // Box face normals.
+    for k in 0..3 {
+        let (mn, mx) = (
+            v[0][k].min(v[1][k]).min(v[2][k]),
+            v[0][k].max(v[1][k]).max(v[2][k]),
+        );
+        if mn > half[k] || mx < -half[k] {
+            return false;
+        }
+    }
+    // Triangle normal.
+    let n = e[0].cross(e[1]);
+    let d = n.dot(v[0]);
+    let r = half.x * n.x.abs() + half.y * n.y.abs() + half.z * n.z.abs();
+    d.abs() <= r
+}

@@ -1,0 +1,94 @@
+//! Exploration metrics.
+//!
+//! - **Coverage** (FrontierNet protocol): the fraction of GT free-space
+//!   voxels (see [`GroundTruth`]) that the map has observed (free or
+//!   occupied), on the same voxel grid.
+//! - **Chamfer distance** between the reconstruction (P̃) and the observable
+//!   GT surface samples: accuracy = mean over reconstructed points of the
+//!   squared distance to the nearest GT sample, completeness = the same from
+//!   GT to reconstruction; Chamfer = accuracy + completeness, in m² (reported
+//!   ×10⁻³ as in the paper). Also the fraction of GT samples within 5 cm of
+//!   the reconstruction (recall) and of reconstructed points within 5 cm of
+//!   GT (precision).
+
+use glam::Vec3;
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+
+use super::ground_truth::GroundTruth;
+use crate::map::{CpuVoxelMap, VoxelState};
+
+/// Fraction of GT free voxels the map has observed.
+pub fn coverage(gt: &GroundTruth, map: &CpuVoxelMap) -> f64 {
+    if gt.free_count == 0 {
+        return 0.0;
+    }
+    let seen = gt
+        .free_voxels()
+        .filter(|v| map.state(*v) != VoxelState::Unknown)
+        .count();
+    seen as f64 / gt.free_count as f64
+}
+
+/// Chamfer and related surface metrics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct SurfaceMetrics {
+    pub accuracy_m2: f64,
+    pub completeness_m2: f64,
+    pub chamfer_m2: f64,
+    /// `chamfer_m2 × 10³`, the paper's unit.
+    pub chamfer_e3: f64,
+    pub recall_5cm: f64,
+    pub precision_5cm: f64,
+    pub reconstruction_points: usize,
+    pub gt_points: usize,
+}
+
+fn mean_sq_nearest(from: &[Vec3], to: &ImmutableKdTree<f32, 3>, within: f32) -> (f64, f64) {
+    let within2 = within * within;
+    let mut sum = 0.0f64;
+    let mut close = 0usize;
+    for p in from {
+        let d2 = to
+            .query(&p.to_array())
+            .nearest_one::<SquaredEuclidean<f32>>()
+            .execute()
+            .distance;
+        sum += d2 as f64;
+        close += (d2 <= within2) as usize;
+    }
+    let n = from.len().max(1) as f64;
+    (sum / n, close as f64 / n)
+}
+
+/// Surface metrics of `reconstruction` against `gt` samples. With an empty
+/// reconstruction, completeness is the mean squared distance to nothing:
+/// reported as infinity (and recall 0).
+pub fn surface_metrics(reconstruction: &[Vec3], gt: &[Vec3]) -> SurfaceMetrics {
+    let arrays = |v: &[Vec3]| v.iter().map(|p| p.to_array()).collect::<Vec<[f32; 3]>>();
+    if reconstruction.is_empty() || gt.is_empty() {
+        return SurfaceMetrics {
+            accuracy_m2: f64::INFINITY,
+            completeness_m2: f64::INFINITY,
+            chamfer_m2: f64::INFINITY,
+            chamfer_e3: f64::INFINITY,
+            reconstruction_points: reconstruction.len(),
+            gt_points: gt.len(),
+            ..Default::default()
+        };
+    }
+    let gt_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arrays(gt)).expect("non-empty");
+    let rec_tree =
+        ImmutableKdTree::<f32, 3>::new_from_slice(&arrays(reconstruction)).expect("non-empty");
+    let (accuracy, precision) = mean_sq_nearest(reconstruction, &gt_tree, 0.05);
+    let (completeness, recall) = mean_sq_nearest(gt, &rec_tree, 0.05);
+    SurfaceMetrics {
+        accuracy_m2: accuracy,
+        completeness_m2: completeness,
+        chamfer_m2: accuracy + completeness,
+        chamfer_e3: 1e3 * (accuracy + completeness),
+        recall_5cm: recall,
+        precision_5cm: precision,
+        reconstruction_points: reconstruction.len(),
+        gt_points: gt.len(),
+    }
+}

@@ -1,0 +1,4 @@
+//! Evaluation: ground truth from the scene mesh, coverage and Chamfer metrics.
+
+pub mod ground_truth;
+pub mod metrics;

@@ -1,0 +1,211 @@
+//! Map outputs: occupied voxel centres and P̃ as PLY, OctoMap's `.bt` binary
+//! format (opens in octovis and OctoMap tools), and a top-down PNG.
+
+use std::path::Path;
+
+use glam::{IVec3, Vec3};
+
+use super::voxel::VoxelState;
+use super::voxel_map_cpu::CpuVoxelMap;
+use crate::error::{Error, Result};
+use crate::export::{ply::write_points_ply, write_atomic};
+use crate::scene::mesh::Aabb;
+
+/// Writes the centres of occupied voxels as a PLY point cloud.
+pub fn write_occupied_ply(path: &Path, map: &CpuVoxelMap) -> Result<()> {
+    let pts: Vec<Vec3> = map
+        .observed_voxels()
+        .into_iter()
+        .filter(|(_, s)| *s == VoxelState::Occupied)
+        .map(|(v, _)| map.voxel_center(v))
+        .collect();
+    write_points_ply(path, &pts, None)
+}
+
+/// Writes P̃ (one mean point per voxel), optionally coloured per point.
+pub fn write_point_store_ply(
+    path: &Path,
+    map: &CpuVoxelMap,
+    colors: Option<&[[u8; 3]]>,
+) -> Result<()> {
+    let pts: Vec<Vec3> = map.surface_points().iter().map(|p| p.position).collect();
+    write_points_ply(path, &pts, colors)
+}
+
+/// OctoMap's tree depth and key offset (`tree_max_val`).
+const TREE_DEPTH: u32 = 16;
+const KEY_OFFSET: i32 = 1 << 15;
+
+#[derive(Default)]
+struct OcNode {
+    children: [Option<Box<OcNode>>; 8],
+    /// For leaves: occupied (true) or free.
+    occupied: bool,
+}
+
+impl OcNode {
+    fn has_children(&self) -> bool {
+        self.children.iter().any(|c| c.is_some())
+    }
+    fn count(&self) -> usize {
+        1 + self
+            .children
+            .iter()
+            .flatten()
+            .map(|c| c.count())
+            .sum::<usize>()
+    }
+}
+
+/// Builds the octree OctoMap would hold (no pruning) and serialises it in
+/// the `.bt` format: a text header, then per inner node two bytes of 2-bit
+/// child codes (children 0–3, 4–7; 01 occupied leaf, 10 free leaf, 11 inner,
+/// 00 absent) followed by its inner children, depth first.
+pub fn octomap_bt_bytes(map: &CpuVoxelMap) -> Result<Vec<u8>> {
+    let mut root = OcNode::default();
+    for (v, state) in map.observed_voxels() {
+        let key = v + IVec3::splat(KEY_OFFSET);
+        if key.cmplt(IVec3::ZERO).any() || key.cmpge(IVec3::splat(1 << 16)).any() {
+            return Err(Error::invalid(
+                "octomap export",
+                format!("voxel {v} is outside OctoMap's ±32768-voxel key range"),
+            ));
+        }
+        let mut node = &mut root;
+        for depth in 0..TREE_DEPTH {
+            let bit = TREE_DEPTH - 1 - depth;
+            let idx =
+                ((key.x >> bit) & 1) | (((key.y >> bit) & 1) << 1) | (((key.z >> bit) & 1) << 2);
+            node = node.children[idx as usize].get_or_insert_with(Default::default);
+        }
+        node.occupied = state == VoxelState::Occupied;
+    }
+    let size = if root.has_children() { root.count() } else { 0 };
+    let mut out = format!(
+        "# Octomap OcTree binary file\n# (written by scage)\nid OcTree\nsize {size}\nres {}\ndata\n",
+        map.voxel_size()
+    )
+    .into_bytes();
+    if size > 0 {
+        write_bt_node(&root, &mut out);
+    }
+    Ok(out)
+}
+
+fn write_bt_node(node: &OcNode, out: &mut Vec<u8>) {
+    let mut bits = [0u8; 2];
+    for (i, child) in node.children.iter().enumerate() {
+        let code: u8 = match child {
+            None => 0b00,
+            Some(c) if c.has_children() => 0b11,
+            Some(c) if c.occupied => 0b10, // bit i*2 = 0, bit i*2+1 = 1  → "01" in OctoMap's notation
+            Some(_) => 0b01,               // bit i*2 = 1, bit i*2+1 = 0  → "10" (free)
+        };
+        let (byte, slot) = (i / 4, i % 4);
+        bits[byte] |= code << (2 * slot);
+    }
+    out.extend_from_slice(&bits);
+    for c in node.children.iter().flatten() {
+        if c.has_children() {
+            write_bt_node(c, out);
+        }
+    }
+}
+
+/// Writes the map as an OctoMap `.bt` file.
+pub fn write_octomap_bt(path: &Path, map: &CpuVoxelMap) -> Result<()> {
+    write_atomic(path, &octomap_bt_bytes(map)?)
+}
+
+/// Parses a `.bt` file back into (voxel, occupied) leaves at full depth
+/// (for round-trip tests; pruned inner leaves are not expanded).
+pub fn parse_octomap_bt(bytes: &[u8]) -> Result<(f32, Vec<(IVec3, bool)>)> {
+    let bad = |m: &str| Error::invalid("octomap .bt", m.to_string());
+    let data_at = bytes
+        .windows(5)
+        .position(|w| w == b"data\n")
+        .ok_or_else(|| bad("no 'data' line"))?;
+    let header = std::str::from_utf8(&bytes[..data_at]).map_err(|_| bad("header is not text"))?;
+    let res: f32 = header
+        .lines()
+        .find_map(|l| l.strip_prefix("res "))
+        .and_then(|r| r.trim().parse().ok())
+        .ok_or_else(|| bad("no 'res' line"))?;
+    let mut leaves = Vec::new();
+    let mut pos = data_at + 5;
+    if pos < bytes.len() {
+        read_bt_node(bytes, &mut pos, IVec3::ZERO, 0, &mut leaves)
+            .ok_or_else(|| bad("truncated data"))?;
+    }
+    Ok((res, leaves))
+}
+
+fn read_bt_node(
+    bytes: &[u8],
+    pos: &mut usize,
+    key: IVec3,
+    depth: u32,
+    out: &mut Vec<(IVec3, bool)>,
+) -> Option<()> {
+    let b = [*bytes.get(*pos)?, *bytes.get(*pos + 1)?];
+    *pos += 2;
+    let bit = TREE_DEPTH - 1 - depth;
+    for i in 0..8 {
+        let code = (b[i / 4] >> (2 * (i % 4))) & 0b11;
+        let child = key
+            | IVec3::new(
+                ((i & 1) as i32) << bit,
+                (((i >> 1) & 1) as i32) << bit,
+                (((i >> 2) & 1) as i32) << bit,
+            );
+        match code {
+            0b11 => read_bt_node(bytes, pos, child, depth + 1, out)?,
+            0b10 | 0b01 if depth + 1 == TREE_DEPTH => {
+                out.push((child - IVec3::splat(KEY_OFFSET), code == 0b10))
+            }
+            _ => {}
+        }
+    }
+    Some(())
+}
+
+/// Top-down image of the map over `bounds` (x right, y up in the image):
+/// per column within `z_band`, black if any voxel is occupied, white if any is
+/// free, grey if all unknown. One pixel per voxel. Returns RGB rows.
+pub fn top_down_rgb(map: &CpuVoxelMap, bounds: &Aabb, z_band: (f32, f32)) -> (u32, u32, Vec<u8>) {
+    let s = map.voxel_size();
+    let lo = (bounds.min / s).floor().as_ivec3();
+    let hi = (bounds.max / s).ceil().as_ivec3();
+    let (w, h) = ((hi.x - lo.x).max(1) as u32, (hi.y - lo.y).max(1) as u32);
+    let (z0, z1) = ((z_band.0 / s).floor() as i32, (z_band.1 / s).ceil() as i32);
+    let mut state = vec![0u8; (w * h) as usize]; // 0 unknown, 1 free, 2 occupied
+    for (v, st) in map.observed_voxels() {
+        if v.z < z0 || v.z >= z1 || v.x < lo.x || v.y < lo.y || v.x >= hi.x || v.y >= hi.y {
+            continue;
+        }
+        let px = (v.x - lo.x) as u32;
+        let py = h - 1 - (v.y - lo.y) as u32;
+        let cell = &mut state[(py * w + px) as usize];
+        *cell = (*cell).max(st as u8);
+    }
+    let rgb = state
+        .iter()
+        .flat_map(|s| match s {
+            2 => [20u8, 20, 20],
+            1 => [245, 245, 245],
+            _ => [150, 150, 150],
+        })
+        .collect();
+    (w, h, rgb)
+}
+
+/// Writes the top-down image as PNG.
+pub fn write_top_down_png(
+    path: &Path,
+    map: &CpuVoxelMap,
+    bounds: &Aabb,
+    z_band: (f32, f32),
+) -> Result<()> {
+    let (w, h, rgb) = top_down_rgb(map, bounds, z_band);
+    crate::export::write_rgb_png(path, w, h, &rgb)
+}

@@ -1,0 +1,193 @@
+//! Metrics and exports of the map: coverage rises as frames are integrated,
+//! the reconstruction is close to the GT surface, Chamfer matches a brute
+//! force, the GT free space is right on a known box, .bt round-trips.
+
+mod common;
+
+use glam::{IVec3, Vec3};
+use rand::{Rng, SeedableRng};
+use scage::eval::ground_truth::{GroundTruth, triangle_box_overlap};
+use scage::eval::metrics::{coverage, surface_metrics};
+use scage::map::export::{octomap_bt_bytes, parse_octomap_bt, top_down_rgb};
+use scage::map::{GpuVoxelMap, MapConfig, VoxelState};
+use scage::scene::Scene;
+use scage::scene::bvh::FlatBvh;
+use scage::scene::mesh::TriangleMesh;
+use scage::sensor::camera::{Intrinsics, Pose};
+use scage::sensor::depth::DepthRenderer;
+
+#[test]
+fn coverage_rises_and_reconstruction_matches_gt() {
+    let ctx = common::gpu();
+    let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
+    let gt = GroundTruth::build(&scene, 0.05, 1).unwrap();
+    assert!(
+        gt.free_count > 10_000 && gt.surface_points.len() > 10_000,
+        "{} {}",
+        gt.free_count,
+        gt.surface_points.len()
+    );
+    let bvh = FlatBvh::build(&scene.mesh).unwrap();
+    let renderer = DepthRenderer::new(&ctx, &bvh).unwrap();
+    let k = Intrinsics::from_fov(96, 96, 77.32f32.to_radians(), 5.0);
+    let mut map = GpuVoxelMap::new(&ctx, MapConfig::default()).unwrap();
+    let mut last = 0.0;
+    let mut curve = Vec::new();
+    for s in &scene.start_poses {
+        for i in 0..6 {
+            let pose = Pose::new(s.position, s.yaw_rad + i as f32 * 1.05, -0.2).world_from_camera();
+            let frames = renderer.render(&ctx, &k, &[pose]).unwrap();
+            map.integrate_frames(&ctx, &frames, true).unwrap();
+            let c = coverage(&gt, &map.mirror);
+            assert!(c >= last, "coverage fell from {last} to {c}");
+            last = c;
+            curve.push(c);
+        }
+    }
+    assert!(
+        curve[0] > 0.05 && last > 0.5 && last > 2.0 * curve[0],
+        "coverage curve {curve:?}"
+    );
+    let rec: Vec<Vec3> = map
+        .mirror
+        .surface_points()
+        .iter()
+        .map(|p| p.position)
+        .collect();
+    let m = surface_metrics(&rec, &gt.surface_points);
+    // Every reconstructed point lies on a GT surface (to within a voxel).
+    assert!(m.accuracy_m2 < 5e-4 && m.precision_5cm > 0.97, "{m:?}");
+    assert!(m.recall_5cm > 0.3 && m.chamfer_m2.is_finite(), "{m:?}");
+}
+
+#[test]
+fn chamfer_matches_brute_force() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let mut pts = |n| {
+        (0..n)
+            .map(|_| Vec3::new(rng.random(), rng.random(), rng.random()))
+            .collect::<Vec<Vec3>>()
+    };
+    let (a, b) = (pts(300), pts(200));
+    let nearest = |p: &Vec3, set: &[Vec3]| {
+        set.iter()
+            .map(|q| p.distance_squared(*q))
+            .fold(f32::INFINITY, f32::min) as f64
+    };
+    let acc = a.iter().map(|p| nearest(p, &b)).sum::<f64>() / a.len() as f64;
+    let comp = b.iter().map(|p| nearest(p, &a)).sum::<f64>() / b.len() as f64;
+    let m = surface_metrics(&a, &b);
+    assert!((m.accuracy_m2 - acc).abs() < 1e-9 && (m.completeness_m2 - comp).abs() < 1e-9);
+    assert!((m.chamfer_e3 - 1e3 * (acc + comp)).abs() < 1e-6);
+    assert!(surface_metrics(&[], &b).chamfer_m2.is_infinite());
+}
+
+/// A closed box room 2 x 3 x 2.5 m from two nested boxes' inner faces.
+fn box_room() -> Scene {
+    let mut mesh = TriangleMesh::default();
+    for (min, max) in [
+        (Vec3::new(-0.1, -0.1, -0.1), Vec3::new(2.1, 3.1, 0.0)),
+        (Vec3::new(-0.1, -0.1, 2.5), Vec3::new(2.1, 3.1, 2.6)),
+        (Vec3::new(-0.1, -0.1, 0.0), Vec3::new(0.0, 3.1, 2.5)),
+        (Vec3::new(2.0, -0.1, 0.0), Vec3::new(2.1, 3.1, 2.5)),
+        (Vec3::new(0.0, -0.1, 0.0), Vec3::new(2.0, 0.0, 2.5)),
+        (Vec3::new(0.0, 3.0, 0.0), Vec3::new(2.0, 3.1, 2.5)),
+    ] {
+        scage::scene::solid::Solid::aabb(min, max).mesh_into(&mut mesh);
+    }
+    let (mesh, stats) = mesh.validated("box").unwrap();
+    Scene {
+        name: "box".into(),
+        mesh,
+        stats,
+        explore_bounds: scage::scene::mesh::Aabb::new(
+            Vec3::new(-0.3, -0.3, -0.3),
+            Vec3::new(2.3, 3.3, 2.8),
+        ),
+        start_poses: vec![Pose::new(Vec3::new(1.0, 1.5, 1.2), 0.0, 0.0)],
+        step_budget: 10,
+        procedural: None,
+    }
+}
+
+#[test]
+fn gt_free_space_of_a_box_room_is_its_interior() {
+    let gt = GroundTruth::build(&box_room(), 0.05, 0).unwrap();
+    // Interior 2 x 3 x 2.5 m minus the boundary voxels touching the walls.
+    let inner = (2.0 - 0.1) * (3.0 - 0.1) * (2.5 - 0.1);
+    let v = gt.free_volume_m3();
+    assert!(
+        (v - inner).abs() < 0.03 * inner,
+        "free volume {v} vs {inner}"
+    );
+    // Nothing outside the walls leaks in.
+    assert!(gt.free_voxels().all(|v| v.x >= 0
+        && v.x < 40
+        && v.y >= 0
+        && v.y < 60
+        && v.z >= 0
+        && v.z < 50));
+    // Only the inner faces are observable: 2·(2·3 + 2·2.5 + 3·2.5) m² worth of samples.
+    let area = 2.0 * (2.0 * 3.0 + 2.0 * 2.5 + 3.0 * 2.5);
+    let per_m2 = gt.surface_points.len() as f32 / area;
+    assert!(
+        (per_m2 / scage::eval::ground_truth::SURFACE_SAMPLES_PER_M2 - 1.0).abs() < 0.1,
+        "{per_m2}"
+    );
+}
+
+#[test]
+fn triangle_box_overlap_agrees_with_sampling() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    for _ in 0..300 {
+        let mut r = || {
+            Vec3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+        };
+        let tri = [r(), r(), r()];
+        let (c, h) = (r() * 0.5, Vec3::splat(0.3));
+        let sampled = (0..=60).any(|i| {
+            (0..=60 - i).any(|j| {
+                let (u, v) = (i as f32 / 60.0, j as f32 / 60.0);
+                let p = tri[0] + u * (tri[1] - tri[0]) + v * (tri[2] - tri[0]);
+                ((p - c).abs() - h).max_element() <= 0.0
+            })
+        });
+        // Sampling can only miss slivers, never invent overlaps.
+        if sampled {
+            assert!(triangle_box_overlap(tri, c, h));
+        }
+    }
+}
+
+#[test]
+fn octomap_bt_round_trips_and_top_down_shows_states() {
+    let mut map = scage::map::CpuVoxelMap::new(MapConfig::default()).unwrap();
+    let o = Vec3::new(0.02, 0.02, 1.02);
+    let ends: Vec<_> = (0..100)
+        .map(|i| Vec3::new(1.52, -0.5 + 0.01 * i as f32, 1.02).extend(1.0))
+        .collect();
+    map.integrate_frame(&ends, o).unwrap();
+    let bytes = octomap_bt_bytes(&map).unwrap();
+    assert!(bytes.starts_with(b"# Octomap OcTree binary file\n"));
+    let (res, leaves) = parse_octomap_bt(&bytes).unwrap();
+    assert_eq!(res, 0.05);
+    let mut expect: Vec<(IVec3, bool)> = map
+        .observed_voxels()
+        .into_iter()
+        .map(|(v, s)| (v, s == VoxelState::Occupied))
+        .collect();
+    let mut got = leaves;
+    expect.sort_by_key(|(v, _)| v.to_array());
+    got.sort_by_key(|(v, _)| v.to_array());
+    assert_eq!(got, expect);
+    let b = scage::scene::mesh::Aabb::new(Vec3::new(-0.5, -1.0, 0.0), Vec3::new(2.0, 1.0, 2.0));
+    let (w, h, rgb) = top_down_rgb(&map, &b, (0.0, 2.0));
+    assert_eq!((w, h), (50, 40));
+    let px: std::collections::HashSet<[u8; 3]> =
+        rgb.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+    assert_eq!(px.len(), 3, "unknown, free and occupied all appear");
+}
