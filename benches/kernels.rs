@@ -65,5 +65,70 @@ fn back_project(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, depth_render, back_project);
+fn map_integrate_and_gain(c: &mut Criterion) {
+    use scage::map::info_gain::{InfoGain, info_gain_cpu};
+    use scage::map::{CpuVoxelMap, GpuVoxelMap, MapConfig};
+    let ctx = GpuContext::from_env().expect("GPU adapter");
+    let scene = Scene::load("proc:default", &Default::default()).unwrap();
+    let bvh = FlatBvh::build(&scene.mesh).unwrap();
+    let k = Intrinsics::default();
+    let frames = render_depth_cpu(&bvh, &k, &profile_poses(&scene, 4)).unwrap();
+    let ends: Vec<_> = frames
+        .iter()
+        .map(|f| back_project_cpu(std::slice::from_ref(f), true).unwrap())
+        .collect();
+    let mut g = c.benchmark_group("map_integrate_4_frames");
+    g.throughput(Throughput::Elements(
+        (k.pixel_count() * frames.len()) as u64,
+    ));
+    g.sample_size(10);
+    for discretize in [true, false] {
+        let config = MapConfig {
+            discretize,
+            initial_blocks: 1 << 14,
+            ..Default::default()
+        };
+        let label = if discretize {
+            "discretized"
+        } else {
+            "per_pixel"
+        };
+        g.bench_function(format!("gpu_{label}"), |b| {
+            b.iter(|| {
+                let mut map = GpuVoxelMap::new(&ctx, config).unwrap();
+                map.integrate_frames(&ctx, &frames, true).unwrap();
+            })
+        });
+        g.bench_function(format!("cpu_twin_{label}"), |b| {
+            b.iter(|| {
+                let mut map = CpuVoxelMap::new(config).unwrap();
+                for (f, e) in frames.iter().zip(&ends) {
+                    map.integrate_frame(e, f.world_from_camera.w_axis.truncate())
+                        .unwrap();
+                }
+            })
+        });
+    }
+    g.finish();
+
+    let mut map = GpuVoxelMap::new(&ctx, MapConfig::default()).unwrap();
+    map.integrate_frames(&ctx, &frames, true).unwrap();
+    let grid = Intrinsics::from_fov(64, 64, k.hfov_rad(), k.max_depth_m);
+    let candidates: Vec<_> = profile_poses(&scene, 100);
+    let ig = InfoGain::new(&ctx).unwrap();
+    let mut g = c.benchmark_group("info_gain_100x64x64");
+    g.throughput(Throughput::Elements(
+        (grid.pixel_count() * candidates.len()) as u64,
+    ));
+    g.sample_size(10);
+    g.bench_function("gpu", |b| {
+        b.iter(|| ig.compute(&ctx, &map, &candidates, &grid).unwrap())
+    });
+    g.bench_function("cpu_twin", |b| {
+        b.iter(|| info_gain_cpu(&map.mirror, &candidates, &grid).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, depth_render, back_project, map_integrate_and_gain);
 criterion_main!(benches);

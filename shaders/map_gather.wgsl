@@ -1,6 +1,6 @@
 // Copies the slots touched this frame (keys and data) into a compact buffer
 // for readback, so the CPU mirror of the map is updated with what changed.
-// One workgroup per touched slot. Output entry t: [key0, key1, data...].
+// One invocation per output word. Output entry t: [key0, key1, data...].
 
 struct GatherParams {
     count: u32,
@@ -16,21 +16,18 @@ struct GatherParams {
 @group(0) @binding(4) var<storage, read_write> out: array<u32>;
 
 @compute @workgroup_size(64, 1, 1)
-fn gather(
-    @builtin(workgroup_id) wg: vec3<u32>,
-    @builtin(num_workgroups) groups: vec3<u32>,
-    @builtin(local_invocation_index) lane: u32,
-) {
-    let t = wg.x + wg.y * groups.x;
+fn gather(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let w = gid.x + gid.y * groups.x * 64u;
+    let stride = params.words_per_slot + 2u;
+    let t = w / stride;
     if t >= params.count {
         return;
     }
+    let k = w % stride;
     let slot = touched[t];
-    let stride = params.words_per_slot + 2u;
-    if lane < 2u {
-        out[t * stride + lane] = keys[2u * slot + lane];
-    }
-    for (var k = lane; k < params.words_per_slot; k += 64u) {
-        out[t * stride + 2u + k] = data[slot * params.words_per_slot + k];
+    if k < 2u {
+        out[w] = keys[2u * slot + k];
+    } else {
+        out[w] = data[slot * params.words_per_slot + k - 2u];
     }
 }

@@ -6,6 +6,10 @@
 // into each voxel: "passed" for every voxel before the end, and for the end
 // voxel "ended" (a return) or "passed" (no return: free up to the range).
 // Idempotent, so the frame can be rerun after the table grows.
+// traverse_unique (one invocation per distinct ray end, map.discretize): the
+// same walk from the sensor to the centre of each distinct end voxel listed
+// by insert_points (voxel_hash.wgsl), OctoMap's "discretize" mode: rays
+// ending in the same voxel are cast once.
 // apply_frame (one workgroup per touched block): one OctoMap-style log-odds
 // update per voxel per frame: a voxel that ended any ray gets the hit update
 // ("occupied wins"), otherwise a passed voxel gets the miss update; clamped.
@@ -23,6 +27,9 @@
 @group(0) @binding(6) var<storage, read_write> touched: array<u32>;
 // [0] used slots, [1] touched slots, [2] overflows (probe limit hit), [3] rays out of range
 @group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>>;
+// Distinct ray ends of this frame (traverse_unique): key words (bit 31 of the
+// second set for a free end), the point-store slot, unused.
+@group(0) @binding(8) var<storage, read> unique_ends: array<vec4<u32>>;
 
 const RAY_HIT: u32 = 1u;
 const RAY_FREE: u32 = 2u;
@@ -54,6 +61,11 @@ fn traverse_rays(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
         atomicAdd(&counters[3], 1u);
         return;
     }
+    walk(qa, qb, kind);
+}
+
+// Walks the DDA from qa to qb, flagging voxels (the end voxel "ended" for a hit).
+fn walk(qa: vec3<i32>, qb: vec3<i32>, kind: u32) {
     var dda = dda_init(qa, qb);
     var block = vec3<i32>(0x7fffffff);
     var slot = NOT_FOUND;
@@ -88,6 +100,26 @@ fn traverse_rays(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
     if claims > 0u {
         atomicAdd(&counters[0], claims);
     }
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn traverse_unique(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = gid.x + gid.y * groups.x * 64u;
+    if i >= map.ray_count {
+        return;
+    }
+    let entry = unique_ends[i];
+    let kind = select(RAY_HIT, RAY_FREE, (entry.y & 0x80000000u) != 0u);
+    let v = unpack_key(vec2<u32>(entry.x, entry.y & 0x7fffffffu));
+    var qa: vec3<i32>;
+    let origin = origins[map.first_ray / map.rays_per_frame].xyz;
+    // insert_points checked the original ray's range; the centre is within 8 units of its end.
+    let qb = v * FIXED_PER_VOXEL + vec3<i32>(FIXED_PER_VOXEL / 2);
+    if !to_fixed(origin, map, &qa) {
+        atomicAdd(&counters[3], 1u);
+        return;
+    }
+    walk(qa, qb, kind);
 }
 
 @compute @workgroup_size(64, 1, 1)

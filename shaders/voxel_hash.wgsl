@@ -3,23 +3,59 @@
 // (fixed point, 16 units per voxel), their count, and the sum of the sensor
 // origins relative to the voxel (fixed point), i.e. the mean point and the
 // mean direction it was seen from. Integer sums make the result independent
-// of thread order. CPU twin: CpuVoxelMap::integrate (src/map/voxel_map_cpu.rs).
+// of thread order. With map.discretize, each frame adds one return per voxel
+// (the lowest-index pixel's), so counts are frames, not pixels.
+// CPU twin: CpuVoxelMap::integrate_frame (src/map/voxel_map_cpu.rs).
 //
 // insert_points: creates the entries of every hit voxel (idempotent; rerun after growth).
+//   With map.discretize it also takes free-space rays (their end voxel gets an
+//   entry with count 0), lists each frame's distinct (end voxel, kind) pairs
+//   once in `unique_ends` for traverse_unique (occupancy_raycast.wgsl), and
+//   elects each voxel's representative return (the lowest pixel index). A ray
+//   whose previous ray in the frame ends in the same voxel with the same kind
+//   can change none of this and exits early.
 // accumulate_points: adds each return to its entry (runs once per frame, after insert).
+// accumulate_unique (discretize): adds each voxel's representative return,
+//   one thread per distinct hit end, and resets the election.
 
 @group(0) @binding(0) var<uniform> map: MapParams;
 @group(0) @binding(1) var<storage, read> ray_ends: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> origins: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> table_keys: array<atomic<u32>>;
-// POINT_WORDS words per slot: offset sums x, y, z; count; origin sums x, y, z (i32 as u32).
+// POINT_WORDS words per slot: offset sums x, y, z; count; origin sums x, y, z (i32 as u32);
+// this frame's representative ray (bitwise-not of its index; 0 = none).
 @group(0) @binding(4) var<storage, read_write> point_data: array<atomic<u32>>;
 @group(0) @binding(5) var<storage, read_write> stamps: array<atomic<u32>>;
 @group(0) @binding(6) var<storage, read_write> touched: array<u32>;
-// [0] used slots, [1] touched slots, [2] overflows, [3] rays out of range
+// [0] used slots, [1] touched slots, [2] overflows, [3] rays out of range, [4] distinct ray ends
 @group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>>;
+// Per slot, the last frame it was listed as a hit end / a free end.
+@group(0) @binding(8) var<storage, read_write> end_stamps: array<atomic<u32>>;
+// Distinct ray ends: key words (bit 31 of the second set for a free end), slot, unused.
+@group(0) @binding(9) var<storage, read_write> unique_ends: array<vec4<u32>>;
 
-const POINT_WORDS: u32 = 7u;
+const POINT_WORDS: u32 = 8u;
+const FREE_END_BIT: u32 = 0x80000000u;
+
+// A usable ray's kind (1 hit, 2 free), fixed-point origin and end, and end-voxel key; 0 to skip it.
+fn usable_ray(i: u32, qa: ptr<function, vec3<i32>>, qb: ptr<function, vec3<i32>>, key: ptr<function, vec2<u32>>) -> u32 {
+    if i >= map.ray_count {
+        return 0u;
+    }
+    let end = ray_ends[i];
+    let kind = u32(end.w);
+    if kind != 1u && kind != 2u {
+        return 0u;
+    }
+    let origin = origins[i / map.rays_per_frame].xyz;
+    if !to_fixed(origin, map, qa) || !to_fixed(end.xyz, map, qb)
+        || any(vec3<u32>(abs(*qb - *qa)) > vec3<u32>(map.max_ray_fixed))
+        || !pack_key(*qb >> vec3<u32>(4u), key) {
+        atomicAdd(&counters[3], 1u);
+        return 0u;
+    }
+    return kind;
+}
 
 // The hit ray's fixed-point end and origin, or false to skip it.
 fn hit_ray(i: u32, qa: ptr<function, vec3<i32>>, qb: ptr<function, vec3<i32>>, key: ptr<function, vec2<u32>>) -> bool {
@@ -43,15 +79,43 @@ fn insert_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
     var qa: vec3<i32>;
     var qb: vec3<i32>;
     var key: vec2<u32>;
-    if !hit_ray(map.first_ray + gid.x + gid.y * groups.x * 64u, &qa, &qb, &key) {
+    let i = map.first_ray + gid.x + gid.y * groups.x * 64u;
+    let kind = usable_ray(i, &qa, &qb, &key);
+    if kind == 0u || (kind == 2u && map.discretize == 0u) {
         return;
     }
-    var claims = 0u;
-    if table_insert(key, map.point_mask, map.max_probes, &claims) == NOT_FOUND {
-        atomicAdd(&counters[2], 1u);
+    if map.discretize != 0u && i % map.rays_per_frame != 0u {
+        // Same end voxel and kind as the previous ray: nothing new to list or elect.
+        let prev = ray_ends[i - 1u];
+        var qp: vec3<i32>;
+        if u32(prev.w) == kind && to_fixed(prev.xyz, map, &qp) && all((qp >> vec3<u32>(4u)) == (qb >> vec3<u32>(4u))) {
+            return;
+        }
     }
+    var claims = 0u;
+    let slot = table_insert(key, map.point_mask, map.max_probes, &claims);
     if claims > 0u {
         atomicAdd(&counters[0], claims);
+    }
+    if slot == NOT_FOUND {
+        atomicAdd(&counters[2], 1u);
+        return;
+    }
+    if map.discretize != 0u {
+        if kind == 1u {
+            // The lowest-index return of the frame represents the voxel in P̃.
+            let mine = ~i;
+            let rep = &point_data[slot * POINT_WORDS + 7u];
+            if atomicLoad(rep) < mine {
+                atomicMax(rep, mine);
+            }
+        }
+        // First ray of this frame to end in this voxel with this kind lists it.
+        let stamp = 2u * slot + kind - 1u;
+        if atomicLoad(&end_stamps[stamp]) != map.frame_id
+            && atomicExchange(&end_stamps[stamp], map.frame_id) != map.frame_id {
+            unique_ends[atomicAdd(&counters[4], 1u)] = vec4<u32>(key.x, key.y | select(0u, FREE_END_BIT, kind == 2u), slot, 0u);
+        }
     }
 }
 
@@ -60,7 +124,8 @@ fn accumulate_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     var qa: vec3<i32>;
     var qb: vec3<i32>;
     var key: vec2<u32>;
-    if !hit_ray(map.first_ray + gid.x + gid.y * groups.x * 64u, &qa, &qb, &key) {
+    let i = map.first_ray + gid.x + gid.y * groups.x * 64u;
+    if !hit_ray(i, &qa, &qb, &key) {
         return;
     }
     let slot = table_lookup(key, map.point_mask, map.max_probes);
@@ -68,6 +133,12 @@ fn accumulate_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         atomicAdd(&counters[2], 1u);
         return;
     }
+
+    add_return(slot, qa, qb);
+}
+
+// Adds one return (fixed-point origin qa, end qb) to entry `slot` and lists the entry as touched.
+fn add_return(slot: u32, qa: vec3<i32>, qb: vec3<i32>) {
     let corner = (qb >> vec3<u32>(4u)) * FIXED_PER_VOXEL;
     let offset = vec3<u32>(qb - corner);
     let origin = bitcast<vec3<u32>>(qa - corner);
@@ -84,4 +155,28 @@ fn accumulate_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
             touched[atomicAdd(&counters[1], 1u)] = slot;
         }
     }
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn accumulate_unique(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let t = gid.x + gid.y * groups.x * 64u;
+    if t >= atomicLoad(&counters[4]) {
+        return;
+    }
+    let entry = unique_ends[t];
+    if (entry.y & FREE_END_BIT) != 0u {
+        return;
+    }
+    let slot = entry.z;
+    let base = slot * POINT_WORDS;
+    let i = ~atomicLoad(&point_data[base + 7u]);
+    atomicStore(&point_data[base + 7u], 0u);
+    let origin = origins[i / map.rays_per_frame].xyz;
+    var qa: vec3<i32>;
+    var qb: vec3<i32>;
+    if !to_fixed(origin, map, &qa) || !to_fixed(ray_ends[i].xyz, map, &qb) {
+        atomicAdd(&counters[2], 1u);
+        return;
+    }
+    add_return(slot, qa, qb);
 }

@@ -41,9 +41,57 @@ enum Command {
     Scene(SceneCommand),
     /// Render depth images (16-bit mm PNG + colour PNG) and world points (PLY).
     Render(RenderArgs),
+    /// Integrate rendered frames into the voxel map; write the map (PLY, OctoMap .bt,
+    /// top-down PNG) and metrics (coverage curve, Chamfer).
+    Map(MapArgs),
     /// Measure throughput, GPU kernels beside their CPU twins.
     #[command(subcommand)]
     Profile(ProfileCommand),
+}
+
+#[derive(Args, Clone)]
+struct MapConfigArgs {
+    /// Voxel edge, metres.
+    #[arg(long, default_value_t = 0.05)]
+    voxel: f32,
+    /// Refuse to grow the GPU map beyond this many MiB.
+    #[arg(long, default_value_t = 2048)]
+    max_map_mib: u64,
+}
+
+impl MapConfigArgs {
+    fn config(&self) -> scage::map::MapConfig {
+        scage::map::MapConfig {
+            voxel_size_m: self.voxel,
+            max_gpu_bytes: self.max_map_mib << 20,
+            ..Default::default()
+        }
+    }
+}
+
+#[derive(Args)]
+struct MapArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Camera pose x,y,z[,yaw_deg[,pitch_deg]]; repeat. Default: --spin views at each start pose.
+    #[arg(long = "pose", allow_hyphen_values = true)]
+    poses: Vec<String>,
+    /// Yaw steps per start pose when no --pose is given.
+    #[arg(long, default_value_t = 8)]
+    spin: usize,
+    #[command(flatten)]
+    camera: CameraArgs,
+    #[command(flatten)]
+    map: MapConfigArgs,
+    /// Apply the noisy-depth model.
+    #[arg(long)]
+    noise: bool,
+    /// Seed of the depth noise and of the GT surface sampling.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder.
+    #[arg(long, default_value = "out/map")]
+    out: PathBuf,
 }
 
 #[derive(Args, Clone)]
@@ -176,6 +224,22 @@ enum ProfileCommand {
         #[arg(long, default_value_t = 5)]
         repeats: usize,
     },
+    /// Map integration rays/s and information-gain rays/s: GPU kernels vs CPU twins.
+    Map {
+        #[command(flatten)]
+        scene: SceneArgs,
+        #[command(flatten)]
+        camera: CameraArgs,
+        /// Depth frames integrated.
+        #[arg(long, default_value_t = 8)]
+        frames: usize,
+        /// Candidate poses for information gain.
+        #[arg(long, default_value_t = 100)]
+        candidates: usize,
+        /// Rays per candidate: a GRID x GRID grid.
+        #[arg(long, default_value_t = 64)]
+        grid: u32,
+    },
 }
 
 fn gpu(cli: &Cli) -> Result<GpuContext> {
@@ -287,6 +351,51 @@ fn run(cli: &Cli) -> Result<()> {
                 scene.name,
                 args.out.display()
             );
+        }
+        Command::Map(args) => {
+            let scene = args.scene.load()?;
+            let poses = args
+                .poses
+                .iter()
+                .map(|p| Pose::parse(p))
+                .collect::<Result<Vec<_>>>()?;
+            let ctx = gpu(cli)?;
+            let job = jobs::MapJob {
+                poses,
+                spin: args.spin,
+                intrinsics: args.camera.intrinsics()?,
+                map: args.map.config(),
+                noise: args.noise.then_some((DepthNoise::default(), args.seed)),
+                out_dir: args.out.clone(),
+                seed: args.seed,
+            };
+            let summary = jobs::map(&ctx, &scene, &job)?;
+            eprintln!(
+                "scage: {} frames of {}: coverage {:.1} %, Chamfer {:.3} x 1e-3 m²; wrote {}",
+                summary.frames,
+                scene.name,
+                100.0 * summary.coverage,
+                summary.surface.chamfer_e3,
+                args.out.display()
+            );
+        }
+        Command::Profile(ProfileCommand::Map {
+            scene,
+            camera,
+            frames,
+            candidates,
+            grid,
+        }) => {
+            let scene = scene.load()?;
+            let ctx = gpu(cli)?;
+            print_json(&jobs::profile_map(
+                &ctx,
+                &scene,
+                &camera.intrinsics()?,
+                *frames,
+                *candidates,
+                *grid,
+            )?);
         }
         Command::Profile(ProfileCommand::Render {
             scene,

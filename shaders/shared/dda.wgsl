@@ -34,23 +34,22 @@ fn dda_done(s: Dda) -> bool {
     return all(s.left == vec3<u32>(0u));
 }
 
-// Moves to the next voxel (call only when !dda_done). Crossing time along
-// axis i is nb_i / ad_i; compare by cross-multiplication.
+// Moves to the next voxel (call only when !dda_done): along the axis whose
+// next boundary comes first (crossing time nb_i / ad_i, compared by
+// cross-multiplication), ties to the lower axis. Branch-free: llvmpipe runs
+// this per SIMD lane, and dynamic vector indexing would spill to memory.
 fn dda_step(s: ptr<function, Dda>) {
-    var axis = 3u;
-    var best_n = 0u;
-    var best_d = 1u;
-    for (var i = 0u; i < 3u; i++) {
-        if (*s).left[i] == 0u {
-            continue;
-        }
-        if axis == 3u || (*s).nb[i] * best_d < best_n * (*s).ad[i] {
-            axis = i;
-            best_n = (*s).nb[i];
-            best_d = (*s).ad[i];
-        }
-    }
-    (*s).v[axis] += (*s).step[axis];
-    (*s).nb[axis] += u32(FIXED_PER_VOXEL);
-    (*s).left[axis] -= 1u;
+    let nb = (*s).nb;
+    let ad = (*s).ad;
+    let can = (*s).left > vec3<u32>(0u);
+    // y beats x; then z beats the winner of (x, y).
+    let y_first = can.y && (!can.x || nb.y * ad.x < nb.x * ad.y);
+    let n1 = select(nb.x, nb.y, y_first);
+    let d1 = select(ad.x, ad.y, y_first);
+    let c1 = can.x || can.y;
+    let z_first = can.z && (!c1 || nb.z * d1 < n1 * ad.z);
+    let pick = vec3<bool>(!y_first && !z_first, y_first && !z_first, z_first);
+    (*s).v += select(vec3<i32>(0), (*s).step, pick);
+    (*s).nb += select(vec3<u32>(0u), vec3<u32>(u32(FIXED_PER_VOXEL)), pick);
+    (*s).left -= select(vec3<u32>(0u), vec3<u32>(1u), pick);
 }

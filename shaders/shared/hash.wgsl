@@ -41,6 +41,15 @@ fn cas_strong(index: u32, expected: u32, value: u32) -> u32 {
 fn table_insert(key: vec2<u32>, mask: u32, max_probes: u32, claims: ptr<function, u32>) -> u32 {
     var slot = hash_key(key) & mask;
     for (var probe = 0u; probe < max_probes; probe++) {
+        // Plain loads first: most keys already exist, and CAS is expensive under contention.
+        let seen0 = atomicLoad(&table_keys[2u * slot]);
+        if seen0 != EMPTY_KEY && seen0 != key.x {
+            slot = (slot + 1u) & mask;
+            continue;
+        }
+        if seen0 == key.x && atomicLoad(&table_keys[2u * slot + 1u]) == key.y {
+            return slot;
+        }
         let old0 = cas_strong(2u * slot, EMPTY_KEY, key.x);
         if old0 == EMPTY_KEY {
             *claims += 1u;

@@ -67,7 +67,8 @@ struct MapParams {
     // longest allowed ray along one axis, fixed units
     max_ray_fixed: u32,
     first_ray: u32,
-    _pad0: u32,
+    // nonzero: rays are deduplicated by end voxel per frame (OctoMap's discretize)
+    discretize: u32,
 }
 
 // Ray grid of the information-gain kernel, 48 bytes. Keep in sync with GpuGainParams.

@@ -71,7 +71,7 @@ pub struct GpuMapParams {
     pub rays_per_frame: u32,
     pub max_ray_fixed: u32,
     pub first_ray: u32,
-    pub _pad: u32,
+    pub discretize: u32,
 }
 
 /// Ray grid of `info_gain.wgsl` (48 bytes); see `GainParams` in types.wgsl.

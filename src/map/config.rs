@@ -31,6 +31,10 @@ pub struct MapConfig {
     pub max_gpu_bytes: u64,
     /// Hash probes before an insert gives up and the table grows.
     pub max_probes: u32,
+    /// Cast one ray per distinct end voxel and kind per frame, to the voxel's
+    /// centre (OctoMap's `insertPointCloud(..., discretize = true)`), instead
+    /// of one per pixel. Much faster at 480×480; P̃ still gets every return.
+    pub discretize: bool,
 }
 
 impl Default for MapConfig {
@@ -42,11 +46,12 @@ impl Default for MapConfig {
             clamp_min: 0.12,
             clamp_max: 0.97,
             occupied_threshold: 0.5,
-            initial_blocks: 4096,
+            initial_blocks: 8192,
             initial_points: 1 << 16,
             max_load: 0.6,
             max_gpu_bytes: 2 << 30,
             max_probes: 256,
+            discretize: true,
         }
     }
 }
@@ -183,7 +188,7 @@ impl MapConfig {
             rays_per_frame: rays_per_frame.max(1),
             max_ray_fixed: MAX_RAY_VOXELS * 16,
             first_ray: 0,
-            _pad: 0,
+            discretize: self.discretize as u32,
         }
     }
 }

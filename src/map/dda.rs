@@ -50,20 +50,24 @@ impl Dda {
         self.left.x + self.left.y + self.left.z
     }
 
-    /// Advances to the next voxel (only when `!done()`).
+    /// Advances to the next voxel (only when `!done()`): along the axis whose
+    /// next boundary comes first, ties to the lower axis. Same formulation as
+    /// `dda_step` in dda.wgsl.
     pub fn step(&mut self) {
-        let mut axis = 3;
-        let (mut best_n, mut best_d) = (0u32, 1u32);
-        for i in 0..3 {
-            if self.left[i] == 0 {
-                continue;
-            }
-            if axis == 3 || self.nb[i].wrapping_mul(best_d) < best_n.wrapping_mul(self.ad[i]) {
-                axis = i;
-                best_n = self.nb[i];
-                best_d = self.ad[i];
-            }
-        }
+        let (nb, ad) = (self.nb, self.ad);
+        let can = self.left.cmpgt(UVec3::ZERO);
+        let (cx, cy, cz) = (can.test(0), can.test(1), can.test(2));
+        let y_first = cy && (!cx || nb.y.wrapping_mul(ad.x) < nb.x.wrapping_mul(ad.y));
+        let (n1, d1) = if y_first { (nb.y, ad.y) } else { (nb.x, ad.x) };
+        let c1 = cx || cy;
+        let z_first = cz && (!c1 || nb.z.wrapping_mul(d1) < n1.wrapping_mul(ad.z));
+        let axis = if z_first {
+            2
+        } else if y_first {
+            1
+        } else {
+            0
+        };
         self.v[axis] += self.step[axis];
         self.nb[axis] += FIXED_PER_VOXEL as u32;
         self.left[axis] -= 1;

@@ -199,13 +199,40 @@ pub fn top_down_rgb(map: &CpuVoxelMap, bounds: &Aabb, z_band: (f32, f32)) -> (u3
     (w, h, rgb)
 }
 
-/// Writes the top-down image as PNG.
+/// The height band a top-down view of an indoor scene shows: above the floor
+/// and below the ceiling (whose voxels would otherwise cover every column).
+pub fn indoor_band(bounds: &Aabb) -> (f32, f32) {
+    let (lo, hi) = (bounds.min.z + 0.15, bounds.max.z - 0.25);
+    if hi > lo {
+        (lo, hi)
+    } else {
+        (bounds.min.z, bounds.max.z)
+    }
+}
+
+/// Nearest-neighbour upscale of an RGB image by an integer factor.
+pub fn upscale_rgb(w: u32, h: u32, rgb: &[u8], factor: u32) -> (u32, u32, Vec<u8>) {
+    let f = factor.max(1);
+    let (nw, nh) = (w * f, h * f);
+    let mut out = Vec::with_capacity((nw * nh * 3) as usize);
+    for y in 0..nh {
+        for x in 0..nw {
+            let i = (((y / f) * w + x / f) * 3) as usize;
+            out.extend_from_slice(&rgb[i..i + 3]);
+        }
+    }
+    (nw, nh, out)
+}
+
+/// Writes the top-down image as PNG, `scale` pixels per voxel.
 pub fn write_top_down_png(
     path: &Path,
     map: &CpuVoxelMap,
     bounds: &Aabb,
     z_band: (f32, f32),
+    scale: u32,
 ) -> Result<()> {
     let (w, h, rgb) = top_down_rgb(map, bounds, z_band);
+    let (w, h, rgb) = upscale_rgb(w, h, &rgb, scale);
     crate::export::write_rgb_png(path, w, h, &rgb)
 }

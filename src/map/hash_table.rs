@@ -1,8 +1,8 @@
 //! GPU buffers of one open-addressing hash table (the layout the map kernels
 //! use, see `shaders/shared/hash.wgsl`): 2 key words per slot (empty =
 //! 0xffffffff), `words_per_slot` data words per slot, a per-slot frame stamp,
-//! the list of slots touched this frame, and 4 counters
-//! `[used slots, touched slots, overflows, rays out of range]`.
+//! the list of slots touched this frame, and counters
+//! `[used slots, touched slots, overflows, rays out of range, distinct ray ends, ...]`.
 //! Capacities are powers of two; growth doubles them via `map_rehash.wgsl`.
 
 use crate::error::{Error, Result};
@@ -15,6 +15,10 @@ pub const USED: usize = 0;
 pub const TOUCHED: usize = 1;
 pub const OVERFLOW: usize = 2;
 pub const OUT_OF_RANGE: usize = 3;
+/// Point table only: distinct ray ends this frame (discretize mode).
+pub const UNIQUE_ENDS: usize = 4;
+/// Words in [`GpuTable::counters`].
+pub const COUNTERS: usize = 8;
 
 /// One hash table on the GPU.
 pub struct GpuTable {
@@ -26,12 +30,14 @@ pub struct GpuTable {
     pub stamps: wgpu::Buffer,
     pub touched: wgpu::Buffer,
     pub counters: wgpu::Buffer,
+    /// Two frame stamps per slot (hit end, free end) for per-frame ray dedup.
+    pub end_stamps: wgpu::Buffer,
 }
 
 impl GpuTable {
     /// GPU bytes a table of `capacity` slots needs.
     pub fn bytes_for(capacity: u32, words_per_slot: u32) -> u64 {
-        capacity as u64 * (words_per_slot as u64 + 4) * 4 + 16
+        capacity as u64 * (words_per_slot as u64 + 6) * 4 + 16
     }
 
     /// An empty table.
@@ -70,25 +76,29 @@ impl GpuTable {
             data: kernel::storage_zeroed(ctx, label, data_bytes)?,
             stamps: kernel::storage_zeroed(ctx, label, capacity as u64 * 4)?,
             touched: kernel::storage_zeroed(ctx, label, capacity as u64 * 4)?,
-            counters: kernel::storage_zeroed(ctx, label, 16)?,
+            counters: kernel::storage_zeroed(ctx, label, COUNTERS as u64 * 4)?,
+            end_stamps: kernel::storage_zeroed(ctx, label, capacity as u64 * 8)?,
         })
     }
 
-    /// Zeroes the per-frame counters (touched, overflow, out of range), keeping `used`.
+    /// Zeroes the per-frame counters (all but `used`).
     pub fn reset_frame_counters(&self, ctx: &GpuContext) {
-        ctx.queue
-            .write_buffer(&self.counters, 4, bytemuck::cast_slice(&[0u32; 3]));
+        ctx.queue.write_buffer(
+            &self.counters,
+            4,
+            bytemuck::cast_slice(&[0u32; COUNTERS - 1]),
+        );
     }
 
-    /// Reads the four counters (waits for the GPU).
-    pub fn read_counters(&self, ctx: &GpuContext) -> Result<[u32; 4]> {
+    /// Reads the counters (waits for the GPU).
+    pub fn read_counters(&self, ctx: &GpuContext) -> Result<[u32; COUNTERS]> {
         let v: Vec<u32> = kernel::submit_and_read(
             ctx,
             kernel::encoder(ctx, "read counters"),
             &self.counters,
-            4,
+            COUNTERS,
         )?;
-        Ok([v[0], v[1], v[2], v[3]])
+        Ok(v.try_into().expect("COUNTERS words"))
     }
 
     /// A copy of this table with `new_capacity` slots (same keys and data; stamps cleared).
@@ -165,7 +175,7 @@ impl GpuTable {
             ctx,
             &mut enc,
             &[&params, &self.keys, &self.data, &self.touched, &out],
-            grid_2d(count),
+            grid_2d((count as u64 * stride).div_ceil(64) as u32),
         );
         kernel::submit_and_read(ctx, enc, &out, (count as u64 * stride) as usize)
     }

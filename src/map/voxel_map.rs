@@ -14,7 +14,7 @@
 use glam::{IVec3, Vec3, Vec4};
 
 use super::config::MapConfig;
-use super::hash_table::{self, GpuTable, OUT_OF_RANGE, OVERFLOW, TOUCHED, USED};
+use super::hash_table::{self, GpuTable, OUT_OF_RANGE, OVERFLOW, TOUCHED, UNIQUE_ENDS, USED};
 use super::voxel::{VOXELS_PER_BLOCK, unpack_key};
 use super::voxel_map_cpu::{CpuVoxelMap, PointEntry};
 use crate::error::{Error, Result};
@@ -24,7 +24,7 @@ use crate::sensor::back_project::BackProjector;
 use crate::sensor::depth::DepthImage;
 
 /// Data words per point-store slot (see voxel_hash.wgsl).
-pub const POINT_WORDS: u32 = 7;
+pub const POINT_WORDS: u32 = 8;
 
 /// Memory and work counters of the GPU map.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
@@ -37,13 +37,17 @@ pub struct MapStats {
     pub gpu_bytes: u64,
     pub grows: u32,
     pub reruns: u32,
+    /// Distinct (end voxel, kind) rays cast in the last frame (discretize mode).
+    pub last_unique_ends: u32,
 }
 
 struct MapKernels {
     traverse: Kernel,
+    traverse_unique: Kernel,
     apply: Kernel,
     insert_points: Kernel,
     accumulate_points: Kernel,
+    accumulate_unique: Kernel,
     rehash: Kernel,
     gather: Kernel,
 }
@@ -58,14 +62,33 @@ pub struct GpuVoxelMap {
     back_project: BackProjector,
     frame_id: u32,
     stats: MapStats,
+    /// Distinct ray ends of the current frame (discretize mode), 2 u32 each.
+    unique_ends: wgpu::Buffer,
+    unique_capacity: usize,
     /// Exact copy of the GPU map, updated every frame.
     pub mirror: CpuVoxelMap,
 }
 
-const TABLE_BINDINGS: [Access; 8] = [
+/// Bindings of the block-table kernels (occupancy_raycast.wgsl).
+const BLOCK_BINDINGS: [Access; 9] = [
     Access::Uniform,
     Access::Read,
     Access::Read,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::Read,
+];
+
+/// Bindings of the point-store kernels (voxel_hash.wgsl).
+const POINT_BINDINGS: [Access; 10] = [
+    Access::Uniform,
+    Access::Read,
+    Access::Read,
+    Access::ReadWrite,
+    Access::ReadWrite,
     Access::ReadWrite,
     Access::ReadWrite,
     Access::ReadWrite,
@@ -81,11 +104,17 @@ impl GpuVoxelMap {
             traverse: k(
                 &shaders::OCCUPANCY_RAYCAST,
                 "traverse_rays",
-                &TABLE_BINDINGS,
+                &BLOCK_BINDINGS,
             )?,
-            apply: k(&shaders::OCCUPANCY_RAYCAST, "apply_frame", &TABLE_BINDINGS)?,
-            insert_points: k(&shaders::VOXEL_HASH, "insert_points", &TABLE_BINDINGS)?,
-            accumulate_points: k(&shaders::VOXEL_HASH, "accumulate_points", &TABLE_BINDINGS)?,
+            traverse_unique: k(
+                &shaders::OCCUPANCY_RAYCAST,
+                "traverse_unique",
+                &BLOCK_BINDINGS,
+            )?,
+            apply: k(&shaders::OCCUPANCY_RAYCAST, "apply_frame", &BLOCK_BINDINGS)?,
+            insert_points: k(&shaders::VOXEL_HASH, "insert_points", &POINT_BINDINGS)?,
+            accumulate_points: k(&shaders::VOXEL_HASH, "accumulate_points", &POINT_BINDINGS)?,
+            accumulate_unique: k(&shaders::VOXEL_HASH, "accumulate_unique", &POINT_BINDINGS)?,
             rehash: k(
                 &shaders::MAP_REHASH,
                 "rehash",
@@ -135,6 +164,8 @@ impl GpuVoxelMap {
             back_project: BackProjector::new(ctx)?,
             frame_id: 0,
             stats: MapStats::default(),
+            unique_ends: kernel::storage_zeroed(ctx, "unique ray ends", 16)?,
+            unique_capacity: 0,
             mirror: CpuVoxelMap::new(config)?,
         };
         map.check_memory(map.blocks.capacity, map.points.capacity)?;
@@ -286,35 +317,9 @@ impl GpuVoxelMap {
             .write_buffer(&self.params, 0, bytemuck::bytes_of(&p));
     }
 
-    fn dispatch_rays(
-        &self,
-        ctx: &GpuContext,
-        kernel: &Kernel,
-        table: &GpuTable,
-        ends: &wgpu::Buffer,
-        origins: &wgpu::Buffer,
-        rays: usize,
-    ) {
-        let mut enc = kernel::encoder(ctx, kernel.name);
-        kernel.record(
-            ctx,
-            &mut enc,
-            &[
-                &self.params,
-                ends,
-                origins,
-                &table.keys,
-                &table.data,
-                &table.stamps,
-                &table.touched,
-                &table.counters,
-            ],
-            hash_table::grid_2d((rays as u32).div_ceil(64)),
-        );
-        ctx.queue.submit([enc.finish()]);
-    }
-
-    fn dispatch_slots(
+    /// Records and submits `kernel` over `groups` with a table's 8 standard
+    /// bindings plus the unique-ends list (and, for the point table, its end stamps).
+    fn dispatch(
         &self,
         ctx: &GpuContext,
         kernel: &Kernel,
@@ -324,22 +329,57 @@ impl GpuVoxelMap {
         groups: [u32; 3],
     ) {
         let mut enc = kernel::encoder(ctx, kernel.name);
-        kernel.record(
-            ctx,
-            &mut enc,
-            &[
-                &self.params,
-                ends,
-                origins,
-                &table.keys,
-                &table.data,
-                &table.stamps,
-                &table.touched,
-                &table.counters,
-            ],
-            groups,
-        );
+        let mut buffers = vec![
+            &self.params,
+            ends,
+            origins,
+            &table.keys,
+            &table.data,
+            &table.stamps,
+            &table.touched,
+            &table.counters,
+        ];
+        if std::ptr::eq(table, &self.points) {
+            buffers.push(&table.end_stamps);
+        }
+        buffers.push(&self.unique_ends);
+        kernel.record(ctx, &mut enc, &buffers, groups);
         ctx.queue.submit([enc.finish()]);
+    }
+
+    /// Runs a table pass, growing the table and rerunning until nothing overflows.
+    fn run_growing(
+        &mut self,
+        ctx: &GpuContext,
+        blocks: bool,
+        params: (usize, usize, usize),
+        run: impl Fn(&Self),
+    ) -> Result<[u32; hash_table::COUNTERS]> {
+        loop {
+            self.write_params(ctx, params.0, params.1, params.2);
+            let table = if blocks { &self.blocks } else { &self.points };
+            table.reset_frame_counters(ctx);
+            run(self);
+            let c = if blocks { &self.blocks } else { &self.points }.read_counters(ctx)?;
+            if c[OUT_OF_RANGE] > 0 {
+                return Err(Error::invalid(
+                    "ray ends",
+                    format!(
+                        "{} rays leave the map's representable range or exceed its ray length",
+                        c[OUT_OF_RANGE]
+                    ),
+                ));
+            }
+            if c[OVERFLOW] == 0 {
+                return Ok(c);
+            }
+            if blocks {
+                self.grow_blocks(ctx)?;
+            } else {
+                self.grow_points(ctx)?;
+            }
+            self.stats.reruns += 1;
+        }
     }
 
     fn integrate_one(
@@ -352,68 +392,88 @@ impl GpuVoxelMap {
         per_frame: usize,
     ) -> Result<()> {
         let max_load = self.config.max_load as f64;
-        // Grow before the frame when the tables are too full to probe well.
-        let used = self.blocks.read_counters(ctx)?[USED];
-        if used as f64 > max_load * self.blocks.capacity as f64 {
+        // Grow before the frame when the tables are too full to probe well
+        // (use counts as of the end of the last frame).
+        if self.stats.blocks_used as f64 > max_load * self.blocks.capacity as f64 {
             self.grow_blocks(ctx)?;
         }
-        let used = self.points.read_counters(ctx)?[USED];
-        if used as f64 > max_load * self.points.capacity as f64 {
+        if self.stats.points_used as f64 > max_load * self.points.capacity as f64 {
             self.grow_points(ctx)?;
+        }
+        if self.config.discretize && self.unique_capacity < 2 * per_frame {
+            self.unique_capacity = 2 * per_frame;
+            self.unique_ends =
+                kernel::storage_zeroed(ctx, "unique ray ends", self.unique_capacity as u64 * 16)?;
         }
         self.frame_id += 1;
         let rays = end - first;
+        let ray_groups = hash_table::grid_2d((rays as u32).div_ceil(64));
+        let frame = (first, end, per_frame);
 
-        // Passes 1 and 2: idempotent, rerun after growth until nothing overflows.
-        let block_counts = loop {
-            self.write_params(ctx, first, end, per_frame);
-            self.blocks.reset_frame_counters(ctx);
-            self.dispatch_rays(
-                ctx,
-                &self.kernels.traverse,
-                &self.blocks,
-                ends,
-                origins,
-                rays,
-            );
-            let c = self.blocks.read_counters(ctx)?;
-            if c[OUT_OF_RANGE] > 0 {
-                return Err(Error::invalid(
-                    "ray ends",
-                    format!(
-                        "{} rays leave the map's representable range or exceed its ray length",
-                        c[OUT_OF_RANGE]
-                    ),
-                ));
-            }
-            if c[OVERFLOW] == 0 {
-                break c;
-            }
-            self.grow_blocks(ctx)?;
-            self.stats.reruns += 1;
-        };
-        let point_counts = loop {
-            self.write_params(ctx, first, end, per_frame);
-            self.points.reset_frame_counters(ctx);
-            self.dispatch_rays(
-                ctx,
-                &self.kernels.insert_points,
-                &self.points,
-                ends,
-                origins,
-                rays,
-            );
-            let c = self.points.read_counters(ctx)?;
-            if c[OVERFLOW] == 0 {
-                break c;
-            }
-            self.grow_points(ctx)?;
-            self.stats.reruns += 1;
+        // Idempotent passes, rerun after growth until nothing overflows.
+        let (block_counts, point_counts) = if self.config.discretize {
+            // P̃ entries first: they list the frame's distinct ray ends ...
+            let points = self.run_growing(ctx, false, frame, |m| {
+                m.dispatch(
+                    ctx,
+                    &m.kernels.insert_points,
+                    &m.points,
+                    ends,
+                    origins,
+                    ray_groups,
+                )
+            })?;
+            // ... which are then cast once each.
+            let unique = points[UNIQUE_ENDS];
+            let blocks = self.run_growing(ctx, true, frame, |m| {
+                let mut p = m.config.to_gpu(
+                    m.blocks.capacity,
+                    m.points.capacity,
+                    m.frame_id,
+                    unique,
+                    per_frame as u32,
+                );
+                p.first_ray = first as u32;
+                ctx.queue.write_buffer(&m.params, 0, bytemuck::bytes_of(&p));
+                let groups = hash_table::grid_2d(unique.div_ceil(64));
+                m.dispatch(
+                    ctx,
+                    &m.kernels.traverse_unique,
+                    &m.blocks,
+                    ends,
+                    origins,
+                    groups,
+                )
+            })?;
+            self.stats.last_unique_ends = unique;
+            (blocks, points)
+        } else {
+            let blocks = self.run_growing(ctx, true, frame, |m| {
+                m.dispatch(
+                    ctx,
+                    &m.kernels.traverse,
+                    &m.blocks,
+                    ends,
+                    origins,
+                    ray_groups,
+                )
+            })?;
+            let points = self.run_growing(ctx, false, frame, |m| {
+                m.dispatch(
+                    ctx,
+                    &m.kernels.insert_points,
+                    &m.points,
+                    ends,
+                    origins,
+                    ray_groups,
+                )
+            })?;
+            (blocks, points)
         };
 
-        // Passes 3 and 4: run exactly once per frame.
+        // Once per frame: the log-odds update and the P̃ sums.
         self.write_params(ctx, first, end, per_frame);
-        self.dispatch_slots(
+        self.dispatch(
             ctx,
             &self.kernels.apply,
             &self.blocks,
@@ -421,14 +481,26 @@ impl GpuVoxelMap {
             origins,
             hash_table::grid_2d(block_counts[TOUCHED]),
         );
-        self.dispatch_rays(
-            ctx,
-            &self.kernels.accumulate_points,
-            &self.points,
-            ends,
-            origins,
-            rays,
-        );
+        if self.config.discretize {
+            let groups = hash_table::grid_2d(point_counts[UNIQUE_ENDS].div_ceil(64));
+            self.dispatch(
+                ctx,
+                &self.kernels.accumulate_unique,
+                &self.points,
+                ends,
+                origins,
+                groups,
+            );
+        } else {
+            self.dispatch(
+                ctx,
+                &self.kernels.accumulate_points,
+                &self.points,
+                ends,
+                origins,
+                ray_groups,
+            );
+        }
         let after = self.points.read_counters(ctx)?;
         if after[OVERFLOW] != 0 {
             return Err(Error::gpu(
@@ -437,16 +509,18 @@ impl GpuVoxelMap {
             ));
         }
 
-        // Pass 5: bring the touched slots into the CPU mirror.
+        // Bring the touched slots into the CPU mirror.
         let stride = VOXELS_PER_BLOCK + 2;
         let gathered =
             self.blocks
                 .gather_touched(ctx, &self.kernels.gather, block_counts[TOUCHED])?;
         for rec in gathered.chunks_exact(stride) {
             let b = unpack_key([rec[0], rec[1]]);
-            let mut words = Box::new([0u32; VOXELS_PER_BLOCK]);
-            words.copy_from_slice(&rec[2..]);
-            self.mirror.blocks.insert(b, words);
+            self.mirror
+                .blocks
+                .entry(b)
+                .or_insert_with(|| Box::new([0u32; VOXELS_PER_BLOCK]))
+                .copy_from_slice(&rec[2..]);
         }
         let stride = POINT_WORDS as usize + 2;
         let gathered = self
@@ -456,6 +530,7 @@ impl GpuVoxelMap {
             let v: IVec3 = unpack_key([rec[0], rec[1]]);
             self.mirror.points.insert(v, point_entry(&rec[2..]));
         }
+
         self.mirror.frames += 1;
         self.stats.frames += 1;
         self.stats.blocks_used = block_counts[USED];
@@ -520,17 +595,19 @@ impl GpuVoxelMap {
             if keys[2 * s] == u32::MAX {
                 continue;
             }
-            out.points.insert(
-                unpack_key([keys[2 * s], keys[2 * s + 1]]),
-                point_entry(&data[s * pw..(s + 1) * pw]),
-            );
+            let entry = point_entry(&data[s * pw..(s + 1) * pw]);
+            // Free-ray end voxels (discretize mode) hold no returns.
+            if entry.count > 0 {
+                out.points
+                    .insert(unpack_key([keys[2 * s], keys[2 * s + 1]]), entry);
+            }
         }
         out.frames = self.mirror.frames;
         Ok(out)
     }
 }
 
-/// A point-store entry from its 7 data words.
+/// A point-store entry from its data words (the per-frame representative word is not kept).
 fn point_entry(d: &[u32]) -> PointEntry {
     PointEntry {
         offset_sum: [d[0], d[1], d[2]],

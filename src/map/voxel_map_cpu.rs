@@ -3,7 +3,7 @@
 //! mirror the planners query. Same integer DDA, same fixed-point log-odds,
 //! same per-frame "occupied wins" rule, so both produce identical maps.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use glam::{IVec3, Vec3, Vec4};
 
@@ -138,7 +138,10 @@ impl CpuVoxelMap {
             rays: ends.len(),
             ..Default::default()
         };
-        let mut touched: std::collections::HashSet<IVec3> = std::collections::HashSet::new();
+        let mut touched: HashSet<IVec3> = HashSet::new();
+        // Discretize mode: each frame's distinct (end voxel, kind) pairs, cast once to the voxel centre.
+        let mut unique_ends: HashSet<(IVec3, bool)> = HashSet::new();
+        let mut representative: HashMap<IVec3, (IVec3, IVec3)> = HashMap::new();
         for (i, e) in ends.iter().enumerate() {
             let kind = e.w;
             if kind != RAY_HIT && kind != RAY_FREE {
@@ -154,48 +157,29 @@ impl CpuVoxelMap {
                     ),
                 ));
             };
-            let mut dda = Dda::new(qa, qb);
-            let mut b = block_of(dda.v);
-            let mut block = self
-                .blocks
-                .entry(b)
-                .or_insert_with(|| Box::new([0; VOXELS_PER_BLOCK]));
-            touched.insert(b);
-            loop {
-                if block_of(dda.v) != b {
-                    b = block_of(dda.v);
-                    block = self
-                        .blocks
-                        .entry(b)
-                        .or_insert_with(|| Box::new([0; VOXELS_PER_BLOCK]));
-                    touched.insert(b);
-                }
-                let last = dda.done();
-                let bit = if last && kind == RAY_HIT {
-                    VOXEL_FRAME_HIT
-                } else {
-                    VOXEL_FRAME_MISS
-                };
-                block[local_index(dda.v)] |= bit;
-                if last {
-                    break;
-                }
-                dda.step();
+            if self.config.discretize {
+                unique_ends.insert((qb >> 4_i32, kind == RAY_HIT));
+            } else {
+                self.walk(qa, qb, kind == RAY_HIT, &mut touched);
             }
-            if kind == RAY_HIT {
+            if kind == RAY_HIT && self.config.discretize {
+                // One representative return per voxel and frame: the lowest ray index.
                 stats.hits += 1;
-                let v = qb >> 4_i32;
-                let corner = v * FIXED_PER_VOXEL;
-                let off = (qb - corner).as_uvec3();
-                let org = qa - corner;
-                let p = self.points.entry(v).or_default();
-                for k in 0..3 {
-                    p.offset_sum[k] = p.offset_sum[k].wrapping_add(off[k]);
-                    p.origin_sum[k] = p.origin_sum[k].wrapping_add(org[k]);
-                }
-                p.count += 1;
+                representative.entry(qb >> 4_i32).or_insert((qa, qb));
+            } else if kind == RAY_HIT {
+                stats.hits += 1;
+                self.add_return(qb >> 4_i32, qa, qb);
             } else {
                 stats.free_rays += 1;
+            }
+        }
+        for (v, (qa, qb)) in representative {
+            self.add_return(v, qa, qb);
+        }
+        if let Some(qa) = to_fixed(origin, self.config.fixed_per_m()) {
+            for (v, hit) in unique_ends {
+                let centre = v * FIXED_PER_VOXEL + IVec3::splat(FIXED_PER_VOXEL / 2);
+                self.walk(qa, centre, hit, &mut touched);
             }
         }
         // Apply: one clamped log-odds update per flagged voxel ("occupied wins").
@@ -226,6 +210,52 @@ impl CpuVoxelMap {
         }
         self.frames += 1;
         Ok(stats)
+    }
+
+    /// Adds one return (from fixed-point `qa` to `qb`, ending in voxel `v`) to P̃.
+    fn add_return(&mut self, v: IVec3, qa: IVec3, qb: IVec3) {
+        let corner = v * FIXED_PER_VOXEL;
+        let off = (qb - corner).as_uvec3();
+        let org = qa - corner;
+        let p = self.points.entry(v).or_default();
+        for k in 0..3 {
+            p.offset_sum[k] = p.offset_sum[k].wrapping_add(off[k]);
+            p.origin_sum[k] = p.origin_sum[k].wrapping_add(org[k]);
+        }
+        p.count += 1;
+    }
+
+    /// Twin of `walk` in occupancy_raycast.wgsl: flags the voxels from `qa` to
+    /// `qb` as passed, the last one as ended when `hit`.
+    fn walk(&mut self, qa: IVec3, qb: IVec3, hit: bool, touched: &mut HashSet<IVec3>) {
+        let mut dda = Dda::new(qa, qb);
+        let mut b = block_of(dda.v);
+        let mut block = self
+            .blocks
+            .entry(b)
+            .or_insert_with(|| Box::new([0; VOXELS_PER_BLOCK]));
+        touched.insert(b);
+        loop {
+            if block_of(dda.v) != b {
+                b = block_of(dda.v);
+                block = self
+                    .blocks
+                    .entry(b)
+                    .or_insert_with(|| Box::new([0; VOXELS_PER_BLOCK]));
+                touched.insert(b);
+            }
+            let last = dda.done();
+            let bit = if last && hit {
+                VOXEL_FRAME_HIT
+            } else {
+                VOXEL_FRAME_MISS
+            };
+            block[local_index(dda.v)] |= bit;
+            if last {
+                break;
+            }
+            dda.step();
+        }
     }
 
     /// The word of voxel `v` (0 = unknown).

@@ -1,0 +1,235 @@
+//! `scage profile …`: GPU kernels beside their CPU twins, in one run.
+
+use std::time::Instant;
+
+use glam::Mat4;
+use serde::Serialize;
+
+use crate::error::Result;
+use crate::gpu::GpuContext;
+use crate::scene::Scene;
+use crate::scene::bvh::FlatBvh;
+use crate::sensor::camera::{Intrinsics, Pose};
+use crate::sensor::depth::DepthRenderer;
+use crate::sensor::depth_cpu::render_depth_cpu;
+
+/// Poses for profiling: `n` yaw steps around each start pose (or the default pose).
+pub fn profile_poses(scene: &Scene, n: usize) -> Vec<Mat4> {
+    let bases = if scene.start_poses.is_empty() {
+        vec![scene.default_pose()]
+    } else {
+        scene.start_poses.clone()
+    };
+    (0..n)
+        .map(|k| {
+            let b = bases[k % bases.len()];
+            let yaw = b.yaw_rad + std::f32::consts::TAU * k as f32 / n as f32;
+            Pose::new(b.position, yaw, 0.0).world_from_camera()
+        })
+        .collect()
+}
+
+/// Side-by-side throughput of the GPU depth kernel and its CPU twin.
+#[derive(Debug, Serialize)]
+pub struct RenderProfile {
+    pub scene: String,
+    pub adapter: String,
+    pub triangles: usize,
+    pub bvh_nodes: usize,
+    pub bvh_depth: usize,
+    pub width: u32,
+    pub height: u32,
+    pub poses: usize,
+    pub gpu_repeats: usize,
+    pub gpu_ms_per_frame: f64,
+    pub gpu_mrays_per_s: f64,
+    pub cpu_threads: usize,
+    pub cpu_ms_per_frame: f64,
+    pub cpu_mrays_per_s: f64,
+    /// GPU rays/s divided by CPU-twin rays/s, measured in the same run.
+    pub gpu_over_cpu: f64,
+    /// Fraction of pixels whose GPU and CPU depth differ by more than 1 mm.
+    pub mismatch_fraction: f64,
+}
+
+/// Renders `poses` poses `repeats` times on the GPU (one batched dispatch
+/// each, readback included) and once on the CPU twin, and compares.
+pub fn profile_render(
+    ctx: &GpuContext,
+    scene: &Scene,
+    intrinsics: &Intrinsics,
+    poses: usize,
+    repeats: usize,
+) -> Result<RenderProfile> {
+    let bvh = FlatBvh::build(&scene.mesh)?;
+    let matrices = profile_poses(scene, poses.max(1));
+    // CPU twin first: llvmpipe's worker threads may keep spinning briefly after GPU work.
+    let t = Instant::now();
+    let cpu = render_depth_cpu(&bvh, intrinsics, &matrices)?;
+    let cpu_s = t.elapsed().as_secs_f64();
+    let renderer = DepthRenderer::new(ctx, &bvh)?;
+    let gpu_first = renderer.render_batch(ctx, intrinsics, &matrices)?; // warm-up + comparison
+    let bar = super::progress(repeats as u64, "GPU render");
+    let t = Instant::now();
+    for _ in 0..repeats {
+        renderer.render_batch(ctx, intrinsics, &matrices)?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let gpu_s = t.elapsed().as_secs_f64() / repeats.max(1) as f64;
+    let cpu_flat: Vec<f32> = cpu.iter().flat_map(|f| f.depth_m.iter().copied()).collect();
+    let mismatches = gpu_first
+        .iter()
+        .zip(&cpu_flat)
+        .filter(|(a, b)| (*a - *b).abs() > 1e-3)
+        .count();
+    let rays = (intrinsics.pixel_count() * matrices.len()) as f64;
+    Ok(RenderProfile {
+        scene: scene.name.clone(),
+        adapter: ctx.describe(),
+        triangles: scene.mesh.triangles.len(),
+        bvh_nodes: bvh.nodes.len(),
+        bvh_depth: bvh.depth,
+        width: intrinsics.width,
+        height: intrinsics.height,
+        poses: matrices.len(),
+        gpu_repeats: repeats,
+        gpu_ms_per_frame: 1e3 * gpu_s / matrices.len() as f64,
+        gpu_mrays_per_s: rays / gpu_s / 1e6,
+        cpu_threads: rayon::current_num_threads(),
+        cpu_ms_per_frame: 1e3 * cpu_s / matrices.len() as f64,
+        cpu_mrays_per_s: rays / cpu_s / 1e6,
+        gpu_over_cpu: cpu_s / gpu_s,
+        mismatch_fraction: mismatches as f64 / rays,
+    })
+}
+
+/// Side-by-side throughput of map integration and information gain.
+#[derive(Debug, Serialize)]
+pub struct MapProfile {
+    pub scene: String,
+    pub adapter: String,
+    pub frames: usize,
+    pub rays_per_frame: usize,
+    /// Depth frame → map (back-projection, traversal, update, P̃, CPU-mirror sync).
+    pub gpu_integrate_ms_per_frame: f64,
+    pub gpu_integrate_mrays_per_s: f64,
+    pub cpu_twin_integrate_ms_per_frame: f64,
+    pub cpu_twin_integrate_mrays_per_s: f64,
+    pub integrate_gpu_over_cpu: f64,
+    pub gain_candidates: usize,
+    pub gain_rays_per_candidate: usize,
+    pub gpu_gain_ms: f64,
+    pub gpu_gain_mrays_per_s: f64,
+    pub cpu_twin_gain_ms: f64,
+    pub cpu_twin_gain_mrays_per_s: f64,
+    pub gain_gpu_over_cpu: f64,
+    pub observed_voxels: usize,
+    pub gpu_map_bytes: u64,
+    pub gpu_mib_per_million_observed_voxels: f64,
+    /// The GPU map's mirror equals the CPU twin's map exactly.
+    pub twins_agree: bool,
+}
+
+/// Integrates `frames` depth frames of the scene on the GPU and with the CPU
+/// twin, then runs `candidates` information-gain poses on both.
+pub fn profile_map(
+    ctx: &GpuContext,
+    scene: &Scene,
+    intrinsics: &Intrinsics,
+    frames: usize,
+    candidates: usize,
+    gain_grid: u32,
+) -> Result<MapProfile> {
+    use crate::map::info_gain::{InfoGain, info_gain_cpu};
+    use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig};
+    use crate::sensor::back_project::back_project_cpu;
+    use rand::{Rng, SeedableRng};
+
+    let bvh = FlatBvh::build(&scene.mesh)?;
+    let poses = profile_poses(scene, frames.max(1));
+    let depth = DepthRenderer::new(ctx, &bvh)?.render(ctx, intrinsics, &poses)?;
+    let config = MapConfig::default();
+
+    let mut cpu = CpuVoxelMap::new(config)?;
+    let t = Instant::now();
+    for f in &depth {
+        let ends = back_project_cpu(std::slice::from_ref(f), true)?;
+        cpu.integrate_frame(&ends, f.world_from_camera.w_axis.truncate())?;
+    }
+    let cpu_s = t.elapsed().as_secs_f64();
+
+    let mut gpu = GpuVoxelMap::new(ctx, config)?;
+    // Warm-up on a throwaway map compiles llvmpipe's shaders outside the timing.
+    GpuVoxelMap::new(ctx, config)?.integrate_frames(ctx, &depth[..1], true)?;
+    let t = Instant::now();
+    for f in &depth {
+        gpu.integrate_frames(ctx, std::slice::from_ref(f), true)?;
+    }
+    let gpu_s = t.elapsed().as_secs_f64();
+    // GPU back-projection rounds differently from the CPU's, so compare on
+    // identical ray ends for the exactness check.
+    let mut check = GpuVoxelMap::new(ctx, config)?;
+    for f in &depth {
+        let ends = back_project_cpu(std::slice::from_ref(f), true)?;
+        check.integrate_ray_ends(ctx, &ends, &[f.world_from_camera.w_axis.truncate()])?;
+    }
+    let twins_agree = check.mirror.observed_voxels() == cpu.observed_voxels();
+
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let b = scene.explore_bounds;
+    let cands: Vec<Mat4> = (0..candidates)
+        .map(|_| {
+            let p = glam::Vec3::new(
+                rng.random_range(b.min.x..b.max.x),
+                rng.random_range(b.min.y..b.max.y),
+                rng.random_range((b.min.z + 0.4).min(b.max.z)..(b.min.z + 1.8).min(b.max.z)),
+            );
+            Pose::new(p, rng.random_range(-3.1..3.1), 0.0).world_from_camera()
+        })
+        .collect();
+    let grid = Intrinsics::from_fov(
+        gain_grid,
+        gain_grid,
+        intrinsics.hfov_rad(),
+        intrinsics.max_depth_m,
+    );
+    let ig = InfoGain::new(ctx)?;
+    ig.compute(ctx, &gpu, &cands[..1.min(cands.len())], &grid)?; // warm-up
+    let t = Instant::now();
+    ig.compute(ctx, &gpu, &cands, &grid)?;
+    let gpu_gain_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    info_gain_cpu(&gpu.mirror, &cands, &grid)?;
+    let cpu_gain_s = t.elapsed().as_secs_f64();
+
+    let rays = intrinsics.pixel_count();
+    let gain_rays = (grid.pixel_count() * candidates) as f64;
+    let (free, occ) = gpu.mirror.counts();
+    let stats = gpu.stats();
+    let n = depth.len() as f64;
+    Ok(MapProfile {
+        scene: scene.name.clone(),
+        adapter: ctx.describe(),
+        frames: depth.len(),
+        rays_per_frame: rays,
+        gpu_integrate_ms_per_frame: 1e3 * gpu_s / n,
+        gpu_integrate_mrays_per_s: rays as f64 * n / gpu_s / 1e6,
+        cpu_twin_integrate_ms_per_frame: 1e3 * cpu_s / n,
+        cpu_twin_integrate_mrays_per_s: rays as f64 * n / cpu_s / 1e6,
+        integrate_gpu_over_cpu: cpu_s / gpu_s,
+        gain_candidates: candidates,
+        gain_rays_per_candidate: grid.pixel_count(),
+        gpu_gain_ms: 1e3 * gpu_gain_s,
+        gpu_gain_mrays_per_s: gain_rays / gpu_gain_s / 1e6,
+        cpu_twin_gain_ms: 1e3 * cpu_gain_s,
+        cpu_twin_gain_mrays_per_s: gain_rays / cpu_gain_s / 1e6,
+        gain_gpu_over_cpu: cpu_gain_s / gpu_gain_s,
+        observed_voxels: free + occ,
+        gpu_map_bytes: stats.gpu_bytes,
+        gpu_mib_per_million_observed_voxels: stats.gpu_bytes as f64
+            / (1 << 20) as f64
+            / ((free + occ) as f64 / 1e6),
+        twins_agree,
+    })
+}
