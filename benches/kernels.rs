@@ -93,9 +93,10 @@ fn map_integrate_and_gain(c: &mut Criterion) {
         } else {
             "per_pixel"
         };
+        let mut map = GpuVoxelMap::new(&ctx, config).unwrap();
         g.bench_function(format!("gpu_{label}"), |b| {
             b.iter(|| {
-                let mut map = GpuVoxelMap::new(&ctx, config).unwrap();
+                map.reset(&ctx).unwrap();
                 map.integrate_frames(&ctx, &frames, true).unwrap();
             })
         });

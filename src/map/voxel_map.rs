@@ -172,6 +172,27 @@ impl GpuVoxelMap {
         Ok(map)
     }
 
+    /// Empties the map (fresh tables at the initial capacity), keeping the
+    /// compiled kernels, so one map object can serve many episodes.
+    pub fn reset(&mut self, ctx: &GpuContext) -> Result<()> {
+        self.blocks = GpuTable::new(
+            ctx,
+            "blocks",
+            self.config.initial_blocks.next_power_of_two(),
+            VOXELS_PER_BLOCK as u32,
+        )?;
+        self.points = GpuTable::new(
+            ctx,
+            "points",
+            self.config.initial_points.next_power_of_two(),
+            POINT_WORDS,
+        )?;
+        self.frame_id = 0;
+        self.stats = MapStats::default();
+        self.mirror = CpuVoxelMap::new(self.config)?;
+        Ok(())
+    }
+
     /// Current counters (slots, use, bytes).
     pub fn stats(&self) -> MapStats {
         MapStats {
