@@ -18,6 +18,7 @@
 //! reference. Frames and units: world +Z up, metres; camera x right, y down,
 //! z forward; matrices are named `target_from_source` (`world_from_camera`).
 
+pub mod anomaly;
 pub mod error;
 pub mod eval;
 pub mod export;

@@ -44,9 +44,57 @@ enum Command {
     /// Integrate rendered frames into the voxel map; write the map (PLY, OctoMap .bt,
     /// top-down PNG) and metrics (coverage curve, Chamfer).
     Map(MapArgs),
+    /// Train Δ-Net on procedural apartments (and mesh folders); checkpoints, resume, loss curve.
+    Train(TrainArgs),
     /// Measure throughput, GPU kernels beside their CPU twins.
     #[command(subcommand)]
     Profile(ProfileCommand),
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    /// Model size.
+    #[arg(long, value_enum, default_value = "tiny")]
+    preset: scage::anomaly::delta_net::Preset,
+    /// Optimiser steps.
+    #[arg(long, default_value_t = 3000)]
+    steps: u64,
+    /// Chunks per step.
+    #[arg(long, default_value_t = 4)]
+    batch: usize,
+    /// Peak learning rate (AdamW; linear warmup, cosine decay to 5 %).
+    #[arg(long, default_value_t = 1e-3)]
+    lr: f64,
+    /// Warmup steps.
+    #[arg(long, default_value_t = 100)]
+    warmup: u64,
+    /// AdamW weight decay.
+    #[arg(long, default_value_t = 1e-4)]
+    weight_decay: f32,
+    /// Seed of the data stream and the initial weights.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Procedural training apartments (seeds from 1 000 000, disjoint from proc-10).
+    #[arg(long, default_value_t = 24)]
+    scenes: usize,
+    /// Folder of extra training meshes (repeatable).
+    #[arg(long = "meshes")]
+    mesh_dirs: Vec<PathBuf>,
+    /// Points per chunk.
+    #[arg(long, default_value_t = 4096)]
+    chunk_points: usize,
+    /// Write a checkpoint every K steps.
+    #[arg(long, default_value_t = 100)]
+    checkpoint_every: u64,
+    /// Continue from the checkpoint in --out.
+    #[arg(long)]
+    resume: bool,
+    /// Burn backend for Δ-Net: auto (wgpu on a hardware GPU, else flex), flex or wgpu.
+    #[arg(long, value_enum, default_value = "auto")]
+    nn_backend: scage::anomaly::backend::Backend,
+    /// Output folder.
+    #[arg(long, default_value = "out/train")]
+    out: PathBuf,
 }
 
 #[derive(Args, Clone)]
@@ -378,6 +426,37 @@ fn run(cli: &Cli) -> Result<()> {
                 summary.surface.chamfer_e3,
                 args.out.display()
             );
+        }
+        Command::Train(args) => {
+            let ctx = match args.nn_backend {
+                scage::anomaly::backend::Backend::Flex => None,
+                _ => Some(gpu(cli)?),
+            };
+            let md = scage::anomaly::backend::choose_device(ctx.as_ref(), args.nn_backend)?;
+            eprintln!("scage: training on {}", md.description);
+            let cfg = scage::anomaly::train::TrainConfig {
+                model: scage::anomaly::delta_net::DeltaNetConfig::preset(args.preset),
+                data: scage::anomaly::data::DataConfig {
+                    chunk_points: args.chunk_points,
+                    ..Default::default()
+                },
+                scenes: args.scenes,
+                mesh_dirs: args.mesh_dirs.clone(),
+                steps: args.steps,
+                batch: args.batch,
+                learning_rate: args.lr,
+                warmup_steps: args.warmup,
+                weight_decay: args.weight_decay,
+                seed: args.seed,
+                checkpoint_every: args.checkpoint_every,
+                recipe: std::env::args().collect::<Vec<_>>().join(" "),
+            };
+            print_json(&scage::anomaly::train::train(
+                &cfg,
+                &args.out,
+                args.resume,
+                &md,
+            )?);
         }
         Command::Profile(ProfileCommand::Map {
             scene,

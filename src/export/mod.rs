@@ -5,6 +5,7 @@
 pub mod depth_png;
 pub mod glb;
 pub mod ply;
+pub mod splat;
 
 use std::path::Path;
 

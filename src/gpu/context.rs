@@ -77,6 +77,8 @@ pub struct GpuContext {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
     pub info: wgpu::AdapterInfo,
+    /// Burn's view of the same device, registered on first use.
+    burn: std::sync::OnceLock<burn::prelude::Device>,
 }
 
 impl GpuContext {
@@ -108,6 +110,7 @@ impl GpuContext {
             device,
             queue,
             info,
+            burn: std::sync::OnceLock::new(),
         })
     }
 
@@ -124,6 +127,24 @@ impl GpuContext {
     /// One line naming the adapter, e.g. `llvmpipe (LLVM 15.0.6, 256 bits) [Vulkan, Cpu]`.
     pub fn describe(&self) -> String {
         describe_adapter(&self.info)
+    }
+
+    /// This device as a Burn (wgpu backend) device, so Δ-Net runs on the same
+    /// wgpu device as scage's kernels. Registered with Burn once per context.
+    pub fn burn_device(&self) -> burn::prelude::Device {
+        self.burn
+            .get_or_init(|| {
+                use burn::backend::wgpu::{RuntimeOptions, WgpuSetup, init_device};
+                let setup = WgpuSetup {
+                    instance: self.instance.clone(),
+                    adapter: self.adapter.clone(),
+                    device: self.device.clone(),
+                    queue: self.queue.clone(),
+                    backend: self.info.backend,
+                };
+                burn::prelude::Device::new(init_device(setup, RuntimeOptions::default()))
+            })
+            .clone()
     }
 
     /// Largest storage buffer binding this device accepts, in bytes.

@@ -1,6 +1,7 @@
 //! What the CLI commands do, as library calls (the CLI only parses flags).
 //! Each job returns a serialisable summary that the CLI prints as JSON.
 
+pub mod anomalies;
 pub mod map;
 pub mod profile;
 pub mod render;

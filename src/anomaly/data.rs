@@ -1,0 +1,205 @@
+//! Training data: complete indoor surfaces cut into localized chunks.
+//!
+//! A training scene's surface is its observable GT surface (see
+//! `eval::ground_truth`), sampled densely and voxel-downsampled at the map's
+//! voxel size (the mean sample per voxel), like the map's P̃. A chunk is the
+//! `chunk_points` nearest points to a random surface point. **Chunk frame**:
+//! origin at the centre of that point's voxel, axes the world's rotated by a
+//! multiple of 90° about +Z and optionally mirrored in x (augmentations that
+//! keep voxels aligned, so grid cells stay map voxels), metres.
+//! The corrupted chunk is the input; the clean chunk is the Chamfer target.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use glam::{IVec3, Vec3};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::corrupt::{CorruptionConfig, corrupt};
+use crate::error::{Error, Result};
+use crate::eval::ground_truth::GroundTruth;
+use crate::scene::Scene;
+use crate::scene::procedural::ApartmentSpec;
+use crate::scene::suite::TRAINING_SEED_BASE;
+
+/// One mean point per voxel (sorted by voxel), from arbitrary samples.
+pub fn voxel_downsample(samples: &[Vec3], voxel_m: f32) -> Vec<Vec3> {
+    let mut cells: HashMap<IVec3, (Vec3, u32)> = HashMap::new();
+    for p in samples {
+        let e = cells
+            .entry((*p / voxel_m).floor().as_ivec3())
+            .or_insert((Vec3::ZERO, 0));
+        e.0 += *p;
+        e.1 += 1;
+    }
+    let mut v: Vec<(IVec3, Vec3)> = cells
+        .into_iter()
+        .map(|(k, (s, n))| (k, s / n as f32))
+        .collect();
+    v.sort_by_key(|(k, _)| (k.z, k.y, k.x));
+    v.into_iter().map(|(_, p)| p).collect()
+}
+
+/// A training scene's complete surface, voxel-downsampled, with a k-d tree.
+pub struct SurfaceCloud {
+    pub name: String,
+    pub points: Vec<Vec3>,
+    tree: ImmutableKdTree<f32, 3>,
+}
+
+impl SurfaceCloud {
+    pub fn new(name: String, points: Vec<Vec3>) -> Result<Self> {
+        if points.len() < 64 {
+            return Err(Error::invalid(
+                "training scene",
+                format!("{name}: only {} surface points", points.len()),
+            ));
+        }
+        let arr: Vec<[f32; 3]> = points.iter().map(|p| p.to_array()).collect();
+        let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arr).expect("non-empty");
+        Ok(Self { name, points, tree })
+    }
+
+    /// The observable surface of `scene` (all of it when no free space can be
+    /// seeded, e.g. a mesh without start poses whose default pose is blocked).
+    pub fn from_scene(scene: &Scene, voxel_m: f32, seed: u64) -> Result<Self> {
+        let samples = match GroundTruth::build(scene, voxel_m, seed) {
+            Ok(gt) if gt.surface_points.len() > 1000 => gt.surface_points,
+            _ => scene.mesh.sample_surface(
+                (scene.stats.surface_area_m2 as f32
+                    * crate::eval::ground_truth::SURFACE_SAMPLES_PER_M2) as usize,
+                seed,
+            ),
+        };
+        Self::new(scene.name.clone(), voxel_downsample(&samples, voxel_m))
+    }
+
+    /// The `n` points nearest to `center` (sorted by distance).
+    pub fn nearest(&self, center: Vec3, n: usize) -> Vec<Vec3> {
+        let n = std::num::NonZero::new(n.min(self.points.len()).max(1)).expect("n >= 1");
+        self.tree
+            .query(&center.to_array())
+            .nearest_n::<SquaredEuclidean<f32>>(n)
+            .execute()
+            .into_iter()
+            .map(|r| self.points[r.item as usize])
+            .collect()
+    }
+}
+
+/// Moves world points into a chunk frame centred on `center`'s voxel centre.
+pub fn to_chunk_frame(
+    points: &[Vec3],
+    center: Vec3,
+    voxel_m: f32,
+    quarter_turns: u32,
+    mirror: bool,
+) -> Vec<Vec3> {
+    let origin = ((center / voxel_m).floor() + 0.5) * voxel_m;
+    points
+        .iter()
+        .map(|p| {
+            let mut d = *p - origin;
+            for _ in 0..quarter_turns % 4 {
+                d = Vec3::new(-d.y, d.x, d.z);
+            }
+            if mirror {
+                d.x = -d.x;
+            }
+            d
+        })
+        .collect()
+}
+
+/// Settings of the training data stream.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DataConfig {
+    pub chunk_points: usize,
+    pub voxel_m: f32,
+    pub corruption: CorruptionConfig,
+}
+
+impl Default for DataConfig {
+    fn default() -> Self {
+        Self {
+            chunk_points: 4096,
+            voxel_m: 0.05,
+            corruption: CorruptionConfig::default(),
+        }
+    }
+}
+
+/// A training pair in the chunk frame.
+pub struct Sample {
+    pub input: Vec<Vec3>,
+    pub target: Vec<Vec3>,
+}
+
+/// The training scenes and the deterministic sample stream over them.
+pub struct TrainingData {
+    pub clouds: Vec<SurfaceCloud>,
+    pub config: DataConfig,
+}
+
+impl TrainingData {
+    /// `n` procedural apartments with seeds from [`TRAINING_SEED_BASE`] (disjoint from proc-10).
+    pub fn procedural(n: usize, config: DataConfig) -> Result<Self> {
+        let bar = crate::jobs::progress(n as u64, "training scenes");
+        let clouds = (0..n as u64)
+            .map(|i| {
+                let seed = TRAINING_SEED_BASE + i;
+                let scene = Scene::from_spec(
+                    &format!("proc:seed={seed}"),
+                    &ApartmentSpec::random(seed),
+                    0,
+                )?;
+                bar.inc(1);
+                SurfaceCloud::from_scene(&scene, config.voxel_m, seed)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        bar.finish_and_clear();
+        Ok(Self { clouds, config })
+    }
+
+    /// Adds every mesh file (.glb/.gltf/.ply/.obj) found in `dir`.
+    pub fn add_folder(
+        &mut self,
+        dir: &Path,
+        options: &crate::scene::load::LoadOptions,
+    ) -> Result<usize> {
+        let mut files: Vec<_> = std::fs::read_dir(dir)
+            .map_err(|e| Error::io(dir, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| crate::scene::load::MeshFormat::from_path(p).is_ok())
+            .collect();
+        files.sort();
+        for (i, f) in files.iter().enumerate() {
+            let scene = Scene::from_file(f, options)?;
+            self.clouds.push(SurfaceCloud::from_scene(
+                &scene,
+                self.config.voxel_m,
+                i as u64,
+            )?);
+        }
+        Ok(files.len())
+    }
+
+    /// Sample `index` of the stream: same index, same sample.
+    pub fn sample(&self, seed: u64, index: u64) -> Sample {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let cloud = &self.clouds[rng.random_range(0..self.clouds.len())];
+        let center = cloud.points[rng.random_range(0..cloud.points.len())];
+        let world = cloud.nearest(center, self.config.chunk_points);
+        let target = to_chunk_frame(
+            &world,
+            center,
+            self.config.voxel_m,
+            rng.random_range(0..4),
+            rng.random_bool(0.5),
+        );
+        let input = corrupt(&target, &self.config.corruption, &mut rng);
+        Sample { input, target }
+    }
+}

@@ -1,0 +1,445 @@
+//! Δ-Net: a denoising point-cloud autoencoder on the Point Transformer V3
+//! design, in Burn. Read top-down: serialize (geometry.rs) → stem → encoder
+//! stages (blocks, then stride-2 grid pooling) down to a 512-channel latent →
+//! decoder stages (unpooling, then blocks) with **no skip connections** →
+//! MLP head → Δ. `pred = noisy + Δ`.
+//!
+//! Each block is pre-norm: `x += xCPE(x)`, `x += Attn(LN(x))` over fixed-size
+//! patches of a serialization order (blocks cycle through the orders),
+//! `x += MLP(LN(x))`. xCPE is a submanifold 3×3×3 sparse convolution: gather
+//! the 27 neighbour rows, one matmul. The decoder sees only the latent and
+//! the batch geometry (integer index tensors), never encoder features.
+
+use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
+use burn::prelude::*;
+use burn::tensor::activation::{gelu, softmax};
+
+use super::geometry::BatchGeometry;
+use super::serialize::Order;
+
+/// Shape and size of a Δ-Net. Lengths: `channels`, `enc_depths`, `heads` one
+/// per level; `dec_depths` one per decoder stage (levels 0..L-2).
+#[derive(Config, Debug, PartialEq)]
+pub struct DeltaNetConfig {
+    pub channels: Vec<usize>,
+    pub enc_depths: Vec<usize>,
+    pub dec_depths: Vec<usize>,
+    pub heads: Vec<usize>,
+    /// Points per attention patch.
+    #[config(default = 64)]
+    pub patch_size: usize,
+    /// Hidden width of a block's MLP, as a multiple of its channels.
+    #[config(default = 2)]
+    pub mlp_ratio: usize,
+    /// Level-0 grid cell, metres (about one point per cell).
+    #[config(default = 0.05)]
+    pub grid_size_m: f32,
+}
+
+/// Named sizes.
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+pub enum Preset {
+    /// ~1.6 M parameters; trains on 2 CPU cores in about an hour (the shipped default).
+    Tiny,
+    /// ~10 M parameters.
+    Small,
+    /// The paper-scale model: channels 32-64-128-256-512, encoder depths
+    /// 2-2-2-6-2 and the mirrored decoder 6-2-2-2 (~49 M parameters).
+    Base,
+}
+
+impl DeltaNetConfig {
+    pub fn preset(p: Preset) -> Self {
+        match p {
+            Preset::Tiny => DeltaNetConfig::new(
+                vec![32, 64, 128, 512],
+                vec![1, 1, 1, 0],
+                vec![1, 1, 1],
+                vec![2, 4, 8, 16],
+            )
+            .with_patch_size(64),
+            Preset::Small => DeltaNetConfig::new(
+                vec![32, 64, 128, 256, 512],
+                vec![1, 1, 2, 2, 1],
+                vec![1, 1, 1, 1],
+                vec![2, 4, 8, 16, 32],
+            )
+            .with_patch_size(128),
+            Preset::Base => DeltaNetConfig::new(
+                vec![32, 64, 128, 256, 512],
+                vec![2, 2, 2, 6, 2],
+                vec![2, 2, 2, 6],
+                vec![2, 4, 8, 16, 32],
+            )
+            .with_patch_size(128),
+        }
+    }
+
+    pub fn levels(&self) -> usize {
+        self.channels.len()
+    }
+
+    /// Checks the lists agree and sizes are positive, naming the field.
+    pub fn validate(&self) -> crate::Result<()> {
+        let l = self.channels.len();
+        let bad = |f: &str, m: String| Err(crate::Error::invalid(format!("delta_net.{f}"), m));
+        if l < 2 {
+            return bad("channels", "need at least 2 levels".into());
+        }
+        if self.enc_depths.len() != l || self.heads.len() != l {
+            return bad(
+                "enc_depths/heads",
+                format!("need one entry per level ({l})"),
+            );
+        }
+        if self.dec_depths.len() != l - 1 {
+            return bad(
+                "dec_depths",
+                format!("need one entry per decoder stage ({})", l - 1),
+            );
+        }
+        for (c, h) in self.channels.iter().zip(&self.heads) {
+            if *c == 0 || *h == 0 || c % h != 0 {
+                return bad("heads", format!("{h} heads do not divide {c} channels"));
+            }
+        }
+        if *self.channels.last().unwrap() != 512 {
+            return bad(
+                "channels",
+                "the deepest level (the latent) must have 512 channels".into(),
+            );
+        }
+        if self.patch_size == 0 || !(0.001..=1.0).contains(&self.grid_size_m) {
+            return bad(
+                "patch_size/grid_size_m",
+                "must be positive (grid 0.001..=1 m)".into(),
+            );
+        }
+        Ok(())
+    }
+
+    pub fn init(&self, device: &Device) -> DeltaNet {
+        let c = &self.channels;
+        let l = c.len();
+        let stage = |level: usize, depth: usize| Stage {
+            blocks: (0..depth)
+                .map(|_| Block::new(c[level], self.heads[level], self.mlp_ratio, device))
+                .collect(),
+        };
+        let enc = (0..l).map(|i| stage(i, self.enc_depths[i])).collect();
+        let dec = (0..l - 1).map(|i| stage(i, self.dec_depths[i])).collect();
+        DeltaNet {
+            stem: LinearConfig::new(IN_FEATURES, c[0]).init(device),
+            stem_norm: LayerNormConfig::new(c[0]).init(device),
+            enc,
+            down: (0..l - 1)
+                .map(|i| Resample {
+                    proj: LinearConfig::new(c[i], c[i + 1]).init(device),
+                    norm: LayerNormConfig::new(c[i + 1]).init(device),
+                })
+                .collect(),
+            up: (0..l - 1)
+                .map(|i| Resample {
+                    proj: LinearConfig::new(c[i + 1], c[i]).init(device),
+                    norm: LayerNormConfig::new(c[i]).init(device),
+                })
+                .collect(),
+            dec,
+            head_hidden: LinearConfig::new(c[0], c[0]).init(device),
+            head_out: LinearConfig::new(c[0], 3)
+                .with_initializer(burn::nn::Initializer::Zeros)
+                .init(device),
+        }
+    }
+}
+
+/// Input features per point: chunk-local position, metres.
+pub const IN_FEATURES: usize = 3;
+
+/// The batch geometry as index tensors on the model's device.
+pub struct GeometryTensors {
+    pub levels: Vec<LevelTensors>,
+    pub pools: Vec<PoolTensors>,
+    pub patch_size: usize,
+}
+
+pub struct LevelTensors {
+    pub len: usize,
+    /// `[len × 27]` neighbour rows; `len` indexes an appended zero row.
+    pub neighbors: Tensor<1, Int>,
+    /// Per order: padded patch sequence, inverse positions, patch count.
+    pub orders: Vec<(Tensor<1, Int>, Tensor<1, Int>, usize)>,
+}
+
+pub struct PoolTensors {
+    pub children: Tensor<1, Int>,
+    pub width: usize,
+    pub parent: Tensor<1, Int>,
+}
+
+fn index_tensor(v: &[u32], device: &Device) -> Tensor<1, Int> {
+    let data: Vec<i32> = v.iter().map(|&i| i as i32).collect();
+    Tensor::<1, Int>::from_data(TensorData::new(data, [v.len()]), device)
+}
+
+impl GeometryTensors {
+    pub fn new(g: &BatchGeometry, device: &Device) -> Self {
+        Self {
+            levels: g
+                .levels
+                .iter()
+                .map(|l| LevelTensors {
+                    len: l.len,
+                    neighbors: index_tensor(&l.neighbors, device),
+                    orders: l
+                        .orders
+                        .iter()
+                        .map(|o| {
+                            (
+                                index_tensor(&o.padded, device),
+                                index_tensor(&o.inverse, device),
+                                o.patches,
+                            )
+                        })
+                        .collect(),
+                })
+                .collect(),
+            pools: g
+                .pools
+                .iter()
+                .map(|p| PoolTensors {
+                    children: index_tensor(&p.children, device),
+                    width: p.width,
+                    parent: index_tensor(&p.parent, device),
+                })
+                .collect(),
+            patch_size: g.patch_size,
+        }
+    }
+}
+
+/// The sparse 3×3×3 convolution positional encoding (xCPE): gather, one matmul, norm.
+#[derive(Module, Debug)]
+pub struct SparseConv {
+    pub weight: Linear,
+    pub norm: LayerNorm,
+}
+
+impl SparseConv {
+    pub fn new(c: usize, device: &Device) -> Self {
+        Self {
+            weight: LinearConfig::new(27 * c, c).init(device),
+            norm: LayerNormConfig::new(c).init(device),
+        }
+    }
+
+    /// `x: [M, C]` → `[M, C]`.
+    pub fn forward(&self, x: Tensor<2>, level: &LevelTensors) -> Tensor<2> {
+        let [m, c] = x.dims();
+        let device = x.device();
+        // Row M is the zero feature of an empty neighbour cell.
+        let padded = Tensor::cat(vec![x, Tensor::zeros([1, c], &device)], 0); // [M+1, C]
+        let gathered = padded
+            .select(0, level.neighbors.clone())
+            .reshape([m, 27 * c]); // [M, 27C]
+        self.norm.forward(self.weight.forward(gathered))
+    }
+}
+
+/// Multi-head self-attention within patches of one serialization order.
+#[derive(Module, Debug)]
+pub struct PatchAttention {
+    pub qkv: Linear,
+    pub proj: Linear,
+    #[module(skip)]
+    pub heads: usize,
+}
+
+impl PatchAttention {
+    /// `x: [M, C]` → `[M, C]`, attending within the patches of `order`.
+    pub fn forward(
+        &self,
+        x: Tensor<2>,
+        order: &(Tensor<1, Int>, Tensor<1, Int>, usize),
+        k: usize,
+    ) -> Tensor<2> {
+        let [_, c] = x.dims();
+        let (padded, inverse, patches) = order;
+        let (h, d) = (self.heads, c / self.heads);
+        let seq = x.select(0, padded.clone()); // [P·K, C]
+        let qkv = self.qkv.forward(seq).reshape([*patches, k, 3, h, d]); // [P, K, 3, H, d]
+        let part = |i: usize| {
+            qkv.clone()
+                .narrow(2, i, 1)
+                .reshape([*patches, k, h, d])
+                .swap_dims(1, 2) // [P, H, K, d]
+        };
+        let (q, kk, v) = (part(0), part(1), part(2));
+        let scores = q.matmul(kk.swap_dims(2, 3)).div_scalar((d as f32).sqrt()); // [P, H, K, K]
+        let out = softmax(scores, 3).matmul(v); // [P, H, K, d]
+        let out = out.swap_dims(1, 2).reshape([*patches * k, c]); // [P·K, C]
+        self.proj.forward(out).select(0, inverse.clone()) // [M, C]
+    }
+}
+
+/// One pre-norm transformer block.
+#[derive(Module, Debug)]
+pub struct Block {
+    pub cpe: SparseConv,
+    pub norm1: LayerNorm,
+    pub attn: PatchAttention,
+    pub norm2: LayerNorm,
+    pub fc1: Linear,
+    pub fc2: Linear,
+}
+
+impl Block {
+    pub fn new(c: usize, heads: usize, mlp_ratio: usize, device: &Device) -> Self {
+        Self {
+            cpe: SparseConv::new(c, device),
+            norm1: LayerNormConfig::new(c).init(device),
+            attn: PatchAttention {
+                qkv: LinearConfig::new(c, 3 * c).init(device),
+                proj: LinearConfig::new(c, c).init(device),
+                heads,
+            },
+            norm2: LayerNormConfig::new(c).init(device),
+            fc1: LinearConfig::new(c, mlp_ratio * c).init(device),
+            fc2: LinearConfig::new(mlp_ratio * c, c).init(device),
+        }
+    }
+
+    /// `x: [M, C]` → `[M, C]`, attention along serialization order `order`.
+    pub fn forward(&self, x: Tensor<2>, level: &LevelTensors, order: usize, k: usize) -> Tensor<2> {
+        let x = x.clone() + self.cpe.forward(x, level);
+        let x = x.clone()
+            + self.attn.forward(
+                self.norm1.forward(x),
+                &level.orders[order % level.orders.len()],
+                k,
+            );
+        x.clone()
+            + self
+                .fc2
+                .forward(gelu(self.fc1.forward(self.norm2.forward(x))))
+    }
+}
+
+/// A stage: blocks at one level, cycling through the level's orders.
+#[derive(Module, Debug)]
+pub struct Stage {
+    pub blocks: Vec<Block>,
+}
+
+impl Stage {
+    pub fn forward(&self, mut x: Tensor<2>, level: &LevelTensors, k: usize) -> Tensor<2> {
+        for (i, b) in self.blocks.iter().enumerate() {
+            x = b.forward(x, level, i, k);
+        }
+        x
+    }
+}
+
+/// Linear projection + LayerNorm + GELU around a pooling or unpooling step.
+#[derive(Module, Debug)]
+pub struct Resample {
+    pub proj: Linear,
+    pub norm: LayerNorm,
+}
+
+impl Resample {
+    /// Pooling: `x: [M_l, C_l]` → `[M_{l+1}, C_{l+1}]`, max over each parent's children.
+    pub fn pool(&self, x: Tensor<2>, pool: &PoolTensors, parents: usize) -> Tensor<2> {
+        let y = self.proj.forward(x); // [M_l, C']
+        let [_, c] = y.dims();
+        let rows = y
+            .select(0, pool.children.clone())
+            .reshape([parents, pool.width, c]); // [M', W, C']
+        gelu(self.norm.forward(rows.max_dim(1).reshape([parents, c])))
+    }
+
+    /// Unpooling: `x: [M_{l+1}, C_{l+1}]` → `[M_l, C_l]`, each child takes its parent's row.
+    pub fn unpool(&self, x: Tensor<2>, pool: &PoolTensors) -> Tensor<2> {
+        gelu(
+            self.norm
+                .forward(self.proj.forward(x.select(0, pool.parent.clone()))),
+        )
+    }
+}
+
+/// The Δ-Net.
+#[derive(Module, Debug)]
+pub struct DeltaNet {
+    pub stem: Linear,
+    pub stem_norm: LayerNorm,
+    pub enc: Vec<Stage>,
+    pub down: Vec<Resample>,
+    pub up: Vec<Resample>,
+    pub dec: Vec<Stage>,
+    pub head_hidden: Linear,
+    pub head_out: Linear,
+}
+
+impl DeltaNet {
+    /// `points: [N, 3]` chunk-local positions → `Δ: [N, 3]`, metres.
+    pub fn forward(&self, points: Tensor<2>, geo: &GeometryTensors) -> Tensor<2> {
+        let latent = self.encode(points, geo, None);
+        self.decode(latent, geo)
+    }
+
+    /// Encoder: `[N, 3]` → latent `[M_{L-1}, 512]`. With `taps`, also returns
+    /// each level's output (before pooling) for inspection.
+    pub fn encode(
+        &self,
+        points: Tensor<2>,
+        geo: &GeometryTensors,
+        mut taps: Option<&mut Vec<Tensor<2>>>,
+    ) -> Tensor<2> {
+        let x = gelu(self.stem_norm.forward(self.stem.forward(points))); // [N, C0]
+        self.encode_from(0, x, geo, taps.as_deref_mut())
+    }
+
+    /// Runs the encoder from level `level`'s blocks on, given that level's input.
+    pub fn encode_from(
+        &self,
+        level: usize,
+        mut x: Tensor<2>,
+        geo: &GeometryTensors,
+        mut taps: Option<&mut Vec<Tensor<2>>>,
+    ) -> Tensor<2> {
+        let k = geo.patch_size;
+        for l in level..self.enc.len() {
+            x = self.enc[l].forward(x, &geo.levels[l], k); // [M_l, C_l]
+            if let Some(t) = taps.as_deref_mut() {
+                t.push(x.clone());
+            }
+            if l + 1 < self.enc.len() {
+                x = self.down[l].pool(x, &geo.pools[l], geo.levels[l + 1].len); // [M_{l+1}, C_{l+1}]
+            }
+        }
+        x
+    }
+
+    /// Decoder: latent `[M_{L-1}, 512]` + geometry → `Δ: [N, 3]`. It receives
+    /// no encoder features: only the latent and the index tensors.
+    pub fn decode(&self, latent: Tensor<2>, geo: &GeometryTensors) -> Tensor<2> {
+        let k = geo.patch_size;
+        let mut x = latent;
+        for l in (0..self.dec.len()).rev() {
+            x = self.up[l].unpool(x, &geo.pools[l]); // [M_l, C_l]
+            x = self.dec[l].forward(x, &geo.levels[l], k);
+        }
+        self.head_out.forward(gelu(self.head_hidden.forward(x))) // [N, 3]
+    }
+}
+
+/// The orders blocks cycle through, shuffled per training step (seeded).
+pub fn shuffled_orders(seed: u64) -> Vec<Order> {
+    use rand::SeedableRng;
+    use rand::seq::SliceRandom;
+    let mut o = Order::ALL.to_vec();
+    o.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(seed));
+    o
+}

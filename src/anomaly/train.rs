@@ -1,0 +1,327 @@
+//! `scage train`: Δ-Net training with AdamW, warmup + cosine learning-rate
+//! schedule, bidirectional Chamfer loss, checkpoints every K steps and
+//! `--resume`, a loss-curve PNG and a metrics JSON. Deterministic for a seed
+//! on one backend: the data stream is a pure function of (seed, sample index),
+//! the model initialisation of the seed.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use burn::optim::{AdamWConfig, GradientsParams};
+use burn::prelude::*;
+use glam::Vec3;
+
+use super::backend::ModelDevice;
+use super::chamfer::chamfer_loss;
+use super::data::{DataConfig, Sample, TrainingData};
+use super::delta_net::{DeltaNet, DeltaNetConfig, GeometryTensors, shuffled_orders};
+use super::geometry::{build_geometry, grid_coords};
+use super::weights::{self, ModelMeta};
+use crate::error::{Error, Result};
+
+/// Training settings.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct TrainConfig {
+    pub model: DeltaNetConfig,
+    pub data: DataConfig,
+    /// Procedural training scenes (seeds from 1 000 000).
+    pub scenes: usize,
+    /// Extra mesh folders to train on.
+    pub mesh_dirs: Vec<PathBuf>,
+    pub steps: u64,
+    /// Chunks per step.
+    pub batch: usize,
+    pub learning_rate: f64,
+    pub warmup_steps: u64,
+    pub weight_decay: f32,
+    pub seed: u64,
+    pub checkpoint_every: u64,
+    /// The command line, recorded in the weights' sidecar.
+    pub recipe: String,
+}
+
+/// Progress written to `state.json` with every checkpoint.
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct TrainState {
+    pub step: u64,
+    /// Loss of every step so far.
+    pub losses: Vec<f32>,
+    pub seconds: f64,
+}
+
+/// Summary written to `metrics.json`.
+#[derive(Debug, serde::Serialize)]
+pub struct TrainReport {
+    pub steps: u64,
+    pub first_loss: f32,
+    pub final_loss: f32,
+    pub seconds: f64,
+    pub steps_per_s: f64,
+    pub chunks_per_s: f64,
+    pub parameters: usize,
+    pub device: String,
+    pub out_dir: PathBuf,
+}
+
+/// Learning rate at `step`: linear warmup, then cosine decay to 5 % of the peak.
+pub fn learning_rate(cfg: &TrainConfig, step: u64) -> f64 {
+    if step < cfg.warmup_steps {
+        return cfg.learning_rate * (step + 1) as f64 / cfg.warmup_steps as f64;
+    }
+    let t = (step - cfg.warmup_steps) as f64
+        / (cfg.steps.saturating_sub(cfg.warmup_steps)).max(1) as f64;
+    cfg.learning_rate * (0.05 + 0.95 * 0.5 * (1.0 + (std::f64::consts::PI * t.min(1.0)).cos()))
+}
+
+fn tensor_of(points: &[Vec3], device: &Device) -> Tensor<2> {
+    let flat: Vec<f32> = points.iter().flat_map(|p| p.to_array()).collect();
+    Tensor::<2>::from_data(TensorData::new(flat, [points.len(), 3]), device)
+}
+
+/// The mean Chamfer loss of one batch and the batch's predicted points.
+pub fn batch_loss(
+    model: &DeltaNet,
+    cfg: &DeltaNetConfig,
+    samples: &[Sample],
+    step_seed: u64,
+    device: &Device,
+) -> Tensor<1> {
+    let grids: Vec<_> = samples
+        .iter()
+        .map(|s| grid_coords(&s.input, cfg.grid_size_m))
+        .collect();
+    let geo = build_geometry(
+        &grids,
+        cfg.levels(),
+        cfg.patch_size,
+        &shuffled_orders(step_seed),
+    );
+    let gt = GeometryTensors::new(&geo, device);
+    let input: Vec<Vec3> = samples
+        .iter()
+        .flat_map(|s| s.input.iter().copied())
+        .collect();
+    let x = tensor_of(&input, device);
+    let pred = x.clone() + model.forward(x, &gt); // pred = noisy + Δ
+    let mut start = 0;
+    let mut total: Option<Tensor<1>> = None;
+    for s in samples {
+        let n = s.input.len();
+        let p = pred.clone().narrow(0, start, n);
+        let l = chamfer_loss(p, tensor_of(&s.target, device));
+        total = Some(match total {
+            None => l,
+            Some(t) => t + l,
+        });
+        start += n;
+    }
+    total
+        .expect("non-empty batch")
+        .div_scalar(samples.len() as f32)
+}
+
+fn checkpoint_paths(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
+    (
+        dir.join("checkpoint.bpk"),
+        dir.join("optimizer.bpk"),
+        dir.join("state.json"),
+    )
+}
+
+/// Trains (or resumes) into `out_dir`: `checkpoint.bpk` + `.json` (latest
+/// weights), `optimizer.bpk`, `state.json`, `loss.png`, `metrics.json`, and at
+/// the end `delta_net.bpk` + `delta_net.json`.
+pub fn train(
+    cfg: &TrainConfig,
+    out_dir: &Path,
+    resume: bool,
+    md: &ModelDevice,
+) -> Result<TrainReport> {
+    cfg.model.validate()?;
+    cfg.data.corruption.validate()?;
+    if cfg.batch == 0 || cfg.steps == 0 || cfg.checkpoint_every == 0 {
+        return Err(Error::invalid(
+            "train",
+            "steps, batch and checkpoint interval must be positive",
+        ));
+    }
+    let device = md.device.clone().autodiff();
+    let (ck_model, ck_optim, ck_state) = checkpoint_paths(out_dir);
+    let mut data = TrainingData::procedural(cfg.scenes, cfg.data)?;
+    for dir in &cfg.mesh_dirs {
+        data.add_folder(dir, &Default::default())?;
+    }
+    if data.clouds.is_empty() {
+        return Err(Error::invalid(
+            "train",
+            "no training scenes (use --scenes or --meshes)",
+        ));
+    }
+
+    device.seed(cfg.seed);
+    let mut model = cfg.model.init(&device);
+    let mut optim = AdamWConfig::new()
+        .with_weight_decay(cfg.weight_decay)
+        .init();
+    let mut state = TrainState::default();
+    if resume && ck_state.exists() {
+        let text = std::fs::read_to_string(&ck_state).map_err(|e| Error::io(&ck_state, e))?;
+        state = serde_json::from_str(&text)
+            .map_err(|e| Error::invalid(ck_state.display().to_string(), e.to_string()))?;
+        model = weights::load(&ck_model, &device)?.0;
+        optim = optim.load(&ck_optim).map_err(|e| {
+            Error::invalid(
+                ck_optim.display().to_string(),
+                format!("optimizer state: {e}"),
+            )
+        })?;
+        eprintln!(
+            "scage: resuming at step {} from {}",
+            state.step,
+            out_dir.display()
+        );
+    }
+
+    let parameters = model.num_params();
+    let bar = crate::jobs::progress(cfg.steps, "training");
+    bar.set_position(state.step);
+    let t0 = Instant::now();
+    let start_step = state.step;
+    let seconds_before = state.seconds;
+    while state.step < cfg.steps {
+        let step = state.step;
+        let samples: Vec<Sample> = (0..cfg.batch as u64)
+            .map(|b| data.sample(cfg.seed, step * cfg.batch as u64 + b))
+            .collect();
+        let loss = batch_loss(&model, &cfg.model, &samples, cfg.seed ^ step, &device);
+        let value: f32 = loss.clone().into_scalar::<f32>();
+        if !value.is_finite() {
+            return Err(Error::invalid(
+                "train",
+                format!("loss became {value} at step {step}; lower --lr"),
+            ));
+        }
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optim.step(learning_rate(cfg, step), model, grads);
+        state.losses.push(value);
+        state.step += 1;
+        bar.set_message(format!("loss {value:.5}"));
+        bar.inc(1);
+        if state.step % cfg.checkpoint_every == 0 || state.step == cfg.steps {
+            state.seconds = seconds_before + t0.elapsed().as_secs_f64();
+            write_checkpoint(
+                cfg,
+                out_dir,
+                &model,
+                &optim,
+                &state,
+                &md.description,
+                parameters,
+            )?;
+        }
+    }
+    bar.finish_and_clear();
+    let elapsed = t0.elapsed().as_secs_f64();
+    let done = (state.step - start_step).max(1) as f64;
+    let tail = &state.losses[state.losses.len().saturating_sub(50)..];
+    let final_loss = tail.iter().sum::<f32>() / tail.len().max(1) as f32;
+    let meta = meta_for(cfg, &state, final_loss);
+    weights::save(&model, &meta, &out_dir.join("delta_net.bpk"))?;
+    let report = TrainReport {
+        steps: state.step,
+        first_loss: state.losses.first().copied().unwrap_or(f32::NAN),
+        final_loss,
+        seconds: elapsed,
+        steps_per_s: done / elapsed,
+        chunks_per_s: done * cfg.batch as f64 / elapsed,
+        parameters,
+        device: md.description.clone(),
+        out_dir: out_dir.to_path_buf(),
+    };
+    crate::export::write_atomic(
+        &out_dir.join("metrics.json"),
+        &serde_json::to_vec_pretty(&report).expect("serialisable"),
+    )?;
+    Ok(report)
+}
+
+fn meta_for(cfg: &TrainConfig, state: &TrainState, final_loss: f32) -> ModelMeta {
+    ModelMeta {
+        model: cfg.model.clone(),
+        data: cfg.data,
+        steps: state.step,
+        recipe: cfg.recipe.clone(),
+        final_loss,
+    }
+}
+
+fn write_checkpoint(
+    cfg: &TrainConfig,
+    out_dir: &Path,
+    model: &DeltaNet,
+    optim: &burn::optim::ModuleOptimizer,
+    state: &TrainState,
+    device: &str,
+    parameters: usize,
+) -> Result<()> {
+    let (ck_model, ck_optim, ck_state) = checkpoint_paths(out_dir);
+    let tail = &state.losses[state.losses.len().saturating_sub(50)..];
+    let recent = tail.iter().sum::<f32>() / tail.len().max(1) as f32;
+    weights::save(model, &meta_for(cfg, state, recent), &ck_model)?;
+    let tmp = ck_optim.with_extension("bpk.tmp");
+    optim.save(&tmp).map_err(|e| {
+        Error::invalid(
+            ck_optim.display().to_string(),
+            format!("saving optimizer state: {e}"),
+        )
+    })?;
+    std::fs::rename(&tmp, &ck_optim).map_err(|e| Error::io(&ck_optim, e))?;
+    crate::export::write_atomic(&ck_state, &serde_json::to_vec(state).expect("serialisable"))?;
+    write_loss_png(&out_dir.join("loss.png"), &state.losses)?;
+    let metrics = serde_json::json!({
+        "step": state.step, "recent_loss": recent, "device": device, "parameters": parameters,
+        "config": cfg,
+    });
+    crate::export::write_atomic(
+        &out_dir.join("metrics.json"),
+        &serde_json::to_vec_pretty(&metrics).expect("json"),
+    )
+}
+
+/// A 640×320 loss curve (log scale, smoothed), white background.
+pub fn write_loss_png(path: &Path, losses: &[f32]) -> Result<()> {
+    let (w, h) = (640usize, 320usize);
+    let mut rgb = vec![255u8; w * h * 3];
+    let vals: Vec<f32> = losses
+        .iter()
+        .copied()
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .collect();
+    if vals.len() >= 2 {
+        let smooth: Vec<f32> = vals
+            .iter()
+            .enumerate()
+            .map(|(i, _)| {
+                let a = i.saturating_sub(10);
+                vals[a..=i].iter().sum::<f32>() / (i - a + 1) as f32
+            })
+            .collect();
+        let (lo, hi) = smooth
+            .iter()
+            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
+                (a.min(v.ln()), b.max(v.ln()))
+            });
+        let span = (hi - lo).max(1e-6);
+        let mut plot = |series: &[f32], color: [u8; 3]| {
+            for (i, v) in series.iter().enumerate() {
+                let x = i * (w - 1) / (series.len() - 1);
+                let y = ((hi - v.ln().clamp(lo, hi)) / span * (h - 1) as f32) as usize;
+                let o = (y * w + x) * 3;
+                rgb[o..o + 3].copy_from_slice(&color);
+            }
+        };
+        plot(&vals, [190, 190, 230]);
+        plot(&smooth, [20, 40, 160]);
+    }
+    crate::export::write_rgb_png(path, w as u32, h as u32, &rgb)
+}

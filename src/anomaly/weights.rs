@@ -1,0 +1,85 @@
+//! Δ-Net weight files: Burn's burnpack record (`NAME.bpk`) beside a JSON
+//! sidecar (`NAME.json`) holding the model config and how it was trained.
+//! The shipped default is embedded in the binary (`default_weights.rs`).
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::prelude::*;
+use burn::store::ModuleRecord;
+
+use super::data::DataConfig;
+use super::delta_net::{DeltaNet, DeltaNetConfig};
+use crate::error::{Error, Result};
+
+/// What a weight file's sidecar records.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct ModelMeta {
+    pub model: DeltaNetConfig,
+    pub data: DataConfig,
+    /// Training steps taken.
+    pub steps: u64,
+    /// The command and seed that produced the file.
+    pub recipe: String,
+    /// Mean Chamfer loss of the last logged steps.
+    pub final_loss: f32,
+}
+
+/// The sidecar path of a weight file.
+pub fn meta_path(weights: &Path) -> PathBuf {
+    weights.with_extension("json")
+}
+
+/// Saves `model` and its sidecar atomically.
+pub fn save(model: &DeltaNet, meta: &ModelMeta, path: &Path) -> Result<()> {
+    let bytes = model.clone().into_record().into_bytes().map_err(|e| {
+        Error::invalid(path.display().to_string(), format!("encoding weights: {e}"))
+    })?;
+    crate::export::write_atomic(path, &bytes)?;
+    let json = serde_json::to_vec_pretty(meta).expect("meta serialises");
+    crate::export::write_atomic(&meta_path(path), &json)
+}
+
+pub(crate) fn parse_meta(text: &str, origin: &str) -> Result<ModelMeta> {
+    let meta: ModelMeta = serde_json::from_str(text)
+        .map_err(|e| Error::invalid(origin.to_string(), format!("not a Δ-Net sidecar: {e}")))?;
+    meta.model.validate()?;
+    Ok(meta)
+}
+
+pub(crate) fn apply(
+    meta: ModelMeta,
+    bytes: Vec<u8>,
+    origin: &str,
+    device: &Device,
+) -> Result<(DeltaNet, ModelMeta)> {
+    let record =
+        ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).map_err(|e| {
+            Error::invalid(
+                origin.to_string(),
+                format!("not a readable burnpack weight file (truncated?): {e}"),
+            )
+        })?;
+    let model = meta
+        .model
+        .init(device)
+        .try_load_record(record)
+        .map_err(|e| {
+            Error::invalid(
+                origin.to_string(),
+                format!(
+                    "weights do not match the model in the sidecar (wrong file or preset?): {e}"
+                ),
+            )
+        })?;
+    Ok((model, meta))
+}
+
+/// Loads `path` (and its `.json` sidecar) onto `device`.
+pub fn load(path: &Path, device: &Device) -> Result<(DeltaNet, ModelMeta)> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let mp = meta_path(path);
+    let text = std::fs::read_to_string(&mp).map_err(|e| Error::io(&mp, e))?;
+    let meta = parse_meta(&text, &mp.display().to_string())?;
+    apply(meta, bytes, &path.display().to_string(), device)
+}

@@ -1,0 +1,268 @@
+//! `scage anomalies`: build a partial map of a scene from a few views, score
+//! P̃ with Δ-Net, and write the anomaly maps; optionally evaluate how well the
+//! scores find unobserved surface (AUROC) next to non-learned baselines.
+
+use std::path::PathBuf;
+
+use glam::{IVec3, Vec3};
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use serde::Serialize;
+
+use crate::anomaly::chunks::{AnomalyScorer, ScoreConfig};
+use crate::anomaly::pca::{encoder_features, pca_rgb};
+use crate::error::Result;
+use crate::eval::ground_truth::GroundTruth;
+use crate::export::depth_png::turbo;
+use crate::export::ply::write_points_ply;
+use crate::export::splat::write_splat_png;
+use crate::gpu::GpuContext;
+use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, VoxelState};
+use crate::scene::Scene;
+use crate::scene::bvh::FlatBvh;
+use crate::sensor::camera::{Intrinsics, Pose};
+use crate::sensor::depth::DepthRenderer;
+
+/// Options of `scage anomalies`.
+#[derive(Clone, Debug)]
+pub struct AnomalyJob {
+    /// Views that build the partial map; empty: `spin` views at the first start pose.
+    pub poses: Vec<Pose>,
+    pub spin: usize,
+    pub intrinsics: Intrinsics,
+    pub map: MapConfig,
+    pub score: ScoreConfig,
+    pub out_dir: PathBuf,
+    /// Compute AUROC against the scene's unobserved GT surface.
+    pub evaluate: bool,
+    /// Encoder level for the PCA feature dump (`None`: skip it).
+    pub pca_level: Option<usize>,
+    pub seed: u64,
+}
+
+/// AUROC of each detector at finding P̃ points near unobserved GT surface.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct AurocReport {
+    /// P̃ points within 0.15 m of GT surface the map has not observed.
+    pub positives: usize,
+    pub negatives: usize,
+    pub delta_net: f64,
+    /// Baseline: fraction of unknown voxels within ±2 voxels.
+    pub unknown_neighbourhood: f64,
+    /// Baseline: sparsity, 1 / (P̃ points within 0.15 m).
+    pub sparsity: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct AnomalySummary {
+    pub scene: String,
+    pub frames: usize,
+    pub points: usize,
+    pub chunks: usize,
+    pub raw_delta_max_m: f32,
+    pub raw_delta_mean_m: f32,
+    pub anomalous_fraction: f32,
+    pub auroc: Option<AurocReport>,
+    pub model: String,
+}
+
+/// Views for a partial map: `spin` yaw steps covering half a turn at the first start pose.
+pub fn partial_views(scene: &Scene, spin: usize) -> Vec<Pose> {
+    let s = scene
+        .start_poses
+        .first()
+        .copied()
+        .unwrap_or_else(|| scene.default_pose());
+    (0..spin.max(1))
+        .map(|i| {
+            Pose::new(
+                s.position,
+                s.yaw_rad + std::f32::consts::PI * i as f32 / spin.max(1) as f32,
+                -0.15,
+            )
+        })
+        .collect()
+}
+
+/// Area under the ROC curve of `scores` for boolean `labels` (ties count half).
+pub fn auroc(scores: &[f32], labels: &[bool]) -> f64 {
+    let mut idx: Vec<usize> = (0..scores.len()).collect();
+    idx.sort_by(|&a, &b| {
+        scores[a]
+            .partial_cmp(&scores[b])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    // Average ranks over ties.
+    let mut ranks = vec![0.0f64; scores.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && scores[idx[j + 1]] == scores[idx[i]] {
+            j += 1;
+        }
+        let r = (i + j) as f64 / 2.0 + 1.0;
+        for k in i..=j {
+            ranks[idx[k]] = r;
+        }
+        i = j + 1;
+    }
+    let pos = labels.iter().filter(|l| **l).count() as f64;
+    let neg = labels.len() as f64 - pos;
+    if pos == 0.0 || neg == 0.0 {
+        return f64::NAN;
+    }
+    let rank_sum: f64 = ranks
+        .iter()
+        .zip(labels)
+        .filter(|(_, l)| **l)
+        .map(|(r, _)| r)
+        .sum();
+    (rank_sum - pos * (pos + 1.0) / 2.0) / (pos * neg)
+}
+
+/// Fraction of unknown voxels within ±2 voxels of each point (a non-learned baseline).
+pub fn unknown_neighbourhood(map: &CpuVoxelMap, positions: &[Vec3]) -> Vec<f32> {
+    positions
+        .iter()
+        .map(|p| {
+            let Some(v) = map.voxel_at(*p) else {
+                return 1.0;
+            };
+            let mut unknown = 0;
+            for dz in -2..=2 {
+                for dy in -2..=2 {
+                    for dx in -2..=2 {
+                        unknown +=
+                            (map.state(v + IVec3::new(dx, dy, dz)) == VoxelState::Unknown) as u32;
+                    }
+                }
+            }
+            unknown as f32 / 125.0
+        })
+        .collect()
+}
+
+/// Sparsity baseline: 1 / (number of points within `radius` of each point).
+pub fn sparsity(positions: &[Vec3], radius: f32) -> Vec<f32> {
+    let arr: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
+    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arr).expect("non-empty");
+    arr.iter()
+        .map(|p| {
+            let n = tree
+                .query(p)
+                .within::<SquaredEuclidean<f32>>(radius * radius)
+                .unsorted()
+                .execute()
+                .len();
+            1.0 / n.max(1) as f32
+        })
+        .collect()
+}
+
+/// Labels P̃ points within 0.15 m of GT surface samples that no P̃ point covers (within 5 cm).
+pub fn near_unobserved_labels(gt: &GroundTruth, positions: &[Vec3]) -> Vec<bool> {
+    let rec: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
+    let rec_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&rec).expect("non-empty");
+    let unobserved: Vec<[f32; 3]> = gt
+        .surface_points
+        .iter()
+        .map(|p| p.to_array())
+        .filter(|p| {
+            rec_tree
+                .query(p)
+                .nearest_one::<SquaredEuclidean<f32>>()
+                .execute()
+                .distance
+                > 0.05 * 0.05
+        })
+        .collect();
+    if unobserved.is_empty() {
+        return vec![false; positions.len()];
+    }
+    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&unobserved).expect("non-empty");
+    rec.iter()
+        .map(|p| {
+            tree.query(p)
+                .nearest_one::<SquaredEuclidean<f32>>()
+                .execute()
+                .distance
+                <= 0.15 * 0.15
+        })
+        .collect()
+}
+
+/// Runs the job; writes `anomaly.ply`, `anomaly_view_NNN.png`, optionally
+/// `features_pca.ply`, and `scores.json` into `out_dir`.
+pub fn anomalies(
+    ctx: &GpuContext,
+    scene: &Scene,
+    scorer: &mut AnomalyScorer,
+    job: &AnomalyJob,
+) -> Result<AnomalySummary> {
+    let poses = if job.poses.is_empty() {
+        partial_views(scene, job.spin)
+    } else {
+        job.poses.clone()
+    };
+    let bvh = FlatBvh::build(&scene.mesh)?;
+    let renderer = DepthRenderer::new(ctx, &bvh)?;
+    let mut map = GpuVoxelMap::new(ctx, job.map)?;
+    let matrices: Vec<_> = poses.iter().map(|p| p.world_from_camera()).collect();
+    let frames = renderer.render(ctx, &job.intrinsics, &matrices)?;
+    for f in &frames {
+        map.integrate_frames(ctx, std::slice::from_ref(f), true)?;
+    }
+    let points = map.mirror.surface_points();
+    let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
+    let scores = scorer.score(&points)?;
+    let colors: Vec<[u8; 3]> = scores.score.iter().map(|s| turbo(*s)).collect();
+    write_points_ply(&job.out_dir.join("anomaly.ply"), &positions, Some(&colors))?;
+    for (i, p) in poses.iter().enumerate() {
+        let path = job.out_dir.join(format!("anomaly_view_{i:03}.png"));
+        write_splat_png(
+            &path,
+            &positions,
+            &colors,
+            &p.world_from_camera(),
+            &job.intrinsics,
+            2,
+        )?;
+    }
+    if let Some(level) = job.pca_level {
+        let feats = encoder_features(scorer, &positions, level)?;
+        write_points_ply(
+            &job.out_dir.join("features_pca.ply"),
+            &positions,
+            Some(&pca_rgb(&feats)),
+        )?;
+    }
+    let auroc = if job.evaluate {
+        let gt = GroundTruth::build(scene, job.map.voxel_size_m, job.seed)?;
+        let labels = near_unobserved_labels(&gt, &positions);
+        Some(AurocReport {
+            positives: labels.iter().filter(|l| **l).count(),
+            negatives: labels.iter().filter(|l| !**l).count(),
+            delta_net: auroc(&scores.score, &labels),
+            unknown_neighbourhood: auroc(&unknown_neighbourhood(&map.mirror, &positions), &labels),
+            sparsity: auroc(&sparsity(&positions, 0.15), &labels),
+        })
+    } else {
+        None
+    };
+    let n = scores.raw.len().max(1) as f32;
+    let summary = AnomalySummary {
+        scene: scene.name.clone(),
+        frames: poses.len(),
+        points: points.len(),
+        chunks: scores.chunks,
+        raw_delta_max_m: scores.raw.iter().copied().fold(0.0, f32::max),
+        raw_delta_mean_m: scores.raw.iter().sum::<f32>() / n,
+        anomalous_fraction: scores.score.iter().filter(|s| **s > 0.5).count() as f32 / n,
+        auroc,
+        model: scorer.meta.recipe.clone(),
+    };
+    crate::export::write_atomic(
+        &job.out_dir.join("scores.json"),
+        &serde_json::to_vec_pretty(&summary).expect("json"),
+    )?;
+    Ok(summary)
+}
