@@ -34,11 +34,11 @@ impl Order {
 /// Spreads the low 16 bits of `v` so bit i lands at bit 3i.
 fn spread3(v: u32) -> u64 {
     let mut x = (v & 0xffff) as u64;
-    x = (x | (x << 32)) & 0x0000_ffff_0000_ffff;
-    x = (x | (x << 16)) & 0x00ff_0000_ff00_00ff;
-    x = (x | (x << 8)) & 0xf00f_00f0_0f00_f00f;
-    x = (x | (x << 4)) & 0x30c3_0c30_c30c_30c3;
-    x = (x | (x << 2)) & 0x9249_2492_4924_9249;
+    x = (x | (x << 32)) & 0x001f_0000_0000_ffff;
+    x = (x | (x << 16)) & 0x001f_0000_ff00_00ff;
+    x = (x | (x << 8)) & 0x100f_00f0_0f00_f00f;
+    x = (x | (x << 4)) & 0x10c3_0c30_c30c_30c3;
+    x = (x | (x << 2)) & 0x1249_2492_4924_9249;
     x
 }
 
