@@ -74,7 +74,7 @@ fn sparse_conv_matches_a_naive_neighbour_loop() {
     let conv = SparseConv::new(c, &device);
     let pts = corner(60, 3);
     let grid = grid_coords(&pts, 0.05);
-    let geo = build_geometry(&[grid.clone()], 1, 8, &[Order::Z]);
+    let geo = build_geometry(std::slice::from_ref(&grid), 1, 8, &[Order::Z]);
     let gt = GeometryTensors::new(&geo, &device);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
     let feats: Vec<f32> = (0..pts.len() * c)
@@ -190,9 +190,8 @@ fn chamfer_loss_matches_brute_force() {
 #[test]
 fn training_steps_reduce_the_loss_on_a_tiny_chunk() {
     let device = Device::flex().autodiff();
-    device.seed(1);
     let cfg = small_config();
-    let mut model = cfg.init(&device);
+    let mut model = cfg.init_seeded(1, &device);
     let clean = corner(150, 8);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
     let noisy: Vec<Vec3> = clean

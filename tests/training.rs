@@ -5,12 +5,16 @@ mod common;
 
 use std::path::Path;
 
-use burn::prelude::*;
 use scage::anomaly::backend::{Backend, choose_device};
 use scage::anomaly::data::DataConfig;
 use scage::anomaly::delta_net::DeltaNetConfig;
 use scage::anomaly::train::{TrainConfig, TrainState, train};
 use scage::anomaly::weights;
+
+/// The two tests train concurrently otherwise; determinism is promised for
+/// one training at a time in a process (concurrent trainings share Burn's
+/// CPU thread pool and autodiff state, and were seen to diverge).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn config(steps: u64) -> TrainConfig {
     TrainConfig {
@@ -41,6 +45,7 @@ fn losses(dir: &Path) -> Vec<f32> {
 
 #[test]
 fn same_seed_same_losses_and_resume_matches_an_uninterrupted_run() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let md = choose_device(None, Backend::Flex).unwrap();
     let (a, b, c) = (common::tempdir(), common::tempdir(), common::tempdir());
     train(&config(4), a.path(), false, &md).unwrap();
@@ -68,6 +73,7 @@ fn same_seed_same_losses_and_resume_matches_an_uninterrupted_run() {
 
 #[test]
 fn weights_round_trip_and_bad_files_are_clear_errors() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let md = choose_device(None, Backend::Flex).unwrap();
     let dir = common::tempdir();
     train(&config(2), dir.path(), false, &md).unwrap();

@@ -16,7 +16,7 @@ pub fn nearest_indices(from: &[Vec3], to: &[Vec3]) -> Vec<u32> {
             tree.query(&p.to_array())
                 .nearest_one::<SquaredEuclidean<f32>>()
                 .execute()
-                .item as u32
+                .item
         })
         .collect()
 }

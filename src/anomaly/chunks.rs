@@ -2,16 +2,23 @@
 //! Δ-Net on them in batches, take each point's largest |Δ| over the chunks it
 //! belongs to, and min-max normalise over P̃ to s ∈ [0, 1].
 //!
-//! **Chunks** (deterministic): points in voxel order; each point not yet in
-//! some chunk's core starts a chunk of its `chunk_points` nearest neighbours;
-//! the nearest `core_fraction` of them form the core. Every point is in at
-//! least one core, and chunks overlap by their outer parts.
+//! **Chunks** (deterministic, shaped like the training chunks: the
+//! `chunk_points` nearest neighbours of a centre point). Centres come from a
+//! fixed world grid of `cell_m` cubes, split octree-wise until a leaf holds at
+//! most half a chunk; each leaf not yet covered by an earlier chunk gets a
+//! chunk around its point nearest its centroid; members lie within
+//! 2 × `cell_m` of the centre. Points still uncovered (rare:
+//! elongated leaves) start chunks of their own. Because the grid is fixed,
+//! an unchanged region keeps its chunks as the map grows elsewhere, which is
+//! what makes the reuse rule below effective.
 //!
-//! **Reuse rule**: a chunk is identified by its centre voxel; its signature
-//! hashes its member voxels and their observation counts. If a chunk with the
-//! same centre and signature was scored before and its largest |Δ| was below
-//! `reuse_below` × the largest |Δ| of that run, its previous |Δ| values are
-//! reused instead of running the network (unchanged, low-anomaly neighbourhoods).
+//! **Reuse rule** (the paper's "skip re-processing low-anomaly
+//! neighbourhoods"): a chunk is identified by its centre voxel. If its member
+//! positions are identical to the last call, its |Δ| is reused (lossless: same
+//! input, same output). If only its outer part changed (the nearest
+//! `core_fraction` of members is unchanged) and its largest |Δ| was below
+//! `reuse_below` × the previous call's largest |Δ|, the previous values are
+//! reused for the members that still exist instead of running the network.
 
 use std::collections::HashMap;
 use std::hash::{Hash, Hasher};
@@ -34,6 +41,8 @@ use crate::map::SurfacePoint;
 pub struct ScoreConfig {
     pub chunk_points: usize,
     pub core_fraction: f32,
+    /// Edge of the world grid that places chunk centres, metres.
+    pub cell_m: f32,
     /// Chunks per network call.
     pub batch: usize,
     /// Reuse a chunk's previous result when unchanged and below this fraction of the max.
@@ -45,6 +54,7 @@ impl Default for ScoreConfig {
         Self {
             chunk_points: 4096,
             core_fraction: 0.5,
+            cell_m: 2.0,
             batch: 4,
             reuse_below: 0.3,
         }
@@ -65,8 +75,12 @@ pub struct AnomalyScores {
 
 #[derive(Clone, Debug)]
 struct CachedChunk {
+    /// Hash of all member positions.
     signature: u64,
-    raw: Vec<f32>,
+    /// Hash of the core members' positions.
+    core_signature: u64,
+    /// Member voxels and their |Δ|, metres.
+    values: Vec<(IVec3, f32)>,
     max_raw: f32,
 }
 
@@ -77,35 +91,137 @@ pub struct Chunk {
     pub members: Vec<usize>,
 }
 
-/// Splits `positions` (in voxel order) into overlapping chunks.
-pub fn make_chunks(positions: &[Vec3], chunk_points: usize, core_fraction: f32) -> Vec<Chunk> {
+/// Grid leaves: points bucketed into `cell_m` cubes, split octree-wise
+/// until at most `max_points` each; sorted by cell and octant path.
+fn grid_leaves(positions: &[Vec3], cell_m: f32, max_points: usize) -> Vec<Vec<usize>> {
+    let mut cells: std::collections::BTreeMap<[i32; 3], Vec<usize>> =
+        std::collections::BTreeMap::new();
+    for (i, p) in positions.iter().enumerate() {
+        cells
+            .entry((*p / cell_m).floor().as_ivec3().to_array())
+            .or_default()
+            .push(i);
+    }
+    let mut leaves = Vec::new();
+    for (key, members) in cells {
+        let lo = IVec3::from_array(key).as_vec3() * cell_m;
+        split_leaf(
+            positions,
+            members,
+            lo,
+            cell_m,
+            max_points.max(1),
+            0,
+            &mut leaves,
+        );
+    }
+    leaves
+}
+
+fn split_leaf(
+    positions: &[Vec3],
+    members: Vec<usize>,
+    lo: Vec3,
+    size: f32,
+    max_points: usize,
+    depth: u32,
+    out: &mut Vec<Vec<usize>>,
+) {
+    if members.len() <= max_points || depth >= 8 {
+        out.push(members);
+        return;
+    }
+    let half = size / 2.0;
+    let mid = lo + Vec3::splat(half);
+    let mut octants: [Vec<usize>; 8] = Default::default();
+    for m in members {
+        let p = positions[m];
+        let o = (p.x >= mid.x) as usize
+            | ((p.y >= mid.y) as usize) << 1
+            | ((p.z >= mid.z) as usize) << 2;
+        octants[o].push(m);
+    }
+    for (o, part) in octants.into_iter().enumerate() {
+        if !part.is_empty() {
+            let off =
+                Vec3::new((o & 1) as f32, ((o >> 1) & 1) as f32, ((o >> 2) & 1) as f32) * half;
+            split_leaf(positions, part, lo + off, half, max_points, depth + 1, out);
+        }
+    }
+}
+
+/// Splits `positions` (in voxel order) into overlapping chunks of the
+/// `chunk_points` nearest neighbours of their centres (see the module docs);
+/// every point is a member of at least one chunk.
+pub fn make_chunks(positions: &[Vec3], chunk_points: usize, cell_m: f32) -> Vec<Chunk> {
     if positions.is_empty() {
         return Vec::new();
     }
     let arr: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
     let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arr).expect("non-empty");
-    let n = std::num::NonZero::new(chunk_points.min(positions.len()).max(1)).expect("n >= 1");
-    let core = ((n.get() as f32 * core_fraction).ceil() as usize).clamp(1, n.get());
+    let n = chunk_points.min(positions.len()).max(1);
+    // Ask for a few more than needed and break distance ties by position, so
+    // a chunk's members do not depend on how the tree split far-away points.
+    let query_n = std::num::NonZero::new((n + 64).min(positions.len())).expect("n >= 1");
+    // Members stay within 2 cells of the centre, so a chunk never bridges
+    // separate parts of the map (a small far region gets a small chunk).
+    let max_d2 = (2.0 * cell_m).powi(2);
     let mut covered = vec![false; positions.len()];
     let mut chunks = Vec::new();
-    for i in 0..positions.len() {
-        if covered[i] {
-            continue;
-        }
-        let members: Vec<usize> = tree
-            .query(&arr[i])
-            .nearest_n::<SquaredEuclidean<f32>>(n)
+    let add = |center: usize, covered: &mut Vec<bool>, chunks: &mut Vec<Chunk>| {
+        let mut near: Vec<(f32, usize)> = tree
+            .query(&arr[center])
+            .nearest_n::<SquaredEuclidean<f32>>(query_n)
             .execute()
             .into_iter()
-            .map(|r| r.item as usize)
+            .map(|r| (r.distance, r.item as usize))
             .collect();
-        for &m in &members[..core.min(members.len())] {
+        near.sort_by(|a, b| {
+            a.0.total_cmp(&b.0)
+                .then_with(|| arr[a.1].map(f32::to_bits).cmp(&arr[b.1].map(f32::to_bits)))
+        });
+        let members: Vec<usize> = near
+            .into_iter()
+            .take(n)
+            .take_while(|(d2, _)| *d2 <= max_d2)
+            .map(|(_, i)| i)
+            .collect();
+        for &m in &members {
             covered[m] = true;
         }
-        covered[i] = true;
-        chunks.push(Chunk { center: i, members });
+        covered[center] = true;
+        chunks.push(Chunk { center, members });
+    };
+    for leaf in grid_leaves(positions, cell_m, n / 2) {
+        if leaf.iter().all(|&i| covered[i]) {
+            continue;
+        }
+        let centroid = leaf.iter().map(|&i| positions[i]).sum::<Vec3>() / leaf.len() as f32;
+        let center = *leaf
+            .iter()
+            .min_by(|&&a, &&b| {
+                positions[a]
+                    .distance_squared(centroid)
+                    .total_cmp(&positions[b].distance_squared(centroid))
+                    .then(a.cmp(&b))
+            })
+            .expect("leaves are non-empty");
+        add(center, &mut covered, &mut chunks);
+    }
+    for i in 0..positions.len() {
+        if !covered[i] {
+            add(i, &mut covered, &mut chunks);
+        }
     }
     chunks
+}
+
+fn position_hash<'a>(points: impl Iterator<Item = &'a Vec3>) -> u64 {
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for p in points {
+        p.to_array().map(f32::to_bits).hash(&mut h);
+    }
+    h.finish()
 }
 
 /// Runs Δ-Net on chunks of P̃ and turns |Δ| into anomaly scores.
@@ -175,58 +291,69 @@ impl AnomalyScorer {
     /// Anomaly scores of `points` (P̃ in voxel order, as the map returns it).
     pub fn score(&mut self, points: &[SurfacePoint]) -> Result<AnomalyScores> {
         let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
-        let chunks = make_chunks(
-            &positions,
-            self.config.chunk_points,
-            self.config.core_fraction,
-        );
+        let chunks = make_chunks(&positions, self.config.chunk_points, self.config.cell_m);
         let voxel = self.meta.data.voxel_m;
+        let index: HashMap<IVec3, usize> = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (p.voxel, i))
+            .collect();
         let mut raw = vec![0.0f32; points.len()];
         let mut fresh: HashMap<IVec3, CachedChunk> = HashMap::new();
-        let mut to_run: Vec<(IVec3, &Chunk, u64)> = Vec::new();
+        let mut to_run: Vec<(IVec3, &Chunk, u64, u64)> = Vec::new();
         let mut reused = 0;
         for ch in &chunks {
             let key = points[ch.center].voxel;
-            let mut h = std::collections::hash_map::DefaultHasher::new();
-            for &m in &ch.members {
-                points[m].voxel.hash(&mut h);
-                points[m].count.hash(&mut h);
-            }
-            let signature = h.finish();
-            match self.cache.get(&key) {
-                Some(c)
-                    if c.signature == signature
-                        && c.max_raw < self.config.reuse_below * self.last_max =>
-                {
-                    for (&m, &r) in ch.members.iter().zip(&c.raw) {
-                        raw[m] = raw[m].max(r);
+            let core = ((ch.members.len() as f32 * self.config.core_fraction).ceil() as usize)
+                .clamp(1, ch.members.len());
+            let signature = position_hash(ch.members.iter().map(|&m| &positions[m]));
+            let core_signature = position_hash(ch.members[..core].iter().map(|&m| &positions[m]));
+            let reuse = self.cache.get(&key).filter(|c| {
+                c.signature == signature
+                    || (c.core_signature == core_signature
+                        && c.max_raw < self.config.reuse_below * self.last_max)
+            });
+            match reuse {
+                Some(c) => {
+                    for (v, r) in &c.values {
+                        if let Some(&m) = index.get(v) {
+                            raw[m] = raw[m].max(*r);
+                        }
                     }
                     fresh.insert(key, c.clone());
                     reused += 1;
                 }
-                _ => to_run.push((key, ch, signature)),
+                None => to_run.push((key, ch, signature, core_signature)),
             }
         }
         let bar = crate::jobs::progress(to_run.len() as u64, "Δ-Net chunks");
         for batch in to_run.chunks(self.config.batch.max(1)) {
             let inputs: Vec<Vec<Vec3>> = batch
                 .iter()
-                .map(|(_, ch, _)| {
+                .map(|(_, ch, _, _)| {
                     let world: Vec<Vec3> = ch.members.iter().map(|&m| positions[m]).collect();
                     to_chunk_frame(&world, positions[ch.center], voxel, 0, false)
                 })
                 .collect();
-            for ((key, ch, signature), d) in batch.iter().zip(self.deltas(&inputs)) {
+            for ((key, ch, signature, core_signature), d) in batch.iter().zip(self.deltas(&inputs))
+            {
                 let r: Vec<f32> = d.iter().map(|v| v.length()).collect();
                 for (&m, &v) in ch.members.iter().zip(&r) {
                     raw[m] = raw[m].max(v);
                 }
                 let max_raw = r.iter().copied().fold(0.0, f32::max);
+                let values = ch
+                    .members
+                    .iter()
+                    .zip(&r)
+                    .map(|(&m, &v)| (points[m].voxel, v))
+                    .collect();
                 fresh.insert(
                     *key,
                     CachedChunk {
                         signature: *signature,
-                        raw: r,
+                        core_signature: *core_signature,
+                        values,
                         max_raw,
                     },
                 );

@@ -17,6 +17,9 @@ use burn::tensor::activation::{gelu, softmax};
 use super::geometry::BatchGeometry;
 use super::serialize::Order;
 
+/// Serialises model initialisation (see [`DeltaNetConfig::init_seeded`]).
+static INIT_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Shape and size of a Δ-Net. Lengths: `channels`, `enc_depths`, `heads` one
 /// per level; `dec_depths` one per decoder stage (levels 0..L-2).
 #[derive(Config, Debug, PartialEq)]
@@ -120,7 +123,22 @@ impl DeltaNetConfig {
         Ok(())
     }
 
+    /// A freshly initialised model, drawing from Burn's process-wide RNG.
     pub fn init(&self, device: &Device) -> DeltaNet {
+        let _guard = INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        self.build(device)
+    }
+
+    /// The model initialised from `seed`: the same weights for the same seed
+    /// on one backend, even while other threads initialise models (Burn's RNG
+    /// is process-wide, so seeding and drawing happen under one lock).
+    pub fn init_seeded(&self, seed: u64, device: &Device) -> DeltaNet {
+        let _guard = INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        device.seed(seed);
+        self.build(device)
+    }
+
+    fn build(&self, device: &Device) -> DeltaNet {
         let c = &self.channels;
         let l = c.len();
         let stage = |level: usize, depth: usize| Stage {
@@ -395,10 +413,10 @@ impl DeltaNet {
         &self,
         points: Tensor<2>,
         geo: &GeometryTensors,
-        mut taps: Option<&mut Vec<Tensor<2>>>,
+        taps: Option<&mut Vec<Tensor<2>>>,
     ) -> Tensor<2> {
         let x = gelu(self.stem_norm.forward(self.stem.forward(points))); // [N, C0]
-        self.encode_from(0, x, geo, taps.as_deref_mut())
+        self.encode_from(0, x, geo, taps)
     }
 
     /// Runs the encoder from level `level`'s blocks on, given that level's input.

@@ -7,6 +7,7 @@ pub mod chamfer;
 pub mod chunks;
 pub mod corrupt;
 pub mod data;
+pub mod default_weights;
 pub mod delta_net;
 pub mod geometry;
 pub mod pca;

@@ -28,16 +28,10 @@ pub fn encoder_features(
         ));
     }
     let device = &scorer.device.device;
-    let chunks = make_chunks(
-        positions,
-        scorer.config.chunk_points,
-        scorer.config.core_fraction,
-    );
-    let core = ((scorer.config.chunk_points.min(positions.len()) as f32
-        * scorer.config.core_fraction)
-        .ceil() as usize)
-        .max(1);
-    let mut out: Vec<Option<Vec<f32>>> = vec![None; positions.len()];
+    let chunks = make_chunks(positions, scorer.config.chunk_points, scorer.config.cell_m);
+    // Each point takes its features from the chunk it is most central in
+    // (smallest neighbour rank), where its context is most complete.
+    let mut out: Vec<Option<(usize, Vec<f32>)>> = vec![None; positions.len()];
     for ch in &chunks {
         let world: Vec<Vec3> = ch.members.iter().map(|&m| positions[m]).collect();
         let local = to_chunk_frame(
@@ -64,8 +58,8 @@ pub fn encoder_features(
             .convert::<f32>()
             .try_into_vec::<f32>()
             .expect("f32");
-        for (j, &m) in ch.members.iter().enumerate().take(core) {
-            if out[m].is_some() {
+        for (j, &m) in ch.members.iter().enumerate() {
+            if out[m].as_ref().is_some_and(|(rank, _)| *rank <= j) {
                 continue;
             }
             // Follow the pooling maps from the point (level 0) to its cell at `level`.
@@ -73,12 +67,12 @@ pub fn encoder_features(
             for pool in &geo.pools[..level] {
                 idx = pool.parent[idx] as usize;
             }
-            out[m] = Some(feats[idx * c..(idx + 1) * c].to_vec());
+            out[m] = Some((j, feats[idx * c..(idx + 1) * c].to_vec()));
         }
     }
     Ok(out
         .into_iter()
-        .map(|f| f.expect("every point is in a core"))
+        .map(|f| f.expect("every point is a member of a chunk").1)
         .collect())
 }
 

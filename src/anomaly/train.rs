@@ -2,7 +2,9 @@
 //! schedule, bidirectional Chamfer loss, checkpoints every K steps and
 //! `--resume`, a loss-curve PNG and a metrics JSON. Deterministic for a seed
 //! on one backend: the data stream is a pure function of (seed, sample index),
-//! the model initialisation of the seed.
+//! the model initialisation of the seed. (One training at a time per process:
+//! concurrent trainings in one process share Burn's thread pool and autodiff
+//! state and can diverge in the last bits.)
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -158,8 +160,7 @@ pub fn train(
         ));
     }
 
-    device.seed(cfg.seed);
-    let mut model = cfg.model.init(&device);
+    let mut model = cfg.model.init_seeded(cfg.seed, &device);
     let mut optim = AdamWConfig::new()
         .with_weight_decay(cfg.weight_decay)
         .init();
@@ -298,30 +299,41 @@ pub fn write_loss_png(path: &Path, losses: &[f32]) -> Result<()> {
         .filter(|v| v.is_finite() && *v > 0.0)
         .collect();
     if vals.len() >= 2 {
-        let smooth: Vec<f32> = vals
-            .iter()
-            .enumerate()
-            .map(|(i, _)| {
-                let a = i.saturating_sub(10);
+        // Trailing mean over ~5 % of the run: per-step losses vary by chunk.
+        let window = (vals.len() / 20).max(10);
+        let smooth: Vec<f32> = (0..vals.len())
+            .map(|i| {
+                let a = i.saturating_sub(window - 1);
                 vals[a..=i].iter().sum::<f32>() / (i - a + 1) as f32
             })
             .collect();
-        let (lo, hi) = smooth
+        let (lo, hi) = vals
             .iter()
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
                 (a.min(v.ln()), b.max(v.ln()))
             });
         let span = (hi - lo).max(1e-6);
-        let mut plot = |series: &[f32], color: [u8; 3]| {
-            for (i, v) in series.iter().enumerate() {
-                let x = i * (w - 1) / (series.len() - 1);
-                let y = ((hi - v.ln().clamp(lo, hi)) / span * (h - 1) as f32) as usize;
-                let o = (y * w + x) * 3;
-                rgb[o..o + 3].copy_from_slice(&color);
-            }
+        let row = |v: f32| ((hi - v.ln().clamp(lo, hi)) / span * (h - 1) as f32) as usize;
+        let col = |i: usize, n: usize| i * (w - 1) / (n - 1).max(1);
+        let mut put = |x: usize, y: usize, color: [u8; 3]| {
+            let o = (y.min(h - 1) * w + x.min(w - 1)) * 3;
+            rgb[o..o + 3].copy_from_slice(&color);
         };
-        plot(&vals, [190, 190, 230]);
-        plot(&smooth, [20, 40, 160]);
+        for (i, v) in vals.iter().enumerate() {
+            put(col(i, vals.len()), row(*v), [200, 200, 235]);
+        }
+        // The smoothed curve as a connected 3-px line.
+        for i in 1..smooth.len() {
+            let (x0, x1) = (col(i - 1, smooth.len()), col(i, smooth.len()));
+            let (y0, y1) = (row(smooth[i - 1]), row(smooth[i]));
+            for x in x0..=x1 {
+                for y in y0.min(y1)..=y0.max(y1) {
+                    for d in 0..3 {
+                        put(x, (y + d).saturating_sub(1), [20, 40, 160]);
+                    }
+                }
+            }
+        }
     }
     crate::export::write_rgb_png(path, w as u32, h as u32, &rgb)
 }

@@ -75,6 +75,21 @@ pub(crate) fn apply(
     Ok((model, meta))
 }
 
+/// Copies `model` (built from `cfg`) onto `device`, through Burn's record
+/// bytes: the same weights on another backend.
+pub fn copy_to_device(model: &DeltaNet, cfg: &DeltaNetConfig, device: &Device) -> Result<DeltaNet> {
+    let bytes = model
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| Error::invalid("weights", format!("encoding weights: {e}")))?;
+    let record = ModuleRecord::from_bytes(bytes)
+        .map_err(|e| Error::invalid("weights", format!("decoding weights: {e}")))?;
+    cfg.init(device)
+        .try_load_record(record)
+        .map_err(|e| Error::invalid("weights", e.to_string()))
+}
+
 /// Loads `path` (and its `.json` sidecar) onto `device`.
 pub fn load(path: &Path, device: &Device) -> Result<(DeltaNet, ModelMeta)> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;

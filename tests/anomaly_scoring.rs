@@ -1,0 +1,204 @@
+//! Anomaly scoring on P̃: chunks are training-shaped neighbourhoods that cover
+//! every point and stay put where the map does not change; scores are
+//! min-max normalised; the reuse rule skips exactly the unchanged chunks and
+//! never changes their values.
+
+use burn::prelude::Device;
+use glam::Vec3;
+use scage::anomaly::backend::{Backend, choose_device};
+use scage::anomaly::chunks::{AnomalyScorer, ScoreConfig, make_chunks};
+use scage::map::SurfacePoint;
+
+/// Surface samples of an axis-aligned box (floor, walls, no ceiling) on a `step` grid.
+fn open_box(min: Vec3, size: Vec3, step: f32) -> Vec<Vec3> {
+    let mut out = Vec::new();
+    let n = (size / step).round().as_ivec3();
+    for i in 0..=n.x {
+        for j in 0..=n.y {
+            out.push(min + Vec3::new(i as f32, j as f32, 0.0) * step);
+        }
+    }
+    for k in 1..=n.z {
+        for i in 0..=n.x {
+            out.push(min + Vec3::new(i as f32 * step, 0.0, k as f32 * step));
+            out.push(min + Vec3::new(i as f32 * step, size.y, k as f32 * step));
+        }
+        for j in 1..n.y {
+            out.push(min + Vec3::new(0.0, j as f32 * step, k as f32 * step));
+            out.push(min + Vec3::new(size.x, j as f32 * step, k as f32 * step));
+        }
+    }
+    out
+}
+
+fn surface_points(positions: &[Vec3], voxel: f32) -> Vec<SurfacePoint> {
+    positions
+        .iter()
+        .map(|p| SurfacePoint {
+            voxel: (*p / voxel).floor().as_ivec3(),
+            position: *p,
+            seen_from: Vec3::new(1.0, 1.0, 1.2),
+            count: 1,
+        })
+        .collect()
+}
+
+#[test]
+fn chunks_cover_every_point_with_nearest_neighbour_sets() {
+    let pts = open_box(Vec3::ZERO, Vec3::new(3.0, 2.0, 1.5), 0.05);
+    let chunks = make_chunks(&pts, 1024, 1.0);
+    assert!(!chunks.is_empty());
+    let mut member = vec![false; pts.len()];
+    for ch in &chunks {
+        assert_eq!(ch.members.len(), 1024);
+        assert_eq!(
+            pts[ch.members[0]], pts[ch.center],
+            "the centre is its own nearest neighbour"
+        );
+        let mut sorted = ch.members.clone();
+        sorted.sort();
+        sorted.dedup();
+        assert_eq!(sorted.len(), ch.members.len(), "members are distinct");
+        // A true kNN set: no outside point is nearer than the farthest member.
+        let c = pts[ch.center];
+        let far = ch
+            .members
+            .iter()
+            .map(|&m| pts[m].distance(c))
+            .fold(0.0, f32::max);
+        let inside: std::collections::HashSet<usize> = ch.members.iter().copied().collect();
+        let nearest_outside = (0..pts.len())
+            .filter(|i| !inside.contains(i))
+            .map(|i| pts[i].distance(c))
+            .fold(f32::INFINITY, f32::min);
+        assert!(
+            nearest_outside >= far - 1e-6,
+            "outside {nearest_outside} < farthest member {far}"
+        );
+        for &m in &ch.members {
+            member[m] = true;
+        }
+    }
+    assert!(member.iter().all(|&m| m), "every point is in some chunk");
+    // Far fewer chunks than a chunk per point, and deterministic.
+    assert!(
+        chunks.len() <= 4 * pts.len().div_ceil(1024),
+        "{} chunks for {} points",
+        chunks.len(),
+        pts.len()
+    );
+    let again = make_chunks(&pts, 1024, 1.0);
+    assert_eq!(
+        chunks
+            .iter()
+            .map(|c| (c.center, c.members.clone()))
+            .collect::<Vec<_>>(),
+        again
+            .iter()
+            .map(|c| (c.center, c.members.clone()))
+            .collect::<Vec<_>>()
+    );
+    // Fewer points than a chunk: one chunk of everything.
+    let few = &pts[..300];
+    let one = make_chunks(few, 1024, 1.0);
+    assert_eq!(one.len(), 1);
+    assert_eq!(one[0].members.len(), 300);
+    // A small region 15 m away gets chunks of its own: none bridges the gap.
+    let far_box = open_box(Vec3::new(15.0, 0.0, 0.0), Vec3::splat(0.5), 0.05);
+    let both = [pts.clone(), far_box].concat();
+    for ch in make_chunks(&both, 1024, 1.0) {
+        let c = both[ch.center];
+        let far = ch
+            .members
+            .iter()
+            .map(|&m| both[m].distance(c))
+            .fold(0.0, f32::max);
+        assert!(
+            far <= 2.0 + 1e-5,
+            "a chunk reaches {far} m from its centre (cap 2 cells)"
+        );
+    }
+}
+
+#[test]
+fn chunks_of_an_unchanged_region_survive_growth_elsewhere() {
+    let a = open_box(Vec3::ZERO, Vec3::new(3.0, 2.0, 1.5), 0.05);
+    let b_small = open_box(Vec3::new(20.0, 0.0, 0.0), Vec3::new(1.0, 1.0, 1.0), 0.05);
+    let b_large = open_box(Vec3::new(20.0, 0.0, 0.0), Vec3::new(2.5, 2.0, 1.0), 0.05);
+    let in_a = |chunks: &[scage::anomaly::chunks::Chunk]| {
+        chunks
+            .iter()
+            .filter(|c| c.center < a.len())
+            .map(|c| (c.center, c.members.clone()))
+            .collect::<Vec<_>>()
+    };
+    let before = make_chunks(&[a.clone(), b_small].concat(), 1024, 1.0);
+    let after = make_chunks(&[a.clone(), b_large].concat(), 1024, 1.0);
+    assert!(!in_a(&before).is_empty());
+    assert_eq!(in_a(&before), in_a(&after));
+}
+
+/// Bitwise-equal value lists; on failure says how many differ, not all values.
+fn assert_same(got: &[f32], want: &[f32], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    let differ: Vec<usize> = (0..got.len())
+        .filter(|&i| got[i].to_bits() != want[i].to_bits())
+        .collect();
+    assert!(
+        differ.is_empty(),
+        "{what}: {} of {} values differ (first at {}: {} vs {})",
+        differ.len(),
+        got.len(),
+        differ[0],
+        got[differ[0]],
+        want[differ[0]]
+    );
+}
+
+#[test]
+fn scores_are_normalised_and_unchanged_chunks_are_reused_exactly() {
+    let md = choose_device(None, Backend::Flex).unwrap();
+    let (model, meta) = scage::anomaly::default_weights::load(&Device::flex()).unwrap();
+    let voxel = meta.data.voxel_m;
+    let config = ScoreConfig {
+        chunk_points: 2048,
+        ..Default::default()
+    };
+    let mut scorer = AnomalyScorer::new(model, meta, md, config);
+
+    let a = open_box(Vec3::ZERO, Vec3::new(2.0, 1.5, 1.0), voxel);
+    let first = scorer.score(&surface_points(&a, voxel)).unwrap();
+    assert_eq!(first.score.len(), a.len());
+    assert_eq!(first.chunks_run, first.chunks);
+    assert!(first.raw.iter().all(|r| r.is_finite() && *r >= 0.0));
+    let (lo, hi) = first
+        .score
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(l, h), s| (l.min(*s), h.max(*s)));
+    assert!(lo == 0.0 && hi == 1.0, "min-max normalised: [{lo}, {hi}]");
+    assert!(
+        first.raw.iter().any(|r| *r > 0.0),
+        "the trained model predicts non-zero shifts"
+    );
+
+    // Same map again: every chunk reused, identical values.
+    let second = scorer.score(&surface_points(&a, voxel)).unwrap();
+    assert_eq!(second.chunks_run, 0);
+    assert_eq!(second.chunks_reused, second.chunks);
+    assert_same(&second.raw, &first.raw, "second call");
+
+    // A far region appears: only its chunks run; the old region keeps its values.
+    let b = open_box(Vec3::new(15.0, 0.0, 0.0), Vec3::new(1.0, 1.0, 1.0), voxel);
+    let third = scorer
+        .score(&surface_points(&[a.clone(), b].concat(), voxel))
+        .unwrap();
+    assert!(third.chunks_run > 0 && third.chunks_run < third.chunks);
+    assert_eq!(third.chunks_reused, first.chunks);
+    assert_same(&third.raw[..a.len()], &first.raw, "old region after growth");
+
+    // Without the cache the same values come out (reuse is lossless here).
+    scorer.reset();
+    let fresh = scorer.score(&surface_points(&a, voxel)).unwrap();
+    assert_eq!(fresh.chunks_run, fresh.chunks);
+    assert_same(&fresh.raw, &first.raw, "without the cache");
+}
