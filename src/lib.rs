@@ -21,10 +21,13 @@
 pub mod anomaly;
 pub mod error;
 pub mod eval;
+pub mod explore;
 pub mod export;
 pub mod gpu;
 pub mod jobs;
 pub mod map;
+pub mod plan;
+pub mod policy;
 pub mod scene;
 pub mod sensor;
 

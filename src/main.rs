@@ -46,9 +46,161 @@ enum Command {
     Map(MapArgs),
     /// Train Δ-Net on procedural apartments (and mesh folders); checkpoints, resume, loss curve.
     Train(TrainArgs),
+    /// Score a partial map of a scene with Δ-Net: anomaly PLY, per-view anomaly images,
+    /// encoder-feature PCA, and optionally AUROC against unobserved GT surface.
+    Anomalies(AnomalyArgs),
+    /// Run one exploration episode (SCAGE or a baseline) and write its metrics and images.
+    Explore(ExploreArgs),
     /// Measure throughput, GPU kernels beside their CPU twins.
     #[command(subcommand)]
     Profile(ProfileCommand),
+    /// Benchmark policies over a suite (scenes × start poses × runs); resumable,
+    /// shardable; writes report.md/csv/json. `bench merge` / `bench report` below.
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
+struct BenchArgs {
+    #[command(subcommand)]
+    command: Option<BenchCommand>,
+    #[command(flatten)]
+    run: BenchRunArgs,
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Copy the finished episodes of shard folders into --out and write the report.
+    Merge {
+        /// Shard output folders (each with episodes/).
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        #[arg(long, default_value = "out/bench")]
+        out: PathBuf,
+    },
+    /// Rewrite report.md/csv/json from the episodes in --out.
+    Report {
+        #[arg(long, default_value = "out/bench")]
+        out: PathBuf,
+    },
+}
+
+#[derive(Args)]
+struct BenchRunArgs {
+    /// proc-10, a suite .json file (scenes, start poses, budgets) or a folder of meshes.
+    #[arg(long, default_value = "proc-10")]
+    suite: String,
+    /// Comma-separated policies: scage, frontier, nbvp, scage[s], scage[s/d], scage[g/d],
+    /// scage+lookahead; a trailing * runs it on noisy depth (e.g. scage*).
+    #[arg(long, default_value = "scage,frontier,nbvp")]
+    policies: String,
+    /// Also run the utility ablations (scage[s], scage[s/d], scage[g/d], scage+lookahead).
+    #[arg(long)]
+    ablations: bool,
+    /// Start poses per scene (the first K of each scene's list).
+    #[arg(long, default_value_t = 3)]
+    starts: usize,
+    /// Runs (seeds) per scene, policy and start.
+    #[arg(long, default_value_t = 3)]
+    runs: usize,
+    /// Frames per episode (default: each scene's step budget).
+    #[arg(long)]
+    steps: Option<u32>,
+    /// Run every N-th episode, offset i: `i/N` (default from SLURM_ARRAY_TASK_ID/COUNT).
+    #[arg(long)]
+    shard: Option<String>,
+    #[command(flatten)]
+    model: ModelArgs,
+    #[arg(long, default_value = "out/bench")]
+    out: PathBuf,
+}
+
+#[derive(Args, Clone)]
+struct ModelArgs {
+    /// Δ-Net weights (.bpk with its .json sidecar); default: the embedded shipped weights.
+    #[arg(long)]
+    weights: Option<PathBuf>,
+    /// Burn backend for Δ-Net: auto (wgpu on a hardware GPU, else flex), flex or wgpu.
+    #[arg(long, value_enum, default_value = "auto")]
+    nn_backend: scage::anomaly::backend::Backend,
+}
+
+impl ModelArgs {
+    fn load(&self, ctx: Option<&GpuContext>) -> Result<jobs::explore::LoadedModel> {
+        let device = scage::anomaly::backend::choose_device(ctx, self.nn_backend)?;
+        eprintln!("scage: Δ-Net on {}", device.description);
+        let (model, meta) = match &self.weights {
+            Some(p) => scage::anomaly::weights::load(p, &device.device)?,
+            None => scage::anomaly::default_weights::load(&device.device)?,
+        };
+        Ok(jobs::explore::LoadedModel {
+            model,
+            meta,
+            device,
+        })
+    }
+}
+
+#[derive(Args)]
+struct AnomalyArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Views building the partial map, x,y,z[,yaw_deg[,pitch_deg]]; default: --spin views at start pose 0.
+    #[arg(long = "pose", allow_hyphen_values = true)]
+    poses: Vec<String>,
+    /// Views over half a turn when no --pose is given.
+    #[arg(long, default_value_t = 4)]
+    spin: usize,
+    #[command(flatten)]
+    camera: CameraArgs,
+    #[command(flatten)]
+    model: ModelArgs,
+    /// Compute AUROC of the scores (and baselines) at finding unobserved GT surface.
+    #[arg(long)]
+    evaluate: bool,
+    /// Encoder level for the PCA feature dump (0 = finest); omit to skip.
+    #[arg(long)]
+    pca_level: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    #[arg(long, default_value = "out/anomalies")]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct ExploreArgs {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Policy: scage, frontier or nbvp.
+    #[arg(long, value_enum, default_value = "scage")]
+    policy: scage::policy::PolicyKind,
+    /// SCAGE utility: g*s/d (paper), g/d, s/d or s.
+    #[arg(long, value_enum, default_value = "g*s/d")]
+    utility: scage::plan::utility::UtilityKind,
+    /// SCAGE two-step lookahead with discount γ.
+    #[arg(long)]
+    lookahead: Option<f64>,
+    /// Index of the scene's start pose.
+    #[arg(long, default_value_t = 0)]
+    start: usize,
+    /// Seed of the episode (planning, noise).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Frames to capture (default: the scene's step budget).
+    #[arg(long)]
+    steps: Option<u32>,
+    /// Noisy depth (monocular-estimate model), the paper's SCAGE* variant.
+    #[arg(long)]
+    noise: bool,
+    /// Write the scored P̃ of every SCAGE iteration to anomalies/.
+    #[arg(long)]
+    dump_anomalies: bool,
+    #[command(flatten)]
+    camera: CameraArgs,
+    #[command(flatten)]
+    model: ModelArgs,
+    #[arg(long, default_value = "out/explore")]
+    out: PathBuf,
 }
 
 #[derive(Args)]
@@ -288,6 +440,27 @@ enum ProfileCommand {
         #[arg(long, default_value_t = 64)]
         grid: u32,
     },
+    /// Δ-Net inference chunks/s and training steps/s per preset and Burn backend,
+    /// each backend's output checked against flex on the same input.
+    DeltaNet {
+        /// Presets, comma separated (tiny, small, base).
+        #[arg(long, value_delimiter = ',', default_value = "tiny,base")]
+        presets: Vec<scage::anomaly::delta_net::Preset>,
+        /// Backends, comma separated (flex, wgpu).
+        #[arg(long, value_delimiter = ',', default_value = "flex,wgpu")]
+        backends: Vec<scage::anomaly::backend::Backend>,
+        #[arg(long, default_value_t = 4096)]
+        chunk_points: usize,
+        /// Chunks per call.
+        #[arg(long, default_value_t = 4)]
+        batch: usize,
+        /// Timed calls (after one warm-up).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Skip the training-step measurement.
+        #[arg(long)]
+        no_train: bool,
+    },
 }
 
 fn gpu(cli: &Cli) -> Result<GpuContext> {
@@ -374,11 +547,7 @@ fn run(cli: &Cli) -> Result<()> {
         }
         Command::Render(args) => {
             let scene = args.scene.load()?;
-            let poses = args
-                .poses
-                .iter()
-                .map(|p| Pose::parse(p))
-                .collect::<Result<Vec<_>>>()?;
+            let poses = parse_poses(&args.poses)?;
             let ctx = match args.device {
                 jobs::Device::Gpu => Some(gpu(cli)?),
                 jobs::Device::Cpu => None,
@@ -402,11 +571,7 @@ fn run(cli: &Cli) -> Result<()> {
         }
         Command::Map(args) => {
             let scene = args.scene.load()?;
-            let poses = args
-                .poses
-                .iter()
-                .map(|p| Pose::parse(p))
-                .collect::<Result<Vec<_>>>()?;
+            let poses = parse_poses(&args.poses)?;
             let ctx = gpu(cli)?;
             let job = jobs::MapJob {
                 poses,
@@ -424,6 +589,78 @@ fn run(cli: &Cli) -> Result<()> {
                 scene.name,
                 100.0 * summary.coverage,
                 summary.surface.chamfer_e3,
+                args.out.display()
+            );
+        }
+        Command::Anomalies(args) => {
+            let scene = args.scene.load()?;
+            let poses = parse_poses(&args.poses)?;
+            let ctx = gpu(cli)?;
+            let m = args.model.load(Some(&ctx))?;
+            let mut scorer = scage::anomaly::chunks::AnomalyScorer::new(
+                m.model,
+                m.meta,
+                m.device,
+                Default::default(),
+            );
+            let job = jobs::anomalies::AnomalyJob {
+                poses,
+                spin: args.spin,
+                intrinsics: args.camera.intrinsics()?,
+                map: scage::map::MapConfig::default(),
+                score: Default::default(),
+                out_dir: args.out.clone(),
+                evaluate: args.evaluate,
+                pca_level: args.pca_level,
+                seed: args.seed,
+            };
+            print_json(&jobs::anomalies::anomalies(
+                &ctx,
+                &scene,
+                &mut scorer,
+                &job,
+            )?);
+        }
+        Command::Explore(args) => {
+            let scene = args.scene.load()?;
+            let ctx = gpu(cli)?;
+            let spec = jobs::explore::PolicySpec {
+                kind: args.policy,
+                utility: args.utility,
+                lookahead: args.lookahead,
+                noisy: args.noise,
+            };
+            let model = match args.policy {
+                scage::policy::PolicyKind::Scage => Some(args.model.load(Some(&ctx))?),
+                _ => None,
+            };
+            let cfg = scage::explore::EpisodeConfig {
+                step_budget: args.steps,
+                seed: args.seed,
+                noise: args.noise.then(DepthNoise::default),
+                intrinsics: args.camera.intrinsics()?,
+                dump_dir: args.dump_anomalies.then(|| args.out.join("anomalies")),
+                ..Default::default()
+            };
+            let r = jobs::explore::explore(
+                &ctx,
+                &scene,
+                args.start,
+                &spec,
+                model.as_ref(),
+                &cfg,
+                &args.out,
+            )?;
+            eprintln!(
+                "scage: {} on {} from start {}: {} steps, coverage {:.1} %, Chamfer {:.2} x 1e-3 m², path {:.1} m ({}); wrote {}",
+                r.policy,
+                scene.name,
+                args.start,
+                r.steps,
+                100.0 * r.coverage,
+                r.surface.chamfer_e3,
+                r.path_length_m,
+                r.stop_reason,
                 args.out.display()
             );
         }
@@ -476,6 +713,32 @@ fn run(cli: &Cli) -> Result<()> {
                 *grid,
             )?);
         }
+        Command::Profile(ProfileCommand::DeltaNet {
+            presets,
+            backends,
+            chunk_points,
+            batch,
+            repeats,
+            no_train,
+        }) => {
+            let ctx = if backends
+                .iter()
+                .any(|b| *b != scage::anomaly::backend::Backend::Flex)
+            {
+                Some(gpu(cli)?)
+            } else {
+                None
+            };
+            print_json(&jobs::profile_net::profile_delta_net(
+                ctx.as_ref(),
+                presets,
+                backends,
+                *chunk_points,
+                *batch,
+                *repeats,
+                !no_train,
+            )?);
+        }
         Command::Profile(ProfileCommand::Render {
             scene,
             camera,
@@ -492,7 +755,90 @@ fn run(cli: &Cli) -> Result<()> {
                 *repeats,
             )?);
         }
+        Command::Bench(args) => bench(cli, args)?,
     }
+    Ok(())
+}
+
+fn bench(cli: &Cli, args: &BenchArgs) -> Result<()> {
+    use scage::eval::bench;
+    let out = match &args.command {
+        Some(BenchCommand::Merge { shards, out }) => {
+            let n = bench::merge(shards, out)?;
+            eprintln!("scage: merged {n} new episode(s) into {}", out.display());
+            out
+        }
+        Some(BenchCommand::Report { out }) => out,
+        None => {
+            let a = &args.run;
+            let suite = bench::Suite::load(&a.suite)?;
+            let mut labels: Vec<String> = a
+                .policies
+                .split(',')
+                .map(|p| p.trim().to_string())
+                .filter(|p| !p.is_empty())
+                .collect();
+            if a.ablations {
+                for l in ["scage[s]", "scage[s/d]", "scage[g/d]", "scage+lookahead"] {
+                    if !labels.iter().any(|x| x == l) {
+                        labels.push(l.to_string());
+                    }
+                }
+            }
+            let policies = labels
+                .iter()
+                .map(|l| jobs::explore::PolicySpec::parse(l))
+                .collect::<Result<Vec<_>>>()?;
+            if policies.is_empty() {
+                return Err(Error::invalid(
+                    "--policies",
+                    "empty; expected e.g. scage,frontier,nbvp",
+                ));
+            }
+            if a.starts == 0 || a.runs == 0 {
+                return Err(Error::invalid("--starts/--runs", "expected at least 1"));
+            }
+            let shard = match &a.shard {
+                Some(s) => bench::parse_shard(s)?,
+                None => bench::shard_from_env().unwrap_or((0, 1)),
+            };
+            let ctx = gpu(cli)?;
+            let model = if policies
+                .iter()
+                .any(|p| p.kind == scage::policy::PolicyKind::Scage)
+            {
+                Some(a.model.load(Some(&ctx))?)
+            } else {
+                None
+            };
+            let episodes = bench::plan_episodes(&suite, &policies, a.starts, a.runs);
+            let template = scage::explore::EpisodeConfig {
+                step_budget: a.steps,
+                ..Default::default()
+            };
+            let (ran, skipped) = bench::run_bench(
+                &ctx,
+                &suite,
+                &episodes,
+                model.as_ref(),
+                &template,
+                &a.out,
+                shard,
+            )?;
+            eprintln!(
+                "scage: bench {} shard {}/{}: ran {ran} episode(s), {skipped} already done",
+                suite.name, shard.0, shard.1
+            );
+            &a.out
+        }
+    };
+    let rep = bench::write_report(out)?;
+    eprintln!(
+        "scage: report of {} scene(s) × {} policies in {}/report.md",
+        rep.scenes.len(),
+        rep.policies.len(),
+        out.display()
+    );
     Ok(())
 }
 
@@ -505,4 +851,9 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The `--pose` values, parsed.
+fn parse_poses(poses: &[String]) -> Result<Vec<Pose>> {
+    poses.iter().map(|p| Pose::parse(p)).collect()
 }

@@ -30,7 +30,7 @@ pub fn coverage(gt: &GroundTruth, map: &CpuVoxelMap) -> f64 {
 }
 
 /// Chamfer and related surface metrics.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SurfaceMetrics {
     pub accuracy_m2: f64,
     pub completeness_m2: f64,
@@ -90,5 +90,51 @@ pub fn surface_metrics(reconstruction: &[Vec3], gt: &[Vec3]) -> SurfaceMetrics {
         precision_5cm: precision,
         reconstruction_points: reconstruction.len(),
         gt_points: gt.len(),
+    }
+}
+
+/// Coverage kept up to date from the blocks each frame touched, instead of
+/// scanning all GT free voxels every step (same value as [`coverage`]).
+pub struct CoverageTracker {
+    counted: Vec<bool>,
+    seen: usize,
+}
+
+impl CoverageTracker {
+    pub fn new(gt: &GroundTruth) -> Self {
+        Self {
+            counted: vec![false; gt.free.len()],
+            seen: 0,
+        }
+    }
+
+    /// Adds the observed GT free voxels of `blocks`.
+    pub fn update(&mut self, gt: &GroundTruth, map: &CpuVoxelMap, blocks: &[glam::IVec3]) {
+        for b in blocks {
+            let Some(words) = map.blocks.get(b) else {
+                continue;
+            };
+            for (i, w) in words.iter().enumerate() {
+                if w & crate::map::voxel::VOXEL_OBSERVED == 0 {
+                    continue;
+                }
+                let v = crate::map::voxel::voxel_of_local(*b, i);
+                if let Some(k) = gt.index(v)
+                    && gt.free[k]
+                    && !self.counted[k]
+                {
+                    self.counted[k] = true;
+                    self.seen += 1;
+                }
+            }
+        }
+    }
+
+    pub fn coverage(&self, gt: &GroundTruth) -> f64 {
+        if gt.free_count == 0 {
+            0.0
+        } else {
+            self.seen as f64 / gt.free_count as f64
+        }
     }
 }

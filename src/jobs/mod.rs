@@ -2,8 +2,10 @@
 //! Each job returns a serialisable summary that the CLI prints as JSON.
 
 pub mod anomalies;
+pub mod explore;
 pub mod map;
 pub mod profile;
+pub mod profile_net;
 pub mod render;
 pub mod scene;
 

@@ -67,6 +67,8 @@ pub struct GpuVoxelMap {
     unique_capacity: usize,
     /// Exact copy of the GPU map, updated every frame.
     pub mirror: CpuVoxelMap,
+    /// Blocks the last integrated frame changed (for incremental metrics).
+    pub last_touched: Vec<IVec3>,
 }
 
 /// Bindings of the block-table kernels (occupancy_raycast.wgsl).
@@ -166,6 +168,7 @@ impl GpuVoxelMap {
             stats: MapStats::default(),
             unique_ends: kernel::storage_zeroed(ctx, "unique ray ends", 16)?,
             unique_capacity: 0,
+            last_touched: Vec::new(),
             mirror: CpuVoxelMap::new(config)?,
         };
         map.check_memory(map.blocks.capacity, map.points.capacity)?;
@@ -190,6 +193,7 @@ impl GpuVoxelMap {
         self.frame_id = 0;
         self.stats = MapStats::default();
         self.mirror = CpuVoxelMap::new(self.config)?;
+        self.last_touched.clear();
         Ok(())
     }
 
@@ -535,8 +539,10 @@ impl GpuVoxelMap {
         let gathered =
             self.blocks
                 .gather_touched(ctx, &self.kernels.gather, block_counts[TOUCHED])?;
+        self.last_touched.clear();
         for rec in gathered.chunks_exact(stride) {
             let b = unpack_key([rec[0], rec[1]]);
+            self.last_touched.push(b);
             self.mirror
                 .blocks
                 .entry(b)

@@ -23,16 +23,22 @@ pub const MAX_FILE_BYTES: u64 = 2 << 30;
 )]
 pub enum UpAxis {
     #[value(name = "x")]
+    #[serde(rename = "x")]
     X,
     #[value(name = "y")]
+    #[serde(rename = "y")]
     Y,
     #[value(name = "z")]
+    #[serde(rename = "z")]
     Z,
     #[value(name = "-x")]
+    #[serde(rename = "-x")]
     NegX,
     #[value(name = "-y")]
+    #[serde(rename = "-y")]
     NegY,
     #[value(name = "-z")]
+    #[serde(rename = "-z")]
     NegZ,
 }
 

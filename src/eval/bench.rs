@@ -1,0 +1,519 @@
+//! The benchmark harness: suites × policies × start poses × runs, one
+//! independent deterministic episode each. Every finished episode is written
+//! atomically to `OUT/episodes/<id>.json`, so an interrupted bench resumes
+//! where it stopped (finished ids are skipped) with nothing lost or
+//! duplicated; `--shard i/N` runs every N-th episode for job arrays, and
+//! `merge` combines shard folders. The report is the paper-style table.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::explore::{EpisodeConfig, EpisodeResult};
+use crate::export::write_atomic;
+use crate::gpu::GpuContext;
+use crate::jobs::explore::{LoadedModel, PolicySpec, episode};
+use crate::scene::Scene;
+use crate::scene::load::{LoadOptions, UpAxis};
+use crate::sensor::camera::Pose;
+
+/// One scene of a suite file.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SuiteEntry {
+    /// A mesh path (relative to the suite file) or `proc:NAME`.
+    pub scene: String,
+    #[serde(default)]
+    pub step_budget: Option<u32>,
+    /// Start poses `[x, y, z, yaw_deg]` (world frame after the up-axis conversion).
+    #[serde(default)]
+    pub starts: Vec<[f32; 4]>,
+    #[serde(default)]
+    pub up: Option<UpAxis>,
+    #[serde(default)]
+    pub scale: Option<f32>,
+}
+
+/// A suite: scenes with their budgets and start poses.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Suite {
+    pub name: String,
+    pub scenes: Vec<SuiteEntry>,
+    /// Folder relative paths resolve against.
+    #[serde(skip)]
+    pub base: PathBuf,
+}
+
+impl Suite {
+    /// `proc-10`, a suite `.json` file, or a folder of meshes.
+    pub fn load(spec: &str) -> Result<Suite> {
+        if spec == "proc-10" {
+            return Ok(Suite {
+                name: "proc-10".into(),
+                scenes: crate::scene::suite::PROC_10
+                    .iter()
+                    .map(|s| SuiteEntry {
+                        scene: format!("proc:{}", s.name),
+                        step_budget: None,
+                        starts: vec![],
+                        up: None,
+                        scale: None,
+                    })
+                    .collect(),
+                base: PathBuf::from("."),
+            });
+        }
+        let path = Path::new(spec);
+        if path.is_dir() {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(path)
+                .map_err(|e| Error::io(path, e))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| crate::scene::load::MeshFormat::from_path(p).is_ok())
+                .collect();
+            files.sort();
+            if files.is_empty() {
+                return Err(Error::invalid(
+                    "--suite",
+                    format!("{spec}: no .glb/.gltf/.ply/.obj files"),
+                ));
+            }
+            return Ok(Suite {
+                name: path
+                    .file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+                scenes: files
+                    .iter()
+                    .map(|f| SuiteEntry {
+                        scene: f.display().to_string(),
+                        step_budget: None,
+                        starts: vec![],
+                        up: None,
+                        scale: None,
+                    })
+                    .collect(),
+                base: PathBuf::from("."),
+            });
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let mut suite: Suite = serde_json::from_str(&text)
+            .map_err(|e| Error::invalid(spec.to_string(), format!("not a suite file: {e}")))?;
+        suite.base = path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("."));
+        Ok(suite)
+    }
+
+    /// The scene of an entry, with the entry's budget and start poses applied.
+    pub fn scene(&self, e: &SuiteEntry) -> Result<Scene> {
+        let name = if e.scene.starts_with("proc:") || Path::new(&e.scene).is_absolute() {
+            e.scene.clone()
+        } else {
+            self.base.join(&e.scene).display().to_string()
+        };
+        let mut scene = Scene::load(
+            &name,
+            &LoadOptions {
+                up: e.up,
+                scale: e.scale.unwrap_or(1.0),
+            },
+        )?;
+        if let Some(b) = e.step_budget {
+            scene.step_budget = b;
+        }
+        if !e.starts.is_empty() {
+            scene.start_poses = e
+                .starts
+                .iter()
+                .map(|s| Pose::new(glam::Vec3::new(s[0], s[1], s[2]), s[3].to_radians(), 0.0))
+                .collect();
+        }
+        if scene.start_poses.is_empty() {
+            scene.start_poses = vec![scene.default_pose()];
+        }
+        Ok(scene)
+    }
+}
+
+/// One planned episode.
+#[derive(Clone, Debug)]
+pub struct EpisodeId {
+    pub scene_index: usize,
+    pub scene: String,
+    pub policy: PolicySpec,
+    pub start: usize,
+    pub run: usize,
+}
+
+impl EpisodeId {
+    /// File-name-safe id.
+    pub fn key(&self) -> String {
+        let s: String = self
+            .scene
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '-' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        let p: String = self
+            .policy
+            .label()
+            .chars()
+            .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+            .collect();
+        format!("{s}__{p}__s{}__r{}", self.start, self.run)
+    }
+
+    /// Episode seed: shared by all policies for the same scene, start and run.
+    pub fn seed(&self) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in self.scene.bytes() {
+            h = (h ^ b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+        h ^ ((self.start as u64) << 32) ^ (self.run as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+    }
+}
+
+/// Parses `i/N` (0 ≤ i < N).
+pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let bad = || Error::invalid("--shard", format!("{s:?}; expected i/N with 0 <= i < N"));
+    let (i, n) = s.split_once('/').ok_or_else(bad)?;
+    let (i, n): (usize, usize) = (
+        i.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if n == 0 || i >= n {
+        return Err(bad());
+    }
+    Ok((i, n))
+}
+
+/// The shard from Slurm's job-array variables, if set.
+pub fn shard_from_env() -> Option<(usize, usize)> {
+    let i = std::env::var("SLURM_ARRAY_TASK_ID").ok()?.parse().ok()?;
+    let n = std::env::var("SLURM_ARRAY_TASK_COUNT").ok()?.parse().ok()?;
+    (n > 0 && i < n).then_some((i, n))
+}
+
+/// All episodes of a bench, in a fixed order.
+pub fn plan_episodes(
+    suite: &Suite,
+    policies: &[PolicySpec],
+    starts: usize,
+    runs: usize,
+) -> Vec<EpisodeId> {
+    let mut out = Vec::new();
+    for (si, e) in suite.scenes.iter().enumerate() {
+        for p in policies {
+            for start in 0..starts {
+                for run in 0..runs {
+                    out.push(EpisodeId {
+                        scene_index: si,
+                        scene: e.scene.clone(),
+                        policy: p.clone(),
+                        start,
+                        run,
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Runs the bench's episodes of shard `shard` that are not finished yet.
+/// Returns (run now, skipped as already done).
+pub fn run_bench(
+    ctx: &GpuContext,
+    suite: &Suite,
+    episodes: &[EpisodeId],
+    model: Option<&LoadedModel>,
+    template: &EpisodeConfig,
+    out_dir: &Path,
+    shard: (usize, usize),
+) -> Result<(usize, usize)> {
+    let dir = out_dir.join("episodes");
+    let mine: Vec<&EpisodeId> = episodes
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % shard.1 == shard.0)
+        .map(|(_, e)| e)
+        .collect();
+    let (mut ran, mut skipped) = (0, 0);
+    let mut scene_cache: Option<(usize, Scene)> = None;
+    let bar = crate::jobs::progress(mine.len() as u64, "episodes");
+    for id in mine {
+        let path = dir.join(format!("{}.json", id.key()));
+        if path.exists() {
+            skipped += 1;
+            bar.inc(1);
+            continue;
+        }
+        if scene_cache
+            .as_ref()
+            .is_none_or(|(i, _)| *i != id.scene_index)
+        {
+            scene_cache = Some((id.scene_index, suite.scene(&suite.scenes[id.scene_index])?));
+        }
+        let scene = &scene_cache.as_ref().expect("loaded").1;
+        if id.start >= scene.start_poses.len() {
+            return Err(Error::invalid(
+                "--starts",
+                format!(
+                    "{} has only {} start poses",
+                    scene.name,
+                    scene.start_poses.len()
+                ),
+            ));
+        }
+        let cfg = EpisodeConfig {
+            seed: id.seed(),
+            ..template.clone()
+        };
+        let result = episode(ctx, scene, id.start, &id.policy, model, &cfg)?;
+        write_atomic(
+            &path,
+            &serde_json::to_vec_pretty(&result).expect("serialisable"),
+        )?;
+        // The report always reflects every finished episode, so a long run
+        // can be read (and a crash loses nothing) before it ends.
+        write_report(out_dir)?;
+        ran += 1;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok((ran, skipped))
+}
+
+/// Copies finished episodes from shard folders into `out_dir` (ids are unique, so nothing duplicates).
+pub fn merge(shard_dirs: &[PathBuf], out_dir: &Path) -> Result<usize> {
+    let dst = out_dir.join("episodes");
+    std::fs::create_dir_all(&dst).map_err(|e| Error::io(&dst, e))?;
+    let mut n = 0;
+    for d in shard_dirs {
+        let src = d.join("episodes");
+        for e in std::fs::read_dir(&src).map_err(|e| Error::io(&src, e))? {
+            let p = e.map_err(|e| Error::io(&src, e))?.path();
+            if p.extension().is_some_and(|x| x == "json") {
+                let to = dst.join(p.file_name().expect("file"));
+                if !to.exists() {
+                    std::fs::copy(&p, &to).map_err(|e| Error::io(&to, e))?;
+                    n += 1;
+                }
+            }
+        }
+    }
+    Ok(n)
+}
+
+/// Mean and (sample) standard deviation.
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let m = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 {
+        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (m, var.sqrt())
+}
+
+/// One cell of the report.
+#[derive(Clone, Debug, Serialize)]
+pub struct Cell {
+    pub episodes: usize,
+    pub coverage_pct_mean: f64,
+    pub coverage_pct_std: f64,
+    pub chamfer_e3_mean: f64,
+    pub chamfer_e3_std: f64,
+    pub steps_mean: f64,
+    pub steps_per_s_mean: f64,
+}
+
+/// The aggregated table: scene → policy → cell, plus "overall".
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    pub policies: Vec<String>,
+    pub scenes: Vec<String>,
+    pub cells: BTreeMap<String, BTreeMap<String, Cell>>,
+}
+
+fn cell(results: &[&EpisodeResult]) -> Cell {
+    let cov: Vec<f64> = results.iter().map(|r| 100.0 * r.coverage).collect();
+    let ch: Vec<f64> = results.iter().map(|r| r.surface.chamfer_e3).collect();
+    let (cm, cs) = mean_std(&cov);
+    let (hm, hs) = mean_std(&ch);
+    Cell {
+        episodes: results.len(),
+        coverage_pct_mean: cm,
+        coverage_pct_std: cs,
+        chamfer_e3_mean: hm,
+        chamfer_e3_std: hs,
+        steps_mean: mean_std(&results.iter().map(|r| r.steps as f64).collect::<Vec<_>>()).0,
+        steps_per_s_mean: mean_std(&results.iter().map(|r| r.steps_per_s).collect::<Vec<_>>()).0,
+    }
+}
+
+/// Reads every finished episode of `out_dir`.
+pub fn read_episodes(out_dir: &Path) -> Result<Vec<EpisodeResult>> {
+    let dir = out_dir.join("episodes");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(|e| Error::io(&dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    files.sort();
+    files
+        .iter()
+        .map(|p| {
+            let text = std::fs::read_to_string(p).map_err(|e| Error::io(p, e))?;
+            serde_json::from_str(&text)
+                .map_err(|e| Error::invalid(p.display().to_string(), e.to_string()))
+        })
+        .collect()
+}
+
+/// Aggregates episodes per scene and policy (and overall).
+pub fn report(episodes: &[EpisodeResult]) -> Report {
+    let mut policies: Vec<String> = Vec::new();
+    let mut scenes: Vec<String> = Vec::new();
+    for e in episodes {
+        if !policies.contains(&e.policy) {
+            policies.push(e.policy.clone());
+        }
+        if !scenes.contains(&e.scene) {
+            scenes.push(e.scene.clone());
+        }
+    }
+    let mut cells: BTreeMap<String, BTreeMap<String, Cell>> = BTreeMap::new();
+    for s in scenes.iter().map(String::as_str).chain(["overall"]) {
+        let row = cells.entry(s.to_string()).or_default();
+        for p in &policies {
+            let rs: Vec<&EpisodeResult> = episodes
+                .iter()
+                .filter(|e| &e.policy == p && (s == "overall" || e.scene == s))
+                .collect();
+            if !rs.is_empty() {
+                row.insert(p.clone(), cell(&rs));
+            }
+        }
+    }
+    Report {
+        policies,
+        scenes,
+        cells,
+    }
+}
+
+/// Markdown table: coverage % and Chamfer ×10⁻³ (mean ± std) per scene; best in bold.
+pub fn markdown(report: &Report, policies: &[String], title: &str) -> String {
+    let mut s = format!("### {title}\n\n| scene |");
+    for p in policies {
+        s.push_str(&format!(" {p} coverage % | {p} Chamfer ×10⁻³ |"));
+    }
+    s.push_str("\n|---|");
+    s.push_str(&"---|---|".repeat(policies.len()));
+    s.push('\n');
+    for scene in report.scenes.iter().map(String::as_str).chain(["overall"]) {
+        let Some(row) = report.cells.get(scene) else {
+            continue;
+        };
+        let best_cov = policies
+            .iter()
+            .filter_map(|p| row.get(p))
+            .map(|c| c.coverage_pct_mean)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let best_ch = policies
+            .iter()
+            .filter_map(|p| row.get(p))
+            .map(|c| c.chamfer_e3_mean)
+            .fold(f64::INFINITY, f64::min);
+        let name = if scene == "overall" {
+            "**overall**".to_string()
+        } else {
+            scene.to_string()
+        };
+        s.push_str(&format!("| {name} |"));
+        for p in policies {
+            match row.get(p) {
+                Some(c) => {
+                    let cov = format!("{:.1} ± {:.1}", c.coverage_pct_mean, c.coverage_pct_std);
+                    let ch = format!("{:.2} ± {:.2}", c.chamfer_e3_mean, c.chamfer_e3_std);
+                    let b = |v: String, best: bool| if best { format!("**{v}**") } else { v };
+                    s.push_str(&format!(
+                        " {} | {} |",
+                        b(cov, c.coverage_pct_mean == best_cov),
+                        b(ch, c.chamfer_e3_mean == best_ch)
+                    ));
+                }
+                None => s.push_str(" – | – |"),
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Writes `report.md`, `report.csv` and `report.json` into `out_dir`.
+pub fn write_report(out_dir: &Path) -> Result<Report> {
+    let eps = read_episodes(out_dir)?;
+    let rep = report(&eps);
+    let main: Vec<String> = rep
+        .policies
+        .iter()
+        .filter(|p| !p.starts_with("scage[") && !p.contains('+'))
+        .cloned()
+        .collect();
+    let ablation: Vec<String> = rep
+        .policies
+        .iter()
+        .filter(|p| p.starts_with("scage") && !p.ends_with('*'))
+        .cloned()
+        .collect();
+    let mut md = markdown(
+        &rep,
+        &main,
+        "Coverage and Chamfer (mean ± std over starts × runs)",
+    );
+    if ablation.len() > 1 {
+        md.push('\n');
+        md.push_str(&markdown(
+            &rep,
+            &ablation,
+            "Utility ablation (SCAGE variants)",
+        ));
+    }
+    write_atomic(&out_dir.join("report.md"), md.as_bytes())?;
+    let mut csv = String::from(
+        "scene,policy,episodes,coverage_pct_mean,coverage_pct_std,chamfer_e3_mean,chamfer_e3_std,steps_mean,steps_per_s_mean\n",
+    );
+    for (scene, row) in &rep.cells {
+        for (p, c) in row {
+            csv.push_str(&format!(
+                "{scene},{p},{},{:.3},{:.3},{:.4},{:.4},{:.1},{:.3}\n",
+                c.episodes,
+                c.coverage_pct_mean,
+                c.coverage_pct_std,
+                c.chamfer_e3_mean,
+                c.chamfer_e3_std,
+                c.steps_mean,
+                c.steps_per_s_mean
+            ));
+        }
+    }
+    write_atomic(&out_dir.join("report.csv"), csv.as_bytes())?;
+    write_atomic(
+        &out_dir.join("report.json"),
+        &serde_json::to_vec_pretty(&rep).expect("serialisable"),
+    )?;
+    Ok(rep)
+}

@@ -1,0 +1,186 @@
+//! Classic frontier exploration (Yamauchi 1997): frontier voxels (free, next
+//! to unknown) within the height band are grouped into 26-connected clusters;
+//! the robot goes to the nearest reachable cluster and looks around on
+//! arrival. With a depth camera of limited vertical field of view (not the
+//! 360° laser of the 2D original) the view is a safe position about a metre
+//! from the cluster's centroid, facing it (pitch included), so that frontiers
+//! on the floor or ceiling next to the robot are seen, not stood on. Clusters
+//! visited or found unreachable are remembered and skipped.
+
+use std::collections::{HashMap, VecDeque};
+
+use glam::{IVec3, Vec3};
+use rand::{Rng, SeedableRng};
+
+use super::{PlanInput, Policy, Target};
+use crate::error::Result;
+use crate::plan::rrt_star::{RrtConfig, plan_path};
+use crate::sensor::camera::Pose;
+
+/// Frontier settings.
+#[derive(Clone, Copy, Debug)]
+pub struct FrontierConfig {
+    pub min_cluster_voxels: usize,
+    /// Views are sampled at these distances from the cluster centroid, metres.
+    pub view_distance_m: (f32, f32),
+    /// Largest camera pitch used to face a cluster, radians.
+    pub max_pitch_rad: f32,
+    pub rrt: RrtConfig,
+    pub skip_radius_m: f32,
+}
+
+impl Default for FrontierConfig {
+    fn default() -> Self {
+        Self {
+            min_cluster_voxels: 20,
+            view_distance_m: (0.6, 1.6),
+            max_pitch_rad: 0.6,
+            rrt: RrtConfig::default(),
+            skip_radius_m: 0.5,
+        }
+    }
+}
+
+pub struct FrontierPolicy {
+    pub cfg: FrontierConfig,
+    /// Centroids of clusters visited or found unreachable.
+    skipped: Vec<Vec3>,
+}
+
+impl FrontierPolicy {
+    pub fn new(cfg: FrontierConfig) -> Self {
+        Self {
+            cfg,
+            skipped: Vec::new(),
+        }
+    }
+}
+
+/// 26-connected components of `voxels` (sorted input → deterministic output).
+pub fn connected_components(voxels: &[IVec3]) -> Vec<Vec<IVec3>> {
+    let index: HashMap<IVec3, usize> = voxels.iter().enumerate().map(|(i, v)| (*v, i)).collect();
+    let mut seen = vec![false; voxels.len()];
+    let mut out = Vec::new();
+    for s in 0..voxels.len() {
+        if seen[s] {
+            continue;
+        }
+        seen[s] = true;
+        let mut comp = vec![voxels[s]];
+        let mut q = VecDeque::from([voxels[s]]);
+        while let Some(v) = q.pop_front() {
+            for dz in -1..=1 {
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        if let Some(&j) = index.get(&(v + IVec3::new(dx, dy, dz)))
+                            && !seen[j]
+                        {
+                            seen[j] = true;
+                            comp.push(voxels[j]);
+                            q.push_back(voxels[j]);
+                        }
+                    }
+                }
+            }
+        }
+        out.push(comp);
+    }
+    out
+}
+
+impl Policy for FrontierPolicy {
+    fn name(&self) -> &str {
+        "frontier"
+    }
+
+    fn next_target(&mut self, input: &mut PlanInput) -> Result<Option<Target>> {
+        let world = &mut *input.world;
+        let t = std::time::Instant::now();
+        let map = &world.map.mirror;
+        let (lo, hi) = world.band;
+        let mut band = world.scene.explore_bounds;
+        band.min.z = lo - 0.3;
+        band.max.z = hi + 0.3;
+        let frontiers = map.frontiers(Some(&band));
+        let s = map.voxel_size();
+        let mut clusters: Vec<(Vec3, usize)> = connected_components(&frontiers)
+            .into_iter()
+            .filter(|c| c.len() >= self.cfg.min_cluster_voxels)
+            .map(|c| {
+                (
+                    c.iter().map(|v| map.voxel_center(*v)).sum::<Vec3>() / c.len() as f32,
+                    c.len(),
+                )
+            })
+            .filter(|(c, _)| {
+                self.skipped
+                    .iter()
+                    .all(|u| u.distance(*c) > self.cfg.skip_radius_m)
+            })
+            .collect();
+        let robot = world.robot.position;
+        clusters.sort_by(|a, b| {
+            a.0.distance(robot)
+                .partial_cmp(&b.0.distance(robot))
+                .unwrap()
+        });
+        world.timing.views += t.elapsed().as_secs_f64();
+
+        let t = std::time::Instant::now();
+        let r = world.cfg.robot.radius_m;
+        let bounds = world.sampling_bounds(input.grid);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(input.seed);
+        let mut result = None;
+        for (i, (centroid, _)) in clusters.iter().enumerate().take(6) {
+            // A safe view about a metre from the centroid within the height band.
+            let (near, far) = self.cfg.view_distance_m;
+            let preferred = 0.5 * (near + far);
+            let mut goal: Option<Vec3> = None;
+            for _ in 0..300 {
+                let dir = Vec3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-0.5..0.5),
+                )
+                .normalize_or(Vec3::X);
+                let mut p = *centroid + dir * rng.random_range(near..far);
+                p.z = p.z.clamp(lo, hi);
+                let better = |g: Vec3| {
+                    (p.distance(*centroid) - preferred).abs()
+                        < (g.distance(*centroid) - preferred).abs()
+                };
+                if input.grid.is_safe(p, r) && goal.is_none_or(better) {
+                    goal = Some(p);
+                }
+            }
+            self.skipped.push(*centroid);
+            let Some(goal) = goal else { continue };
+            if let Some(path) = plan_path(
+                robot,
+                goal,
+                input.grid,
+                r,
+                &bounds,
+                &self.cfg.rrt,
+                input.seed ^ i as u64,
+            ) {
+                let look = if goal.distance(*centroid) > s {
+                    Pose::looking_at(goal, *centroid)
+                } else {
+                    world.robot
+                };
+                let pitch = look
+                    .pitch_rad
+                    .clamp(-self.cfg.max_pitch_rad, self.cfg.max_pitch_rad);
+                result = Some(Target {
+                    pose: Pose::new(goal, look.yaw_rad, pitch),
+                    path,
+                    look_around: true,
+                });
+                break;
+            }
+        }
+        world.timing.planning += t.elapsed().as_secs_f64();
+        Ok(result)
+    }
+}

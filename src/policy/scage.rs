@@ -1,0 +1,204 @@
+//! The SCAGE policy: anomaly scores on P̃ → clusters of A = {s > τ} → one
+//! view per cluster → merge → validate (free space, line of sight) →
+//! information gain of all views in one dispatch → utility → RRT* to the
+//! best reachable view. Views already visited are not chosen again; when
+//! no valid unvisited view is left at τ, lower thresholds are tried
+//! (`relaxed_taus`) before the iteration counts as idle.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use glam::Vec3;
+
+use super::{PlanInput, Policy, Target};
+use crate::anomaly::chunks::AnomalyScorer;
+use crate::error::Result;
+use crate::export::depth_png::turbo;
+use crate::export::ply::write_points_ply;
+use crate::plan::cluster::{ClusterConfig, cluster_anomalies};
+use crate::plan::rrt_star::{RrtConfig, plan_path};
+use crate::plan::utility::{Scored, UtilityKind, rank};
+use crate::plan::views::{
+    CandidateView, ViewConfig, merge_views, validate_views, views_for_clusters,
+};
+use crate::sensor::camera::Intrinsics;
+
+/// SCAGE settings.
+#[derive(Clone, Debug)]
+pub struct ScageConfig {
+    pub cluster: ClusterConfig,
+    pub views: ViewConfig,
+    pub utility: UtilityKind,
+    /// Two-step lookahead discount γ (None: off).
+    pub lookahead: Option<f64>,
+    pub rrt: RrtConfig,
+    /// Rays per side of the information-gain grid.
+    pub gain_grid: u32,
+    /// Thresholds tried, in order, when no valid unvisited view comes from
+    /// τ (`cluster.tau`): once the robot has looked at every strong anomaly
+    /// it goes on to the weaker ones instead of stopping.
+    pub relaxed_taus: Vec<f32>,
+    /// Views within this distance of a visited one are skipped, metres.
+    pub visited_radius_m: f32,
+    /// Write the scored P̃ of every iteration here.
+    pub dump_dir: Option<PathBuf>,
+}
+
+impl Default for ScageConfig {
+    fn default() -> Self {
+        Self {
+            cluster: ClusterConfig::default(),
+            views: ViewConfig::default(),
+            utility: UtilityKind::GSOverD,
+            lookahead: None,
+            rrt: RrtConfig::default(),
+            gain_grid: 32,
+            relaxed_taus: vec![0.35, 0.2],
+            visited_radius_m: 0.5,
+            dump_dir: None,
+        }
+    }
+}
+
+pub struct ScagePolicy {
+    pub scorer: AnomalyScorer,
+    pub cfg: ScageConfig,
+    name: String,
+    visited: Vec<Vec3>,
+}
+
+impl ScagePolicy {
+    pub fn new(scorer: AnomalyScorer, cfg: ScageConfig) -> Self {
+        let mut name = match cfg.utility {
+            UtilityKind::GSOverD => "scage".to_string(),
+            u => format!("scage[{}]", u.label()),
+        };
+        if cfg.lookahead.is_some() {
+            name.push_str("+lookahead");
+        }
+        Self {
+            scorer,
+            cfg,
+            name,
+            visited: Vec::new(),
+        }
+    }
+}
+
+impl Policy for ScagePolicy {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn next_target(&mut self, input: &mut PlanInput) -> Result<Option<Target>> {
+        let world = &mut *input.world;
+        let t = Instant::now();
+        let points = world.map.mirror.surface_points();
+        if points.is_empty() {
+            return Ok(None);
+        }
+        let scores = self.scorer.score(&points)?;
+        world.timing.anomaly += t.elapsed().as_secs_f64();
+        if let Some(dir) = &self.cfg.dump_dir {
+            let pos: Vec<Vec3> = points.iter().map(|p| p.position).collect();
+            let colors: Vec<[u8; 3]> = scores.score.iter().map(|s| turbo(*s)).collect();
+            write_points_ply(
+                &dir.join(format!("anomaly_{:03}.ply", input.iteration)),
+                &pos,
+                Some(&colors),
+            )?;
+        }
+
+        let t = Instant::now();
+        let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
+        let floor = world.scene.explore_bounds.min.z;
+        let mut views = Vec::new();
+        // τ first; only when every view of A = {s > τ} is visited, unreachable
+        // or invalid, the relaxed thresholds (lower anomaly, still ranked by s̄).
+        for tau in
+            std::iter::once(self.cfg.cluster.tau).chain(self.cfg.relaxed_taus.iter().copied())
+        {
+            let cluster_cfg = ClusterConfig {
+                tau,
+                ..self.cfg.cluster
+            };
+            let clusters = cluster_anomalies(&positions, &scores.score, &cluster_cfg);
+            let candidates = views_for_clusters(&clusters, &points, &self.cfg.views, floor);
+            let candidates = merge_views(candidates, &self.cfg.views);
+            views = validate_views(candidates, input.grid, &world.map.mirror, &self.cfg.views);
+            views.retain(|v| {
+                self.visited
+                    .iter()
+                    .all(|p| p.distance(v.pose.position) > self.cfg.visited_radius_m)
+            });
+            if !views.is_empty() {
+                break;
+            }
+        }
+        world.timing.views += t.elapsed().as_secs_f64();
+        if views.is_empty() {
+            return Ok(None);
+        }
+
+        let t = Instant::now();
+        let k = world.cfg.intrinsics;
+        let grid_k = Intrinsics::from_fov(
+            self.cfg.gain_grid,
+            self.cfg.gain_grid,
+            k.hfov_rad(),
+            k.max_depth_m,
+        );
+        let poses: Vec<_> = views.iter().map(|v| v.pose.world_from_camera()).collect();
+        let gains = world
+            .info_gain
+            .compute(world.ctx, &world.map, &poses, &grid_k)?;
+        world.timing.gain += t.elapsed().as_secs_f64();
+
+        let scored: Vec<Scored> = views
+            .iter()
+            .zip(&gains)
+            .map(|(v, g)| Scored {
+                position: v.pose.position,
+                gain_m3: g.volume_m3,
+                mean_score: v.mean_score,
+            })
+            .collect();
+        let order = rank(
+            self.cfg.utility,
+            &scored,
+            world.robot.position,
+            self.cfg.lookahead,
+        );
+
+        let t = Instant::now();
+        let bounds = world.sampling_bounds(input.grid);
+        let r = world.cfg.robot.radius_m;
+        let mut chosen: Option<(CandidateView, Vec<Vec3>)> = None;
+        for (i, (k, _)) in order.iter().enumerate().take(8) {
+            let v = views[*k];
+            if let Some(path) = plan_path(
+                world.robot.position,
+                v.pose.position,
+                input.grid,
+                r,
+                &bounds,
+                &self.cfg.rrt,
+                input.seed ^ i as u64,
+            ) {
+                chosen = Some((v, path));
+                break;
+            }
+            // Unreachable now: do not try it again.
+            self.visited.push(v.pose.position);
+        }
+        world.timing.planning += t.elapsed().as_secs_f64();
+        Ok(chosen.map(|(v, path)| {
+            self.visited.push(v.pose.position);
+            Target {
+                pose: v.pose,
+                path,
+                look_around: false,
+            }
+        }))
+    }
+}

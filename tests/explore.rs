@@ -1,0 +1,351 @@
+//! Exploration end to end on the tiny procedural scene: every policy
+//! explores beyond its initial turn within a small budget; the same seed
+//! gives the same trajectory; an interrupted bench resumes to the same table
+//! as an uninterrupted one (and shards merge to it); bad starts and scenes
+//! are clear errors.
+
+mod common;
+
+use glam::Vec3;
+use scage::anomaly::backend::{Backend, choose_device};
+use scage::eval::bench::{self, Suite};
+use scage::explore::{EpisodeConfig, EpisodeResult, run_episode, run_episode_from};
+use scage::jobs::explore::{LoadedModel, PolicySpec, episode, make_policy};
+use scage::policy::PolicyKind;
+use scage::scene::Scene;
+use scage::sensor::camera::Pose;
+
+fn tiny() -> Scene {
+    Scene::load("proc:tiny", &Default::default()).unwrap()
+}
+
+fn model() -> LoadedModel {
+    let device = choose_device(None, Backend::Flex).unwrap();
+    let (model, meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
+    LoadedModel {
+        model,
+        meta,
+        device,
+    }
+}
+
+fn run(kind: PolicyKind, steps: u32, seed: u64, model: Option<&LoadedModel>) -> EpisodeResult {
+    let ctx = common::gpu();
+    let cfg = EpisodeConfig {
+        step_budget: Some(steps),
+        seed,
+        ..Default::default()
+    };
+    episode(&ctx, &tiny(), 0, &PolicySpec::new(kind), model, &cfg).unwrap()
+}
+
+/// Coverage after the initial full turn (every policy starts with it).
+fn after_turn(r: &EpisodeResult) -> f64 {
+    r.records[20].coverage
+}
+
+fn check_explores(r: &EpisodeResult, min_coverage: f64) {
+    let turn = after_turn(r);
+    eprintln!(
+        "{}: coverage {:.3} (after the turn {:.3}), Chamfer {:.2}e-3, path {:.2} m, {} steps, {}",
+        r.policy, r.coverage, turn, r.surface.chamfer_e3, r.path_length_m, r.steps, r.stop_reason
+    );
+    assert_eq!(
+        r.steps, r.step_budget,
+        "{}: stopped early: {}",
+        r.policy, r.stop_reason
+    );
+    assert!(
+        r.path_length_m > 1.0,
+        "{}: moved only {} m",
+        r.policy,
+        r.path_length_m
+    );
+    assert!(
+        r.coverage >= min_coverage,
+        "{}: coverage {} < {min_coverage}",
+        r.policy,
+        r.coverage
+    );
+    assert!(
+        r.coverage > turn + 0.03,
+        "{}: coverage {} barely beyond the initial turn's {turn}",
+        r.policy,
+        r.coverage
+    );
+    assert!(r.surface.chamfer_e3.is_finite());
+}
+
+#[test]
+fn frontier_explores_the_tiny_scene() {
+    check_explores(&run(PolicyKind::Frontier, 90, 1, None), 0.9);
+}
+
+#[test]
+fn nbvp_explores_the_tiny_scene() {
+    check_explores(&run(PolicyKind::Nbvp, 90, 1, None), 0.9);
+}
+
+#[test]
+fn scage_explores_the_tiny_scene_with_the_shipped_weights() {
+    let m = model();
+    check_explores(&run(PolicyKind::Scage, 90, 1, Some(&m)), 0.9);
+}
+
+fn trajectory(r: &EpisodeResult) -> String {
+    serde_json::to_string(&r.records).unwrap()
+}
+
+#[test]
+fn the_same_seed_gives_the_same_trajectory() {
+    let m = model();
+    for kind in [PolicyKind::Frontier, PolicyKind::Nbvp, PolicyKind::Scage] {
+        let mm = (kind == PolicyKind::Scage).then_some(&m);
+        let a = run(kind, 45, 7, mm);
+        let b = run(kind, 45, 7, mm);
+        assert_eq!(trajectory(&a), trajectory(&b), "{kind:?}");
+        assert_eq!(a.surface.chamfer_e3, b.surface.chamfer_e3);
+    }
+    // A different seed is a different episode (NBVP's random tree).
+    let a = run(PolicyKind::Nbvp, 45, 7, None);
+    let c = run(PolicyKind::Nbvp, 45, 8, None);
+    assert_ne!(trajectory(&a), trajectory(&c));
+}
+
+fn tiny_suite() -> Suite {
+    Suite {
+        name: "tiny".into(),
+        scenes: vec![bench::SuiteEntry {
+            scene: "proc:tiny".into(),
+            step_budget: Some(30),
+            starts: vec![],
+            up: None,
+            scale: None,
+        }],
+        base: ".".into(),
+    }
+}
+
+#[test]
+fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
+    let ctx = common::gpu();
+    let suite = tiny_suite();
+    let policies = [
+        PolicySpec::new(PolicyKind::Frontier),
+        PolicySpec::new(PolicyKind::Nbvp),
+    ];
+    let episodes = bench::plan_episodes(&suite, &policies, 1, 2);
+    assert_eq!(episodes.len(), 4);
+    let template = EpisodeConfig::default();
+
+    let whole = common::tempdir();
+    assert_eq!(
+        bench::run_bench(
+            &ctx,
+            &suite,
+            &episodes,
+            None,
+            &template,
+            whole.path(),
+            (0, 1)
+        )
+        .unwrap(),
+        (4, 0)
+    );
+    let expected = std::fs::read_to_string({
+        bench::write_report(whole.path()).unwrap();
+        whole.path().join("report.md")
+    })
+    .unwrap();
+    assert!(
+        expected.contains("frontier") && expected.contains("nbvp"),
+        "{expected}"
+    );
+
+    // Interrupted after one episode, with a half-written temporary file left behind.
+    let resumed = common::tempdir();
+    bench::run_bench(
+        &ctx,
+        &suite,
+        &episodes[..1],
+        None,
+        &template,
+        resumed.path(),
+        (0, 1),
+    )
+    .unwrap();
+    std::fs::write(
+        resumed.path().join("episodes").join(".partial.json.tmp"),
+        b"{\"trunc",
+    )
+    .unwrap();
+    assert_eq!(
+        bench::run_bench(
+            &ctx,
+            &suite,
+            &episodes,
+            None,
+            &template,
+            resumed.path(),
+            (0, 1)
+        )
+        .unwrap(),
+        (3, 1)
+    );
+    bench::write_report(resumed.path()).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(resumed.path().join("report.md")).unwrap(),
+        expected
+    );
+    assert_eq!(bench::read_episodes(resumed.path()).unwrap().len(), 4);
+
+    // Two shards, merged.
+    let (s0, s1, merged) = (common::tempdir(), common::tempdir(), common::tempdir());
+    assert_eq!(
+        bench::run_bench(&ctx, &suite, &episodes, None, &template, s0.path(), (0, 2)).unwrap(),
+        (2, 0)
+    );
+    assert_eq!(
+        bench::run_bench(&ctx, &suite, &episodes, None, &template, s1.path(), (1, 2)).unwrap(),
+        (2, 0)
+    );
+    assert_eq!(
+        bench::merge(
+            &[s0.path().into(), s1.path().into(), s0.path().into()],
+            merged.path()
+        )
+        .unwrap(),
+        4
+    );
+    bench::write_report(merged.path()).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(merged.path().join("report.md")).unwrap(),
+        expected
+    );
+}
+
+#[test]
+fn bad_start_poses_are_clear_errors() {
+    let ctx = common::gpu();
+    let scene = tiny();
+    let cfg = EpisodeConfig {
+        step_budget: Some(5),
+        ..Default::default()
+    };
+    let mut policy = make_policy(&PolicySpec::new(PolicyKind::Frontier), None, None).unwrap();
+    let mut err = |pose: Pose| {
+        run_episode_from(&ctx, &scene, pose, 0, &cfg, policy.as_mut())
+            .expect_err("an error")
+            .to_string()
+    };
+    let p0 = scene.start_poses[0].position;
+
+    let e = err(Pose::new(Vec3::new(p0.x, p0.y, 0.1), 0.0, 0.0));
+    assert!(e.contains("start pose") && e.contains("band"), "{e}");
+    let e = err(Pose::new(Vec3::new(-5.0, p0.y, p0.z), 0.0, 0.0));
+    assert!(e.contains("start pose") && e.contains("outside"), "{e}");
+    let e = err(Pose::new(Vec3::new(p0.x, f32::NAN, p0.z), 0.0, 0.0));
+    assert!(e.contains("start pose"), "{e}");
+    // Inside a wall: just inside the outer wall at the interior's edge.
+    let wall = Vec3::new(scene.explore_bounds.min.x + 0.02, p0.y, p0.z);
+    let e = err(Pose::new(wall, 0.0, 0.0));
+    assert!(e.contains("start pose") && e.contains("obstacle"), "{e}");
+    // A start index the scene does not have.
+    let e = run_episode(&ctx, &scene, 99, &cfg, policy.as_mut())
+        .expect_err("an error")
+        .to_string();
+    assert!(e.contains("--start") && e.contains("start poses"), "{e}");
+}
+
+#[test]
+fn a_scene_with_nothing_to_explore_is_a_clear_error() {
+    // A single floor quad: no room to stand in.
+    let dir = common::tempdir();
+    let path = dir.path().join("floor.obj");
+    std::fs::write(
+        &path,
+        "v 0 0 0\nv 4 0 0\nv 4 4 0\nv 0 4 0\nf 1 2 3\nf 1 3 4\n",
+    )
+    .unwrap();
+    let scene = Scene::load(path.to_str().unwrap(), &Default::default()).unwrap();
+    let ctx = common::gpu();
+    let cfg = EpisodeConfig {
+        step_budget: Some(5),
+        ..Default::default()
+    };
+    let mut policy = make_policy(&PolicySpec::new(PolicyKind::Frontier), None, None).unwrap();
+    let e = run_episode_from(&ctx, &scene, scene.default_pose(), 0, &cfg, policy.as_mut())
+        .expect_err("an error")
+        .to_string();
+    assert!(e.contains("start pose"), "{e}");
+}
+
+#[test]
+fn policy_labels_parse_and_round_trip() {
+    for label in [
+        "scage",
+        "frontier",
+        "nbvp",
+        "scage[s]",
+        "scage[s/d]",
+        "scage[g/d]",
+        "scage+lookahead",
+        "scage*",
+        "nbvp*",
+        "scage[g/d]*",
+    ] {
+        assert_eq!(PolicySpec::parse(label).unwrap().label(), label);
+    }
+    assert!(PolicySpec::parse("scage").unwrap().lookahead.is_none());
+    assert!(PolicySpec::parse("scage*").unwrap().noisy);
+    for bad in [
+        "",
+        "frontiernet",
+        "nbvp[s]",
+        "frontier+lookahead",
+        "scage[x]",
+        "scage[s",
+    ] {
+        let e = PolicySpec::parse(bad).expect_err(bad).to_string();
+        assert!(e.contains("--policies"), "{e}");
+    }
+    assert_eq!(bench::parse_shard("1/3").unwrap(), (1, 3));
+    for bad in ["3/3", "1", "a/b", "0/0"] {
+        assert!(bench::parse_shard(bad).is_err(), "{bad}");
+    }
+}
+
+#[test]
+fn a_suite_file_names_meshes_relative_to_itself_with_up_axis_budget_and_starts() {
+    let dir = common::tempdir();
+    std::fs::create_dir(dir.path().join("meshes")).unwrap();
+    // proc:tiny written Y-up, as HM3D's .glb files are.
+    scage::export::glb::write_mesh_glb(&dir.path().join("meshes/tiny.glb"), &tiny().mesh).unwrap();
+    let file = dir.path().join("suite.json");
+    std::fs::write(
+        &file,
+        r#"{"name": "mine", "scenes": [
+            {"scene": "meshes/tiny.glb", "step_budget": 12, "up": "y", "starts": [[1.0, 1.0, 1.2, 90.0]]},
+            {"scene": "proc:tiny"}]}"#,
+    )
+    .unwrap();
+    let suite = Suite::load(file.to_str().unwrap()).unwrap();
+    assert_eq!(suite.name, "mine");
+    let from_file = suite.scene(&suite.scenes[0]).unwrap();
+    assert_eq!(from_file.step_budget, 12);
+    assert_eq!(from_file.start_poses.len(), 1);
+    assert_eq!(from_file.start_poses[0].position, Vec3::new(1.0, 1.0, 1.2));
+    // Y-up file → the same Z-up world as the procedural original.
+    let (a, b) = (from_file.mesh.bounds(), tiny().mesh.bounds());
+    assert!(
+        (a.min - b.min).abs().max_element() < 1e-4 && (a.max - b.max).abs().max_element() < 1e-4
+    );
+    let named = suite.scene(&suite.scenes[1]).unwrap();
+    assert_eq!(named.step_budget, tiny().step_budget);
+
+    std::fs::write(&file, r#"{"name": "x", "scenes": [{"scene": 3}]}"#).unwrap();
+    let e = Suite::load(file.to_str().unwrap())
+        .expect_err("bad suite")
+        .to_string();
+    assert!(e.contains("suite.json"), "{e}");
+}
