@@ -1,9 +1,9 @@
 //! The SCAGE policy: anomaly scores on P̃ → clusters of A = {s > τ} → one
 //! view per cluster → merge → validate (free space, line of sight) →
 //! information gain of all views in one dispatch → utility → RRT* to the
-//! best reachable view. Views already visited are not chosen again; when
-//! no valid unvisited view is left at τ, lower thresholds are tried
-//! (`relaxed_taus`) before the iteration counts as idle.
+//! best reachable view. Views already visited, and clusters already looked
+//! at, are not chosen again; when no valid view is left at τ, lower
+//! thresholds are tried (`relaxed_taus`) before the iteration counts as idle.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -40,6 +40,10 @@ pub struct ScageConfig {
     pub relaxed_taus: Vec<f32>,
     /// Views within this distance of a visited one are skipped, metres.
     pub visited_radius_m: f32,
+    /// Clusters whose anchor lies within this distance of an anchor already
+    /// looked at are skipped, metres: an anomaly that is still anomalous
+    /// after a close look is intrinsic to the scene, not missing geometry.
+    pub inspected_radius_m: f32,
     /// Write the scored P̃ of every iteration here.
     pub dump_dir: Option<PathBuf>,
 }
@@ -55,6 +59,7 @@ impl Default for ScageConfig {
             gain_grid: 32,
             relaxed_taus: vec![0.35, 0.2],
             visited_radius_m: 0.5,
+            inspected_radius_m: 0.5,
             dump_dir: None,
         }
     }
@@ -65,6 +70,8 @@ pub struct ScagePolicy {
     pub cfg: ScageConfig,
     name: String,
     visited: Vec<Vec3>,
+    /// Anchors of the clusters looked at so far.
+    inspected: Vec<Vec3>,
 }
 
 impl ScagePolicy {
@@ -81,6 +88,7 @@ impl ScagePolicy {
             cfg,
             name,
             visited: Vec::new(),
+            inspected: Vec::new(),
         }
     }
 }
@@ -130,6 +138,10 @@ impl Policy for ScagePolicy {
                 self.visited
                     .iter()
                     .all(|p| p.distance(v.pose.position) > self.cfg.visited_radius_m)
+                    && self
+                        .inspected
+                        .iter()
+                        .all(|a| a.distance(v.anchor) > self.cfg.inspected_radius_m)
             });
             if !views.is_empty() {
                 break;
@@ -194,6 +206,7 @@ impl Policy for ScagePolicy {
         world.timing.planning += t.elapsed().as_secs_f64();
         Ok(chosen.map(|(v, path)| {
             self.visited.push(v.pose.position);
+            self.inspected.push(v.anchor);
             Target {
                 pose: v.pose,
                 path,
