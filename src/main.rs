@@ -417,9 +417,12 @@ enum ProfileCommand {
         scene: SceneArgs,
         #[command(flatten)]
         camera: CameraArgs,
-        /// Poses per batch (yaw steps around the start poses).
+        /// Poses per batch (yaw steps around the start poses) when no --pose is given.
         #[arg(long, default_value_t = 8)]
         poses: usize,
+        /// Camera pose x,y,z[,yaw_deg[,pitch_deg]]; repeat (e.g. a peer benchmark's poses).
+        #[arg(long = "pose", allow_hyphen_values = true)]
+        pose: Vec<String>,
         /// Timed GPU batches (after one warm-up).
         #[arg(long, default_value_t = 5)]
         repeats: usize,
@@ -430,9 +433,12 @@ enum ProfileCommand {
         scene: SceneArgs,
         #[command(flatten)]
         camera: CameraArgs,
-        /// Depth frames integrated.
+        /// Depth frames integrated (yaw steps around the start poses) when no --pose is given.
         #[arg(long, default_value_t = 8)]
         frames: usize,
+        /// Camera pose x,y,z[,yaw_deg[,pitch_deg]] of a frame; repeat.
+        #[arg(long = "pose", allow_hyphen_values = true)]
+        pose: Vec<String>,
         /// Candidate poses for information gain.
         #[arg(long, default_value_t = 100)]
         candidates: usize,
@@ -699,16 +705,18 @@ fn run(cli: &Cli) -> Result<()> {
             scene,
             camera,
             frames,
+            pose,
             candidates,
             grid,
         }) => {
             let scene = scene.load()?;
+            let poses = profile_matrices(&scene, pose, *frames)?;
             let ctx = gpu(cli)?;
             print_json(&jobs::profile_map(
                 &ctx,
                 &scene,
                 &camera.intrinsics()?,
-                *frames,
+                &poses,
                 *candidates,
                 *grid,
             )?);
@@ -743,15 +751,17 @@ fn run(cli: &Cli) -> Result<()> {
             scene,
             camera,
             poses,
+            pose,
             repeats,
         }) => {
             let scene = scene.load()?;
+            let matrices = profile_matrices(&scene, pose, *poses)?;
             let ctx = gpu(cli)?;
             print_json(&jobs::profile_render(
                 &ctx,
                 &scene,
                 &camera.intrinsics()?,
-                *poses,
+                &matrices,
                 *repeats,
             )?);
         }
@@ -851,6 +861,17 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Profiling poses: the `--pose` values, or `n` yaw steps around the start poses.
+fn profile_matrices(scene: &Scene, pose: &[String], n: usize) -> Result<Vec<glam::Mat4>> {
+    if pose.is_empty() {
+        return Ok(jobs::profile_poses(scene, n.max(1)));
+    }
+    Ok(parse_poses(pose)?
+        .iter()
+        .map(|p| p.world_from_camera())
+        .collect())
 }
 
 /// The `--pose` values, parsed.

@@ -52,27 +52,33 @@ pub struct RenderProfile {
     pub mismatch_fraction: f64,
 }
 
-/// Renders `poses` poses `repeats` times on the GPU (one batched dispatch
-/// each, readback included) and once on the CPU twin, and compares.
+/// Renders the poses (`world_from_camera`, e.g. from [`profile_poses`])
+/// `repeats` times on the GPU (one batched dispatch each, readback included)
+/// and once on the CPU twin, and compares.
 pub fn profile_render(
     ctx: &GpuContext,
     scene: &Scene,
     intrinsics: &Intrinsics,
-    poses: usize,
+    matrices: &[Mat4],
     repeats: usize,
 ) -> Result<RenderProfile> {
+    if matrices.is_empty() {
+        return Err(crate::error::Error::invalid(
+            "poses",
+            "expected at least one pose",
+        ));
+    }
     let bvh = FlatBvh::build(&scene.mesh)?;
-    let matrices = profile_poses(scene, poses.max(1));
     // CPU twin first: llvmpipe's worker threads may keep spinning briefly after GPU work.
     let t = Instant::now();
-    let cpu = render_depth_cpu(&bvh, intrinsics, &matrices)?;
+    let cpu = render_depth_cpu(&bvh, intrinsics, matrices)?;
     let cpu_s = t.elapsed().as_secs_f64();
     let renderer = DepthRenderer::new(ctx, &bvh)?;
-    let gpu_first = renderer.render_batch(ctx, intrinsics, &matrices)?; // warm-up + comparison
+    let gpu_first = renderer.render_batch(ctx, intrinsics, matrices)?; // warm-up + comparison
     let bar = super::progress(repeats as u64, "GPU render");
     let t = Instant::now();
     for _ in 0..repeats {
-        renderer.render_batch(ctx, intrinsics, &matrices)?;
+        renderer.render_batch(ctx, intrinsics, matrices)?;
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -131,13 +137,14 @@ pub struct MapProfile {
     pub twins_agree: bool,
 }
 
-/// Integrates `frames` depth frames of the scene on the GPU and with the CPU
-/// twin, then runs `candidates` information-gain poses on both.
+/// Integrates the depth frames seen from `poses` (`world_from_camera`) on the
+/// GPU and with the CPU twin, then runs `candidates` information-gain poses on
+/// both.
 pub fn profile_map(
     ctx: &GpuContext,
     scene: &Scene,
     intrinsics: &Intrinsics,
-    frames: usize,
+    poses: &[Mat4],
     candidates: usize,
     gain_grid: u32,
 ) -> Result<MapProfile> {
@@ -146,9 +153,14 @@ pub fn profile_map(
     use crate::sensor::back_project::back_project_cpu;
     use rand::{Rng, SeedableRng};
 
+    if poses.is_empty() {
+        return Err(crate::error::Error::invalid(
+            "poses",
+            "expected at least one pose",
+        ));
+    }
     let bvh = FlatBvh::build(&scene.mesh)?;
-    let poses = profile_poses(scene, frames.max(1));
-    let depth = DepthRenderer::new(ctx, &bvh)?.render(ctx, intrinsics, &poses)?;
+    let depth = DepthRenderer::new(ctx, &bvh)?.render(ctx, intrinsics, poses)?;
     let config = MapConfig::default();
 
     let mut cpu = CpuVoxelMap::new(config)?;
