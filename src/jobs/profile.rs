@@ -5,7 +5,7 @@ use std::time::Instant;
 use glam::Mat4;
 use serde::Serialize;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::scene::Scene;
 use crate::scene::bvh::FlatBvh;
@@ -63,10 +63,7 @@ pub fn profile_render(
     repeats: usize,
 ) -> Result<RenderProfile> {
     if matrices.is_empty() {
-        return Err(crate::error::Error::invalid(
-            "poses",
-            "expected at least one pose",
-        ));
+        return Err(Error::invalid("poses", "expected at least one pose"));
     }
     let bvh = FlatBvh::build(&scene.mesh)?;
     // CPU twin first: llvmpipe's worker threads may keep spinning briefly after GPU work.
@@ -154,10 +151,7 @@ pub fn profile_map(
     use rand::{Rng, SeedableRng};
 
     if poses.is_empty() {
-        return Err(crate::error::Error::invalid(
-            "poses",
-            "expected at least one pose",
-        ));
+        return Err(Error::invalid("poses", "expected at least one pose"));
     }
     let bvh = FlatBvh::build(&scene.mesh)?;
     let depth = DepthRenderer::new(ctx, &bvh)?.render(ctx, intrinsics, poses)?;
