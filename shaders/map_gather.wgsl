@@ -1,6 +1,6 @@
 // Copies the slots touched this frame (keys and data) into a compact buffer
 // for readback, so the CPU mirror of the map is updated with what changed.
-// One invocation per output word. Output entry t: [key0, key1, data...].
+// Output entry t: [key0, key1, data...].
 
 struct GatherParams {
     count: u32,
@@ -15,19 +15,34 @@ struct GatherParams {
 @group(0) @binding(3) var<storage, read> touched: array<u32>;
 @group(0) @binding(4) var<storage, read_write> out: array<u32>;
 
+// Touched slots of each workgroup's 64 entries.
+var<workgroup> slots: array<u32, 64>;
+
+// One workgroup per 64 entries; words_per_slot is a power of two (shifts, not divisions).
 @compute @workgroup_size(64, 1, 1)
-fn gather(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let w = gid.x + gid.y * groups.x * 64u;
-    let stride = params.words_per_slot + 2u;
-    let t = w / stride;
-    if t >= params.count {
-        return;
+fn gather(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) groups: vec3<u32>,
+    @builtin(local_invocation_index) lane: u32,
+) {
+    let first = (wg.x + wg.y * groups.x) * 64u;
+    let w = params.words_per_slot;
+    let stride = w + 2u;
+    let t = first + lane;
+    if t < params.count {
+        let slot = touched[t];
+        slots[lane] = slot;
+        out[t * stride] = keys[2u * slot];
+        out[t * stride + 1u] = keys[2u * slot + 1u];
     }
-    let k = w % stride;
-    let slot = touched[t];
-    if k < 2u {
-        out[w] = keys[2u * slot + k];
-    } else {
-        out[w] = data[slot * params.words_per_slot + k - 2u];
+    workgroupBarrier();
+    let shift = countTrailingZeros(w);
+    for (var it = 0u; it < w; it++) {
+        let idx = lane + 64u * it;
+        let j = idx >> shift;
+        let k = idx & (w - 1u);
+        if first + j < params.count {
+            out[(first + j) * stride + 2u + k] = data[slots[j] * w + k];
+        }
     }
 }

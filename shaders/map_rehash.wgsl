@@ -1,6 +1,5 @@
 // Grows a hash table: re-inserts every key of the old table into a new one
-// (twice the capacity) and copies the slot's data words. One workgroup per
-// old slot. Used for both map tables (blocks: 512 words, points: 7 words).
+// (twice the capacity) and copies the slot's data words. Used for both map tables (blocks: 512 words, points: 7 words).
 // The result is a table holding the same keys and data; slots differ, so all
 // readouts are sorted by key.
 
@@ -19,34 +18,42 @@ struct RehashParams {
 // [0] used slots, [1] touched (unused here), [2] overflows, [3] unused
 @group(0) @binding(5) var<storage, read_write> counters: array<atomic<u32>>;
 
-var<workgroup> new_slot: u32;
+// New slot of each of the workgroup's 64 old slots (NOT_FOUND: empty or overflowed).
+var<workgroup> new_slots: array<u32, 64>;
 
+// One workgroup per 64 old slots: each lane re-inserts one key, then the
+// workgroup copies the 64 slots' data words together (words_per_slot is a
+// power of two, so word indices split by shifts, not divisions).
 @compute @workgroup_size(64, 1, 1)
 fn rehash(
     @builtin(workgroup_id) wg: vec3<u32>,
     @builtin(num_workgroups) groups: vec3<u32>,
     @builtin(local_invocation_index) lane: u32,
 ) {
-    let old = wg.x + wg.y * groups.x;
-    let valid = old < params.old_capacity && old_keys[2u * min(old, params.old_capacity - 1u)] != EMPTY_KEY;
-    if lane == 0u {
-        new_slot = NOT_FOUND;
-        if valid {
-            let key = vec2<u32>(old_keys[2u * old], old_keys[2u * old + 1u]);
-            var claims = 0u;
-            new_slot = table_insert(key, params.new_mask, params.max_probes, &claims);
-            if new_slot == NOT_FOUND {
-                atomicAdd(&counters[2], 1u);
-            } else {
-                atomicAdd(&counters[0], claims);
-            }
+    let first = (wg.x + wg.y * groups.x) * 64u;
+    let old = first + lane;
+    var slot = NOT_FOUND;
+    if old < params.old_capacity && old_keys[2u * old] != EMPTY_KEY {
+        let key = vec2<u32>(old_keys[2u * old], old_keys[2u * old + 1u]);
+        var claims = 0u;
+        slot = table_insert(key, params.new_mask, params.max_probes, &claims);
+        if slot == NOT_FOUND {
+            atomicAdd(&counters[2], 1u);
+        } else {
+            atomicAdd(&counters[0], claims);
         }
     }
-    let slot = workgroupUniformLoad(&new_slot);
-    if slot == NOT_FOUND {
-        return;
-    }
-    for (var k = lane; k < params.words_per_slot; k += 64u) {
-        new_data[slot * params.words_per_slot + k] = old_data[old * params.words_per_slot + k];
+    new_slots[lane] = slot;
+    workgroupBarrier();
+    let w = params.words_per_slot;
+    let shift = countTrailingZeros(w);
+    for (var it = 0u; it < w; it++) {
+        let idx = lane + 64u * it;
+        let j = idx >> shift;
+        let k = idx & (w - 1u);
+        let to = new_slots[j];
+        if to != NOT_FOUND {
+            new_data[to * w + k] = old_data[(first + j) * w + k];
+        }
     }
 }

@@ -55,7 +55,7 @@ fn traverse_rays(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
     }
     var qa: vec3<i32>;
     var qb: vec3<i32>;
-    let origin = origins[i / map.rays_per_frame].xyz;
+    let origin = origins[map.frame_origin].xyz;
     if !to_fixed(origin, map, &qa) || !to_fixed(end.xyz, map, &qb)
         || any(vec3<u32>(abs(qb - qa)) > vec3<u32>(map.max_ray_fixed)) {
         atomicAdd(&counters[3], 1u);
@@ -112,7 +112,7 @@ fn traverse_unique(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_w
     let kind = select(RAY_HIT, RAY_FREE, (entry.y & 0x80000000u) != 0u);
     let v = unpack_key(vec2<u32>(entry.x, entry.y & 0x7fffffffu));
     var qa: vec3<i32>;
-    let origin = origins[map.first_ray / map.rays_per_frame].xyz;
+    let origin = origins[map.frame_origin].xyz;
     // insert_points checked the original ray's range; the centre is within 8 units of its end.
     let qb = v * FIXED_PER_VOXEL + vec3<i32>(FIXED_PER_VOXEL / 2);
     if !to_fixed(origin, map, &qa) {

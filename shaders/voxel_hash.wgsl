@@ -47,7 +47,7 @@ fn usable_ray(i: u32, qa: ptr<function, vec3<i32>>, qb: ptr<function, vec3<i32>>
     if kind != 1u && kind != 2u {
         return 0u;
     }
-    let origin = origins[i / map.rays_per_frame].xyz;
+    let origin = origins[map.frame_origin].xyz;
     if !to_fixed(origin, map, qa) || !to_fixed(end.xyz, map, qb)
         || any(vec3<u32>(abs(*qb - *qa)) > vec3<u32>(map.max_ray_fixed))
         || !pack_key(*qb >> vec3<u32>(4u), key) {
@@ -66,7 +66,7 @@ fn hit_ray(i: u32, qa: ptr<function, vec3<i32>>, qb: ptr<function, vec3<i32>>, k
     if u32(end.w) != 1u {
         return false;
     }
-    let origin = origins[i / map.rays_per_frame].xyz;
+    let origin = origins[map.frame_origin].xyz;
     if !to_fixed(origin, map, qa) || !to_fixed(end.xyz, map, qb)
         || any(vec3<u32>(abs(*qb - *qa)) > vec3<u32>(map.max_ray_fixed)) {
         return false;
@@ -84,7 +84,7 @@ fn insert_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
     if kind == 0u || (kind == 2u && map.discretize == 0u) {
         return;
     }
-    if map.discretize != 0u && i % map.rays_per_frame != 0u {
+    if map.discretize != 0u && i != map.first_ray {
         // Same end voxel and kind as the previous ray: nothing new to list or elect.
         let prev = ray_ends[i - 1u];
         var qp: vec3<i32>;
@@ -171,7 +171,7 @@ fn accumulate_unique(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     let base = slot * POINT_WORDS;
     let i = ~atomicLoad(&point_data[base + 7u]);
     atomicStore(&point_data[base + 7u], 0u);
-    let origin = origins[i / map.rays_per_frame].xyz;
+    let origin = origins[map.frame_origin].xyz;
     var qa: vec3<i32>;
     var qb: vec3<i32>;
     if !to_fixed(origin, map, &qa) || !to_fixed(ray_ends[i].xyz, map, &qb) {

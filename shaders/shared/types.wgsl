@@ -60,10 +60,11 @@ struct MapParams {
     l_max: i32,
     // occupied when log-odds >= l_occ
     l_occ: i32,
-    // rays first_ray .. ray_count of the bound ray-end buffer are processed
+    // rays first_ray .. ray_count of the bound ray-end buffer are processed,
+    // all of one frame
     ray_count: u32,
-    // rays per frame (frame index = ray / rays_per_frame)
-    rays_per_frame: u32,
+    // index into `origins` of that frame's sensor origin
+    frame_origin: u32,
     // longest allowed ray along one axis, fixed units
     max_ray_fixed: u32,
     first_ray: u32,

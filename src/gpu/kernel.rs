@@ -113,10 +113,24 @@ impl Kernel {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        let desc = wgpu::ShaderModuleDescriptor {
             label: Some(source.file),
             source: wgpu::ShaderSource::Wgsl(source.full_source().into()),
-        });
+        };
+        // Bounds and division checks stay on. Loop bounding (a 64-bit counter
+        // naga adds to every loop, paid per iteration of the BVH and DDA hot
+        // loops) is off: it only guards against infinite loops.
+        let checks = wgpu::ShaderRuntimeChecks {
+            force_loop_bounding: false,
+            ..wgpu::ShaderRuntimeChecks::checked()
+        };
+        // SAFETY: `create_shader_module_trusted` requires that the shaders loop
+        // forever nowhere, as loop bounding is disabled. Every loop in
+        // `shaders/` is bounded: BVH traversal pops a finite stack of a
+        // finite tree, DDA walks count down per-axis crossings, hash probes
+        // and CAS retries have fixed limits, and the rest are counted `for`
+        // loops over uniform bounds.
+        let module = unsafe { device.create_shader_module_trusted(desc, checks) };
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(entry_point),
             layout: Some(&pipeline_layout),
@@ -241,6 +255,77 @@ pub fn uniform_from<T: Pod>(ctx: &GpuContext, label: &str, value: &T) -> wgpu::B
             contents: bytemuck::bytes_of(value),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         })
+}
+
+/// A storage buffer and its readback staging buffer, kept between calls and
+/// grown on demand: per-frame readbacks of megabytes then pay neither fresh
+/// allocations (page faults, wgpu's zero-fill) nor a copy into a `Vec`.
+#[derive(Default)]
+pub struct Readback {
+    buffers: Option<(wgpu::Buffer, wgpu::Buffer)>,
+    bytes: u64,
+}
+
+impl Readback {
+    /// The storage buffer, at least `bytes` long (contents undefined after growth).
+    pub fn storage(&mut self, ctx: &GpuContext, label: &str, bytes: u64) -> Result<&wgpu::Buffer> {
+        let bytes = bytes.max(16).next_multiple_of(16);
+        if self.buffers.is_none() || self.bytes < bytes {
+            let bytes = bytes.next_power_of_two();
+            let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("readback"),
+                size: bytes,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            self.buffers = Some((storage_zeroed(ctx, label, bytes)?, staging));
+            self.bytes = bytes;
+        }
+        Ok(&self.buffers.as_ref().expect("just created").0)
+    }
+
+    /// Submits `encoder`, then calls `f` on the first `len` elements of the
+    /// storage buffer, read in place from the mapped staging buffer.
+    pub fn submit_and_read_with<T: Pod, R>(
+        &self,
+        ctx: &GpuContext,
+        mut encoder: wgpu::CommandEncoder,
+        len: usize,
+        f: impl FnOnce(&[T]) -> R,
+    ) -> Result<R> {
+        let bytes = (len * size_of::<T>()) as u64;
+        let Some((storage, staging)) = self.buffers.as_ref().filter(|_| bytes > 0) else {
+            ctx.queue.submit([encoder.finish()]);
+            return Ok(f(&[]));
+        };
+        assert!(
+            bytes <= self.bytes,
+            "readback of {bytes} bytes from a {}-byte buffer",
+            self.bytes
+        );
+        let copy = bytes.next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
+        encoder.copy_buffer_to_buffer(storage, 0, staging, 0, copy);
+        ctx.queue.submit([encoder.finish()]);
+        let slice = staging.slice(..copy);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        ctx.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::gpu("waiting for the GPU", e))?;
+        rx.recv()
+            .map_err(|e| Error::gpu("reading back a buffer", e))?
+            .map_err(|e| Error::gpu("mapping a readback buffer", e))?;
+        let result = {
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| Error::gpu("mapping a readback buffer", e))?;
+            f(bytemuck::cast_slice::<u8, T>(&view[..bytes as usize]))
+        };
+        staging.unmap();
+        Ok(result)
+    }
 }
 
 /// Submits `encoder` and copies the first `len` elements of `buffer` back to the CPU.

@@ -68,7 +68,7 @@ pub struct GpuMapParams {
     pub l_max: i32,
     pub l_occ: i32,
     pub ray_count: u32,
-    pub rays_per_frame: u32,
+    pub frame_origin: u32,
     pub max_ray_fixed: u32,
     pub first_ray: u32,
     pub discretize: u32,

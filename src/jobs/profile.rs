@@ -166,8 +166,7 @@ pub fn profile_map(
     let cpu_s = t.elapsed().as_secs_f64();
 
     let mut gpu = GpuVoxelMap::new(ctx, config)?;
-    // Warm-up on a throwaway map compiles llvmpipe's shaders outside the timing.
-    GpuVoxelMap::new(ctx, config)?.integrate_frames(ctx, &depth[..1], true)?;
+    gpu.warm_up(ctx, &depth[0])?;
     let t = Instant::now();
     for f in &depth {
         gpu.integrate_frames(ctx, std::slice::from_ref(f), true)?;

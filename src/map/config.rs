@@ -170,7 +170,7 @@ impl MapConfig {
         point_capacity: u32,
         frame_id: u32,
         ray_count: u32,
-        rays_per_frame: u32,
+        frame_origin: u32,
     ) -> GpuMapParams {
         GpuMapParams {
             voxel_size_m: self.voxel_size_m,
@@ -185,7 +185,7 @@ impl MapConfig {
             l_max: self.l_max(),
             l_occ: self.l_occ(),
             ray_count,
-            rays_per_frame: rays_per_frame.max(1),
+            frame_origin,
             max_ray_fixed: MAX_RAY_VOXELS * 16,
             first_ray: 0,
             discretize: self.discretize as u32,

@@ -32,6 +32,8 @@ pub struct GpuTable {
     pub counters: wgpu::Buffer,
     /// Two frame stamps per slot (hit end, free end) for per-frame ray dedup.
     pub end_stamps: wgpu::Buffer,
+    /// Output of [`GpuTable::gather_touched`], reused between frames.
+    gathered: kernel::Readback,
 }
 
 impl GpuTable {
@@ -48,8 +50,8 @@ impl GpuTable {
         words_per_slot: u32,
     ) -> Result<Self> {
         assert!(
-            capacity.is_power_of_two(),
-            "table capacity must be a power of two"
+            capacity.is_power_of_two() && words_per_slot.is_power_of_two(),
+            "table capacity and words per slot must be powers of two (map_rehash.wgsl, map_gather.wgsl)"
         );
         let data_bytes = capacity as u64 * words_per_slot as u64 * 4;
         if data_bytes > ctx.max_storage_binding() {
@@ -78,6 +80,7 @@ impl GpuTable {
             touched: kernel::storage_zeroed(ctx, label, capacity as u64 * 4)?,
             counters: kernel::storage_zeroed(ctx, label, COUNTERS as u64 * 4)?,
             end_stamps: kernel::storage_zeroed(ctx, label, capacity as u64 * 8)?,
+            gathered: kernel::Readback::default(),
         })
     }
 
@@ -132,7 +135,7 @@ impl GpuTable {
                 &new.data,
                 &new.counters,
             ],
-            grid_2d(self.capacity),
+            grid_2d(self.capacity.div_ceil(64)),
         );
         ctx.queue.submit([enc.finish()]);
         let before = self.read_counters(ctx)?[USED];
@@ -149,18 +152,22 @@ impl GpuTable {
         Ok(new)
     }
 
-    /// The slots touched this frame as `[key0, key1, data...]` records.
-    pub fn gather_touched(
-        &self,
+    /// Calls `f` on the slots touched this frame as `[key0, key1, data...]`
+    /// records, read in place.
+    pub fn gather_touched<R>(
+        &mut self,
         ctx: &GpuContext,
         gather: &Kernel,
         count: u32,
-    ) -> Result<Vec<u32>> {
+        f: impl FnOnce(&[u32]) -> R,
+    ) -> Result<R> {
         if count == 0 {
-            return Ok(Vec::new());
+            return Ok(f(&[]));
         }
         let stride = self.words_per_slot as u64 + 2;
-        let out = kernel::storage_zeroed(ctx, "gathered", count as u64 * stride * 4)?;
+        let out = self
+            .gathered
+            .storage(ctx, "gathered", count as u64 * stride * 4)?;
         let params = kernel::uniform_from(
             ctx,
             "gather params",
@@ -174,10 +181,11 @@ impl GpuTable {
         gather.record(
             ctx,
             &mut enc,
-            &[&params, &self.keys, &self.data, &self.touched, &out],
-            grid_2d((count as u64 * stride).div_ceil(64) as u32),
+            &[&params, &self.keys, &self.data, &self.touched, out],
+            grid_2d(count.div_ceil(64)),
         );
-        kernel::submit_and_read(ctx, enc, &out, (count as u64 * stride) as usize)
+        self.gathered
+            .submit_and_read_with(ctx, enc, (count as u64 * stride) as usize, f)
     }
 }
 

@@ -158,7 +158,7 @@ impl GpuVoxelMap {
             params: kernel::uniform_from(
                 ctx,
                 "map params",
-                &config.to_gpu(blocks.capacity, points.capacity, 0, 0, 1),
+                &config.to_gpu(blocks.capacity, points.capacity, 0, 0, 0),
             ),
             blocks,
             points,
@@ -195,6 +195,16 @@ impl GpuVoxelMap {
         self.mirror = CpuVoxelMap::new(self.config)?;
         self.last_touched.clear();
         Ok(())
+    }
+
+    /// Runs every kernel once and empties the map again: llvmpipe compiles a
+    /// pipeline at its first dispatch (tens to hundreds of ms), which would
+    /// otherwise land in the first timed frame and the first table growth.
+    pub fn warm_up(&mut self, ctx: &GpuContext, frame: &DepthImage) -> Result<()> {
+        self.integrate_frames(ctx, std::slice::from_ref(frame), true)?;
+        self.grow_blocks(ctx)?;
+        self.grow_points(ctx)?;
+        self.reset(ctx)
     }
 
     /// Current counters (slots, use, bytes).
@@ -335,7 +345,7 @@ impl GpuVoxelMap {
             self.points.capacity,
             self.frame_id,
             end as u32,
-            per_frame as u32,
+            (first / per_frame) as u32,
         );
         p.first_ray = first as u32;
         ctx.queue
@@ -456,7 +466,7 @@ impl GpuVoxelMap {
                     m.points.capacity,
                     m.frame_id,
                     unique,
-                    per_frame as u32,
+                    (first / per_frame) as u32,
                 );
                 p.first_ray = first as u32;
                 ctx.queue.write_buffer(&m.params, 0, bytemuck::bytes_of(&p));
@@ -536,27 +546,32 @@ impl GpuVoxelMap {
 
         // Bring the touched slots into the CPU mirror.
         let stride = VOXELS_PER_BLOCK + 2;
-        let gathered =
-            self.blocks
-                .gather_touched(ctx, &self.kernels.gather, block_counts[TOUCHED])?;
-        self.last_touched.clear();
-        for rec in gathered.chunks_exact(stride) {
-            let b = unpack_key([rec[0], rec[1]]);
-            self.last_touched.push(b);
-            self.mirror
-                .blocks
-                .entry(b)
-                .or_insert_with(|| Box::new([0u32; VOXELS_PER_BLOCK]))
-                .copy_from_slice(&rec[2..]);
-        }
+        let (mirror, touched) = (&mut self.mirror, &mut self.last_touched);
+        touched.clear();
+        self.blocks.gather_touched(
+            ctx,
+            &self.kernels.gather,
+            block_counts[TOUCHED],
+            |gathered| {
+                for rec in gathered.chunks_exact(stride) {
+                    let b = unpack_key([rec[0], rec[1]]);
+                    touched.push(b);
+                    mirror
+                        .blocks
+                        .entry(b)
+                        .or_insert_with(|| Box::new([0u32; VOXELS_PER_BLOCK]))
+                        .copy_from_slice(&rec[2..]);
+                }
+            },
+        )?;
         let stride = POINT_WORDS as usize + 2;
-        let gathered = self
-            .points
-            .gather_touched(ctx, &self.kernels.gather, after[TOUCHED])?;
-        for rec in gathered.chunks_exact(stride) {
-            let v: IVec3 = unpack_key([rec[0], rec[1]]);
-            self.mirror.points.insert(v, point_entry(&rec[2..]));
-        }
+        self.points
+            .gather_touched(ctx, &self.kernels.gather, after[TOUCHED], |gathered| {
+                for rec in gathered.chunks_exact(stride) {
+                    let v: IVec3 = unpack_key([rec[0], rec[1]]);
+                    mirror.points.insert(v, point_entry(&rec[2..]));
+                }
+            })?;
 
         self.mirror.frames += 1;
         self.stats.frames += 1;
@@ -577,7 +592,7 @@ impl GpuVoxelMap {
             self.points.capacity,
             self.frame_id,
             0,
-            1,
+            0,
         )
     }
 

@@ -127,8 +127,9 @@ impl DepthRenderer {
             &mut enc,
             &[&camera, &poses, &self.nodes, &self.triangles, &depth],
             [
-                kernel::groups(intrinsics.width, 8),
-                kernel::groups(intrinsics.height, 8),
+                // 8x8 invocations of 2x2 pixels each (depth_render.wgsl)
+                kernel::groups(intrinsics.width, 16),
+                kernel::groups(intrinsics.height, 16),
                 u32::try_from(n).map_err(|_| Error::invalid("poses", "too many poses"))?,
             ],
         );
