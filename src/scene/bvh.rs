@@ -1,8 +1,9 @@
 //! Triangle BVH: built on the CPU with `obvhs` (PLOC + SAH-driven reinsertion
 //! and leaf collapse), flattened into the Pod arrays the GPU traverses, plus
 //! the CPU traversal that is the reference for `shaders/shared/bvh.wgsl`.
-//! Keep `cast_ray` in sync with `bvh_closest_hit` there: same node order,
-//! same tests, same tie-breaking.
+//! Keep `cast_ray` in sync with `bvh_closest_hit4` there: per ray, the same
+//! box and triangle tests, so each ray's closest hit agrees (the GPU traverses
+//! 2x2 packets, so on exact ties in t the triangle may differ, t does not).
 
 use std::time::Duration;
 
