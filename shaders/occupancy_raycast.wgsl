@@ -64,27 +64,68 @@ fn traverse_rays(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
     walk(qa, qb, kind);
 }
 
+// Blocks a ray lists up front (5 m at 5 cm crosses at most ~40; longer rays
+// look up the rest as they go).
+const WALK_BLOCKS: u32 = 48u;
+
+// A block relative to the ray's first block, packed for comparison (9 bits per axis).
+fn pack_rel(r: vec3<i32>) -> u32 {
+    let u = vec3<u32>(r + vec3<i32>(256));
+    return u.x | (u.y << 9u) | (u.z << 18u);
+}
+
 // Walks the DDA from qa to qb, flagging voxels (the end voxel "ended" for a hit).
+// First the ray's blocks are walked at block resolution and created/touched
+// (the hash probes then run with every SIMD lane busy, not once per block
+// change inside the voxel loop), then the voxel walk flags voxels in them.
 fn walk(qa: vec3<i32>, qb: vec3<i32>, kind: u32) {
-    var dda = dda_init(qa, qb);
-    var block = vec3<i32>(0x7fffffff);
-    var slot = NOT_FOUND;
+    var slots: array<u32, WALK_BLOCKS>;
+    var rel: array<u32, WALK_BLOCKS>;
+    var listed = 0u;
     var claims = 0u;
+    var failed = false;
+    let b0 = qa >> vec3<u32>(7u);
+    var coarse = dda_init_level(qa, qb, 7u);
     loop {
+        let s = block_slot(coarse.v, &claims);
+        if s == NOT_FOUND {
+            failed = true;
+            break;
+        }
+        slots[listed] = s;
+        rel[listed] = pack_rel(coarse.v - b0);
+        listed++;
+        if dda_done(coarse) || listed == WALK_BLOCKS {
+            break;
+        }
+        dda_step(&coarse);
+    }
+    if failed {
+        listed = 0u;
+    }
+    var dda = dda_init(qa, qb);
+    var block = b0;
+    var slot = slots[0];
+    var next = 1u;
+    loop {
+        if listed == 0u {
+            break;
+        }
         let b = block_of(dda.v);
         if any(b != block) {
             block = b;
-            var key: vec2<u32>;
-            if !pack_key(b, &key) {
-                atomicAdd(&counters[3], 1u);
-                break;
+            let r = b - b0;
+            if next < listed && all(abs(r) < vec3<i32>(256)) && rel[next] == pack_rel(r) {
+                slot = slots[next];
+                next++;
+            } else {
+                // Beyond the listed blocks: look up as we go.
+                next = WALK_BLOCKS;
+                slot = block_slot(b, &claims);
+                if slot == NOT_FOUND {
+                    break;
+                }
             }
-            slot = table_insert(key, map.block_mask, map.max_probes, &claims);
-            if slot == NOT_FOUND {
-                atomicAdd(&counters[2], 1u);
-                break;
-            }
-            touch(slot);
         }
         let last = dda_done(dda);
         let bit = select(VOXEL_FRAME_MISS, VOXEL_FRAME_HIT, last && kind == RAY_HIT);
@@ -100,6 +141,23 @@ fn walk(qa: vec3<i32>, qb: vec3<i32>, kind: u32) {
     if claims > 0u {
         atomicAdd(&counters[0], claims);
     }
+}
+
+// Slot of block b (created if new) marked touched this frame; NOT_FOUND
+// (counted as out of range or overflow) when it cannot be stored.
+fn block_slot(b: vec3<i32>, claims: ptr<function, u32>) -> u32 {
+    var key: vec2<u32>;
+    if !pack_key(b, &key) {
+        atomicAdd(&counters[3], 1u);
+        return NOT_FOUND;
+    }
+    let slot = table_insert(key, map.block_mask, map.max_probes, claims);
+    if slot == NOT_FOUND {
+        atomicAdd(&counters[2], 1u);
+        return NOT_FOUND;
+    }
+    touch(slot);
+    return slot;
 }
 
 @compute @workgroup_size(64, 1, 1)

@@ -96,6 +96,40 @@ fn gpu_map_equals_cpu_twin_exactly_including_growth() {
 }
 
 #[test]
+fn rays_longer_than_the_listed_blocks_match_the_cpu_twin() {
+    // At 1 cm a 5 m ray crosses ~60 blocks of 8³, more than the 48 a ray lists
+    // up front in occupancy_raycast.wgsl; the rest are looked up on the way.
+    let ctx = common::gpu();
+    let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
+    let k = Intrinsics::from_fov(16, 12, 77.32f32.to_radians(), 5.0);
+    let (ends, origins) = frames_of(&scene, 2, &k);
+    let long = ends
+        .iter()
+        .zip(
+            std::iter::repeat_n(origins[0], ends.len() / 2)
+                .chain(std::iter::repeat_n(origins[1], ends.len() / 2)),
+        )
+        .filter(|(e, o)| (e.truncate() - *o).abs().max_element() > 48.0 * 8.0 * 0.01)
+        .count();
+    assert!(
+        long > 10,
+        "only {long} rays cross more than 48 blocks along an axis"
+    );
+    for discretize in [true, false] {
+        let config = MapConfig {
+            voxel_size_m: 0.01,
+            discretize,
+            ..Default::default()
+        };
+        let mut gpu = GpuVoxelMap::new(&ctx, config).unwrap();
+        gpu.integrate_ray_ends(&ctx, &ends, &origins).unwrap();
+        let cpu = cpu_map(config, &ends, &origins);
+        assert_same_map(&gpu.mirror, &cpu);
+        assert_eq!(gpu.stats().blocks_used as usize, cpu.blocks.len());
+    }
+}
+
+#[test]
 fn gpu_frame_integration_matches_cpu_on_rendered_depth() {
     let ctx = common::gpu();
     let scene = Scene::load("proc:default", &Default::default()).unwrap();

@@ -15,18 +15,30 @@ struct Dda {
     nb: vec3<u32>,
     // boundary crossings left per axis
     left: vec3<u32>,
+    // fixed units per cell (16: voxels)
+    unit: u32,
 }
 
 fn dda_init(qa: vec3<i32>, qb: vec3<i32>) -> Dda {
+    return dda_init_level(qa, qb, 4u);
+}
+
+// The same walk over cells of 2^shift fixed units: shift 4 is voxels, 7 is
+// blocks of 8³ voxels. Block boundaries are voxel boundaries crossed at the
+// same parameter and ties break the same way, so the block walk visits
+// exactly the blocks of the voxel walk's voxels, in order.
+fn dda_init_level(qa: vec3<i32>, qb: vec3<i32>, shift: u32) -> Dda {
     var s: Dda;
-    s.v = qa >> vec3<u32>(4u);
-    let ve = qb >> vec3<u32>(4u);
+    let unit = 1 << shift;
+    s.unit = u32(unit);
+    s.v = qa >> vec3<u32>(shift);
+    let ve = qb >> vec3<u32>(shift);
     let d = qb - qa;
     s.step = select(vec3<i32>(-1), vec3<i32>(1), d >= vec3<i32>(0));
     s.ad = vec3<u32>(abs(d));
     s.left = vec3<u32>(abs(ve - s.v));
-    let lower = s.v * FIXED_PER_VOXEL;
-    s.nb = vec3<u32>(select(qa - lower, lower + vec3<i32>(FIXED_PER_VOXEL) - qa, d >= vec3<i32>(0)));
+    let lower = s.v * unit;
+    s.nb = vec3<u32>(select(qa - lower, lower + vec3<i32>(unit) - qa, d >= vec3<i32>(0)));
     return s;
 }
 
@@ -50,6 +62,6 @@ fn dda_step(s: ptr<function, Dda>) {
     let z_first = can.z && (!c1 || nb.z * d1 < n1 * ad.z);
     let pick = vec3<bool>(!y_first && !z_first, y_first && !z_first, z_first);
     (*s).v += select(vec3<i32>(0), (*s).step, pick);
-    (*s).nb += select(vec3<u32>(0u), vec3<u32>(u32(FIXED_PER_VOXEL)), pick);
+    (*s).nb += select(vec3<u32>(0u), vec3<u32>((*s).unit), pick);
     (*s).left -= select(vec3<u32>(0u), vec3<u32>(1u), pick);
 }
