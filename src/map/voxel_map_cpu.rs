@@ -3,7 +3,7 @@
 //! mirror the planners query. Same integer DDA, same fixed-point log-odds,
 //! same per-frame "occupied wins" rule, so both produce identical maps.
 
-use std::collections::{HashMap, HashSet};
+use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 
 use glam::{IVec3, Vec3, Vec4};
 
@@ -94,8 +94,8 @@ impl CpuVoxelMap {
         config.validate()?;
         Ok(Self {
             config,
-            blocks: HashMap::new(),
-            points: HashMap::new(),
+            blocks: HashMap::default(),
+            points: HashMap::default(),
             frames: 0,
         })
     }
@@ -138,10 +138,10 @@ impl CpuVoxelMap {
             rays: ends.len(),
             ..Default::default()
         };
-        let mut touched: HashSet<IVec3> = HashSet::new();
+        let mut touched: HashSet<IVec3> = HashSet::default();
         // Discretize mode: each frame's distinct (end voxel, kind) pairs, cast once to the voxel centre.
-        let mut unique_ends: HashSet<(IVec3, bool)> = HashSet::new();
-        let mut representative: HashMap<IVec3, (IVec3, IVec3)> = HashMap::new();
+        let mut unique_ends: HashSet<(IVec3, bool)> = HashSet::default();
+        let mut representative: HashMap<IVec3, (IVec3, IVec3)> = HashMap::default();
         for (i, e) in ends.iter().enumerate() {
             let kind = e.w;
             if kind != RAY_HIT && kind != RAY_FREE {
