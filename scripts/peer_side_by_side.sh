@@ -13,7 +13,7 @@ for M in "$REAL/van_gogh_room/van-gogh-room.mesh.ply z" "$REAL/space_ship_hallwa
   read -r -a P <<<"$("$PEER_PY" scripts/peer_poses.py "$1" "$2" 8)"
   for i in 1 2; do
     r=$("$SCAGE" profile render --scene "$1" "${P[@]}" --repeats 5 2>/dev/null | python3 -c 'import json,sys; d=json.load(sys.stdin); print("depth gpu %.2f cpu_twin %.2f Mrays/s" % (d["gpu_mrays_per_s"], d["cpu_mrays_per_s"]))')
-    m=$("$SCAGE" profile map --scene "$1" "${P[@]}" 2>/dev/null | python3 -c 'import json,sys; d=json.load(sys.stdin); print("integrate gpu %.2f (%.1f ms/frame) cpu_twin %.2f Mrays/s; gain gpu %.2f cpu_twin %.2f Mrays/s; %.1f MiB/M voxels; twins agree %s" % (d["gpu_integrate_mrays_per_s"], d["gpu_integrate_ms_per_frame"], d["cpu_twin_integrate_mrays_per_s"], d["gpu_gain_mrays_per_s"], d["cpu_twin_gain_mrays_per_s"], d["gpu_mib_per_million_observed_voxels"], d["twins_agree"]))')
+    m=$("$SCAGE" profile map --scene "$1" "${P[@]}" --repeats 3 2>/dev/null | python3 -c 'import json,sys; d=json.load(sys.stdin); print("integrate gpu %.2f (%.1f ms/frame) cpu_twin %.2f Mrays/s; gain gpu %.2f cpu_twin %.2f Mrays/s; %.1f MiB/M voxels; twins agree %s" % (d["gpu_integrate_mrays_per_s"], d["gpu_integrate_ms_per_frame"], d["cpu_twin_integrate_mrays_per_s"], d["gpu_gain_mrays_per_s"], d["cpu_twin_gain_mrays_per_s"], d["gpu_mib_per_million_observed_voxels"], d["twins_agree"]))')
     p=$("$PEER_PY" ../shared/peers/peer_bench.py "$1" --up "$2" --poses 8 2>/dev/null | python3 -c 'import json,sys; d=json.load(sys.stdin); print("open3d %.2f Mrays/s (%.1f ms), octomap %.2f Mrays/s (%.0f ms)" % (d["open3d_mrays_per_s"], d["open3d_cast_rays_ms_median"], d["octomap_mrays_per_s"], d["octomap_insert_ms_median"]))')
     echo "$(basename "$1") run $i | $r | $m | $p"
   done

@@ -445,6 +445,10 @@ enum ProfileCommand {
         /// Rays per candidate: a GRID x GRID grid.
         #[arg(long, default_value_t = 64)]
         grid: u32,
+        /// Timed integrations of all frames into an empty map (after one
+        /// warm-up); the median is reported.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
     },
     /// Δ-Net inference chunks/s and training steps/s per preset and Burn backend,
     /// each backend's output checked against flex on the same input.
@@ -708,6 +712,7 @@ fn run(cli: &Cli) -> Result<()> {
             pose,
             candidates,
             grid,
+            repeats,
         }) => {
             let scene = scene.load()?;
             let poses = profile_matrices(&scene, pose, *frames)?;
@@ -719,6 +724,7 @@ fn run(cli: &Cli) -> Result<()> {
                 &poses,
                 *candidates,
                 *grid,
+                *repeats,
             )?);
         }
         Command::Profile(ProfileCommand::DeltaNet {

@@ -257,56 +257,87 @@ pub fn uniform_from<T: Pod>(ctx: &GpuContext, label: &str, value: &T) -> wgpu::B
         })
 }
 
-/// A storage buffer and its readback staging buffer, kept between calls and
-/// grown on demand: per-frame readbacks of megabytes then pay neither fresh
-/// allocations (page faults, wgpu's zero-fill) nor a copy into a `Vec`.
+/// A readback staging buffer (and optionally a storage buffer feeding it),
+/// kept between calls and grown on demand: per-frame readbacks of megabytes
+/// then pay neither fresh allocations (page faults, wgpu's zero-fill) nor a
+/// copy into a `Vec`.
 #[derive(Default)]
 pub struct Readback {
-    buffers: Option<(wgpu::Buffer, wgpu::Buffer)>,
-    bytes: u64,
+    storage: Option<wgpu::Buffer>,
+    staging: Option<wgpu::Buffer>,
+}
+
+fn fits(buffer: &Option<wgpu::Buffer>, bytes: u64) -> bool {
+    buffer.as_ref().is_some_and(|b| b.size() >= bytes)
 }
 
 impl Readback {
     /// The storage buffer, at least `bytes` long (contents undefined after growth).
     pub fn storage(&mut self, ctx: &GpuContext, label: &str, bytes: u64) -> Result<&wgpu::Buffer> {
         let bytes = bytes.max(16).next_multiple_of(16);
-        if self.buffers.is_none() || self.bytes < bytes {
-            let bytes = bytes.next_power_of_two();
-            let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        if !fits(&self.storage, bytes) {
+            self.storage = Some(storage_zeroed(ctx, label, bytes.next_power_of_two())?);
+        }
+        Ok(self.storage.as_ref().expect("just created"))
+    }
+
+    /// The staging buffer (MAP_READ | COPY_DST), at least `bytes` long.
+    pub fn staging(&mut self, ctx: &GpuContext, bytes: u64) -> &wgpu::Buffer {
+        let bytes = bytes.max(16).next_multiple_of(16);
+        if !fits(&self.staging, bytes) {
+            self.staging = Some(ctx.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("readback"),
-                size: bytes,
+                size: bytes.next_power_of_two(),
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
-            });
-            self.buffers = Some((storage_zeroed(ctx, label, bytes)?, staging));
-            self.bytes = bytes;
+            }));
         }
-        Ok(&self.buffers.as_ref().expect("just created").0)
+        self.staging.as_ref().expect("just created")
     }
 
     /// Submits `encoder`, then calls `f` on the first `len` elements of the
     /// storage buffer, read in place from the mapped staging buffer.
     pub fn submit_and_read_with<T: Pod, R>(
-        &self,
+        &mut self,
         ctx: &GpuContext,
         mut encoder: wgpu::CommandEncoder,
         len: usize,
         f: impl FnOnce(&[T]) -> R,
     ) -> Result<R> {
         let bytes = (len * size_of::<T>()) as u64;
-        let Some((storage, staging)) = self.buffers.as_ref().filter(|_| bytes > 0) else {
-            ctx.queue.submit([encoder.finish()]);
+        let copy = bytes.next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
+        if bytes > 0 {
+            let storage = self
+                .storage
+                .clone()
+                .filter(|s| s.size() >= copy)
+                .expect("storage() sized the buffer before this readback");
+            let staging = self.staging(ctx, copy);
+            encoder.copy_buffer_to_buffer(&storage, 0, staging, 0, copy);
+        }
+        self.submit_and_map_with(ctx, encoder, len, f)
+    }
+
+    /// Submits `encoder` (which fills the staging buffer), then calls `f` on
+    /// the staging buffer's first `len` elements, read in place.
+    pub fn submit_and_map_with<T: Pod, R>(
+        &self,
+        ctx: &GpuContext,
+        encoder: wgpu::CommandEncoder,
+        len: usize,
+        f: impl FnOnce(&[T]) -> R,
+    ) -> Result<R> {
+        let bytes = (len * size_of::<T>()) as u64;
+        ctx.queue.submit([encoder.finish()]);
+        let Some(staging) = self.staging.as_ref().filter(|_| bytes > 0) else {
             return Ok(f(&[]));
         };
         assert!(
-            bytes <= self.bytes,
+            bytes <= staging.size(),
             "readback of {bytes} bytes from a {}-byte buffer",
-            self.bytes
+            staging.size()
         );
-        let copy = bytes.next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
-        encoder.copy_buffer_to_buffer(storage, 0, staging, 0, copy);
-        ctx.queue.submit([encoder.finish()]);
-        let slice = staging.slice(..copy);
+        let slice = staging.slice(..bytes.next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT));
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);

@@ -114,6 +114,8 @@ pub struct MapProfile {
     pub adapter: String,
     pub frames: usize,
     pub rays_per_frame: usize,
+    /// Integrations of all frames into an empty map per side; times are medians.
+    pub integrate_repeats: usize,
     /// Depth frame → map (back-projection, traversal, update, P̃, CPU-mirror sync).
     pub gpu_integrate_ms_per_frame: f64,
     pub gpu_integrate_mrays_per_s: f64,
@@ -135,8 +137,8 @@ pub struct MapProfile {
 }
 
 /// Integrates the depth frames seen from `poses` (`world_from_camera`) on the
-/// GPU and with the CPU twin, then runs `candidates` information-gain poses on
-/// both.
+/// GPU and with the CPU twin (`repeats` times each into an empty map, median
+/// time), then runs `candidates` information-gain poses on both.
 pub fn profile_map(
     ctx: &GpuContext,
     scene: &Scene,
@@ -144,6 +146,7 @@ pub fn profile_map(
     poses: &[Mat4],
     candidates: usize,
     gain_grid: u32,
+    repeats: usize,
 ) -> Result<MapProfile> {
     use crate::map::info_gain::{InfoGain, info_gain_cpu};
     use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig};
@@ -157,21 +160,40 @@ pub fn profile_map(
     let depth = DepthRenderer::new(ctx, &bvh)?.render(ctx, intrinsics, poses)?;
     let config = MapConfig::default();
 
+    let repeats = repeats.max(1);
+    let median = |mut t: Vec<f64>| {
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    };
     let mut cpu = CpuVoxelMap::new(config)?;
-    let t = Instant::now();
-    for f in &depth {
-        let ends = back_project_cpu(std::slice::from_ref(f), true)?;
-        cpu.integrate_frame(&ends, f.world_from_camera.w_axis.truncate())?;
+    let mut cpu_times = Vec::new();
+    for r in 0..repeats {
+        if r > 0 {
+            cpu = CpuVoxelMap::new(config)?;
+        }
+        let t = Instant::now();
+        for f in &depth {
+            let ends = back_project_cpu(std::slice::from_ref(f), true)?;
+            cpu.integrate_frame(&ends, f.world_from_camera.w_axis.truncate())?;
+        }
+        cpu_times.push(t.elapsed().as_secs_f64());
     }
-    let cpu_s = t.elapsed().as_secs_f64();
+    let cpu_s = median(cpu_times);
 
     let mut gpu = GpuVoxelMap::new(ctx, config)?;
     gpu.warm_up(ctx, &depth[0])?;
-    let t = Instant::now();
-    for f in &depth {
-        gpu.integrate_frames(ctx, std::slice::from_ref(f), true)?;
+    let mut gpu_times = Vec::new();
+    for r in 0..repeats {
+        if r > 0 {
+            gpu.reset(ctx)?;
+        }
+        let t = Instant::now();
+        for f in &depth {
+            gpu.integrate_frames(ctx, std::slice::from_ref(f), true)?;
+        }
+        gpu_times.push(t.elapsed().as_secs_f64());
     }
-    let gpu_s = t.elapsed().as_secs_f64();
+    let gpu_s = median(gpu_times);
     // GPU back-projection rounds differently from the CPU's, so compare on
     // identical ray ends for the exactness check.
     let mut check = GpuVoxelMap::new(ctx, config)?;
@@ -218,6 +240,7 @@ pub fn profile_map(
         adapter: ctx.describe(),
         frames: depth.len(),
         rays_per_frame: rays,
+        integrate_repeats: repeats,
         gpu_integrate_ms_per_frame: 1e3 * gpu_s / n,
         gpu_integrate_mrays_per_s: rays as f64 * n / gpu_s / 1e6,
         cpu_twin_integrate_ms_per_frame: 1e3 * cpu_s / n,

@@ -34,6 +34,8 @@ pub struct GpuTable {
     pub end_stamps: wgpu::Buffer,
     /// Output of [`GpuTable::gather_touched`], reused between frames.
     gathered: kernel::Readback,
+    /// Staging of [`GpuTable::read_slots`], reused between frames.
+    slot_copies: kernel::Readback,
 }
 
 impl GpuTable {
@@ -81,6 +83,7 @@ impl GpuTable {
             counters: kernel::storage_zeroed(ctx, label, COUNTERS as u64 * 4)?,
             end_stamps: kernel::storage_zeroed(ctx, label, capacity as u64 * 8)?,
             gathered: kernel::Readback::default(),
+            slot_copies: kernel::Readback::default(),
         })
     }
 
@@ -150,6 +153,46 @@ impl GpuTable {
             ));
         }
         Ok(new)
+    }
+
+    /// Calls `f(keys, data)` with the whole key array (2 words per slot) and
+    /// the data words of `slots` (ascending, distinct) one after another,
+    /// copied buffer to buffer: no kernel, so on a CPU adapter it costs a
+    /// memcpy rather than a gather kernel's per-lane loads.
+    pub fn read_slots<R>(
+        &mut self,
+        ctx: &GpuContext,
+        slots: &[u32],
+        f: impl FnOnce(&[u32], &[u32]) -> R,
+    ) -> Result<R> {
+        debug_assert!(slots.windows(2).all(|w| w[0] < w[1]));
+        let key_bytes = self.capacity as u64 * 8;
+        let slot_bytes = self.words_per_slot as u64 * 4;
+        let total = key_bytes + slots.len() as u64 * slot_bytes;
+        let staging = self.slot_copies.staging(ctx, total).clone();
+        let mut enc = kernel::encoder(ctx, "read slots");
+        enc.copy_buffer_to_buffer(&self.keys, 0, &staging, 0, key_bytes);
+        // One copy per run of consecutive slots.
+        let mut i = 0;
+        while i < slots.len() {
+            let mut j = i + 1;
+            while j < slots.len() && slots[j] == slots[j - 1] + 1 {
+                j += 1;
+            }
+            enc.copy_buffer_to_buffer(
+                &self.data,
+                slots[i] as u64 * slot_bytes,
+                &staging,
+                key_bytes + i as u64 * slot_bytes,
+                (j - i) as u64 * slot_bytes,
+            );
+            i = j;
+        }
+        let key_words = (key_bytes / 4) as usize;
+        self.slot_copies
+            .submit_and_map_with(ctx, enc, (total / 4) as usize, |w: &[u32]| {
+                f(&w[..key_words], &w[key_words..])
+            })
     }
 
     /// Calls `f` on the slots touched this frame as `[key0, key1, data...]`

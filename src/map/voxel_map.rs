@@ -69,6 +69,8 @@ pub struct GpuVoxelMap {
     pub mirror: CpuVoxelMap,
     /// Blocks the last integrated frame changed (for incremental metrics).
     pub last_touched: Vec<IVec3>,
+    /// Staging for the end-of-frame counters and touched-block list.
+    frame_readback: kernel::Readback,
 }
 
 /// Bindings of the block-table kernels (occupancy_raycast.wgsl).
@@ -169,6 +171,7 @@ impl GpuVoxelMap {
             unique_ends: kernel::storage_zeroed(ctx, "unique ray ends", 16)?,
             unique_capacity: 0,
             last_touched: Vec::new(),
+            frame_readback: kernel::Readback::default(),
             mirror: CpuVoxelMap::new(config)?,
         };
         map.check_memory(map.blocks.capacity, map.points.capacity)?;
@@ -536,7 +539,36 @@ impl GpuVoxelMap {
                 ray_groups,
             );
         }
-        let after = self.points.read_counters(ctx)?;
+        // One readback: the point counters and the slots of the blocks touched.
+        let n_blocks = block_counts[TOUCHED] as usize;
+        let counter_bytes = (hash_table::COUNTERS * 4) as u64;
+        let staging = self
+            .frame_readback
+            .staging(ctx, counter_bytes + n_blocks as u64 * 4)
+            .clone();
+        let mut enc = kernel::encoder(ctx, "frame readback");
+        enc.copy_buffer_to_buffer(&self.points.counters, 0, &staging, 0, counter_bytes);
+        if n_blocks > 0 {
+            enc.copy_buffer_to_buffer(
+                &self.blocks.touched,
+                0,
+                &staging,
+                counter_bytes,
+                n_blocks as u64 * 4,
+            );
+        }
+        let (after, mut slots) = self.frame_readback.submit_and_map_with(
+            ctx,
+            enc,
+            hash_table::COUNTERS + n_blocks,
+            |w: &[u32]| {
+                let (c, s) = w.split_at(hash_table::COUNTERS);
+                (
+                    <[u32; hash_table::COUNTERS]>::try_from(c).expect("counters"),
+                    s.to_vec(),
+                )
+            },
+        )?;
         if after[OVERFLOW] != 0 {
             return Err(Error::gpu(
                 "accumulating the point store",
@@ -545,25 +577,21 @@ impl GpuVoxelMap {
         }
 
         // Bring the touched slots into the CPU mirror.
-        let stride = VOXELS_PER_BLOCK + 2;
+        slots.sort_unstable();
         let (mirror, touched) = (&mut self.mirror, &mut self.last_touched);
         touched.clear();
-        self.blocks.gather_touched(
-            ctx,
-            &self.kernels.gather,
-            block_counts[TOUCHED],
-            |gathered| {
-                for rec in gathered.chunks_exact(stride) {
-                    let b = unpack_key([rec[0], rec[1]]);
-                    touched.push(b);
-                    mirror
-                        .blocks
-                        .entry(b)
-                        .or_insert_with(|| Box::new([0u32; VOXELS_PER_BLOCK]))
-                        .copy_from_slice(&rec[2..]);
-                }
-            },
-        )?;
+        self.blocks.read_slots(ctx, &slots, |keys, data| {
+            for (i, &slot) in slots.iter().enumerate() {
+                let s = slot as usize;
+                let b = unpack_key([keys[2 * s], keys[2 * s + 1]]);
+                touched.push(b);
+                mirror
+                    .blocks
+                    .entry(b)
+                    .or_insert_with(|| Box::new([0u32; VOXELS_PER_BLOCK]))
+                    .copy_from_slice(&data[i * VOXELS_PER_BLOCK..(i + 1) * VOXELS_PER_BLOCK]);
+            }
+        })?;
         let stride = POINT_WORDS as usize + 2;
         self.points
             .gather_touched(ctx, &self.kernels.gather, after[TOUCHED], |gathered| {
