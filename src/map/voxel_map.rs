@@ -71,6 +71,8 @@ pub struct GpuVoxelMap {
     pub last_touched: Vec<IVec3>,
     /// Staging for the end-of-frame counters and touched-block list.
     frame_readback: kernel::Readback,
+    /// Back-projected ray ends of the frames being integrated.
+    ray_ends: kernel::Readback,
 }
 
 /// Bindings of the block-table kernels (occupancy_raycast.wgsl).
@@ -172,6 +174,7 @@ impl GpuVoxelMap {
             unique_capacity: 0,
             last_touched: Vec::new(),
             frame_readback: kernel::Readback::default(),
+            ray_ends: kernel::Readback::default(),
             mirror: CpuVoxelMap::new(config)?,
         };
         map.check_memory(map.blocks.capacity, map.points.capacity)?;
@@ -270,9 +273,13 @@ impl GpuVoxelMap {
         for f in frames {
             self.config.check_range(f.intrinsics.max_depth_m)?;
         }
-        let (ends, n) = self
+        let n = self
             .back_project
-            .run_on_gpu(ctx, frames, no_return_is_free)?;
+            .run_into(ctx, frames, no_return_is_free, &mut self.ray_ends)?;
+        let ends = self
+            .ray_ends
+            .storage(ctx, "ray ends", n as u64 * 16)?
+            .clone();
         let origins: Vec<Vec3> = frames
             .iter()
             .map(|f| f.world_from_camera.w_axis.truncate())

@@ -135,9 +135,24 @@ impl BackProjector {
         frames: &[DepthImage],
         no_return_is_free: bool,
     ) -> Result<(wgpu::Buffer, usize)> {
+        let mut out = kernel::Readback::default();
+        let n = self.run_into(ctx, frames, no_return_is_free, &mut out)?;
+        Ok((out.storage(ctx, "ray ends", n as u64 * 16)?.clone(), n))
+    }
+
+    /// Like [`BackProjector::run_on_gpu`], writing into `out`'s storage
+    /// buffer (grown if needed; kept between frames, so per-frame
+    /// integration allocates nothing). Returns the number of `vec4` entries.
+    pub fn run_into(
+        &self,
+        ctx: &GpuContext,
+        frames: &[DepthImage],
+        no_return_is_free: bool,
+        out: &mut kernel::Readback,
+    ) -> Result<usize> {
         check_frames(frames)?;
         let Some(first) = frames.first() else {
-            return Ok((kernel::storage_zeroed(ctx, "ray ends", 16)?, 0));
+            return Ok(0);
         };
         let k = first.intrinsics;
         let n = frames.len();
@@ -152,7 +167,7 @@ impl BackProjector {
             .collect();
         let poses = kernel::storage_from(ctx, "poses", &poses)?;
         let depth_buf = kernel::storage_from(ctx, "depth", &depth)?;
-        let points = kernel::storage_zeroed(ctx, "ray ends", depth.len() as u64 * 16)?;
+        let points = out.storage(ctx, "ray ends", depth.len() as u64 * 16)?;
         let params = kernel::uniform_from(
             ctx,
             "back_project params",
@@ -165,7 +180,7 @@ impl BackProjector {
         self.kernel.record(
             ctx,
             &mut enc,
-            &[&camera, &poses, &depth_buf, &points, &params],
+            &[&camera, &poses, &depth_buf, points, &params],
             [
                 kernel::groups(k.width, 8),
                 kernel::groups(k.height, 8),
@@ -173,6 +188,6 @@ impl BackProjector {
             ],
         );
         ctx.queue.submit([enc.finish()]);
-        Ok((points, depth.len()))
+        Ok(depth.len())
     }
 }
