@@ -8,6 +8,12 @@ struct RehashParams {
     new_mask: u32,
     words_per_slot: u32,
     max_probes: u32,
+    // nonzero: copy the data words here; zero: only list new slots in `moved`
+    // (the host then copies big slots buffer to buffer, a memcpy on CPU adapters)
+    copy_data: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: RehashParams;
@@ -17,6 +23,8 @@ struct RehashParams {
 @group(0) @binding(4) var<storage, read_write> new_data: array<u32>;
 // [0] used slots, [1] touched (unused here), [2] overflows, [3] unused
 @group(0) @binding(5) var<storage, read_write> counters: array<atomic<u32>>;
+// New slot of each old slot (NOT_FOUND: empty or overflowed).
+@group(0) @binding(6) var<storage, read_write> moved: array<u32>;
 
 // New slot of each of the workgroup's 64 old slots (NOT_FOUND: empty or overflowed).
 var<workgroup> new_slots: array<u32, 64>;
@@ -43,8 +51,14 @@ fn rehash(
             atomicAdd(&counters[0], claims);
         }
     }
+    if old < params.old_capacity {
+        moved[old] = slot;
+    }
     new_slots[lane] = slot;
     workgroupBarrier();
+    if params.copy_data == 0u {
+        return;
+    }
     let w = params.words_per_slot;
     let shift = countTrailingZeros(w);
     for (var it = 0u; it < w; it++) {

@@ -102,7 +102,7 @@ pub struct GpuMapQuery {
     pub b: [f32; 4],
 }
 
-/// Parameters of `map_rehash.wgsl` (16 bytes).
+/// Parameters of `map_rehash.wgsl` (32 bytes).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuRehashParams {
@@ -110,6 +110,9 @@ pub struct GpuRehashParams {
     pub new_mask: u32,
     pub words_per_slot: u32,
     pub max_probes: u32,
+    /// Nonzero: the kernel copies the data words; zero: the host copies them.
+    pub copy_data: u32,
+    pub _pad: [u32; 3],
 }
 
 /// Parameters of `map_gather.wgsl` (16 bytes).
@@ -124,7 +127,7 @@ pub struct GpuGatherParams {
 const _: () = assert!(size_of::<GpuMapParams>() == 64);
 const _: () = assert!(size_of::<GpuGainParams>() == 48);
 const _: () = assert!(size_of::<GpuMapQuery>() == 48);
-const _: () = assert!(size_of::<GpuRehashParams>() == 16);
+const _: () = assert!(size_of::<GpuRehashParams>() == 32);
 const _: () = assert!(size_of::<GpuGatherParams>() == 16);
 const _: () = assert!(size_of::<GpuBvhNode>() == 32);
 const _: () = assert!(size_of::<GpuBackProjectParams>() == 16);

@@ -19,6 +19,9 @@ pub const OUT_OF_RANGE: usize = 3;
 pub const UNIQUE_ENDS: usize = 4;
 /// Words in [`GpuTable::counters`].
 pub const COUNTERS: usize = 8;
+/// Slots of at least this many data words are moved by copy commands when a
+/// table grows (a memcpy on CPU adapters), smaller ones by the rehash kernel.
+const HOST_COPY_WORDS: u32 = 64;
 
 /// One hash table on the GPU.
 pub struct GpuTable {
@@ -116,6 +119,8 @@ impl GpuTable {
         max_probes: u32,
     ) -> Result<Self> {
         let new = GpuTable::new(ctx, self.label, new_capacity, self.words_per_slot)?;
+        // Big slots (voxel blocks) move buffer to buffer, small ones in the kernel.
+        let host_copies = self.words_per_slot >= HOST_COPY_WORDS;
         let params = kernel::uniform_from(
             ctx,
             "rehash params",
@@ -124,6 +129,8 @@ impl GpuTable {
                 new_mask: new_capacity - 1,
                 words_per_slot: self.words_per_slot,
                 max_probes,
+                copy_data: !host_copies as u32,
+                _pad: [0; 3],
             },
         );
         let mut enc = kernel::encoder(ctx, "rehash");
@@ -137,10 +144,41 @@ impl GpuTable {
                 &new.keys,
                 &new.data,
                 &new.counters,
+                // scratch until the next frame: new slot per old slot
+                &new.touched,
             ],
             grid_2d(self.capacity.div_ceil(64)),
         );
-        ctx.queue.submit([enc.finish()]);
+        if host_copies {
+            let moved: Vec<u32> =
+                kernel::submit_and_read(ctx, enc, &new.touched, self.capacity as usize)?;
+            let bytes = self.words_per_slot as u64 * 4;
+            let mut enc = kernel::encoder(ctx, "rehash copies");
+            // One copy per run of slots that stay consecutive.
+            let mut old = 0usize;
+            while old < moved.len() {
+                let to = moved[old];
+                if to == u32::MAX {
+                    old += 1;
+                    continue;
+                }
+                let mut len = 1usize;
+                while old + len < moved.len() && moved[old + len] == to + len as u32 {
+                    len += 1;
+                }
+                enc.copy_buffer_to_buffer(
+                    &self.data,
+                    old as u64 * bytes,
+                    &new.data,
+                    to as u64 * bytes,
+                    len as u64 * bytes,
+                );
+                old += len;
+            }
+            ctx.queue.submit([enc.finish()]);
+        } else {
+            ctx.queue.submit([enc.finish()]);
+        }
         let before = self.read_counters(ctx)?[USED];
         let after = new.read_counters(ctx)?;
         if after[OVERFLOW] != 0 || after[USED] != before {

@@ -131,6 +131,7 @@ impl GpuVoxelMap {
                     Access::ReadWrite,
                     Access::ReadWrite,
                     Access::ReadWrite,
+                    Access::ReadWrite,
                 ],
             )?,
             gather: k(
