@@ -337,25 +337,7 @@ impl Readback {
             "readback of {bytes} bytes from a {}-byte buffer",
             staging.size()
         );
-        let slice = staging.slice(..bytes.next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT));
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        ctx.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::gpu("waiting for the GPU", e))?;
-        rx.recv()
-            .map_err(|e| Error::gpu("reading back a buffer", e))?
-            .map_err(|e| Error::gpu("mapping a readback buffer", e))?;
-        let result = {
-            let view = slice
-                .get_mapped_range()
-                .map_err(|e| Error::gpu("mapping a readback buffer", e))?;
-            f(bytemuck::cast_slice::<u8, T>(&view[..bytes as usize]))
-        };
-        staging.unmap();
-        Ok(result)
+        read_mapped(ctx, staging, bytes, f)
     }
 }
 
@@ -380,7 +362,18 @@ pub fn submit_and_read<T: Pod>(
     });
     encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, staging_size);
     ctx.queue.submit([encoder.finish()]);
-    let slice = staging.slice(..);
+    read_mapped(ctx, &staging, bytes, |data: &[T]| data.to_vec())
+}
+
+/// Waits for the GPU, maps the first `bytes` of `staging` and calls `f` on
+/// them as `T`s, then unmaps.
+fn read_mapped<T: Pod, R>(
+    ctx: &GpuContext,
+    staging: &wgpu::Buffer,
+    bytes: u64,
+    f: impl FnOnce(&[T]) -> R,
+) -> Result<R> {
+    let slice = staging.slice(..bytes.next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT));
     let (tx, rx) = std::sync::mpsc::channel();
     slice.map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
@@ -391,14 +384,14 @@ pub fn submit_and_read<T: Pod>(
     rx.recv()
         .map_err(|e| Error::gpu("reading back a buffer", e))?
         .map_err(|e| Error::gpu("mapping a readback buffer", e))?;
-    let data = {
+    let result = {
         let view = slice
             .get_mapped_range()
             .map_err(|e| Error::gpu("mapping a readback buffer", e))?;
-        bytemuck::cast_slice::<u8, T>(&view[..bytes as usize]).to_vec()
+        f(bytemuck::cast_slice::<u8, T>(&view[..bytes as usize]))
     };
     staging.unmap();
-    Ok(data)
+    Ok(result)
 }
 
 /// A fresh command encoder.
