@@ -1,5 +1,8 @@
 // Grows a hash table: re-inserts every key of the old table into a new one
-// (twice the capacity) and copies the slot's data words. Used for both map tables (blocks: 512 words, points: 7 words).
+// (twice the capacity), lists each old slot's new slot in `moved`, and with
+// params.copy_data copies the slots' data words too. Used for both map
+// tables: point slots (8 words) are copied here, voxel blocks (512 words) by
+// the host with copy commands (src/map/hash_table.rs).
 // The result is a table holding the same keys and data; slots differ, so all
 // readouts are sorted by key.
 

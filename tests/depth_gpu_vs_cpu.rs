@@ -89,13 +89,12 @@ fn gpu_depth_matches_cpu_twin_on_seeded_procedural_poses() {
         let renderer = DepthRenderer::new(&ctx, &bvh).unwrap();
         // Odd sizes leave parts of the kernel's 2x2 pixel packets outside the image.
         let odd = Intrinsics::from_fov(37, 23, 77.32f32.to_radians(), 5.0);
+        let mut gpu = Vec::new();
         for k in [odd, small_camera()] {
-            let gpu = renderer.render(&ctx, &k, &poses).unwrap();
+            gpu = renderer.render(&ctx, &k, &poses).unwrap();
             let cpu = render_depth_cpu(&bvh, &k, &poses).unwrap();
             assert_depth_matches(&gpu, &cpu, 0.002);
         }
-        let k = small_camera();
-        let gpu = renderer.render(&ctx, &k, &poses).unwrap();
         // Inside a closed apartment nearly every ray returns within 5 m.
         let valid: f32 = gpu.iter().map(|f| f.valid_fraction()).sum::<f32>() / gpu.len() as f32;
         assert!(valid > 0.5, "{name}: only {valid} of pixels have a return");

@@ -152,29 +152,14 @@ impl GpuTable {
         if host_copies {
             let moved: Vec<u32> =
                 kernel::submit_and_read(ctx, enc, &new.touched, self.capacity as usize)?;
-            let bytes = self.words_per_slot as u64 * 4;
             let mut enc = kernel::encoder(ctx, "rehash copies");
-            // One copy per run of slots that stay consecutive.
-            let mut old = 0usize;
-            while old < moved.len() {
-                let to = moved[old];
-                if to == u32::MAX {
-                    old += 1;
-                    continue;
-                }
-                let mut len = 1usize;
-                while old + len < moved.len() && moved[old + len] == to + len as u32 {
-                    len += 1;
-                }
-                enc.copy_buffer_to_buffer(
-                    &self.data,
-                    old as u64 * bytes,
-                    &new.data,
-                    to as u64 * bytes,
-                    len as u64 * bytes,
-                );
-                old += len;
-            }
+            let pairs = moved
+                .iter()
+                .enumerate()
+                .filter(|(_, to)| **to != u32::MAX)
+                .map(|(old, to)| (old as u64, *to as u64));
+            let bytes = self.words_per_slot as u64 * 4;
+            copy_slot_runs(&mut enc, (&self.data, 0), (&new.data, 0), bytes, pairs);
             ctx.queue.submit([enc.finish()]);
         } else {
             ctx.queue.submit([enc.finish()]);
@@ -210,22 +195,14 @@ impl GpuTable {
         let staging = self.slot_copies.staging(ctx, total).clone();
         let mut enc = kernel::encoder(ctx, "read slots");
         enc.copy_buffer_to_buffer(&self.keys, 0, &staging, 0, key_bytes);
-        // One copy per run of consecutive slots.
-        let mut i = 0;
-        while i < slots.len() {
-            let mut j = i + 1;
-            while j < slots.len() && slots[j] == slots[j - 1] + 1 {
-                j += 1;
-            }
-            enc.copy_buffer_to_buffer(
-                &self.data,
-                slots[i] as u64 * slot_bytes,
-                &staging,
-                key_bytes + i as u64 * slot_bytes,
-                (j - i) as u64 * slot_bytes,
-            );
-            i = j;
-        }
+        let pairs = slots.iter().enumerate().map(|(i, s)| (*s as u64, i as u64));
+        copy_slot_runs(
+            &mut enc,
+            (&self.data, 0),
+            (&staging, key_bytes),
+            slot_bytes,
+            pairs,
+        );
         let key_words = (key_bytes / 4) as usize;
         self.slot_copies
             .submit_and_map_with(ctx, enc, (total / 4) as usize, |w: &[u32]| {
@@ -267,6 +244,41 @@ impl GpuTable {
         );
         self.gathered
             .submit_and_read_with(ctx, enc, (count as u64 * stride) as usize, f)
+    }
+}
+
+/// Records copies of slots `src` → `dst` (slot indices, `slot_bytes` each,
+/// buffers given with a byte offset), one copy command per run in which both
+/// indices advance by one.
+fn copy_slot_runs(
+    enc: &mut wgpu::CommandEncoder,
+    (src, src_base): (&wgpu::Buffer, u64),
+    (dst, dst_base): (&wgpu::Buffer, u64),
+    slot_bytes: u64,
+    pairs: impl Iterator<Item = (u64, u64)>,
+) {
+    let mut run: Option<(u64, u64, u64)> = None;
+    let mut flush = |run: (u64, u64, u64)| {
+        enc.copy_buffer_to_buffer(
+            src,
+            src_base + run.0 * slot_bytes,
+            dst,
+            dst_base + run.1 * slot_bytes,
+            run.2 * slot_bytes,
+        );
+    };
+    for (s, d) in pairs {
+        run = match run {
+            Some((s0, d0, n)) if s == s0 + n && d == d0 + n => Some((s0, d0, n + 1)),
+            Some(r) => {
+                flush(r);
+                Some((s, d, 1))
+            }
+            None => Some((s, d, 1)),
+        };
+    }
+    if let Some(r) = run {
+        flush(r);
     }
 }
 

@@ -274,13 +274,9 @@ impl GpuVoxelMap {
         for f in frames {
             self.config.check_range(f.intrinsics.max_depth_m)?;
         }
-        let n = self
-            .back_project
-            .run_into(ctx, frames, no_return_is_free, &mut self.ray_ends)?;
-        let ends = self
-            .ray_ends
-            .storage(ctx, "ray ends", n as u64 * 16)?
-            .clone();
+        let (ends, n) =
+            self.back_project
+                .run_into(ctx, frames, no_return_is_free, &mut self.ray_ends)?;
         let origins: Vec<Vec3> = frames
             .iter()
             .map(|f| f.world_from_camera.w_axis.truncate())

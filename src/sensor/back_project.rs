@@ -135,24 +135,27 @@ impl BackProjector {
         frames: &[DepthImage],
         no_return_is_free: bool,
     ) -> Result<(wgpu::Buffer, usize)> {
-        let mut out = kernel::Readback::default();
-        let n = self.run_into(ctx, frames, no_return_is_free, &mut out)?;
-        Ok((out.storage(ctx, "ray ends", n as u64 * 16)?.clone(), n))
+        self.run_into(
+            ctx,
+            frames,
+            no_return_is_free,
+            &mut kernel::Readback::default(),
+        )
     }
 
     /// Like [`BackProjector::run_on_gpu`], writing into `out`'s storage
     /// buffer (grown if needed; kept between frames, so per-frame
-    /// integration allocates nothing). Returns the number of `vec4` entries.
+    /// integration allocates nothing).
     pub fn run_into(
         &self,
         ctx: &GpuContext,
         frames: &[DepthImage],
         no_return_is_free: bool,
         out: &mut kernel::Readback,
-    ) -> Result<usize> {
+    ) -> Result<(wgpu::Buffer, usize)> {
         check_frames(frames)?;
         let Some(first) = frames.first() else {
-            return Ok(0);
+            return Ok((out.storage(ctx, "ray ends", 16)?.clone(), 0));
         };
         let k = first.intrinsics;
         let n = frames.len();
@@ -167,7 +170,9 @@ impl BackProjector {
             .collect();
         let poses = kernel::storage_from(ctx, "poses", &poses)?;
         let depth_buf = kernel::storage_from(ctx, "depth", &depth)?;
-        let points = out.storage(ctx, "ray ends", depth.len() as u64 * 16)?;
+        let points = out
+            .storage(ctx, "ray ends", depth.len() as u64 * 16)?
+            .clone();
         let params = kernel::uniform_from(
             ctx,
             "back_project params",
@@ -180,7 +185,7 @@ impl BackProjector {
         self.kernel.record(
             ctx,
             &mut enc,
-            &[&camera, &poses, &depth_buf, points, &params],
+            &[&camera, &poses, &depth_buf, &points, &params],
             [
                 kernel::groups(k.width, 8),
                 kernel::groups(k.height, 8),
@@ -188,6 +193,6 @@ impl BackProjector {
             ],
         );
         ctx.queue.submit([enc.finish()]);
-        Ok(depth.len())
+        Ok((points, depth.len()))
     }
 }
