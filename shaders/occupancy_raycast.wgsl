@@ -64,79 +64,77 @@ fn traverse_rays(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
     walk(qa, qb, kind);
 }
 
-// Blocks a ray lists up front (5 m at 5 cm crosses at most ~40; longer rays
-// look up the rest as they go).
+// Blocks a ray lists at a time (5 m at 5 cm crosses at most ~40; longer
+// rays list the next ones when they run out).
 const WALK_BLOCKS: u32 = 48u;
 
-// A block relative to the ray's first block, packed for comparison (9 bits per axis).
-fn pack_rel(r: vec3<i32>) -> u32 {
-    let u = vec3<u32>(r + vec3<i32>(256));
-    return u.x | (u.y << 9u) | (u.z << 18u);
-}
-
 // Walks the DDA from qa to qb, flagging voxels (the end voxel "ended" for a hit).
-// First the ray's blocks are walked at block resolution and created/touched
-// (the hash probes then run with every SIMD lane busy, not once per block
-// change inside the voxel loop), then the voxel walk flags voxels in them.
+// The ray's blocks are walked at block resolution and created/touched first
+// (up to WALK_BLOCKS at a time), then the voxel walk flags voxels in them,
+// taking each next block's slot from the list: the block walk visits
+// exactly the voxel walk's blocks, in order (dda_init_level). No hash probe
+// sits inside the voxel loop: llvmpipe runs a branch's code for the whole
+// SIMD group whenever any lane takes it, so a rarely-taken probe there would
+// cost on every step.
 fn walk(qa: vec3<i32>, qb: vec3<i32>, kind: u32) {
     var slots: array<u32, WALK_BLOCKS>;
-    var rel: array<u32, WALK_BLOCKS>;
-    var listed = 0u;
     var claims = 0u;
-    var failed = false;
-    let b0 = qa >> vec3<u32>(7u);
     var coarse = dda_init_level(qa, qb, 7u);
-    loop {
-        let s = block_slot(coarse.v, &claims);
-        if s == NOT_FOUND {
-            failed = true;
-            break;
-        }
-        slots[listed] = s;
-        rel[listed] = pack_rel(coarse.v - b0);
-        listed++;
-        if dda_done(coarse) || listed == WALK_BLOCKS {
-            break;
-        }
-        dda_step(&coarse);
-    }
-    if failed {
-        listed = 0u;
-    }
+    var coarse_done = false;
     var dda = dda_init(qa, qb);
-    var block = b0;
-    var slot = slots[0];
-    var next = 1u;
+    var block = block_of(dda.v);
     loop {
+        // List the next blocks, starting with the one the voxel walk is in.
+        var listed = 0u;
+        loop {
+            let s = block_slot(coarse.v, &claims);
+            if s == NOT_FOUND {
+                // Counted as an overflow or out of range: the frame is rerun or rejected.
+                listed = 0u;
+                break;
+            }
+            slots[listed] = s;
+            listed++;
+            if dda_done(coarse) {
+                coarse_done = true;
+                break;
+            }
+            dda_step(&coarse);
+            if listed == WALK_BLOCKS {
+                break;
+            }
+        }
         if listed == 0u {
             break;
         }
-        let b = block_of(dda.v);
-        if any(b != block) {
-            block = b;
-            let r = b - b0;
-            if next < listed && all(abs(r) < vec3<i32>(256)) && rel[next] == pack_rel(r) {
-                slot = slots[next];
+        var next = 0u;
+        var slot = slots[0];
+        var finished = false;
+        loop {
+            let b = block_of(dda.v);
+            if any(b != block) {
+                block = b;
                 next++;
-            } else {
-                // Beyond the listed blocks: look up as we go.
-                next = WALK_BLOCKS;
-                slot = block_slot(b, &claims);
-                if slot == NOT_FOUND {
+                if next == listed {
                     break;
                 }
+                slot = slots[next];
             }
+            let last = dda_done(dda);
+            let bit = select(VOXEL_FRAME_MISS, VOXEL_FRAME_HIT, last && kind == RAY_HIT);
+            let index = slot * VOXELS_PER_BLOCK + local_index(dda.v);
+            if (atomicLoad(&voxels[index]) & bit) == 0u {
+                atomicOr(&voxels[index], bit);
+            }
+            if last {
+                finished = true;
+                break;
+            }
+            dda_step(&dda);
         }
-        let last = dda_done(dda);
-        let bit = select(VOXEL_FRAME_MISS, VOXEL_FRAME_HIT, last && kind == RAY_HIT);
-        let index = slot * VOXELS_PER_BLOCK + local_index(dda.v);
-        if (atomicLoad(&voxels[index]) & bit) == 0u {
-            atomicOr(&voxels[index], bit);
-        }
-        if last {
+        if finished || coarse_done {
             break;
         }
-        dda_step(&dda);
     }
     if claims > 0u {
         atomicAdd(&counters[0], claims);

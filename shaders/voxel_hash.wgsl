@@ -25,9 +25,11 @@
 // POINT_WORDS words per slot: offset sums x, y, z; count; origin sums x, y, z (i32 as u32);
 // this frame's representative ray (bitwise-not of its index; 0 = none).
 @group(0) @binding(4) var<storage, read_write> point_data: array<atomic<u32>>;
+// Per slot, the last frame a return was added to it.
 @group(0) @binding(5) var<storage, read_write> stamps: array<atomic<u32>>;
+// Slots returns were added to since the last mirror sync (each once).
 @group(0) @binding(6) var<storage, read_write> touched: array<u32>;
-// [0] used slots, [1] touched slots, [2] overflows, [3] rays out of range, [4] distinct ray ends
+// [0] used slots, [1] slots in `touched` (reset at each mirror sync), [2] overflows, [3] rays out of range, [4] distinct ray ends
 @group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>>;
 // Per slot, the last frame it was listed as a hit end / a free end.
 @group(0) @binding(8) var<storage, read_write> end_stamps: array<atomic<u32>>;
@@ -137,7 +139,7 @@ fn accumulate_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     add_return(slot, qa, qb);
 }
 
-// Adds one return (fixed-point origin qa, end qb) to entry `slot` and lists the entry as touched.
+// Adds one return (fixed-point origin qa, end qb) to entry `slot` and lists the entry for the next mirror sync.
 fn add_return(slot: u32, qa: vec3<i32>, qb: vec3<i32>) {
     let corner = (qb >> vec3<u32>(4u)) * FIXED_PER_VOXEL;
     let offset = vec3<u32>(qb - corner);
@@ -150,8 +152,9 @@ fn add_return(slot: u32, qa: vec3<i32>, qb: vec3<i32>) {
     atomicAdd(&point_data[base + 4u], origin.x);
     atomicAdd(&point_data[base + 5u], origin.y);
     atomicAdd(&point_data[base + 6u], origin.z);
-    if atomicLoad(&stamps[slot]) != map.frame_id {
-        if atomicExchange(&stamps[slot], map.frame_id) != map.frame_id {
+    // Listed once between two mirror syncs (stamps hold the last frame that added to the slot).
+    if atomicLoad(&stamps[slot]) < map.sync_frame {
+        if atomicMax(&stamps[slot], map.frame_id) < map.sync_frame {
             touched[atomicAdd(&counters[1], 1u)] = slot;
         }
     }

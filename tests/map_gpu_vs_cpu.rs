@@ -96,9 +96,59 @@ fn gpu_map_equals_cpu_twin_exactly_including_growth() {
 }
 
 #[test]
+fn a_mirror_synced_only_on_request_ends_up_equal_to_the_cpu_twin() {
+    let ctx = common::gpu();
+    let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
+    let k = Intrinsics::from_fov(64, 48, 77.32f32.to_radians(), 5.0);
+    let (ends, origins) = frames_of(&scene, 4, &k);
+    let per = ends.len() / origins.len();
+    for discretize in [true, false] {
+        // Tiny tables grow (and sync first) in the middle of frames too.
+        let config = MapConfig {
+            initial_blocks: 16,
+            initial_points: 16,
+            discretize,
+            ..Default::default()
+        };
+        let mut gpu = GpuVoxelMap::new(&ctx, config).unwrap();
+        gpu.sync_each_frame = false;
+        // Two frames, a sync, two more frames (entries seen in both halves
+        // must be copied again), then the final sync.
+        gpu.integrate_ray_ends(&ctx, &ends[..2 * per], &origins[..2])
+            .unwrap();
+        gpu.sync_mirror(&ctx).unwrap();
+        assert_same_map(
+            &gpu.mirror,
+            &cpu_map(config, &ends[..2 * per], &origins[..2]),
+        );
+        gpu.integrate_ray_ends(&ctx, &ends[2 * per..], &origins[2..])
+            .unwrap();
+        let cpu = cpu_map(config, &ends, &origins);
+        assert!(
+            gpu.mirror.frames < 4 && gpu.mirror.observed_voxels() != cpu.observed_voxels(),
+            "the mirror was synced without being asked"
+        );
+        gpu.sync_mirror(&ctx).unwrap();
+        assert_same_map(&gpu.mirror, &cpu);
+        assert_eq!(gpu.mirror.frames, 4);
+        assert!(
+            gpu.stats().grows >= 4,
+            "expected growth, got {:?}",
+            gpu.stats()
+        );
+        // The last sync lists each block it copied once.
+        let mut blocks = gpu.last_touched.clone();
+        blocks.sort_by_key(|b| b.to_array());
+        blocks.dedup();
+        assert!(!blocks.is_empty());
+        assert_eq!(blocks.len(), gpu.last_touched.len());
+    }
+}
+
+#[test]
 fn rays_longer_than_the_listed_blocks_match_the_cpu_twin() {
     // At 1 cm a 5 m ray crosses ~60 blocks of 8³, more than the 48 a ray lists
-    // up front in occupancy_raycast.wgsl; the rest are looked up on the way.
+    // at a time in occupancy_raycast.wgsl; it lists the rest in a second batch.
     let ctx = common::gpu();
     let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
     let k = Intrinsics::from_fov(16, 12, 77.32f32.to_radians(), 5.0);

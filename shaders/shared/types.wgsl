@@ -39,7 +39,7 @@ struct BackProjectParams {
     _pad2: u32,
 }
 
-// Voxel map parameters, 64 bytes. Keep in sync with GpuMapParams (src/gpu/types.rs).
+// Voxel map parameters, 80 bytes. Keep in sync with GpuMapParams (src/gpu/types.rs).
 // Coordinates: voxel v = floor(p / voxel_size_m); fixed-point q = floor(p * fixed_per_m)
 // with 16 fixed units per voxel, so v = q >> 4 exactly.
 struct MapParams {
@@ -70,6 +70,12 @@ struct MapParams {
     first_ray: u32,
     // nonzero: rays are deduplicated by end voxel per frame (OctoMap's discretize)
     discretize: u32,
+    // first frame not yet copied into the CPU mirror: point slots stamped
+    // before it are listed again when a ray adds to them
+    sync_frame: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 // Ray grid of the information-gain kernel, 48 bytes. Keep in sync with GpuGainParams.

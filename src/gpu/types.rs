@@ -52,7 +52,7 @@ pub struct GpuBackProjectParams {
     pub _pad: [u32; 3],
 }
 
-/// Voxel map parameters (64 bytes); see `MapParams` in types.wgsl for field meanings.
+/// Voxel map parameters (80 bytes); see `MapParams` in types.wgsl for field meanings.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuMapParams {
@@ -72,6 +72,8 @@ pub struct GpuMapParams {
     pub max_ray_fixed: u32,
     pub first_ray: u32,
     pub discretize: u32,
+    pub sync_frame: u32,
+    pub _pad: [u32; 3],
 }
 
 /// Ray grid of `info_gain.wgsl` (48 bytes); see `GainParams` in types.wgsl.
@@ -124,7 +126,7 @@ pub struct GpuGatherParams {
     pub _pad: [u32; 2],
 }
 
-const _: () = assert!(size_of::<GpuMapParams>() == 64);
+const _: () = assert!(size_of::<GpuMapParams>() == 80);
 const _: () = assert!(size_of::<GpuGainParams>() == 48);
 const _: () = assert!(size_of::<GpuMapQuery>() == 48);
 const _: () = assert!(size_of::<GpuRehashParams>() == 32);

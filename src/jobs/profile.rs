@@ -116,9 +116,16 @@ pub struct MapProfile {
     pub rays_per_frame: usize,
     /// Integrations of all frames into an empty map per side; times are medians.
     pub integrate_repeats: usize,
-    /// Depth frame → map (back-projection, traversal, update, P̃, CPU-mirror sync).
+    /// Depth frame → GPU map (back-projection, traversal, update, P̃), ready
+    /// for the GPU query and gain kernels; the CPU mirror is synced once
+    /// after all frames (`gpu_mirror_sync_ms`, not included).
     pub gpu_integrate_ms_per_frame: f64,
     pub gpu_integrate_mrays_per_s: f64,
+    /// Bringing the CPU mirror up to date once after all frames.
+    pub gpu_mirror_sync_ms: f64,
+    /// The same with the mirror synced after every frame (what `explore` does).
+    pub gpu_integrate_synced_ms_per_frame: f64,
+    pub gpu_integrate_synced_mrays_per_s: f64,
     pub cpu_twin_integrate_ms_per_frame: f64,
     pub cpu_twin_integrate_mrays_per_s: f64,
     pub integrate_gpu_over_cpu: f64,
@@ -182,25 +189,38 @@ pub fn profile_map(
 
     let mut gpu = GpuVoxelMap::new(ctx, config)?;
     gpu.warm_up(ctx, &depth[0])?;
-    let mut gpu_times = Vec::new();
-    for r in 0..repeats {
-        if r > 0 {
+    let (mut gpu_times, mut sync_times, mut synced_times) = (Vec::new(), Vec::new(), Vec::new());
+    // Alternating the two modes spreads machine noise over both.
+    for _ in 0..repeats {
+        for each_frame in [false, true] {
             gpu.reset(ctx)?;
+            gpu.sync_each_frame = each_frame;
+            let t = Instant::now();
+            for f in &depth {
+                gpu.integrate_frames(ctx, std::slice::from_ref(f), true)?;
+            }
+            let integrated = t.elapsed().as_secs_f64();
+            gpu.sync_mirror(ctx)?;
+            if each_frame {
+                synced_times.push(integrated);
+            } else {
+                gpu_times.push(integrated);
+                sync_times.push(t.elapsed().as_secs_f64() - integrated);
+            }
         }
-        let t = Instant::now();
-        for f in &depth {
-            gpu.integrate_frames(ctx, std::slice::from_ref(f), true)?;
-        }
-        gpu_times.push(t.elapsed().as_secs_f64());
     }
     let gpu_s = median(gpu_times);
+    let synced_s = median(synced_times);
     // GPU back-projection rounds differently from the CPU's, so compare on
     // identical ray ends for the exactness check.
+    // The check map syncs its mirror once, at the end, as the timed runs did.
     let mut check = GpuVoxelMap::new(ctx, config)?;
+    check.sync_each_frame = false;
     for f in &depth {
         let ends = back_project_cpu(std::slice::from_ref(f), true)?;
         check.integrate_ray_ends(ctx, &ends, &[f.world_from_camera.w_axis.truncate()])?;
     }
+    check.sync_mirror(ctx)?;
     let twins_agree = check.mirror.observed_voxels() == cpu.observed_voxels();
 
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
@@ -243,6 +263,9 @@ pub fn profile_map(
         integrate_repeats: repeats,
         gpu_integrate_ms_per_frame: 1e3 * gpu_s / n,
         gpu_integrate_mrays_per_s: rays as f64 * n / gpu_s / 1e6,
+        gpu_mirror_sync_ms: 1e3 * median(sync_times),
+        gpu_integrate_synced_ms_per_frame: 1e3 * synced_s / n,
+        gpu_integrate_synced_mrays_per_s: rays as f64 * n / synced_s / 1e6,
         cpu_twin_integrate_ms_per_frame: 1e3 * cpu_s / n,
         cpu_twin_integrate_mrays_per_s: rays as f64 * n / cpu_s / 1e6,
         integrate_gpu_over_cpu: cpu_s / gpu_s,

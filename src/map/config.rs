@@ -189,6 +189,8 @@ impl MapConfig {
             max_ray_fixed: MAX_RAY_VOXELS * 16,
             first_ray: 0,
             discretize: self.discretize as u32,
+            sync_frame: 0,
+            _pad: [0; 3],
         }
     }
 }

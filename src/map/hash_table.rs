@@ -1,7 +1,8 @@
 //! GPU buffers of one open-addressing hash table (the layout the map kernels
 //! use, see `shaders/shared/hash.wgsl`): 2 key words per slot (empty =
 //! 0xffffffff), `words_per_slot` data words per slot, a per-slot frame stamp,
-//! the list of slots touched this frame, and counters
+//! the list of slots touched (blocks: this frame; points: since the last
+//! mirror sync), and counters
 //! `[used slots, touched slots, overflows, rays out of range, distinct ray ends, ...]`.
 //! Capacities are powers of two; growth doubles them via `map_rehash.wgsl`.
 
@@ -90,12 +91,13 @@ impl GpuTable {
         })
     }
 
-    /// Zeroes the per-frame counters (all but `used`).
-    pub fn reset_frame_counters(&self, ctx: &GpuContext) {
+    /// Zeroes the counters in `range` (those a pass recounts; `used` is never reset).
+    pub fn reset_counters(&self, ctx: &GpuContext, range: std::ops::Range<usize>) {
+        debug_assert!(range.start > USED && range.end <= COUNTERS);
         ctx.queue.write_buffer(
             &self.counters,
-            4,
-            bytemuck::cast_slice(&[0u32; COUNTERS - 1]),
+            range.start as u64 * 4,
+            bytemuck::cast_slice(&[0u32; COUNTERS][range]),
         );
     }
 

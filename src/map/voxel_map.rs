@@ -6,10 +6,13 @@
 //! Per frame: (1) traverse rays, creating blocks and OR-ing per-frame flags;
 //! (2) insert P̃ entries of hit voxels; if a table overflowed, grow it and
 //! rerun its pass (both are idempotent); (3) apply one log-odds update per
-//! flagged voxel; (4) accumulate returns into P̃; (5) copy touched blocks and
-//! points back into the mirror. Tables grow (double, by rehash) before a frame
-//! when their load exceeds `max_load`; growth beyond `max_gpu_bytes` or the
-//! adapter's binding size is an error, never silent loss.
+//! flagged voxel; (4) accumulate returns into P̃; (5) copy the blocks and
+//! points changed since the last sync back into the mirror — after every
+//! frame by default, or only when [`GpuVoxelMap::sync_mirror`] is called
+//! (`sync_each_frame = false`: many frames integrated between CPU reads).
+//! Tables grow (double, by rehash) before a frame when their load exceeds
+//! `max_load`; growth beyond `max_gpu_bytes` or the adapter's binding size is
+//! an error, never silent loss.
 
 use glam::{IVec3, Vec3, Vec4};
 
@@ -65,10 +68,20 @@ pub struct GpuVoxelMap {
     /// Distinct ray ends of the current frame (discretize mode), 2 u32 each.
     unique_ends: wgpu::Buffer,
     unique_capacity: usize,
-    /// Exact copy of the GPU map, updated every frame.
+    /// Exact copy of the GPU map as of the last mirror sync (after every
+    /// frame unless `sync_each_frame` is false).
     pub mirror: CpuVoxelMap,
-    /// Blocks the last integrated frame changed (for incremental metrics).
+    /// Sync the mirror at the end of every integrated frame (default true).
+    /// When false the mirror goes stale until [`GpuVoxelMap::sync_mirror`].
+    pub sync_each_frame: bool,
+    /// Blocks the last mirror sync changed (for incremental metrics).
     pub last_touched: Vec<IVec3>,
+    /// Block slots changed since the last mirror sync (may repeat).
+    dirty_blocks: Vec<u32>,
+    /// Point slots listed in the point table's touched list since the last sync.
+    dirty_points: u32,
+    /// First frame id not yet in the mirror.
+    sync_frame: u32,
     /// Staging for the end-of-frame counters and touched-block list.
     frame_readback: kernel::Readback,
     /// Back-projected ray ends of the frames being integrated.
@@ -174,6 +187,10 @@ impl GpuVoxelMap {
             unique_ends: kernel::storage_zeroed(ctx, "unique ray ends", 16)?,
             unique_capacity: 0,
             last_touched: Vec::new(),
+            sync_each_frame: true,
+            dirty_blocks: Vec::new(),
+            dirty_points: 0,
+            sync_frame: 1,
             frame_readback: kernel::Readback::default(),
             ray_ends: kernel::Readback::default(),
             mirror: CpuVoxelMap::new(config)?,
@@ -201,6 +218,9 @@ impl GpuVoxelMap {
         self.stats = MapStats::default();
         self.mirror = CpuVoxelMap::new(self.config)?;
         self.last_touched.clear();
+        self.dirty_blocks.clear();
+        self.dirty_points = 0;
+        self.sync_frame = 1;
         Ok(())
     }
 
@@ -242,9 +262,14 @@ impl GpuVoxelMap {
         Ok(())
     }
 
+    // Growth moves slots, so the mirror is synced first (pending slot lists
+    // refer to the old table). Mid-frame, blocks the frame has flagged but not
+    // yet updated may be copied with their frame flags; the frame lists them
+    // as changed again, so the next sync overwrites them.
     fn grow_blocks(&mut self, ctx: &GpuContext) -> Result<()> {
         let cap = self.blocks.capacity * 2;
         self.check_memory(cap, self.points.capacity)?;
+        self.sync_mirror(ctx)?;
         self.blocks =
             self.blocks
                 .rehashed(ctx, &self.kernels.rehash, cap, self.config.max_probes)?;
@@ -255,6 +280,7 @@ impl GpuVoxelMap {
     fn grow_points(&mut self, ctx: &GpuContext) -> Result<()> {
         let cap = self.points.capacity * 2;
         self.check_memory(self.blocks.capacity, cap)?;
+        self.sync_mirror(ctx)?;
         self.points =
             self.points
                 .rehashed(ctx, &self.kernels.rehash, cap, self.config.max_probes)?;
@@ -355,6 +381,7 @@ impl GpuVoxelMap {
             (first / per_frame) as u32,
         );
         p.first_ray = first as u32;
+        p.sync_frame = self.sync_frame;
         ctx.queue
             .write_buffer(&self.params, 0, bytemuck::bytes_of(&p));
     }
@@ -399,8 +426,14 @@ impl GpuVoxelMap {
     ) -> Result<[u32; hash_table::COUNTERS]> {
         loop {
             self.write_params(ctx, params.0, params.1, params.2);
-            let table = if blocks { &self.blocks } else { &self.points };
-            table.reset_frame_counters(ctx);
+            // The point table's touched list runs from one mirror sync to the next.
+            if blocks {
+                self.blocks
+                    .reset_counters(ctx, TOUCHED..hash_table::COUNTERS);
+            } else {
+                self.points
+                    .reset_counters(ctx, OVERFLOW..hash_table::COUNTERS);
+            }
             run(self);
             let c = if blocks { &self.blocks } else { &self.points }.read_counters(ctx)?;
             if c[OUT_OF_RANGE] > 0 {
@@ -476,6 +509,7 @@ impl GpuVoxelMap {
                     (first / per_frame) as u32,
                 );
                 p.first_ray = first as u32;
+                p.sync_frame = m.sync_frame;
                 ctx.queue.write_buffer(&m.params, 0, bytemuck::bytes_of(&p));
                 let groups = hash_table::grid_2d(unique.div_ceil(64));
                 m.dispatch(
@@ -561,16 +595,15 @@ impl GpuVoxelMap {
                 n_blocks as u64 * 4,
             );
         }
-        let (after, mut slots) = self.frame_readback.submit_and_map_with(
+        let dirty = &mut self.dirty_blocks;
+        let after = self.frame_readback.submit_and_map_with(
             ctx,
             enc,
             hash_table::COUNTERS + n_blocks,
             |w: &[u32]| {
                 let (c, s) = w.split_at(hash_table::COUNTERS);
-                (
-                    <[u32; hash_table::COUNTERS]>::try_from(c).expect("counters"),
-                    s.to_vec(),
-                )
+                dirty.extend_from_slice(s);
+                <[u32; hash_table::COUNTERS]>::try_from(c).expect("counters")
             },
         )?;
         if after[OVERFLOW] != 0 {
@@ -580,8 +613,27 @@ impl GpuVoxelMap {
             ));
         }
 
-        // Bring the touched slots into the CPU mirror.
+        self.dirty_points = after[TOUCHED];
+        self.stats.frames += 1;
+        self.stats.blocks_used = block_counts[USED];
+        self.stats.points_used = point_counts[USED];
+        if self.sync_each_frame {
+            self.sync_mirror(ctx)?;
+        }
+        Ok(())
+    }
+
+    /// Brings [`GpuVoxelMap::mirror`] up to date: copies the blocks and
+    /// point-store entries changed since the last sync (each once) and lists
+    /// the blocks in `last_touched`. A no-op when nothing changed.
+    pub fn sync_mirror(&mut self, ctx: &GpuContext) -> Result<()> {
+        if self.dirty_blocks.is_empty() && self.dirty_points == 0 {
+            self.mirror.frames = self.stats.frames;
+            return Ok(());
+        }
+        let mut slots = std::mem::take(&mut self.dirty_blocks);
         slots.sort_unstable();
+        slots.dedup();
         let (mirror, touched) = (&mut self.mirror, &mut self.last_touched);
         touched.clear();
         self.blocks.read_slots(ctx, &slots, |keys, data| {
@@ -598,17 +650,18 @@ impl GpuVoxelMap {
         })?;
         let stride = POINT_WORDS as usize + 2;
         self.points
-            .gather_touched(ctx, &self.kernels.gather, after[TOUCHED], |gathered| {
+            .gather_touched(ctx, &self.kernels.gather, self.dirty_points, |gathered| {
                 for rec in gathered.chunks_exact(stride) {
                     let v: IVec3 = unpack_key([rec[0], rec[1]]);
                     mirror.points.insert(v, point_entry(&rec[2..]));
                 }
             })?;
-
-        self.mirror.frames += 1;
-        self.stats.frames += 1;
-        self.stats.blocks_used = block_counts[USED];
-        self.stats.points_used = point_counts[USED];
+        self.points.reset_counters(ctx, TOUCHED..TOUCHED + 1);
+        self.dirty_points = 0;
+        self.dirty_blocks = slots;
+        self.dirty_blocks.clear();
+        self.sync_frame = self.frame_id + 1;
+        self.mirror.frames = self.stats.frames;
         Ok(())
     }
 
@@ -676,7 +729,7 @@ impl GpuVoxelMap {
                     .insert(unpack_key([keys[2 * s], keys[2 * s + 1]]), entry);
             }
         }
-        out.frames = self.mirror.frames;
+        out.frames = self.stats.frames;
         Ok(out)
     }
 }
