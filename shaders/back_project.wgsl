@@ -18,12 +18,15 @@ fn is_finite_f32(x: f32) -> bool {
     return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800000u;
 }
 
+// The pose index is taken from workgroup_id.z (equal to gid.z, workgroups
+// are 1 deep): llvmpipe then loads the pose matrix once per SIMD group
+// instead of once per lane.
 @compute @workgroup_size(8, 8, 1)
-fn back_project(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= camera.width || gid.y >= camera.height || gid.z >= camera.pose_count {
+fn back_project(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg: vec3<u32>) {
+    if gid.x >= camera.width || gid.y >= camera.height || wg.z >= camera.pose_count {
         return;
     }
-    let index = (gid.z * camera.height + gid.y) * camera.width + gid.x;
+    let index = (wg.z * camera.height + gid.y) * camera.width + gid.x;
     let d = depth_m[index];
     let valid = is_finite_f32(d) && d > 0.0 && d <= camera.max_depth_m;
     let carve = d == 0.0 && params.no_return_is_free != 0u;
@@ -33,6 +36,6 @@ fn back_project(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     let z = select(camera.max_depth_m, d, valid);
     let p_cam = pixel_dir_camera(camera, gid.x, gid.y) * z;
-    let p_world = world_from_camera[gid.z] * vec4<f32>(p_cam, 1.0);
+    let p_world = world_from_camera[wg.z] * vec4<f32>(p_cam, 1.0);
     points_world[index] = vec4<f32>(p_world.xyz, select(2.0, 1.0, valid));
 }

@@ -13,14 +13,15 @@
 // [pose][row v][column u]
 @group(0) @binding(4) var<storage, read_write> depth_m: array<f32>;
 
+// The pose index is workgroup_id.z (= gid.z): uniform, so loaded once per SIMD group.
 @compute @workgroup_size(8, 8, 1)
-fn render_depth(@builtin(global_invocation_id) gid: vec3<u32>) {
+fn render_depth(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg: vec3<u32>) {
     let u0 = 2u * gid.x;
     let v0 = 2u * gid.y;
-    if u0 >= camera.width || v0 >= camera.height || gid.z >= camera.pose_count {
+    if u0 >= camera.width || v0 >= camera.height || wg.z >= camera.pose_count {
         return;
     }
-    let pose = world_from_camera[gid.z];
+    let pose = world_from_camera[wg.z];
     let origin = pose[3].xyz;
     // Pixels (u0, v0), (u0 + 1, v0), (u0, v0 + 1), (u0 + 1, v0 + 1); those outside the image are unused.
     let du = vec4<u32>(0u, 1u, 0u, 1u);
@@ -38,7 +39,7 @@ fn render_depth(@builtin(global_invocation_id) gid: vec3<u32>) {
     let depth = select(vec4<f32>(0.0), hit.t, hit.triangle != vec4<u32>(BVH_NO_HIT));
     for (var k = 0u; k < 4u; k++) {
         if inside[k] {
-            depth_m[(gid.z * camera.height + v0 + dv[k]) * camera.width + u0 + du[k]] = depth[k];
+            depth_m[(wg.z * camera.height + v0 + dv[k]) * camera.width + u0 + du[k]] = depth[k];
         }
     }
 }

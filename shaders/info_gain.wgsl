@@ -31,13 +31,14 @@ fn state_at(v: vec3<i32>) -> u32 {
     return voxel_state(atomicLoad(&voxels[slot * VOXELS_PER_BLOCK + local_index(v)]), map);
 }
 
+// The pose index is workgroup_id.z (= gid.z): uniform, so loaded once per SIMD group.
 @compute @workgroup_size(8, 8, 1)
-fn info_gain(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= gain.width || gid.y >= gain.height || gid.z >= gain.pose_count {
+fn info_gain(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wg: vec3<u32>) {
+    if gid.x >= gain.width || gid.y >= gain.height || wg.z >= gain.pose_count {
         return;
     }
-    let index = (gid.z * gain.height + gid.y) * gain.width + gid.x;
-    let pose = world_from_camera[gid.z];
+    let index = (wg.z * gain.height + gid.y) * gain.width + gid.x;
+    let pose = world_from_camera[wg.z];
     let dir_cam = vec3<f32>(
         (f32(gid.x) + 0.5 - gain.cx) / gain.fx,
         (f32(gid.y) + 0.5 - gain.cy) / gain.fy,

@@ -66,8 +66,8 @@ fn scan_ball(q: vec3<i32>, r: u32, want_free: bool) -> u32 {
 }
 
 @compute @workgroup_size(64, 1, 1)
-fn map_query(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = gid.x + gid.y * groups.x * 64u;
+fn map_query(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = (wg.x + wg.y * groups.x) * 64u + lid.x;
     if i >= arrayLength(&queries) {
         return;
     }

@@ -39,8 +39,11 @@ var<workgroup> new_slots: array<u32, 64>;
 fn rehash(
     @builtin(workgroup_id) wg: vec3<u32>,
     @builtin(num_workgroups) groups: vec3<u32>,
-    @builtin(local_invocation_index) lane: u32,
+    @builtin(local_invocation_id) local: vec3<u32>,
 ) {
+    // local_invocation_id.x, not local_invocation_index: llvmpipe derives the
+    // index from all three id components (integer divisions per SIMD lane).
+    let lane = local.x;
     let first = (wg.x + wg.y * groups.x) * 64u;
     let old = first + lane;
     var slot = NOT_FOUND;

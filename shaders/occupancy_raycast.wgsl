@@ -42,14 +42,17 @@ fn touch(slot: u32) {
     }
 }
 
+// Ray indices come from workgroup_id and local_invocation_id.x: llvmpipe
+// computes global_invocation_id.y (and local_invocation_index) with integer
+// divisions per SIMD lane, the x component with one remainder.
 @compute @workgroup_size(64, 1, 1)
-fn traverse_rays(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = map.first_ray + gid.x + gid.y * groups.x * 64u;
+fn traverse_rays(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = map.first_ray + (wg.x + wg.y * groups.x) * 64u + lid.x;
     if i >= map.ray_count {
         return;
     }
     let end = ray_ends[i];
-    let kind = u32(end.w);
+    let kind = ray_kind(end.w);
     if kind != RAY_HIT && kind != RAY_FREE {
         return;
     }
@@ -159,8 +162,8 @@ fn block_slot(b: vec3<i32>, claims: ptr<function, u32>) -> u32 {
 }
 
 @compute @workgroup_size(64, 1, 1)
-fn traverse_unique(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let i = gid.x + gid.y * groups.x * 64u;
+fn traverse_unique(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let i = (wg.x + wg.y * groups.x) * 64u + lid.x;
     if i >= map.ray_count {
         return;
     }
@@ -182,8 +185,11 @@ fn traverse_unique(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_w
 fn apply_frame(
     @builtin(workgroup_id) wg: vec3<u32>,
     @builtin(num_workgroups) groups: vec3<u32>,
-    @builtin(local_invocation_index) lane: u32,
+    @builtin(local_invocation_id) local: vec3<u32>,
 ) {
+    // local_invocation_id.x, not local_invocation_index: llvmpipe derives the
+    // index from all three id components (integer divisions per SIMD lane).
+    let lane = local.x;
     let t = wg.x + wg.y * groups.x;
     if t >= atomicLoad(&counters[1]) {
         return;

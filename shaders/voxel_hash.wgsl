@@ -45,7 +45,7 @@ fn usable_ray(i: u32, qa: ptr<function, vec3<i32>>, qb: ptr<function, vec3<i32>>
         return 0u;
     }
     let end = ray_ends[i];
-    let kind = u32(end.w);
+    let kind = ray_kind(end.w);
     if kind != 1u && kind != 2u {
         return 0u;
     }
@@ -65,7 +65,7 @@ fn hit_ray(i: u32, qa: ptr<function, vec3<i32>>, qb: ptr<function, vec3<i32>>, k
         return false;
     }
     let end = ray_ends[i];
-    if u32(end.w) != 1u {
+    if end.w != 1.0 {
         return false;
     }
     let origin = origins[map.frame_origin].xyz;
@@ -76,12 +76,14 @@ fn hit_ray(i: u32, qa: ptr<function, vec3<i32>>, qb: ptr<function, vec3<i32>>, k
     return pack_key(*qb >> vec3<u32>(4u), key);
 }
 
-@compute @workgroup_size(64, 1, 1)
-fn insert_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+// Ray indices come from workgroup_id and local_invocation_id.x (cheaper on
+// llvmpipe than global_invocation_id.y, see occupancy_raycast.wgsl).
+@compute @workgroup_size(256, 1, 1)
+fn insert_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     var qa: vec3<i32>;
     var qb: vec3<i32>;
     var key: vec2<u32>;
-    let i = map.first_ray + gid.x + gid.y * groups.x * 64u;
+    let i = map.first_ray + (wg.x + wg.y * groups.x) * 256u + lid.x;
     let kind = usable_ray(i, &qa, &qb, &key);
     if kind == 0u || (kind == 2u && map.discretize == 0u) {
         return;
@@ -90,7 +92,7 @@ fn insert_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
         // Same end voxel and kind as the previous ray: nothing new to list or elect.
         let prev = ray_ends[i - 1u];
         var qp: vec3<i32>;
-        if u32(prev.w) == kind && to_fixed(prev.xyz, map, &qp) && all((qp >> vec3<u32>(4u)) == (qb >> vec3<u32>(4u))) {
+        if ray_kind(prev.w) == kind && to_fixed(prev.xyz, map, &qp) && all((qp >> vec3<u32>(4u)) == (qb >> vec3<u32>(4u))) {
             return;
         }
     }
@@ -122,11 +124,11 @@ fn insert_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_wor
 }
 
 @compute @workgroup_size(64, 1, 1)
-fn accumulate_points(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+fn accumulate_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     var qa: vec3<i32>;
     var qb: vec3<i32>;
     var key: vec2<u32>;
-    let i = map.first_ray + gid.x + gid.y * groups.x * 64u;
+    let i = map.first_ray + (wg.x + wg.y * groups.x) * 64u + lid.x;
     if !hit_ray(i, &qa, &qb, &key) {
         return;
     }
@@ -161,8 +163,8 @@ fn add_return(slot: u32, qa: vec3<i32>, qb: vec3<i32>) {
 }
 
 @compute @workgroup_size(64, 1, 1)
-fn accumulate_unique(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let t = gid.x + gid.y * groups.x * 64u;
+fn accumulate_unique(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    let t = (wg.x + wg.y * groups.x) * 64u + lid.x;
     if t >= atomicLoad(&counters[4]) {
         return;
     }

@@ -146,6 +146,28 @@ fn a_mirror_synced_only_on_request_ends_up_equal_to_the_cpu_twin() {
 }
 
 #[test]
+fn frames_far_from_the_world_origin_match_the_cpu_twin() {
+    // Large negative and positive fixed-point coordinates (hundreds of metres
+    // at 5 cm are ~10^5 fixed units) take the same voxels on both sides.
+    let ctx = common::gpu();
+    let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
+    let k = Intrinsics::from_fov(32, 24, 77.32f32.to_radians(), 5.0);
+    let (ends, origins) = frames_of(&scene, 3, &k);
+    let shift = Vec3::new(-731.3, 412.9, -37.1);
+    let ends: Vec<Vec4> = ends
+        .iter()
+        .map(|e| (e.truncate() + shift).extend(e.w))
+        .collect();
+    let origins: Vec<Vec3> = origins.iter().map(|o| *o + shift).collect();
+    let config = MapConfig::default();
+    let mut gpu = GpuVoxelMap::new(&ctx, config).unwrap();
+    gpu.integrate_ray_ends(&ctx, &ends, &origins).unwrap();
+    let cpu = cpu_map(config, &ends, &origins);
+    assert!(cpu.observed_voxels().len() > 1000);
+    assert_same_map(&gpu.mirror, &cpu);
+}
+
+#[test]
 fn rays_longer_than_the_listed_blocks_match_the_cpu_twin() {
     // At 1 cm a 5 m ray crosses ~60 blocks of 8³, more than the 48 a ray lists
     // at a time in occupancy_raycast.wgsl; it lists the rest in a second batch.

@@ -40,8 +40,28 @@ fn to_fixed(p: vec3<f32>, params: MapParams, out: ptr<function, vec3<i32>>) -> b
     if any(abs(s) > vec3<f32>(FIXED_LIMIT)) || any(s != s) {
         return false;
     }
-    *out = vec3<i32>(floor(s));
+    *out = floor_to_i32(s);
     return true;
+}
+
+// floor(s) as integers, exact for |s| < 2^24 (FIXED_LIMIT), from the float's
+// bits. Same result as vec3<i32>(floor(s)), but llvmpipe turns that
+// conversion into a saturating one per SIMD lane (a scalar convert, two
+// compares and two moves per lane and axis), while these shifts stay vector ops.
+fn floor_to_i32(s: vec3<f32>) -> vec3<i32> {
+    let b = bitcast<vec3<u32>>(floor(s));
+    let e = (b >> vec3<u32>(23u)) & vec3<u32>(0xffu);
+    let m = (b & vec3<u32>(0x7fffffu)) | vec3<u32>(0x800000u);
+    // |floor(s)| = m >> (150 - e) for exponents 127..150 (1 <= |x| < 2^24); 0 below.
+    let shift = min(vec3<u32>(150u) - min(e, vec3<u32>(150u)), vec3<u32>(31u));
+    let mag = bitcast<vec3<i32>>(select(m >> shift, vec3<u32>(0u), e < vec3<u32>(127u)));
+    return select(mag, -mag, (b & vec3<u32>(0x80000000u)) != vec3<u32>(0u));
+}
+
+// Kind of a ray end from its w (back_project.wgsl): 1 a return, 2 a
+// free-space ray, 0 anything else (compared as floats, like the CPU twin).
+fn ray_kind(w: f32) -> u32 {
+    return select(select(0u, 2u, w == 2.0), 1u, w == 1.0);
 }
 
 // Packs a (block or voxel) coordinate into two key words; false when out of range.

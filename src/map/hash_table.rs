@@ -112,14 +112,16 @@ impl GpuTable {
         Ok(v.try_into().expect("COUNTERS words"))
     }
 
-    /// A copy of this table with `new_capacity` slots (same keys and data; stamps cleared).
+    /// A copy of this table with `new_capacity` slots (same keys and data;
+    /// stamps cleared), and for tables moved by copy commands the new slot
+    /// of each old slot (`u32::MAX` for empty ones).
     pub fn rehashed(
         &self,
         ctx: &GpuContext,
         rehash: &Kernel,
         new_capacity: u32,
         max_probes: u32,
-    ) -> Result<Self> {
+    ) -> Result<(Self, Option<Vec<u32>>)> {
         let new = GpuTable::new(ctx, self.label, new_capacity, self.words_per_slot)?;
         // Big slots (voxel blocks) move buffer to buffer, small ones in the kernel.
         let host_copies = self.words_per_slot >= HOST_COPY_WORDS;
@@ -151,6 +153,7 @@ impl GpuTable {
             ],
             grid_2d(self.capacity.div_ceil(64)),
         );
+        let mut moved_slots = None;
         if host_copies {
             let moved: Vec<u32> =
                 kernel::submit_and_read(ctx, enc, &new.touched, self.capacity as usize)?;
@@ -163,6 +166,7 @@ impl GpuTable {
             let bytes = self.words_per_slot as u64 * 4;
             copy_slot_runs(&mut enc, (&self.data, 0), (&new.data, 0), bytes, pairs);
             ctx.queue.submit([enc.finish()]);
+            moved_slots = Some(moved);
         } else {
             ctx.queue.submit([enc.finish()]);
         }
@@ -177,7 +181,7 @@ impl GpuTable {
                 ),
             ));
         }
-        Ok(new)
+        Ok((new, moved_slots))
     }
 
     /// Calls `f(keys, data)` with the whole key array (2 words per slot) and

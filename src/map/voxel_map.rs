@@ -262,26 +262,30 @@ impl GpuVoxelMap {
         Ok(())
     }
 
-    // Growth moves slots, so the mirror is synced first (pending slot lists
-    // refer to the old table). Mid-frame, blocks the frame has flagged but not
-    // yet updated may be copied with their frame flags; the frame lists them
-    // as changed again, so the next sync overwrites them.
+    /// Growth moves slots: block slots waiting for the mirror sync are
+    /// renumbered to their new slots.
     fn grow_blocks(&mut self, ctx: &GpuContext) -> Result<()> {
         let cap = self.blocks.capacity * 2;
         self.check_memory(cap, self.points.capacity)?;
-        self.sync_mirror(ctx)?;
-        self.blocks =
+        let (table, moved) =
             self.blocks
                 .rehashed(ctx, &self.kernels.rehash, cap, self.config.max_probes)?;
+        let moved = moved.expect("voxel blocks move by copy commands, which list their new slots");
+        for s in &mut self.dirty_blocks {
+            *s = moved[*s as usize];
+        }
+        self.blocks = table;
         self.stats.grows += 1;
         Ok(())
     }
 
+    /// The point entries waiting for the mirror sync (listed on the GPU by
+    /// old slot) are copied into the mirror first.
     fn grow_points(&mut self, ctx: &GpuContext) -> Result<()> {
         let cap = self.points.capacity * 2;
         self.check_memory(self.blocks.capacity, cap)?;
-        self.sync_mirror(ctx)?;
-        self.points =
+        self.sync_points(ctx)?;
+        (self.points, _) =
             self.points
                 .rehashed(ctx, &self.kernels.rehash, cap, self.config.max_probes)?;
         self.stats.grows += 1;
@@ -483,6 +487,9 @@ impl GpuVoxelMap {
         self.frame_id += 1;
         let rays = end - first;
         let ray_groups = hash_table::grid_2d((rays as u32).div_ceil(64));
+        // insert_points runs 256 rays per workgroup (fewer, larger workgroups
+        // cost llvmpipe less per pixel).
+        let insert_groups = hash_table::grid_2d((rays as u32).div_ceil(256));
         let frame = (first, end, per_frame);
 
         // Idempotent passes, rerun after growth until nothing overflows.
@@ -495,7 +502,7 @@ impl GpuVoxelMap {
                     &m.points,
                     ends,
                     origins,
-                    ray_groups,
+                    insert_groups,
                 )
             })?;
             // ... which are then cast once each.
@@ -541,7 +548,7 @@ impl GpuVoxelMap {
                     &m.points,
                     ends,
                     origins,
-                    ray_groups,
+                    insert_groups,
                 )
             })?;
             (blocks, points)
@@ -648,7 +655,17 @@ impl GpuVoxelMap {
                     .copy_from_slice(&data[i * VOXELS_PER_BLOCK..(i + 1) * VOXELS_PER_BLOCK]);
             }
         })?;
+        self.dirty_blocks = slots;
+        self.dirty_blocks.clear();
+        self.sync_points(ctx)?;
+        self.mirror.frames = self.stats.frames;
+        Ok(())
+    }
+
+    /// The point-store part of [`GpuVoxelMap::sync_mirror`].
+    fn sync_points(&mut self, ctx: &GpuContext) -> Result<()> {
         let stride = POINT_WORDS as usize + 2;
+        let mirror = &mut self.mirror;
         self.points
             .gather_touched(ctx, &self.kernels.gather, self.dirty_points, |gathered| {
                 for rec in gathered.chunks_exact(stride) {
@@ -658,10 +675,8 @@ impl GpuVoxelMap {
             })?;
         self.points.reset_counters(ctx, TOUCHED..TOUCHED + 1);
         self.dirty_points = 0;
-        self.dirty_blocks = slots;
-        self.dirty_blocks.clear();
+        // Entries stamped from the current frame on are listed again.
         self.sync_frame = self.frame_id + 1;
-        self.mirror.frames = self.stats.frames;
         Ok(())
     }
 
