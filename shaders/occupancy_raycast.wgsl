@@ -30,6 +30,10 @@
 // Distinct ray ends of this frame (traverse_unique): key words (bit 31 of the
 // second set for a free end), the point-store slot, unused.
 @group(0) @binding(8) var<storage, read> unique_ends: array<vec4<u32>>;
+// This pass's block slots (+1; 0 = not looked up yet) in a window of
+// WINDOW³ blocks around the sensor's block, zeroed before each traversal pass:
+// a ray's blocks cost one load each instead of a hash probe and a stamp check.
+@group(0) @binding(9) var<storage, read_write> window_slots: array<atomic<u32>>;
 
 const RAY_HIT: u32 = 1u;
 const RAY_FREE: u32 = 2u;
@@ -83,6 +87,8 @@ fn walk(qa: vec3<i32>, qb: vec3<i32>, kind: u32) {
     var slots: array<u32, WALK_BLOCKS>;
     var claims = 0u;
     var coarse = dda_init_level(qa, qb, 7u);
+    // Every ray of the pass starts in the sensor's block: the window is centred on it.
+    let window_min = coarse.v - vec3<i32>(WINDOW / 2);
     var coarse_done = false;
     var dda = dda_init(qa, qb);
     var block = block_of(dda.v);
@@ -90,7 +96,7 @@ fn walk(qa: vec3<i32>, qb: vec3<i32>, kind: u32) {
         // List the next blocks, starting with the one the voxel walk is in.
         var listed = 0u;
         loop {
-            let s = block_slot(coarse.v, &claims);
+            let s = window_block_slot(coarse.v, window_min, &claims);
             if s == NOT_FOUND {
                 // Counted as an overflow or out of range: the frame is rerun or rejected.
                 listed = 0u;
@@ -142,6 +148,31 @@ fn walk(qa: vec3<i32>, qb: vec3<i32>, kind: u32) {
     if claims > 0u {
         atomicAdd(&counters[0], claims);
     }
+}
+
+// Blocks per side of the window (64: ±12.8 m at 5 cm; keep in sync with
+// WINDOW_BLOCKS in src/map/voxel_map.rs).
+const WINDOW: i32 = 64;
+
+// block_slot through the window: the first ray to reach a block in this pass
+// looks it up and stores its slot; rays after it load the slot. Blocks
+// outside the window are looked up directly.
+fn window_block_slot(b: vec3<i32>, window_min: vec3<i32>, claims: ptr<function, u32>) -> u32 {
+    let c = b - window_min;
+    if any(c < vec3<i32>(0)) || any(c >= vec3<i32>(WINDOW)) {
+        return block_slot(b, claims);
+    }
+    let cell = u32(c.x | (c.y << 6u) | (c.z << 12u));
+    let known = atomicLoad(&window_slots[cell]);
+    if known != 0u {
+        return known - 1u;
+    }
+    let s = block_slot(b, claims);
+    if s != NOT_FOUND {
+        // Racing rays store the same slot (table_insert agrees on it).
+        atomicStore(&window_slots[cell], s + 1u);
+    }
+    return s;
 }
 
 // Slot of block b (created if new) marked touched this frame; NOT_FOUND

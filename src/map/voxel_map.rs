@@ -29,6 +29,12 @@ use crate::sensor::depth::DepthImage;
 /// Data words per point-store slot (see voxel_hash.wgsl).
 pub const POINT_WORDS: u32 = 8;
 
+/// Blocks per side of the traversal passes' slot window around the sensor
+/// (`WINDOW` in occupancy_raycast.wgsl).
+const WINDOW_BLOCKS: u64 = 64;
+/// Bytes of that window (one slot word per block).
+const WINDOW_BYTES: u64 = WINDOW_BLOCKS * WINDOW_BLOCKS * WINDOW_BLOCKS * 4;
+
 /// Memory and work counters of the GPU map.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct MapStats {
@@ -68,6 +74,8 @@ pub struct GpuVoxelMap {
     /// Distinct ray ends of the current frame (discretize mode), 2 u32 each.
     unique_ends: wgpu::Buffer,
     unique_capacity: usize,
+    /// Block slots of the current traversal pass near the sensor (occupancy_raycast.wgsl).
+    window_slots: wgpu::Buffer,
     /// Exact copy of the GPU map as of the last mirror sync (after every
     /// frame unless `sync_each_frame` is false).
     pub mirror: CpuVoxelMap,
@@ -89,7 +97,7 @@ pub struct GpuVoxelMap {
 }
 
 /// Bindings of the block-table kernels (occupancy_raycast.wgsl).
-const BLOCK_BINDINGS: [Access; 9] = [
+const BLOCK_BINDINGS: [Access; 10] = [
     Access::Uniform,
     Access::Read,
     Access::Read,
@@ -99,6 +107,7 @@ const BLOCK_BINDINGS: [Access; 9] = [
     Access::ReadWrite,
     Access::ReadWrite,
     Access::Read,
+    Access::ReadWrite,
 ];
 
 /// Bindings of the point-store kernels (voxel_hash.wgsl).
@@ -186,6 +195,7 @@ impl GpuVoxelMap {
             stats: MapStats::default(),
             unique_ends: kernel::storage_zeroed(ctx, "unique ray ends", 16)?,
             unique_capacity: 0,
+            window_slots: kernel::storage_zeroed(ctx, "block window", WINDOW_BYTES)?,
             last_touched: Vec::new(),
             sync_each_frame: true,
             dirty_blocks: Vec::new(),
@@ -240,7 +250,8 @@ impl GpuVoxelMap {
             block_slots: self.blocks.capacity,
             point_slots: self.points.capacity,
             gpu_bytes: GpuTable::bytes_for(self.blocks.capacity, self.blocks.words_per_slot)
-                + GpuTable::bytes_for(self.points.capacity, self.points.words_per_slot),
+                + GpuTable::bytes_for(self.points.capacity, self.points.words_per_slot)
+                + WINDOW_BYTES,
             ..self.stats
         }
     }
@@ -391,7 +402,8 @@ impl GpuVoxelMap {
     }
 
     /// Records and submits `kernel` over `groups` with a table's 8 standard
-    /// bindings plus the unique-ends list (and, for the point table, its end stamps).
+    /// bindings plus the unique-ends list (and the point table's end stamps,
+    /// or the block table's slot window, zeroed before a traversal pass).
     fn dispatch(
         &self,
         ctx: &GpuContext,
@@ -412,10 +424,18 @@ impl GpuVoxelMap {
             &table.touched,
             &table.counters,
         ];
-        if std::ptr::eq(table, &self.points) {
+        let blocks = std::ptr::eq(table, &self.blocks);
+        if !blocks {
             buffers.push(&table.end_stamps);
         }
         buffers.push(&self.unique_ends);
+        if blocks {
+            buffers.push(&self.window_slots);
+            if !std::ptr::eq(kernel, &self.kernels.apply) {
+                // Each traversal pass (frame, or rerun after growth) starts with an empty window.
+                enc.clear_buffer(&self.window_slots, 0, None);
+            }
+        }
         kernel.record(ctx, &mut enc, &buffers, groups);
         ctx.queue.submit([enc.finish()]);
     }
