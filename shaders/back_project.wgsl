@@ -13,11 +13,6 @@
 @group(0) @binding(3) var<storage, read_write> points_world: array<vec4<f32>>;
 @group(0) @binding(4) var<uniform> params: BackProjectParams;
 
-// True for finite x: exponent bits not all ones (WGSL has no isnan/isinf).
-fn is_finite_f32(x: f32) -> bool {
-    return (bitcast<u32>(x) & 0x7f800000u) != 0x7f800000u;
-}
-
 // The pose index is taken from workgroup_id.z (equal to gid.z, workgroups
 // are 1 deep): llvmpipe then loads the pose matrix once per SIMD group
 // instead of once per lane.
@@ -27,15 +22,6 @@ fn back_project(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgrou
         return;
     }
     let index = (wg.z * camera.height + gid.y) * camera.width + gid.x;
-    let d = depth_m[index];
-    let valid = is_finite_f32(d) && d > 0.0 && d <= camera.max_depth_m;
-    let carve = d == 0.0 && params.no_return_is_free != 0u;
-    if !valid && !carve {
-        points_world[index] = vec4<f32>(0.0);
-        return;
-    }
-    let z = select(camera.max_depth_m, d, valid);
-    let p_cam = pixel_dir_camera(camera, gid.x, gid.y) * z;
-    let p_world = world_from_camera[wg.z] * vec4<f32>(p_cam, 1.0);
-    points_world[index] = vec4<f32>(p_world.xyz, select(2.0, 1.0, valid));
+    let carve = params.no_return_is_free != 0u;
+    points_world[index] = ray_end(camera, world_from_camera[wg.z], gid.x, gid.y, depth_m[index], carve);
 }

@@ -13,7 +13,9 @@
 //   once in `unique_ends` for traverse_unique (occupancy_raycast.wgsl), and
 //   elects each voxel's representative return (the lowest pixel index). A ray
 //   whose previous ray in the frame ends in the same voxel with the same kind
-//   can change none of this and exits early.
+//   can change none of this and exits early. The per-ray part lives in
+//   shared/point_insert.wgsl; map_from_depth.wgsl runs it on ray ends it
+//   back-projects from depth itself.
 // accumulate_points: adds each return to its entry (runs once per frame, after insert).
 // accumulate_unique (discretize): adds each voxel's representative return,
 //   one thread per distinct hit end, and resets the election.
@@ -35,29 +37,6 @@
 @group(0) @binding(8) var<storage, read_write> end_stamps: array<atomic<u32>>;
 // Distinct ray ends: key words (bit 31 of the second set for a free end), slot, unused.
 @group(0) @binding(9) var<storage, read_write> unique_ends: array<vec4<u32>>;
-
-const POINT_WORDS: u32 = 8u;
-const FREE_END_BIT: u32 = 0x80000000u;
-
-// A usable ray's kind (1 hit, 2 free), fixed-point origin and end, and end-voxel key; 0 to skip it.
-fn usable_ray(i: u32, qa: ptr<function, vec3<i32>>, qb: ptr<function, vec3<i32>>, key: ptr<function, vec2<u32>>) -> u32 {
-    if i >= map.ray_count {
-        return 0u;
-    }
-    let end = ray_ends[i];
-    let kind = ray_kind(end.w);
-    if kind != 1u && kind != 2u {
-        return 0u;
-    }
-    let origin = origins[map.frame_origin].xyz;
-    if !to_fixed(origin, map, qa) || !to_fixed(end.xyz, map, qb)
-        || any(vec3<u32>(abs(*qb - *qa)) > vec3<u32>(map.max_ray_fixed))
-        || !pack_key(*qb >> vec3<u32>(4u), key) {
-        atomicAdd(&counters[3], 1u);
-        return 0u;
-    }
-    return kind;
-}
 
 // The hit ray's fixed-point end and origin, or false to skip it.
 fn hit_ray(i: u32, qa: ptr<function, vec3<i32>>, qb: ptr<function, vec3<i32>>, key: ptr<function, vec2<u32>>) -> bool {
@@ -84,7 +63,10 @@ fn insert_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation
     var qb: vec3<i32>;
     var key: vec2<u32>;
     let i = map.first_ray + (wg.x + wg.y * groups.x) * 256u + lid.x;
-    let kind = usable_ray(i, &qa, &qb, &key);
+    if i >= map.ray_count {
+        return;
+    }
+    let kind = usable_end(ray_ends[i], &qa, &qb, &key);
     if kind == 0u || (kind == 2u && map.discretize == 0u) {
         return;
     }
@@ -96,31 +78,7 @@ fn insert_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation
             return;
         }
     }
-    var claims = 0u;
-    let slot = table_insert(key, map.point_mask, map.max_probes, &claims);
-    if claims > 0u {
-        atomicAdd(&counters[0], claims);
-    }
-    if slot == NOT_FOUND {
-        atomicAdd(&counters[2], 1u);
-        return;
-    }
-    if map.discretize != 0u {
-        if kind == 1u {
-            // The lowest-index return of the frame represents the voxel in P̃.
-            let mine = ~i;
-            let rep = &point_data[slot * POINT_WORDS + 7u];
-            if atomicLoad(rep) < mine {
-                atomicMax(rep, mine);
-            }
-        }
-        // First ray of this frame to end in this voxel with this kind lists it.
-        let stamp = 2u * slot + kind - 1u;
-        if atomicLoad(&end_stamps[stamp]) != map.frame_id
-            && atomicExchange(&end_stamps[stamp], map.frame_id) != map.frame_id {
-            unique_ends[atomicAdd(&counters[4], 1u)] = vec4<u32>(key.x, key.y | select(0u, FREE_END_BIT, kind == 2u), slot, 0u);
-        }
-    }
+    insert_end(i, kind, key);
 }
 
 @compute @workgroup_size(64, 1, 1)

@@ -8,7 +8,7 @@ use glam::{Vec3, Vec4};
 use scage::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, VoxelState};
 use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
-use scage::sensor::back_project::back_project_cpu;
+use scage::sensor::back_project::{BackProjector, back_project_cpu};
 use scage::sensor::camera::{Intrinsics, Pose};
 use scage::sensor::depth_cpu::render_depth_cpu;
 
@@ -142,6 +142,45 @@ fn a_mirror_synced_only_on_request_ends_up_equal_to_the_cpu_twin() {
         blocks.dedup();
         assert!(!blocks.is_empty());
         assert_eq!(blocks.len(), gpu.last_touched.len());
+    }
+}
+
+#[test]
+fn back_projecting_inside_the_insert_pass_equals_back_projecting_first() {
+    // integrate_frames (discretize) back-projects in map_from_depth.wgsl; the
+    // same frames back-projected by back_project.wgsl and integrated as ray
+    // ends must give the identical map, also for unusable depth values, rows
+    // that are not a multiple of 64 pixels, and tables that grow.
+    let ctx = common::gpu();
+    let scene = Scene::load("proc:default", &Default::default()).unwrap();
+    let k = Intrinsics::from_fov(70, 30, 77.32f32.to_radians(), 5.0);
+    let bvh = FlatBvh::build(&scene.mesh).unwrap();
+    let poses: Vec<_> = scene
+        .start_poses
+        .iter()
+        .map(|p| p.world_from_camera())
+        .collect();
+    let mut frames = render_depth_cpu(&bvh, &k, &poses).unwrap();
+    for (j, d) in frames[0].depth_m.iter_mut().enumerate().step_by(7) {
+        *d = [f32::NAN, -1.0, 9.0, f32::INFINITY, 0.0][j % 5];
+    }
+    let origins: Vec<Vec3> = poses.iter().map(|m| m.w_axis.truncate()).collect();
+    let bp = BackProjector::new(&ctx).unwrap();
+    for carve in [true, false] {
+        let config = MapConfig {
+            initial_blocks: 16,
+            initial_points: 16,
+            ..Default::default()
+        };
+        assert!(config.discretize);
+        let mut fused = GpuVoxelMap::new(&ctx, config).unwrap();
+        fused.integrate_frames(&ctx, &frames, carve).unwrap();
+        let ends = bp.run(&ctx, &frames, carve).unwrap();
+        let mut split = GpuVoxelMap::new(&ctx, config).unwrap();
+        split.integrate_ray_ends(&ctx, &ends, &origins).unwrap();
+        assert!(split.mirror.observed_voxels().len() > 1000);
+        assert_same_map(&fused.mirror, &split.mirror);
+        assert!(fused.stats().grows >= 2);
     }
 }
 

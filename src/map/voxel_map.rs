@@ -23,7 +23,7 @@ use super::voxel_map_cpu::{CpuVoxelMap, PointEntry};
 use crate::error::{Error, Result};
 use crate::gpu::kernel::{self, Access, Kernel};
 use crate::gpu::{GpuContext, shaders};
-use crate::sensor::back_project::BackProjector;
+use crate::sensor::back_project::{BackProjector, DepthBatch};
 use crate::sensor::depth::DepthImage;
 
 /// Data words per point-store slot (see voxel_hash.wgsl).
@@ -55,6 +55,7 @@ struct MapKernels {
     traverse_unique: Kernel,
     apply: Kernel,
     insert_points: Kernel,
+    insert_from_depth: Kernel,
     accumulate_points: Kernel,
     accumulate_unique: Kernel,
     rehash: Kernel,
@@ -110,6 +111,25 @@ const BLOCK_BINDINGS: [Access; 10] = [
     Access::ReadWrite,
 ];
 
+/// Bindings of map_from_depth.wgsl: the point-store kernels' (ray ends
+/// written), then the depth batch's camera, poses, depth and options.
+const FROM_DEPTH_BINDINGS: [Access; 14] = [
+    Access::Uniform,
+    Access::ReadWrite,
+    Access::Read,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::ReadWrite,
+    Access::Uniform,
+    Access::Read,
+    Access::Read,
+    Access::Uniform,
+];
+
 /// Bindings of the point-store kernels (voxel_hash.wgsl).
 const POINT_BINDINGS: [Access; 10] = [
     Access::Uniform,
@@ -141,6 +161,11 @@ impl GpuVoxelMap {
             )?,
             apply: k(&shaders::OCCUPANCY_RAYCAST, "apply_frame", &BLOCK_BINDINGS)?,
             insert_points: k(&shaders::VOXEL_HASH, "insert_points", &POINT_BINDINGS)?,
+            insert_from_depth: k(
+                &shaders::MAP_FROM_DEPTH,
+                "insert_from_depth",
+                &FROM_DEPTH_BINDINGS,
+            )?,
             accumulate_points: k(&shaders::VOXEL_HASH, "accumulate_points", &POINT_BINDINGS)?,
             accumulate_unique: k(&shaders::VOXEL_HASH, "accumulate_unique", &POINT_BINDINGS)?,
             rehash: k(
@@ -315,17 +340,27 @@ impl GpuVoxelMap {
         for f in frames {
             self.config.check_range(f.intrinsics.max_depth_m)?;
         }
-        let (ends, n) =
-            self.back_project
-                .run_into(ctx, frames, no_return_is_free, &mut self.ray_ends)?;
         let origins: Vec<Vec3> = frames
             .iter()
             .map(|f| f.world_from_camera.w_axis.truncate())
             .collect();
+        if self.config.discretize {
+            // Back-projection runs inside the insert pass (map_from_depth.wgsl).
+            let Some(batch) =
+                self.back_project
+                    .upload(ctx, frames, no_return_is_free, &mut self.ray_ends)?
+            else {
+                return Ok(());
+            };
+            return self.integrate_ends_buffer(ctx, &batch.ends, batch.len, &origins, Some(&batch));
+        }
+        let (ends, n) =
+            self.back_project
+                .run_into(ctx, frames, no_return_is_free, &mut self.ray_ends)?;
         if frames.is_empty() {
             return Ok(());
         }
-        self.integrate_ends_buffer(ctx, &ends, n, &origins)
+        self.integrate_ends_buffer(ctx, &ends, n, &origins, None)
     }
 
     /// Integrates ray ends given on the CPU (`ends.len()` must be a multiple of `origins.len()`).
@@ -340,15 +375,19 @@ impl GpuVoxelMap {
         }
         let raw: Vec<[f32; 4]> = ends.iter().map(|e| e.to_array()).collect();
         let buf = kernel::storage_from(ctx, "ray ends", &raw)?;
-        self.integrate_ends_buffer(ctx, &buf, ends.len(), origins)
+        self.integrate_ends_buffer(ctx, &buf, ends.len(), origins, None)
     }
 
+    /// Integrates `n` ray ends in `ends`, frame by frame; with `depth`, the
+    /// insert pass back-projects them from the depth batch itself and `ends`
+    /// only receives those it needs later.
     fn integrate_ends_buffer(
         &mut self,
         ctx: &GpuContext,
         ends: &wgpu::Buffer,
         n: usize,
         origins: &[Vec3],
+        depth: Option<&DepthBatch>,
     ) -> Result<()> {
         if !n.is_multiple_of(origins.len()) {
             return Err(Error::invalid(
@@ -379,9 +418,8 @@ impl GpuVoxelMap {
                 ctx,
                 ends,
                 &origin_buf,
-                f * per_frame,
-                (f + 1) * per_frame,
-                per_frame,
+                depth,
+                (f * per_frame, (f + 1) * per_frame, per_frame),
             )?;
         }
         Ok(())
@@ -440,6 +478,34 @@ impl GpuVoxelMap {
         ctx.queue.submit([enc.finish()]);
     }
 
+    /// Records and submits map_from_depth.wgsl over the current frame of `batch`.
+    fn insert_from_depth(&self, ctx: &GpuContext, batch: &DepthBatch, origins: &wgpu::Buffer) {
+        let mut enc = kernel::encoder(ctx, "insert_from_depth");
+        let t = &self.points;
+        self.kernels.insert_from_depth.record(
+            ctx,
+            &mut enc,
+            &[
+                &self.params,
+                &batch.ends,
+                origins,
+                &t.keys,
+                &t.data,
+                &t.stamps,
+                &t.touched,
+                &t.counters,
+                &t.end_stamps,
+                &self.unique_ends,
+                &batch.camera,
+                &batch.poses,
+                &batch.depth,
+                &batch.params,
+            ],
+            [batch.width.div_ceil(64), batch.height, 1],
+        );
+        ctx.queue.submit([enc.finish()]);
+    }
+
     /// Runs a table pass, growing the table and rerunning until nothing overflows.
     fn run_growing(
         &mut self,
@@ -486,9 +552,8 @@ impl GpuVoxelMap {
         ctx: &GpuContext,
         ends: &wgpu::Buffer,
         origins: &wgpu::Buffer,
-        first: usize,
-        end: usize,
-        per_frame: usize,
+        depth: Option<&DepthBatch>,
+        (first, end, per_frame): (usize, usize, usize),
     ) -> Result<()> {
         let max_load = self.config.max_load as f64;
         // Grow before the frame when the tables are too full to probe well
@@ -515,15 +580,16 @@ impl GpuVoxelMap {
         // Idempotent passes, rerun after growth until nothing overflows.
         let (block_counts, point_counts) = if self.config.discretize {
             // P̃ entries first: they list the frame's distinct ray ends ...
-            let points = self.run_growing(ctx, false, frame, |m| {
-                m.dispatch(
+            let points = self.run_growing(ctx, false, frame, |m| match depth {
+                Some(batch) => m.insert_from_depth(ctx, batch, origins),
+                None => m.dispatch(
                     ctx,
                     &m.kernels.insert_points,
                     &m.points,
                     ends,
                     origins,
                     insert_groups,
-                )
+                ),
             })?;
             // ... which are then cast once each.
             let unique = points[UNIQUE_ENDS];

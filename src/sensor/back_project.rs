@@ -153,9 +153,43 @@ impl BackProjector {
         no_return_is_free: bool,
         out: &mut kernel::Readback,
     ) -> Result<(wgpu::Buffer, usize)> {
+        let Some(batch) = self.upload(ctx, frames, no_return_is_free, out)? else {
+            return Ok((out.storage(ctx, "ray ends", 16)?.clone(), 0));
+        };
+        let mut enc = kernel::encoder(ctx, "back_project");
+        self.kernel.record(
+            ctx,
+            &mut enc,
+            &[
+                &batch.camera,
+                &batch.poses,
+                &batch.depth,
+                &batch.ends,
+                &batch.params,
+            ],
+            [
+                kernel::groups(batch.width, 8),
+                kernel::groups(batch.height, 8),
+                frames.len() as u32,
+            ],
+        );
+        ctx.queue.submit([enc.finish()]);
+        Ok((batch.ends, batch.len))
+    }
+
+    /// Checks `frames` and uploads them for a back-projection pass (this
+    /// one's, or one fused into the map's, `map_from_depth.wgsl`); `None` for
+    /// no frames. The ray-end buffer is `out`'s storage, not yet written.
+    pub fn upload(
+        &self,
+        ctx: &GpuContext,
+        frames: &[DepthImage],
+        no_return_is_free: bool,
+        out: &mut kernel::Readback,
+    ) -> Result<Option<DepthBatch>> {
         check_frames(frames)?;
         let Some(first) = frames.first() else {
-            return Ok((out.storage(ctx, "ray ends", 16)?.clone(), 0));
+            return Ok(None);
         };
         let k = first.intrinsics;
         let n = frames.len();
@@ -170,7 +204,7 @@ impl BackProjector {
             .collect();
         let poses = kernel::storage_from(ctx, "poses", &poses)?;
         let depth_buf = kernel::storage_from(ctx, "depth", &depth)?;
-        let points = out
+        let ends = out
             .storage(ctx, "ray ends", depth.len() as u64 * 16)?
             .clone();
         let params = kernel::uniform_from(
@@ -181,18 +215,34 @@ impl BackProjector {
                 _pad: [0; 3],
             },
         );
-        let mut enc = kernel::encoder(ctx, "back_project");
-        self.kernel.record(
-            ctx,
-            &mut enc,
-            &[&camera, &poses, &depth_buf, &points, &params],
-            [
-                kernel::groups(k.width, 8),
-                kernel::groups(k.height, 8),
-                n as u32,
-            ],
-        );
-        ctx.queue.submit([enc.finish()]);
-        Ok((points, depth.len()))
+        Ok(Some(DepthBatch {
+            camera,
+            poses,
+            depth: depth_buf,
+            params,
+            ends,
+            len: depth.len(),
+            width: k.width,
+            height: k.height,
+        }))
     }
+}
+
+/// Depth frames on the GPU, with what back-projecting them needs
+/// (bindings of back_project.wgsl and map_from_depth.wgsl).
+pub struct DepthBatch {
+    /// `Camera` uniform (intrinsics, frame count).
+    pub camera: wgpu::Buffer,
+    /// `world_from_camera` per frame.
+    pub poses: wgpu::Buffer,
+    /// Depth in metres, frame-major, row-major.
+    pub depth: wgpu::Buffer,
+    /// `BackProjectParams` uniform.
+    pub params: wgpu::Buffer,
+    /// Room for one ray end (`vec4`) per pixel.
+    pub ends: wgpu::Buffer,
+    /// Pixels in the batch.
+    pub len: usize,
+    pub width: u32,
+    pub height: u32,
 }
