@@ -1,14 +1,15 @@
 // depth → points → P̃ in one pass (map.discretize): insert_points
-// (voxel_hash.wgsl) for a depth frame, back-projecting each pixel and its left
-// neighbour in place (shared/ray_end.wgsl, the same function back_project.wgsl
-// runs, so the ends are bit-identical) instead of reading a ray-end image:
-// on llvmpipe the per-lane stores and loads of that image cost more than the
-// arithmetic. Only rays that reach the hash table (the first of a run of
-// pixels ending in the same voxel) write their end to `ray_ends`, where
+// (voxel_hash.wgsl) for a depth frame, back-projecting each pixel in place
+// (shared/ray_end.wgsl, the same function back_project.wgsl runs, so the ends
+// are bit-identical) instead of reading a ray-end image: on llvmpipe the
+// per-lane stores and loads of that image cost more than the arithmetic.
+// Each invocation walks COLUMN_RUN pixels down one image column; a pixel whose
+// end voxel and kind equal the pixel above it can change nothing and skips the
+// table. Only rays that reach the table write their end to `ray_ends`, where
 // accumulate_unique reads each voxel's representative (the lowest-index such
-// ray, which always reaches the table).
+// ray: the pixel above a skipped one has a lower index, so it always does).
 // CPU twin: back_project_cpu then CpuVoxelMap::integrate_frame.
-// One workgroup per 64 pixels of one image row; map.frame_origin is the
+// One workgroup per 64 columns × COLUMN_RUN rows; map.frame_origin is the
 // frame's index in the batch, map.first_ray its first pixel.
 
 @group(0) @binding(0) var<uniform> map: MapParams;
@@ -25,32 +26,38 @@
 @group(0) @binding(12) var<storage, read> depth_m: array<f32>;
 @group(0) @binding(13) var<uniform> bp: BackProjectParams;
 
+// Rows per invocation (keep in sync with COLUMN_RUN in src/map/voxel_map.rs).
+const COLUMN_RUN: u32 = 8u;
+
 @compute @workgroup_size(64, 1, 1)
 fn insert_from_depth(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let u = wg.x * 64u + lid.x;
-    let v = wg.y;
     if u >= camera.width {
         return;
     }
-    let i = map.first_ray + v * camera.width + u;
+    let v0 = wg.y * COLUMN_RUN;
+    let rows = min(COLUMN_RUN, camera.height - min(v0, camera.height));
     let pose = world_from_camera[map.frame_origin];
     let carve = bp.no_return_is_free != 0u;
-    let end = ray_end(camera, pose, u, v, depth_m[i], carve);
-    var qa: vec3<i32>;
-    var qb: vec3<i32>;
-    var key: vec2<u32>;
-    let kind = usable_end(end, &qa, &qb, &key);
-    if kind == 0u {
-        return;
-    }
-    if u > 0u {
-        // Same end voxel and kind as the left neighbour: nothing new to list or elect.
-        let prev = ray_end(camera, pose, u - 1u, v, depth_m[i - 1u], carve);
-        var qp: vec3<i32>;
-        if ray_kind(prev.w) == kind && to_fixed(prev.xyz, map, &qp) && all((qp >> vec3<u32>(4u)) == (qb >> vec3<u32>(4u))) {
-            return;
+    // End voxel and kind of the pixel above (kind 0: none yet).
+    var above_kind = 0u;
+    var above_voxel: vec3<i32>;
+    for (var r = 0u; r < rows; r++) {
+        let v = v0 + r;
+        let i = map.first_ray + v * camera.width + u;
+        let end = ray_end(camera, pose, u, v, depth_m[i], carve);
+        var qa: vec3<i32>;
+        var qb: vec3<i32>;
+        var key: vec2<u32>;
+        let kind = usable_end(end, &qa, &qb, &key);
+        let voxel = qb >> vec3<u32>(4u);
+        // Same end voxel and kind as the pixel above: nothing new to list or elect.
+        let repeat = kind == above_kind && all(voxel == above_voxel);
+        above_kind = kind;
+        above_voxel = voxel;
+        if kind != 0u && !repeat {
+            ray_ends[i] = end;
+            insert_end(i, kind, key);
         }
     }
-    ray_ends[i] = end;
-    insert_end(i, kind, key);
 }

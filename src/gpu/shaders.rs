@@ -33,8 +33,7 @@ pub static RAY_END: SharedSnippet = snippet!("ray_end.wgsl");
 pub static POINT_INSERT: SharedSnippet = snippet!("point_insert.wgsl");
 
 pub static DEPTH_RENDER: KernelSource = kernel!("depth_render.wgsl", [&TYPES, &CAMERA, &BVH]);
-pub static BACK_PROJECT: KernelSource =
-    kernel!("back_project.wgsl", [&TYPES, &CAMERA, &RAY_END]);
+pub static BACK_PROJECT: KernelSource = kernel!("back_project.wgsl", [&TYPES, &CAMERA, &RAY_END]);
 pub static OCCUPANCY_RAYCAST: KernelSource =
     kernel!("occupancy_raycast.wgsl", [&TYPES, &VOXEL, &DDA, &HASH]);
 pub static VOXEL_HASH: KernelSource =

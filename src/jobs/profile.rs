@@ -121,6 +121,12 @@ pub struct MapProfile {
     /// after all frames (`gpu_mirror_sync_ms`, not included).
     pub gpu_integrate_ms_per_frame: f64,
     pub gpu_integrate_mrays_per_s: f64,
+    /// The median frame (median over frames of each frame's median over
+    /// repeats; the statistic `peer_bench.py` reports for OctoMap), same work.
+    pub gpu_integrate_ms_median_frame: f64,
+    pub gpu_integrate_mrays_per_s_median_frame: f64,
+    pub cpu_twin_integrate_ms_median_frame: f64,
+    pub cpu_twin_integrate_mrays_per_s_median_frame: f64,
     /// Bringing the CPU mirror up to date once after all frames.
     pub gpu_mirror_sync_ms: f64,
     /// The same with the mirror synced after every frame (what `explore` does).
@@ -174,14 +180,17 @@ pub fn profile_map(
     };
     let mut cpu = CpuVoxelMap::new(config)?;
     let mut cpu_times = Vec::new();
+    let mut cpu_frames = vec![Vec::new(); depth.len()];
     for r in 0..repeats {
         if r > 0 {
             cpu = CpuVoxelMap::new(config)?;
         }
         let t = Instant::now();
-        for f in &depth {
+        for (f, times) in depth.iter().zip(&mut cpu_frames) {
+            let tf = Instant::now();
             let ends = back_project_cpu(std::slice::from_ref(f), true)?;
             cpu.integrate_frame(&ends, f.world_from_camera.w_axis.truncate())?;
+            times.push(tf.elapsed().as_secs_f64());
         }
         cpu_times.push(t.elapsed().as_secs_f64());
     }
@@ -190,14 +199,19 @@ pub fn profile_map(
     let mut gpu = GpuVoxelMap::new(ctx, config)?;
     gpu.warm_up(ctx, &depth[0])?;
     let (mut gpu_times, mut sync_times, mut synced_times) = (Vec::new(), Vec::new(), Vec::new());
+    let mut gpu_frames = vec![Vec::new(); depth.len()];
     // Alternating the two modes spreads machine noise over both.
     for _ in 0..repeats {
         for each_frame in [false, true] {
             gpu.reset(ctx)?;
             gpu.sync_each_frame = each_frame;
             let t = Instant::now();
-            for f in &depth {
+            for (f, times) in depth.iter().zip(&mut gpu_frames) {
+                let tf = Instant::now();
                 gpu.integrate_frames(ctx, std::slice::from_ref(f), true)?;
+                if !each_frame {
+                    times.push(tf.elapsed().as_secs_f64());
+                }
             }
             let integrated = t.elapsed().as_secs_f64();
             gpu.sync_mirror(ctx)?;
@@ -211,6 +225,8 @@ pub fn profile_map(
     }
     let gpu_s = median(gpu_times);
     let synced_s = median(synced_times);
+    let gpu_frame_s = median_of_frame_medians(gpu_frames);
+    let cpu_frame_s = median_of_frame_medians(cpu_frames);
     // GPU back-projection rounds differently from the CPU's, so compare on
     // identical ray ends for the exactness check.
     // The check map syncs its mirror once, at the end, as the timed runs did.
@@ -263,6 +279,10 @@ pub fn profile_map(
         integrate_repeats: repeats,
         gpu_integrate_ms_per_frame: 1e3 * gpu_s / n,
         gpu_integrate_mrays_per_s: rays as f64 * n / gpu_s / 1e6,
+        gpu_integrate_ms_median_frame: 1e3 * gpu_frame_s,
+        gpu_integrate_mrays_per_s_median_frame: rays as f64 / gpu_frame_s / 1e6,
+        cpu_twin_integrate_ms_median_frame: 1e3 * cpu_frame_s,
+        cpu_twin_integrate_mrays_per_s_median_frame: rays as f64 / cpu_frame_s / 1e6,
         gpu_mirror_sync_ms: 1e3 * median(sync_times),
         gpu_integrate_synced_ms_per_frame: 1e3 * synced_s / n,
         gpu_integrate_synced_mrays_per_s: rays as f64 * n / synced_s / 1e6,
@@ -283,4 +303,19 @@ pub fn profile_map(
             / ((free + occ) as f64 / 1e6),
         twins_agree,
     })
+}
+
+/// Median over frames of each frame's median time over repeats (the middle
+/// two averaged for an even count, like numpy's median).
+fn median_of_frame_medians(per_frame: Vec<Vec<f64>>) -> f64 {
+    let mid = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        }
+    };
+    mid(per_frame.into_iter().map(mid).collect())
 }

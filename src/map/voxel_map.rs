@@ -35,6 +35,9 @@ const WINDOW_BLOCKS: u64 = 64;
 /// Bytes of that window (one slot word per block).
 const WINDOW_BYTES: u64 = WINDOW_BLOCKS * WINDOW_BLOCKS * WINDOW_BLOCKS * 4;
 
+/// Image rows each map_from_depth.wgsl invocation walks (`COLUMN_RUN` there).
+const COLUMN_RUN: u32 = 8;
+
 /// Memory and work counters of the GPU map.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct MapStats {
@@ -501,7 +504,11 @@ impl GpuVoxelMap {
                 &batch.depth,
                 &batch.params,
             ],
-            [batch.width.div_ceil(64), batch.height, 1],
+            [
+                batch.width.div_ceil(64),
+                batch.height.div_ceil(COLUMN_RUN),
+                1,
+            ],
         );
         ctx.queue.submit([enc.finish()]);
     }
