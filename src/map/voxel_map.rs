@@ -36,7 +36,7 @@ const WINDOW_BLOCKS: u64 = 64;
 const WINDOW_BYTES: u64 = WINDOW_BLOCKS * WINDOW_BLOCKS * WINDOW_BLOCKS * 4;
 
 /// Image rows each map_from_depth.wgsl invocation walks (`COLUMN_RUN` there).
-const COLUMN_RUN: u32 = 8;
+const COLUMN_RUN: u32 = 16;
 
 /// Memory and work counters of the GPU map.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
