@@ -10,13 +10,19 @@ const FREE_END_BIT: u32 = 0x80000000u;
 // A usable ray end's kind (1 hit, 2 free), fixed-point origin and end, and
 // end-voxel key; 0 to skip it (unusable, or out of range: counted).
 fn usable_end(end: vec4<f32>, qa: ptr<function, vec3<i32>>, qb: ptr<function, vec3<i32>>, key: ptr<function, vec2<u32>>) -> u32 {
+    let origin_ok = to_fixed(origins[map.frame_origin].xyz, map, qa);
+    return usable_end_from(end, origin_ok, *qa, qb, key);
+}
+
+// usable_end with the sensor origin's fixed-point coordinates qa computed by
+// the caller (origin_ok false: the origin is out of range).
+fn usable_end_from(end: vec4<f32>, origin_ok: bool, qa: vec3<i32>, qb: ptr<function, vec3<i32>>, key: ptr<function, vec2<u32>>) -> u32 {
     let kind = ray_kind(end.w);
     if kind == 0u {
         return 0u;
     }
-    let origin = origins[map.frame_origin].xyz;
-    if !to_fixed(origin, map, qa) || !to_fixed(end.xyz, map, qb)
-        || any(vec3<u32>(abs(*qb - *qa)) > vec3<u32>(map.max_ray_fixed))
+    if !origin_ok || !to_fixed(end.xyz, map, qb)
+        || any(vec3<u32>(abs(*qb - qa)) > vec3<u32>(map.max_ray_fixed))
         || !pack_key(*qb >> vec3<u32>(4u), key) {
         atomicAdd(&counters[3], 1u);
         return 0u;
