@@ -10,6 +10,7 @@ use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
 use scage::sensor::back_project::{BackProjector, back_project_cpu};
 use scage::sensor::camera::{Intrinsics, Pose};
+use scage::sensor::depth::DepthImage;
 use scage::sensor::depth_cpu::render_depth_cpu;
 
 /// Ray ends of a few rendered frames of `scene` (from its start poses, turning).
@@ -29,6 +30,30 @@ pub fn frames_of(scene: &Scene, n: usize, k: &Intrinsics) -> (Vec<Vec4>, Vec<Vec
     let frames = render_depth_cpu(&bvh, k, &poses).unwrap();
     let ends = back_project_cpu(&frames, true).unwrap();
     (ends, poses.iter().map(|m| m.w_axis.truncate()).collect())
+}
+
+/// Depth frames of `proc:default` rendered (CPU twin) from each of its start poses.
+fn start_pose_frames(k: &Intrinsics) -> (Vec<DepthImage>, Vec<Vec3>) {
+    let scene = Scene::load("proc:default", &Default::default()).unwrap();
+    let bvh = FlatBvh::build(&scene.mesh).unwrap();
+    let poses: Vec<_> = scene
+        .start_poses
+        .iter()
+        .map(|p| p.world_from_camera())
+        .collect();
+    let frames = render_depth_cpu(&bvh, k, &poses).unwrap();
+    (frames, poses.iter().map(|m| m.w_axis.truncate()).collect())
+}
+
+/// Default map settings with tiny initial tables, which force several
+/// rehashes and reruns.
+fn growing_config(discretize: bool) -> MapConfig {
+    MapConfig {
+        initial_blocks: 16,
+        initial_points: 16,
+        discretize,
+        ..Default::default()
+    }
 }
 
 fn cpu_map(config: MapConfig, ends: &[Vec4], origins: &[Vec3]) -> CpuVoxelMap {
@@ -67,13 +92,7 @@ fn gpu_map_equals_cpu_twin_exactly_including_growth() {
     let k = Intrinsics::from_fov(64, 48, 77.32f32.to_radians(), 5.0);
     let (ends, origins) = frames_of(&scene, 4, &k);
     for discretize in [true, false] {
-        // Tiny initial tables force several rehashes and reruns.
-        let config = MapConfig {
-            initial_blocks: 16,
-            initial_points: 16,
-            discretize,
-            ..Default::default()
-        };
+        let config = growing_config(discretize);
         let mut gpu = GpuVoxelMap::new(&ctx, config).unwrap();
         gpu.integrate_ray_ends(&ctx, &ends, &origins).unwrap();
         let stats = gpu.stats();
@@ -103,13 +122,9 @@ fn a_mirror_synced_only_on_request_ends_up_equal_to_the_cpu_twin() {
     let (ends, origins) = frames_of(&scene, 4, &k);
     let per = ends.len() / origins.len();
     for discretize in [true, false] {
-        // Tiny tables grow (and sync first) in the middle of frames too.
-        let config = MapConfig {
-            initial_blocks: 16,
-            initial_points: 16,
-            discretize,
-            ..Default::default()
-        };
+        // Tables grow in the middle of frames too (the point store is synced
+        // first, pending block slots are renumbered).
+        let config = growing_config(discretize);
         let mut gpu = GpuVoxelMap::new(&ctx, config).unwrap();
         gpu.sync_each_frame = false;
         // Two frames, a sync, two more frames (entries seen in both halves
@@ -152,26 +167,14 @@ fn back_projecting_inside_the_insert_pass_equals_back_projecting_first() {
     // ends must give the identical map, also for unusable depth values, rows
     // that are not a multiple of 64 pixels, and tables that grow.
     let ctx = common::gpu();
-    let scene = Scene::load("proc:default", &Default::default()).unwrap();
     let k = Intrinsics::from_fov(70, 30, 77.32f32.to_radians(), 5.0);
-    let bvh = FlatBvh::build(&scene.mesh).unwrap();
-    let poses: Vec<_> = scene
-        .start_poses
-        .iter()
-        .map(|p| p.world_from_camera())
-        .collect();
-    let mut frames = render_depth_cpu(&bvh, &k, &poses).unwrap();
+    let (mut frames, origins) = start_pose_frames(&k);
     for (j, d) in frames[0].depth_m.iter_mut().enumerate().step_by(7) {
         *d = [f32::NAN, -1.0, 9.0, f32::INFINITY, 0.0][j % 5];
     }
-    let origins: Vec<Vec3> = poses.iter().map(|m| m.w_axis.truncate()).collect();
     let bp = BackProjector::new(&ctx).unwrap();
     for carve in [true, false] {
-        let config = MapConfig {
-            initial_blocks: 16,
-            initial_points: 16,
-            ..Default::default()
-        };
+        let config = growing_config(true);
         assert!(config.discretize);
         let mut fused = GpuVoxelMap::new(&ctx, config).unwrap();
         fused.integrate_frames(&ctx, &frames, carve).unwrap();
@@ -243,21 +246,13 @@ fn rays_longer_than_the_listed_blocks_match_the_cpu_twin() {
 #[test]
 fn gpu_frame_integration_matches_cpu_on_rendered_depth() {
     let ctx = common::gpu();
-    let scene = Scene::load("proc:default", &Default::default()).unwrap();
     let k = Intrinsics::from_fov(48, 48, 77.32f32.to_radians(), 5.0);
-    let bvh = FlatBvh::build(&scene.mesh).unwrap();
-    let poses: Vec<_> = scene
-        .start_poses
-        .iter()
-        .map(|p| p.world_from_camera())
-        .collect();
-    let frames = render_depth_cpu(&bvh, &k, &poses).unwrap();
+    let (frames, origins) = start_pose_frames(&k);
     let mut gpu = GpuVoxelMap::new(&ctx, MapConfig::default()).unwrap();
     // integrate_frames back-projects on the GPU; compare with the same on the CPU
     // within one voxel boundary's worth of disagreement (float rounding of points).
     gpu.integrate_frames(&ctx, &frames, true).unwrap();
     let ends = back_project_cpu(&frames, true).unwrap();
-    let origins: Vec<Vec3> = poses.iter().map(|m| m.w_axis.truncate()).collect();
     let cpu = cpu_map(MapConfig::default(), &ends, &origins);
     let (g, c) = (gpu.mirror.observed_voxels(), cpu.observed_voxels());
     let gs: std::collections::HashMap<_, _> = g.into_iter().collect();

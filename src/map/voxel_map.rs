@@ -114,25 +114,6 @@ const BLOCK_BINDINGS: [Access; 10] = [
     Access::ReadWrite,
 ];
 
-/// Bindings of map_from_depth.wgsl: the point-store kernels' (ray ends
-/// written), then the depth batch's camera, poses, depth and options.
-const FROM_DEPTH_BINDINGS: [Access; 14] = [
-    Access::Uniform,
-    Access::ReadWrite,
-    Access::Read,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::Uniform,
-    Access::Read,
-    Access::Read,
-    Access::Uniform,
-];
-
 /// Bindings of the point-store kernels (voxel_hash.wgsl).
 const POINT_BINDINGS: [Access; 10] = [
     Access::Uniform,
@@ -146,6 +127,21 @@ const POINT_BINDINGS: [Access; 10] = [
     Access::ReadWrite,
     Access::ReadWrite,
 ];
+
+/// Bindings of map_from_depth.wgsl: the point-store kernels' (with the ray
+/// ends written), then the depth batch's camera, poses, depth and options.
+const FROM_DEPTH_BINDINGS: [Access; 14] = {
+    let mut b = [Access::Uniform; 14];
+    let mut i = 0;
+    while i < POINT_BINDINGS.len() {
+        b[i] = POINT_BINDINGS[i];
+        i += 1;
+    }
+    b[1] = Access::ReadWrite;
+    b[11] = Access::Read;
+    b[12] = Access::Read;
+    b
+};
 
 impl GpuVoxelMap {
     pub fn new(ctx: &GpuContext, config: MapConfig) -> Result<Self> {
