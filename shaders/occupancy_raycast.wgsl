@@ -10,9 +10,7 @@
 // same walk from the sensor to the centre of each distinct end voxel listed
 // by insert_points (voxel_hash.wgsl), OctoMap's "discretize" mode: rays
 // ending in the same voxel are cast once.
-// apply_frame (one workgroup per touched block): one OctoMap-style log-odds
-// update per voxel per frame: a voxel that ended any ray gets the hit update
-// ("occupied wins"), otherwise a passed voxel gets the miss update; clamped.
+// The log-odds update that follows is occupancy_update.wgsl.
 
 @group(0) @binding(0) var<uniform> map: MapParams;
 @group(0) @binding(1) var<storage, read> ray_ends: array<vec4<f32>>;
@@ -210,30 +208,4 @@ fn traverse_unique(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocati
         return;
     }
     walk(qa, qb, kind);
-}
-
-@compute @workgroup_size(64, 1, 1)
-fn apply_frame(
-    @builtin(workgroup_id) wg: vec3<u32>,
-    @builtin(num_workgroups) groups: vec3<u32>,
-    @builtin(local_invocation_id) local: vec3<u32>,
-) {
-    // local_invocation_id.x, not local_invocation_index: llvmpipe derives the
-    // index from all three id components (integer divisions per SIMD lane).
-    let lane = local.x;
-    let t = wg.x + wg.y * groups.x;
-    if t >= atomicLoad(&counters[1]) {
-        return;
-    }
-    let base = touched[t] * VOXELS_PER_BLOCK;
-    for (var k = lane; k < VOXELS_PER_BLOCK; k += 64u) {
-        let word = atomicLoad(&voxels[base + k]);
-        if (word & (VOXEL_FRAME_MISS | VOXEL_FRAME_HIT)) == 0u {
-            continue;
-        }
-        var l = select(0, voxel_logodds(word), (word & VOXEL_OBSERVED) != 0u);
-        l += select(map.l_miss, map.l_hit, (word & VOXEL_FRAME_HIT) != 0u);
-        l = clamp(l, map.l_min, map.l_max);
-        atomicStore(&voxels[base + k], (bitcast<u32>(l) & 0xffffu) | VOXEL_OBSERVED);
-    }
 }

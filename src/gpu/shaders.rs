@@ -36,6 +36,7 @@ pub static DEPTH_RENDER: KernelSource = kernel!("depth_render.wgsl", [&TYPES, &C
 pub static BACK_PROJECT: KernelSource = kernel!("back_project.wgsl", [&TYPES, &CAMERA, &RAY_END]);
 pub static OCCUPANCY_RAYCAST: KernelSource =
     kernel!("occupancy_raycast.wgsl", [&TYPES, &VOXEL, &DDA, &HASH]);
+pub static OCCUPANCY_UPDATE: KernelSource = kernel!("occupancy_update.wgsl", [&TYPES, &VOXEL]);
 pub static VOXEL_HASH: KernelSource =
     kernel!("voxel_hash.wgsl", [&TYPES, &VOXEL, &HASH, &POINT_INSERT]);
 pub static MAP_FROM_DEPTH: KernelSource = kernel!(
@@ -64,6 +65,7 @@ pub static ALL_KERNELS: &[&KernelSource] = &[
     &DEPTH_RENDER,
     &BACK_PROJECT,
     &OCCUPANCY_RAYCAST,
+    &OCCUPANCY_UPDATE,
     &VOXEL_HASH,
     &MAP_FROM_DEPTH,
     &MAP_REHASH,

@@ -158,7 +158,7 @@ impl GpuVoxelMap {
                 "traverse_unique",
                 &BLOCK_BINDINGS,
             )?,
-            apply: k(&shaders::OCCUPANCY_RAYCAST, "apply_frame", &BLOCK_BINDINGS)?,
+            apply: k(&shaders::OCCUPANCY_UPDATE, "apply_frame", &BLOCK_BINDINGS)?,
             insert_points: k(&shaders::VOXEL_HASH, "insert_points", &POINT_BINDINGS)?,
             insert_from_depth: k(
                 &shaders::MAP_FROM_DEPTH,
