@@ -167,7 +167,7 @@ fn back_projecting_inside_the_insert_pass_equals_back_projecting_first() {
     // ends must give the identical map, also for unusable depth values, rows
     // that are not a multiple of 64 pixels, and tables that grow.
     let ctx = common::gpu();
-    let k = Intrinsics::from_fov(70, 30, 77.32f32.to_radians(), 5.0);
+    let k = Intrinsics::from_fov(71, 30, 77.32f32.to_radians(), 5.0);
     let (mut frames, origins) = start_pose_frames(&k);
     for (j, d) in frames[0].depth_m.iter_mut().enumerate().step_by(7) {
         *d = [f32::NAN, -1.0, 9.0, f32::INFINITY, 0.0][j % 5];
