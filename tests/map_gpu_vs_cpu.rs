@@ -165,7 +165,8 @@ fn back_projecting_inside_the_insert_pass_equals_back_projecting_first() {
     // integrate_frames (discretize) back-projects in map_from_depth.wgsl; the
     // same frames back-projected by back_project.wgsl and integrated as ray
     // ends must give the identical map, also for unusable depth values, rows
-    // that are not a multiple of 64 pixels, and tables that grow.
+    // that are not a multiple of 64 pixels, and tables that grow. (Without
+    // discretize, integrate_frames runs back_project.wgsl itself: same check.)
     let ctx = common::gpu();
     let k = Intrinsics::from_fov(71, 30, 77.32f32.to_radians(), 5.0);
     let (mut frames, origins) = start_pose_frames(&k);
@@ -173,9 +174,8 @@ fn back_projecting_inside_the_insert_pass_equals_back_projecting_first() {
         *d = [f32::NAN, -1.0, 9.0, f32::INFINITY, 0.0][j % 5];
     }
     let bp = BackProjector::new(&ctx).unwrap();
-    for carve in [true, false] {
-        let config = growing_config(true);
-        assert!(config.discretize);
+    for (carve, discretize) in [(true, true), (false, true), (true, false)] {
+        let config = growing_config(discretize);
         let mut fused = GpuVoxelMap::new(&ctx, config).unwrap();
         fused.integrate_frames(&ctx, &frames, carve).unwrap();
         let ends = bp.run(&ctx, &frames, carve).unwrap();
