@@ -5,18 +5,20 @@
 // per-lane stores and loads of that image cost more than the arithmetic.
 // Each invocation walks COLUMN_RUN pixels down one image column; a pixel whose
 // end voxel and kind equal the pixel above it can change nothing and skips the
-// table. Only rays that reach the table write their end to `ray_ends`, where
-// accumulate_unique reads each voxel's representative (the lowest-index such
-// ray: the pixel above a skipped one has a lower index, so it always does).
+// table (the pixel above it has a lower index, so each voxel's lowest-index
+// ray, its representative, always reaches the table).
+// accumulate_from_depth is accumulate_unique (voxel_hash.wgsl) with the
+// representative's ray end back-projected again from its pixel.
 // CPU twin: back_project_cpu then CpuVoxelMap::integrate_frame.
 // One workgroup per 64 columns × COLUMN_RUN rows; map.frame_origin is the
 // frame's index in the batch, map.first_ray its first pixel.
 
 @group(0) @binding(0) var<uniform> map: MapParams;
-@group(0) @binding(1) var<storage, read_write> ray_ends: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> origins: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> table_keys: array<atomic<u32>>;
 @group(0) @binding(4) var<storage, read_write> point_data: array<atomic<u32>>;
+@group(0) @binding(5) var<storage, read_write> stamps: array<atomic<u32>>;
+@group(0) @binding(6) var<storage, read_write> touched: array<u32>;
 @group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>>;
 @group(0) @binding(8) var<storage, read_write> end_stamps: array<atomic<u32>>;
 @group(0) @binding(9) var<storage, read_write> unique_ends: array<vec4<u32>>;
@@ -61,8 +63,21 @@ fn insert_from_depth(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invoca
         above_kind = kind;
         above_voxel = voxel;
         if kind != 0u && !repeat {
-            ray_ends[i] = end;
             insert_end(i, kind, key);
         }
     }
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn accumulate_from_depth(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
+    var slot: u32;
+    let i = representative((wg.x + wg.y * groups.x) * 64u + lid.x, &slot);
+    if i == NOT_FOUND {
+        return;
+    }
+    let pixel = i - map.first_ray;
+    let u = pixel % camera.width;
+    let v = pixel / camera.width;
+    let end = ray_end(camera, world_from_camera[map.frame_origin], u, v, depth_m[i], bp.no_return_is_free != 0u);
+    add_representative(slot, end.xyz);
 }

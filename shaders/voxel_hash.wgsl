@@ -99,47 +99,11 @@ fn accumulate_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invoca
     add_return(slot, qa, qb);
 }
 
-// Adds one return (fixed-point origin qa, end qb) to entry `slot` and lists the entry for the next mirror sync.
-fn add_return(slot: u32, qa: vec3<i32>, qb: vec3<i32>) {
-    let corner = (qb >> vec3<u32>(4u)) * FIXED_PER_VOXEL;
-    let offset = vec3<u32>(qb - corner);
-    let origin = bitcast<vec3<u32>>(qa - corner);
-    let base = slot * POINT_WORDS;
-    atomicAdd(&point_data[base + 0u], offset.x);
-    atomicAdd(&point_data[base + 1u], offset.y);
-    atomicAdd(&point_data[base + 2u], offset.z);
-    atomicAdd(&point_data[base + 3u], 1u);
-    atomicAdd(&point_data[base + 4u], origin.x);
-    atomicAdd(&point_data[base + 5u], origin.y);
-    atomicAdd(&point_data[base + 6u], origin.z);
-    // Listed once between two mirror syncs (stamps hold the last frame that added to the slot).
-    if atomicLoad(&stamps[slot]) < map.sync_frame {
-        if atomicMax(&stamps[slot], map.frame_id) < map.sync_frame {
-            touched[atomicAdd(&counters[1], 1u)] = slot;
-        }
-    }
-}
-
 @compute @workgroup_size(64, 1, 1)
 fn accumulate_unique(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
-    let t = (wg.x + wg.y * groups.x) * 64u + lid.x;
-    if t >= atomicLoad(&counters[4]) {
-        return;
+    var slot: u32;
+    let i = representative((wg.x + wg.y * groups.x) * 64u + lid.x, &slot);
+    if i != NOT_FOUND {
+        add_representative(slot, ray_ends[i].xyz);
     }
-    let entry = unique_ends[t];
-    if (entry.y & FREE_END_BIT) != 0u {
-        return;
-    }
-    let slot = entry.z;
-    let base = slot * POINT_WORDS;
-    let i = ~atomicLoad(&point_data[base + 7u]);
-    atomicStore(&point_data[base + 7u], 0u);
-    let origin = origins[map.frame_origin].xyz;
-    var qa: vec3<i32>;
-    var qb: vec3<i32>;
-    if !to_fixed(origin, map, &qa) || !to_fixed(ray_ends[i].xyz, map, &qb) {
-        atomicAdd(&counters[2], 1u);
-        return;
-    }
-    add_return(slot, qa, qb);
 }

@@ -1,8 +1,11 @@
 // P̃ entry creation for one ray end, shared by insert_points (voxel_hash.wgsl,
 // ray ends from a buffer) and insert_from_depth (map_from_depth.wgsl, ray
 // ends computed from depth in place). CPU twin: CpuVoxelMap::integrate_frame.
+// Also the per-frame accumulation of each distinct hit end's representative
+// return (accumulate_unique, accumulate_from_depth).
 // Needs: types.wgsl, voxel.wgsl, hash.wgsl, and the bindings `map`, `origins`,
-// `table_keys`, `point_data`, `counters`, `end_stamps`, `unique_ends` of voxel_hash.wgsl.
+// `table_keys`, `point_data`, `stamps`, `touched`, `counters`, `end_stamps`,
+// `unique_ends` of voxel_hash.wgsl.
 
 const POINT_WORDS: u32 = 8u;
 const FREE_END_BIT: u32 = 0x80000000u;
@@ -59,4 +62,53 @@ fn insert_end(i: u32, kind: u32, key: vec2<u32>) {
             unique_ends[atomicAdd(&counters[4], 1u)] = vec4<u32>(key.x, key.y | select(0u, FREE_END_BIT, kind == 2u), slot, 0u);
         }
     }
+}
+
+// Adds one return (fixed-point origin qa, end qb) to entry `slot` and lists the entry for the next mirror sync.
+fn add_return(slot: u32, qa: vec3<i32>, qb: vec3<i32>) {
+    let corner = (qb >> vec3<u32>(4u)) * FIXED_PER_VOXEL;
+    let offset = vec3<u32>(qb - corner);
+    let origin = bitcast<vec3<u32>>(qa - corner);
+    let base = slot * POINT_WORDS;
+    atomicAdd(&point_data[base + 0u], offset.x);
+    atomicAdd(&point_data[base + 1u], offset.y);
+    atomicAdd(&point_data[base + 2u], offset.z);
+    atomicAdd(&point_data[base + 3u], 1u);
+    atomicAdd(&point_data[base + 4u], origin.x);
+    atomicAdd(&point_data[base + 5u], origin.y);
+    atomicAdd(&point_data[base + 6u], origin.z);
+    // Listed once between two mirror syncs (stamps hold the last frame that added to the slot).
+    if atomicLoad(&stamps[slot]) < map.sync_frame {
+        if atomicMax(&stamps[slot], map.frame_id) < map.sync_frame {
+            touched[atomicAdd(&counters[1], 1u)] = slot;
+        }
+    }
+}
+
+// The representative ray (lowest index) of the frame's distinct end t, its
+// election reset; NOT_FOUND for a free-space end or t past the list.
+fn representative(t: u32, slot: ptr<function, u32>) -> u32 {
+    if t >= atomicLoad(&counters[4]) {
+        return NOT_FOUND;
+    }
+    let entry = unique_ends[t];
+    if (entry.y & FREE_END_BIT) != 0u {
+        return NOT_FOUND;
+    }
+    *slot = entry.z;
+    let rep = &point_data[entry.z * POINT_WORDS + 7u];
+    let i = ~atomicLoad(rep);
+    atomicStore(rep, 0u);
+    return i;
+}
+
+// Adds the representative return ending at `end` (world, metres) to entry `slot`.
+fn add_representative(slot: u32, end: vec3<f32>) {
+    var qa: vec3<i32>;
+    var qb: vec3<i32>;
+    if !to_fixed(origins[map.frame_origin].xyz, map, &qa) || !to_fixed(end, map, &qb) {
+        atomicAdd(&counters[2], 1u);
+        return;
+    }
+    add_return(slot, qa, qb);
 }

@@ -59,6 +59,7 @@ struct MapKernels {
     apply: Kernel,
     insert_points: Kernel,
     insert_from_depth: Kernel,
+    accumulate_from_depth: Kernel,
     accumulate_points: Kernel,
     accumulate_unique: Kernel,
     rehash: Kernel,
@@ -128,8 +129,8 @@ const POINT_BINDINGS: [Access; 10] = [
     Access::ReadWrite,
 ];
 
-/// Bindings of map_from_depth.wgsl: the point-store kernels' (with the ray
-/// ends written), then the depth batch's camera, poses, depth and options.
+/// Bindings of map_from_depth.wgsl: the point-store kernels', then the depth
+/// batch's camera, poses, depth and options.
 const FROM_DEPTH_BINDINGS: [Access; 14] = {
     let mut b = [Access::Uniform; 14];
     let mut i = 0;
@@ -137,7 +138,6 @@ const FROM_DEPTH_BINDINGS: [Access; 14] = {
         b[i] = POINT_BINDINGS[i];
         i += 1;
     }
-    b[1] = Access::ReadWrite;
     b[11] = Access::Read;
     b[12] = Access::Read;
     b
@@ -163,6 +163,11 @@ impl GpuVoxelMap {
             insert_from_depth: k(
                 &shaders::MAP_FROM_DEPTH,
                 "insert_from_depth",
+                &FROM_DEPTH_BINDINGS,
+            )?,
+            accumulate_from_depth: k(
+                &shaders::MAP_FROM_DEPTH,
+                "accumulate_from_depth",
                 &FROM_DEPTH_BINDINGS,
             )?,
             accumulate_points: k(&shaders::VOXEL_HASH, "accumulate_points", &POINT_BINDINGS)?,
@@ -377,9 +382,9 @@ impl GpuVoxelMap {
         self.integrate_ends_buffer(ctx, &buf, ends.len(), origins, None)
     }
 
-    /// Integrates `n` ray ends in `ends`, frame by frame; with `depth`, the
-    /// insert pass back-projects them from the depth batch itself and `ends`
-    /// only receives those it needs later.
+    /// Integrates `n` ray ends in `ends`, frame by frame; with `depth`
+    /// (discretized mode), the kernels back-project them from the depth batch
+    /// themselves and `ends` is not used.
     fn integrate_ends_buffer(
         &mut self,
         ctx: &GpuContext,
@@ -477,11 +482,19 @@ impl GpuVoxelMap {
         ctx.queue.submit([enc.finish()]);
     }
 
-    /// Records and submits map_from_depth.wgsl over the current frame of `batch`.
-    fn insert_from_depth(&self, ctx: &GpuContext, batch: &DepthBatch, origins: &wgpu::Buffer) {
-        let mut enc = kernel::encoder(ctx, "insert_from_depth");
+    /// Records and submits a map_from_depth.wgsl kernel over `groups` for the
+    /// current frame of `batch`.
+    fn dispatch_from_depth(
+        &self,
+        ctx: &GpuContext,
+        kernel: &Kernel,
+        batch: &DepthBatch,
+        origins: &wgpu::Buffer,
+        groups: [u32; 3],
+    ) {
+        let mut enc = kernel::encoder(ctx, kernel.name);
         let t = &self.points;
-        self.kernels.insert_from_depth.record(
+        kernel.record(
             ctx,
             &mut enc,
             &[
@@ -500,11 +513,7 @@ impl GpuVoxelMap {
                 &batch.depth,
                 &batch.params,
             ],
-            [
-                batch.width.div_ceil(64),
-                batch.height.div_ceil(COLUMN_RUN),
-                1,
-            ],
+            groups,
         );
         ctx.queue.submit([enc.finish()]);
     }
@@ -584,7 +593,17 @@ impl GpuVoxelMap {
         let (block_counts, point_counts) = if self.config.discretize {
             // P̃ entries first: they list the frame's distinct ray ends ...
             let points = self.run_growing(ctx, false, frame, |m| match depth {
-                Some(batch) => m.insert_from_depth(ctx, batch, origins),
+                Some(batch) => m.dispatch_from_depth(
+                    ctx,
+                    &m.kernels.insert_from_depth,
+                    batch,
+                    origins,
+                    [
+                        batch.width.div_ceil(64),
+                        batch.height.div_ceil(COLUMN_RUN),
+                        1,
+                    ],
+                ),
                 None => m.dispatch(
                     ctx,
                     &m.kernels.insert_points,
@@ -655,14 +674,24 @@ impl GpuVoxelMap {
         );
         if self.config.discretize {
             let groups = hash_table::grid_2d(point_counts[UNIQUE_ENDS].div_ceil(64));
-            self.dispatch(
-                ctx,
-                &self.kernels.accumulate_unique,
-                &self.points,
-                ends,
-                origins,
-                groups,
-            );
+            match depth {
+                // The representatives' ends are back-projected again from depth.
+                Some(batch) => self.dispatch_from_depth(
+                    ctx,
+                    &self.kernels.accumulate_from_depth,
+                    batch,
+                    origins,
+                    groups,
+                ),
+                None => self.dispatch(
+                    ctx,
+                    &self.kernels.accumulate_unique,
+                    &self.points,
+                    ends,
+                    origins,
+                    groups,
+                ),
+            }
         } else {
             self.dispatch(
                 ctx,
