@@ -13,15 +13,8 @@
 // One workgroup per 64 columns × COLUMN_RUN rows; map.frame_origin is the
 // frame's index in the batch, map.first_ray its first pixel.
 
-@group(0) @binding(0) var<uniform> map: MapParams;
-@group(0) @binding(2) var<storage, read> origins: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read_write> table_keys: array<atomic<u32>>;
-@group(0) @binding(4) var<storage, read_write> point_data: array<atomic<u32>>;
-@group(0) @binding(5) var<storage, read_write> stamps: array<atomic<u32>>;
-@group(0) @binding(6) var<storage, read_write> touched: array<u32>;
-@group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>>;
-@group(0) @binding(8) var<storage, read_write> end_stamps: array<atomic<u32>>;
-@group(0) @binding(9) var<storage, read_write> unique_ends: array<vec4<u32>>;
+// Bindings 0 and 2-9 (map parameters, origins, the point table) are
+// declared in shared/point_insert.wgsl.
 @group(0) @binding(10) var<uniform> camera: Camera;
 @group(0) @binding(11) var<storage, read> world_from_camera: array<mat4x4<f32>>;
 // [frame][row v][column u], metres

@@ -20,23 +20,9 @@
 // accumulate_unique (discretize): adds each voxel's representative return,
 //   one thread per distinct hit end, and resets the election.
 
-@group(0) @binding(0) var<uniform> map: MapParams;
+// Bindings 0 and 2-9 (map parameters, origins, the point table) are
+// declared in shared/point_insert.wgsl.
 @group(0) @binding(1) var<storage, read> ray_ends: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read> origins: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read_write> table_keys: array<atomic<u32>>;
-// POINT_WORDS words per slot: offset sums x, y, z; count; origin sums x, y, z (i32 as u32);
-// this frame's representative ray (bitwise-not of its index; 0 = none).
-@group(0) @binding(4) var<storage, read_write> point_data: array<atomic<u32>>;
-// Per slot, the last frame a return was added to it.
-@group(0) @binding(5) var<storage, read_write> stamps: array<atomic<u32>>;
-// Slots returns were added to since the last mirror sync (each once).
-@group(0) @binding(6) var<storage, read_write> touched: array<u32>;
-// [0] used slots, [1] slots in `touched` (reset at each mirror sync), [2] overflows, [3] rays out of range, [4] distinct ray ends
-@group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>>;
-// Per slot, the last frame it was listed as a hit end / a free end.
-@group(0) @binding(8) var<storage, read_write> end_stamps: array<atomic<u32>>;
-// Distinct ray ends: key words (bit 31 of the second set for a free end), slot, unused.
-@group(0) @binding(9) var<storage, read_write> unique_ends: array<vec4<u32>>;
 
 // The hit ray's fixed-point end and origin, or false to skip it.
 fn hit_ray(i: u32, qa: ptr<function, vec3<i32>>, qb: ptr<function, vec3<i32>>, key: ptr<function, vec2<u32>>) -> bool {

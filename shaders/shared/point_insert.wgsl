@@ -3,9 +3,26 @@
 // ends computed from depth in place). CPU twin: CpuVoxelMap::integrate_frame.
 // Also the per-frame accumulation of each distinct hit end's representative
 // return (accumulate_unique, accumulate_from_depth).
-// Needs: types.wgsl, voxel.wgsl, hash.wgsl, and the bindings `map`, `origins`,
-// `table_keys`, `point_data`, `stamps`, `touched`, `counters`, `end_stamps`,
-// `unique_ends` of voxel_hash.wgsl.
+// Declares the point-table kernels' bindings 0 and 2-9 (the layout of
+// POINT_BINDINGS in src/map/voxel_map.rs); the kernels add their inputs.
+// Needs: types.wgsl, voxel.wgsl, hash.wgsl.
+
+@group(0) @binding(0) var<uniform> map: MapParams;
+@group(0) @binding(2) var<storage, read> origins: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read_write> table_keys: array<atomic<u32>>;
+// POINT_WORDS words per slot: offset sums x, y, z; count; origin sums x, y, z (i32 as u32);
+// this frame's representative ray (bitwise-not of its index; 0 = none).
+@group(0) @binding(4) var<storage, read_write> point_data: array<atomic<u32>>;
+// Per slot, the last frame a return was added to it.
+@group(0) @binding(5) var<storage, read_write> stamps: array<atomic<u32>>;
+// Slots returns were added to since the last mirror sync (each once).
+@group(0) @binding(6) var<storage, read_write> touched: array<u32>;
+// [0] used slots, [1] slots in `touched` (reset at each mirror sync), [2] overflows, [3] rays out of range, [4] distinct ray ends
+@group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>>;
+// Per slot, the last frame it was listed as a hit end / a free end.
+@group(0) @binding(8) var<storage, read_write> end_stamps: array<atomic<u32>>;
+// Distinct ray ends: key words (bit 31 of the second set for a free end), slot, unused.
+@group(0) @binding(9) var<storage, read_write> unique_ends: array<vec4<u32>>;
 
 const POINT_WORDS: u32 = 8u;
 const FREE_END_BIT: u32 = 0x80000000u;
