@@ -34,19 +34,16 @@ fn insert_from_depth(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invoca
     let rows = min(COLUMN_RUN, camera.height - min(v0, camera.height));
     let pose = world_from_camera[map.frame_origin];
     let carve = bp.no_return_is_free != 0u;
-    // What is the same for the whole column: the origin, the pixel ray's x.
+    // The sensor origin in fixed point, the same for the whole column.
     var qa: vec3<i32>;
     let origin_ok = to_fixed(origins[map.frame_origin].xyz, map, &qa);
-    let column_dir = pixel_dir_camera(camera, u, 0u);
     // End voxel and kind of the pixel above (kind 0: none yet).
     var above_kind = 0u;
     var above_voxel: vec3<i32>;
     for (var r = 0u; r < rows; r++) {
         let v = v0 + r;
         let i = map.first_ray + v * camera.width + u;
-        // pixel_dir_camera(camera, u, v), its x taken from the column.
-        let dir = vec3<f32>(column_dir.x, (f32(v) + 0.5 - camera.cy) / camera.fy, 1.0);
-        let end = ray_end_along(camera, pose, dir, depth_m[i], carve);
+        let end = ray_end(camera, pose, u, v, depth_m[i], carve);
         var qb: vec3<i32>;
         var key: vec2<u32>;
         let kind = usable_end_from(end, origin_ok, qa, &qb, &key);

@@ -12,19 +12,13 @@ fn is_finite_f32(x: f32) -> bool {
 // w = 1 a return (xyz the surface point); w = 2 no return within range (d == 0
 // and `carve`; xyz at z-depth max_depth_m); w = 0 unusable (xyz = 0).
 fn ray_end(cam: Camera, pose: mat4x4<f32>, u: u32, v: u32, d: f32, carve: bool) -> vec4<f32> {
-    return ray_end_along(cam, pose, pixel_dir_camera(cam, u, v), d, carve);
-}
-
-// ray_end for the pixel whose pixel_dir_camera is `dir` (callers walking a
-// column compute its x once).
-fn ray_end_along(cam: Camera, pose: mat4x4<f32>, dir: vec3<f32>, d: f32, carve: bool) -> vec4<f32> {
     let valid = is_finite_f32(d) && d > 0.0 && d <= cam.max_depth_m;
     let free = d == 0.0 && carve;
     if !valid && !free {
         return vec4<f32>(0.0);
     }
     let z = select(cam.max_depth_m, d, valid);
-    let p_cam = dir * z;
+    let p_cam = pixel_dir_camera(cam, u, v) * z;
     let p_world = pose * vec4<f32>(p_cam, 1.0);
     return vec4<f32>(p_world.xyz, select(2.0, 1.0, valid));
 }

@@ -174,10 +174,6 @@ pub fn profile_map(
     let config = MapConfig::default();
 
     let repeats = repeats.max(1);
-    let median = |mut t: Vec<f64>| {
-        t.sort_by(f64::total_cmp);
-        t[t.len() / 2]
-    };
     let mut cpu = CpuVoxelMap::new(config)?;
     let mut cpu_times = Vec::new();
     let mut cpu_frames = vec![Vec::new(); depth.len()];
@@ -225,8 +221,8 @@ pub fn profile_map(
     }
     let gpu_s = median(gpu_times);
     let synced_s = median(synced_times);
-    let gpu_frame_s = median_of_frame_medians(gpu_frames);
-    let cpu_frame_s = median_of_frame_medians(cpu_frames);
+    let gpu_frame_s = median(gpu_frames.into_iter().map(median).collect());
+    let cpu_frame_s = median(cpu_frames.into_iter().map(median).collect());
     // GPU back-projection rounds differently from the CPU's, so compare on
     // identical ray ends for the exactness check.
     // The check map syncs its mirror once, at the end, as the timed runs did.
@@ -305,17 +301,14 @@ pub fn profile_map(
     })
 }
 
-/// Median over frames of each frame's median time over repeats (the middle
-/// two averaged for an even count, like numpy's median).
-fn median_of_frame_medians(per_frame: Vec<Vec<f64>>) -> f64 {
-    let mid = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        let n = v.len();
-        if n % 2 == 1 {
-            v[n / 2]
-        } else {
-            0.5 * (v[n / 2 - 1] + v[n / 2])
-        }
-    };
-    mid(per_frame.into_iter().map(mid).collect())
+/// Median of non-empty `v` (the middle two averaged for an even count, like
+/// numpy's, which `peer_bench.py` uses).
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }

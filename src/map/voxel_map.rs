@@ -615,17 +615,9 @@ impl GpuVoxelMap {
             })?;
             // ... which are then cast once each.
             let unique = points[UNIQUE_ENDS];
-            let blocks = self.run_growing(ctx, true, frame, |m| {
-                let mut p = m.config.to_gpu(
-                    m.blocks.capacity,
-                    m.points.capacity,
-                    m.frame_id,
-                    unique,
-                    (first / per_frame) as u32,
-                );
-                p.first_ray = first as u32;
-                p.sync_frame = m.sync_frame;
-                ctx.queue.write_buffer(&m.params, 0, bytemuck::bytes_of(&p));
+            // The pass's ray count is the number of distinct ends.
+            let distinct = (first, unique as usize, per_frame);
+            let blocks = self.run_growing(ctx, true, distinct, |m| {
                 let groups = hash_table::grid_2d(unique.div_ceil(64));
                 m.dispatch(
                     ctx,
