@@ -9,8 +9,8 @@ use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
 use scage::sensor::back_project::{BackProjector, back_project_cpu};
 use scage::sensor::camera::Intrinsics;
-use scage::sensor::depth::DepthRenderer;
-use scage::sensor::depth_cpu::render_depth_cpu;
+use scage::sim::render::DepthRenderer;
+use scage::sim::render_cpu::render_depth_cpu;
 
 fn scenes() -> Vec<Scene> {
     let mut out = vec![Scene::load("proc:default", &Default::default()).unwrap()];

@@ -21,8 +21,7 @@
 @group(0) @binding(12) var<storage, read> depth_m: array<f32>;
 @group(0) @binding(13) var<uniform> bp: BackProjectParams;
 
-// Rows per invocation (keep in sync with COLUMN_RUN in src/map/voxel_map.rs).
-const COLUMN_RUN: u32 = 16u;
+// Each invocation walks COLUMN_RUN rows (a shared constant, src/gpu/constants.rs).
 
 @compute @workgroup_size(64, 1, 1)
 fn insert_from_depth(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {

@@ -14,7 +14,6 @@
 @group(0) @binding(3) var<storage, read_write> voxels: array<atomic<u32>>;
 @group(0) @binding(4) var<storage, read_write> answers: array<u32>;
 
-const NO_OCCUPIED: u32 = 0xffffffffu;
 
 fn state_at(v: vec3<i32>) -> u32 {
     var key: vec2<u32>;

@@ -24,7 +24,7 @@ struct RehashParams {
 @group(0) @binding(2) var<storage, read> old_data: array<u32>;
 @group(0) @binding(3) var<storage, read_write> table_keys: array<atomic<u32>>;
 @group(0) @binding(4) var<storage, read_write> new_data: array<u32>;
-// [0] used slots, [1] touched (unused here), [2] overflows, [3] unused
+// COUNTER_USED slots and COUNTER_OVERFLOW (the other counters are unused here)
 @group(0) @binding(5) var<storage, read_write> counters: array<atomic<u32>>;
 // New slot of each old slot (NOT_FOUND: empty or overflowed).
 @group(0) @binding(6) var<storage, read_write> moved: array<u32>;
@@ -52,9 +52,9 @@ fn rehash(
         var claims = 0u;
         slot = table_insert(key, params.new_mask, params.max_probes, &claims);
         if slot == NOT_FOUND {
-            atomicAdd(&counters[2], 1u);
+            atomicAdd(&counters[COUNTER_OVERFLOW], 1u);
         } else {
-            atomicAdd(&counters[0], claims);
+            atomicAdd(&counters[COUNTER_USED], claims);
         }
     }
     if old < params.old_capacity {

@@ -23,23 +23,22 @@
 @group(0) @binding(5) var<storage, read_write> stamps: array<atomic<u32>>;
 // Block slots touched this frame (each once).
 @group(0) @binding(6) var<storage, read_write> touched: array<u32>;
-// [0] used slots, [1] touched slots, [2] overflows (probe limit hit), [3] rays out of range
+// COUNTER_USED slots, COUNTER_TOUCHED slots, COUNTER_OVERFLOW (probe limit hit),
+// COUNTER_OUT_OF_RANGE rays
 @group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>>;
 // Distinct ray ends of this frame (traverse_unique): key words (bit 31 of the
 // second set for a free end), the point-store slot, unused.
 @group(0) @binding(8) var<storage, read> unique_ends: array<vec4<u32>>;
 // This pass's block slots (+1; 0 = not looked up yet) in a window of
-// WINDOW³ blocks around the sensor's block, zeroed before each traversal pass:
+// WINDOW_BLOCKS³ blocks around the sensor's block, zeroed before each traversal pass:
 // a ray's blocks cost one load each instead of a hash probe and a stamp check.
 @group(0) @binding(9) var<storage, read_write> window_slots: array<atomic<u32>>;
 
-const RAY_HIT: u32 = 1u;
-const RAY_FREE: u32 = 2u;
 
 fn touch(slot: u32) {
     if atomicLoad(&stamps[slot]) != map.frame_id {
         if atomicExchange(&stamps[slot], map.frame_id) != map.frame_id {
-            touched[atomicAdd(&counters[1], 1u)] = slot;
+            touched[atomicAdd(&counters[COUNTER_TOUCHED], 1u)] = slot;
         }
     }
 }
@@ -55,7 +54,7 @@ fn traverse_rays(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation
     }
     let end = ray_ends[i];
     let kind = ray_kind(end.w);
-    if kind != RAY_HIT && kind != RAY_FREE {
+    if kind != RAY_KIND_HIT && kind != RAY_KIND_FREE {
         return;
     }
     var qa: vec3<i32>;
@@ -63,7 +62,7 @@ fn traverse_rays(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation
     let origin = origins[map.frame_origin].xyz;
     if !to_fixed(origin, map, &qa) || !to_fixed(end.xyz, map, &qb)
         || any(vec3<u32>(abs(qb - qa)) > vec3<u32>(map.max_ray_fixed)) {
-        atomicAdd(&counters[3], 1u);
+        atomicAdd(&counters[COUNTER_OUT_OF_RANGE], 1u);
         return;
     }
     walk(qa, qb, kind);
@@ -71,7 +70,6 @@ fn traverse_rays(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation
 
 // Blocks a ray lists at a time (5 m at 5 cm crosses at most ~40; longer
 // rays list the next ones when they run out).
-const WALK_BLOCKS: u32 = 48u;
 
 // Walks the DDA from qa to qb, flagging voxels (the end voxel "ended" for a hit).
 // The ray's blocks are walked at block resolution and created/touched first
@@ -86,7 +84,7 @@ fn walk(qa: vec3<i32>, qb: vec3<i32>, kind: u32) {
     var claims = 0u;
     var coarse = dda_init_level(qa, qb, 7u);
     // Every ray of the pass starts in the sensor's block: the window is centred on it.
-    let window_min = coarse.v - vec3<i32>(WINDOW / 2);
+    let window_min = coarse.v - vec3<i32>(WINDOW_BLOCKS / 2);
     var coarse_done = false;
     var dda = dda_init(qa, qb);
     var block = block_of(dda.v);
@@ -128,7 +126,7 @@ fn walk(qa: vec3<i32>, qb: vec3<i32>, kind: u32) {
                 slot = slots[next];
             }
             let last = dda_done(dda);
-            let bit = select(VOXEL_FRAME_MISS, VOXEL_FRAME_HIT, last && kind == RAY_HIT);
+            let bit = select(VOXEL_FRAME_MISS, VOXEL_FRAME_HIT, last && kind == RAY_KIND_HIT);
             let index = slot * VOXELS_PER_BLOCK + local_index(dda.v);
             if (atomicLoad(&voxels[index]) & bit) == 0u {
                 atomicOr(&voxels[index], bit);
@@ -144,23 +142,21 @@ fn walk(qa: vec3<i32>, qb: vec3<i32>, kind: u32) {
         }
     }
     if claims > 0u {
-        atomicAdd(&counters[0], claims);
+        atomicAdd(&counters[COUNTER_USED], claims);
     }
 }
 
-// Blocks per side of the window (64: ±12.8 m at 5 cm; keep in sync with
-// WINDOW_BLOCKS in src/map/voxel_map.rs).
-const WINDOW: i32 = 64;
+// WINDOW_BLOCKS blocks per side of the window (64: ±12.8 m at 5 cm).
 
 // block_slot through the window: the first ray to reach a block in this pass
 // looks it up and stores its slot; rays after it load the slot. Blocks
 // outside the window are looked up directly.
 fn window_block_slot(b: vec3<i32>, window_min: vec3<i32>, claims: ptr<function, u32>) -> u32 {
     let c = b - window_min;
-    if any(c < vec3<i32>(0)) || any(c >= vec3<i32>(WINDOW)) {
+    if any(c < vec3<i32>(0)) || any(c >= vec3<i32>(WINDOW_BLOCKS)) {
         return block_slot(b, claims);
     }
-    let cell = u32(c.x | (c.y << 6u) | (c.z << 12u));
+    let cell = u32(c.x | (c.y << WINDOW_SHIFT) | (c.z << (2u * WINDOW_SHIFT)));
     let known = atomicLoad(&window_slots[cell]);
     if known != 0u {
         return known - 1u;
@@ -178,12 +174,12 @@ fn window_block_slot(b: vec3<i32>, window_min: vec3<i32>, claims: ptr<function, 
 fn block_slot(b: vec3<i32>, claims: ptr<function, u32>) -> u32 {
     var key: vec2<u32>;
     if !pack_key(b, &key) {
-        atomicAdd(&counters[3], 1u);
+        atomicAdd(&counters[COUNTER_OUT_OF_RANGE], 1u);
         return NOT_FOUND;
     }
     let slot = table_insert(key, map.block_mask, map.max_probes, claims);
     if slot == NOT_FOUND {
-        atomicAdd(&counters[2], 1u);
+        atomicAdd(&counters[COUNTER_OVERFLOW], 1u);
         return NOT_FOUND;
     }
     touch(slot);
@@ -197,14 +193,14 @@ fn traverse_unique(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocati
         return;
     }
     let entry = unique_ends[i];
-    let kind = select(RAY_HIT, RAY_FREE, (entry.y & 0x80000000u) != 0u);
+    let kind = select(RAY_KIND_HIT, RAY_KIND_FREE, (entry.y & FREE_END_BIT) != 0u);
     let v = unpack_key(vec2<u32>(entry.x, entry.y & 0x7fffffffu));
     var qa: vec3<i32>;
     let origin = origins[map.frame_origin].xyz;
     // insert_points checked the original ray's range; the centre is within 8 units of its end.
     let qb = v * FIXED_PER_VOXEL + vec3<i32>(FIXED_PER_VOXEL / 2);
     if !to_fixed(origin, map, &qa) {
-        atomicAdd(&counters[3], 1u);
+        atomicAdd(&counters[COUNTER_OUT_OF_RANGE], 1u);
         return;
     }
     walk(qa, qb, kind);

@@ -13,7 +13,7 @@
 @group(0) @binding(4) var<storage, read_write> voxels: array<u32>;
 // Block slots touched this frame (each once).
 @group(0) @binding(6) var<storage, read_write> touched: array<u32>;
-// [1] touched slots
+// COUNTER_TOUCHED: touched slots
 @group(0) @binding(7) var<storage, read_write> counters: array<u32>;
 
 @compute @workgroup_size(64, 1, 1)
@@ -26,7 +26,7 @@ fn apply_frame(
     // index from all three id components (integer divisions per SIMD lane).
     let lane = local.x;
     let t = wg.x + wg.y * groups.x;
-    if t >= counters[1] {
+    if t >= counters[COUNTER_TOUCHED] {
         return;
     }
     let base = touched[t] * VOXELS_PER_BLOCK;

@@ -53,7 +53,7 @@ fn insert_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation
         return;
     }
     let kind = usable_end(ray_ends[i], &qa, &qb, &key);
-    if kind == 0u || (kind == 2u && map.discretize == 0u) {
+    if kind == 0u || (kind == RAY_KIND_FREE && map.discretize == 0u) {
         return;
     }
     if map.discretize != 0u && i != map.first_ray {
@@ -78,7 +78,7 @@ fn accumulate_points(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invoca
     }
     let slot = table_lookup(key, map.point_mask, map.max_probes);
     if slot == NOT_FOUND {
-        atomicAdd(&counters[2], 1u);
+        atomicAdd(&counters[COUNTER_OVERFLOW], 1u);
         return;
     }
 

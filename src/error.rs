@@ -44,6 +44,16 @@ pub enum Error {
     #[error("{}: {problem}", path.display())]
     Mesh { path: PathBuf, problem: String },
 
+    /// A file's content could not be encoded or decoded by the library that
+    /// reads it (JSON, PNG, Burn records); the library's error is the source.
+    #[error("{origin}: {what}: {source}")]
+    Decode {
+        origin: String,
+        what: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync + 'static>,
+    },
+
     /// An argument, config field or scene parameter is out of range or malformed.
     #[error("{field}: {problem}")]
     Invalid { field: String, problem: String },
@@ -71,6 +81,19 @@ impl Error {
         Error::Gpu {
             context: context.into(),
             message: message.to_string(),
+        }
+    }
+
+    /// Shorthand for [`Error::Decode`]: `what` failed on `origin` because of `source`.
+    pub fn decode(
+        origin: impl std::fmt::Display,
+        what: impl Into<String>,
+        source: impl std::error::Error + Send + Sync + 'static,
+    ) -> Self {
+        Error::Decode {
+            origin: origin.to_string(),
+            what: what.into(),
+            source: Box::new(source),
         }
     }
 

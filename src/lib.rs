@@ -4,13 +4,24 @@
 //! which part of its reconstruction contradicts what indoor scenes look like,
 //! and going to look at it ("Beyond Frontiers", Kumbar, Raundhal, Krishna).
 //!
-//! Data flow, one module per stage:
+//! Modules in dependency order: each uses only modules listed before it
+//! (checked by `tests/architecture.rs`), so the order is the data flow:
 //!
 //! ```text
-//! scene ──► sensor ──────────► (points) ──► map ──► anomaly ──► plan ──► explore ──► eval
-//! mesh,     depth render,        world      occupancy  Δ-Net     clusters, views,   loop    coverage,
-//! BVH       back-projection,     frame                 scores    gain, utility,             Chamfer
-//!           noise                                                RRT* path
+//! error, progress, gpu, geom   leaves: errors, progress bars, the wgpu device, boxes
+//! sensor    the depth camera as the robot knows it: intrinsics, poses, frames, back-projection
+//! export    file writers (atomic): PNG, depth PNG, point PLY, splats
+//! map       occupancy + P̃ on the GPU with its CPU twin; MapView; information gain
+//! anomaly   Δ-Net, the scene prior, and the chunked scorer
+//! plan      clusters → views → utility; clearance grid; RRT*
+//! policy    SCAGE, frontier, NBVP behind `Policy`, seeing only a PlanContext
+//! scene     meshes, loaders, procedural apartments, named suites, BVH
+//! sim       the simulator: renderer (GPU + twin), noise, ground truth, metrics
+//! episode   the loop: sim and policy side by side, stage timing
+//! train     Δ-Net training data (from scenes) and the training loop
+//! bench     suites × policies × starts × runs, resumable, shards, reports
+//! jobs      what each command does, as library calls
+//! cli       flag parsing and dispatch (`src/main.rs` calls it)
 //! ```
 //!
 //! GPU stages are WGSL kernels under `shaders/` (one file per kernel, shared
@@ -18,17 +29,39 @@
 //! reference. Frames and units: world +Z up, metres; camera x right, y down,
 //! z forward; matrices are named `target_from_source` (`world_from_camera`).
 
-pub mod anomaly;
+// Declared in dependency order (one per group, so rustfmt keeps the order).
 pub mod error;
-pub mod eval;
-pub mod explore;
-pub mod export;
+
+pub mod geom;
+
 pub mod gpu;
-pub mod jobs;
-pub mod map;
-pub mod plan;
-pub mod policy;
-pub mod scene;
+
+pub mod progress;
+
 pub mod sensor;
+
+pub mod export;
+
+pub mod map;
+
+pub mod anomaly;
+
+pub mod plan;
+
+pub mod policy;
+
+pub mod scene;
+
+pub mod sim;
+
+pub mod episode;
+
+pub mod train;
+
+pub mod bench;
+
+pub mod jobs;
+
+pub mod cli;
 
 pub use error::{Error, Result};

@@ -81,19 +81,12 @@ fn sparse_conv_matches_a_naive_neighbour_loop() {
         .map(|_| rng.random_range(-1.0..1.0))
         .collect();
     let x = Tensor::<2>::from_data(TensorData::new(feats.clone(), [pts.len(), c]), &device);
-    // Compare before the norm: the linear map of the gathered neighbours.
-    let pre: Vec<f32> = {
-        let [m, _] = x.dims();
-        let padded = Tensor::cat(vec![x.clone(), Tensor::zeros([1, c], &device)], 0);
-        let g = padded
-            .select(0, gt.levels[0].neighbors.clone())
-            .reshape([m, 27 * c]);
-        conv.weight
-            .forward(g)
-            .to_data()
-            .try_into_vec::<f32>()
-            .unwrap()
-    };
+    // What SparseConv::forward computes from the neighbour table.
+    let out: Vec<f32> = conv
+        .forward(x, &gt.levels[0])
+        .to_data()
+        .try_into_vec::<f32>()
+        .unwrap();
     let w: Vec<f32> = conv
         .weight
         .weight
@@ -110,10 +103,12 @@ fn sparse_conv_matches_a_naive_neighbour_loop() {
         .to_data()
         .try_into_vec::<f32>()
         .unwrap();
+    // Naive: for each point and offset, find the neighbour cell by scanning
+    // all points, and apply the linear map; then the same LayerNorm.
+    let mut naive = vec![0.0f32; pts.len() * c];
     for i in 0..pts.len() {
         for o in 0..c {
             let mut acc = b[o];
-            // Naive: for each offset, find the neighbour cell by scanning all points.
             for k in 0..27 {
                 let off =
                     glam::IVec3::new(k as i32 % 3 - 1, (k as i32 / 3) % 3 - 1, k as i32 / 9 - 1);
@@ -124,12 +119,25 @@ fn sparse_conv_matches_a_naive_neighbour_loop() {
                     }
                 }
             }
-            assert!(
-                (acc - pre[i * c + o]).abs() < 1e-4,
-                "point {i} channel {o}: {acc} vs {}",
-                pre[i * c + o]
-            );
+            naive[i * c + o] = acc;
         }
+    }
+    let expect: Vec<f32> = conv
+        .norm
+        .forward(Tensor::<2>::from_data(
+            TensorData::new(naive, [pts.len(), c]),
+            &device,
+        ))
+        .to_data()
+        .try_into_vec::<f32>()
+        .unwrap();
+    for (i, (a, e)) in out.iter().zip(&expect).enumerate() {
+        assert!(
+            (a - e).abs() < 1e-3,
+            "point {} channel {}: {a} vs naive {e}",
+            i / c,
+            i % c
+        );
     }
 }
 

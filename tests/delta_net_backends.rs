@@ -7,11 +7,11 @@ mod common;
 use burn::prelude::*;
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
-use scage::anomaly::data::Sample;
 use scage::anomaly::delta_net::{DeltaNet, DeltaNetConfig};
-use scage::anomaly::train::batch_loss;
 use scage::anomaly::weights::copy_to_device;
 use scage::jobs::profile_net::delta_for_samples;
+use scage::train::batch_loss;
+use scage::train::data::Sample;
 
 /// A small model with every stage (serialization, xCPE, attention, pooling,
 /// latent, unpooling, head) and a non-zero head, so Δ is not trivially 0.

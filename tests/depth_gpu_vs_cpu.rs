@@ -9,8 +9,9 @@ use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
 use scage::scene::mesh::TriangleMesh;
 use scage::sensor::camera::{Intrinsics, Pose};
-use scage::sensor::depth::{DepthImage, DepthRenderer};
-use scage::sensor::depth_cpu::render_depth_cpu;
+use scage::sensor::depth::DepthImage;
+use scage::sim::render::DepthRenderer;
+use scage::sim::render_cpu::render_depth_cpu;
 
 /// Pixels may differ only at silhouettes (a 4-neighbour jumps by > 2 cm or
 /// has no return), and there at most `max_silhouette_fraction` of all pixels.

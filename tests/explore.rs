@@ -8,10 +8,12 @@ mod common;
 
 use glam::Vec3;
 use scage::anomaly::backend::{Backend, choose_device};
-use scage::eval::bench::{self, Suite};
-use scage::explore::{EpisodeConfig, EpisodeResult, run_episode, run_episode_from};
-use scage::jobs::explore::{LoadedModel, PolicySpec, episode, make_policy};
+use scage::bench::{self, Suite};
+use scage::episode::{
+    EpisodeConfig, EpisodeResult, RobotConfig, run_episode, run_episode_from, run_spec,
+};
 use scage::policy::PolicyKind;
+use scage::policy::registry::{LoadedModel, PolicySpec, make_policy};
 use scage::scene::Scene;
 use scage::sensor::camera::Pose;
 
@@ -36,12 +38,19 @@ fn run(kind: PolicyKind, steps: u32, seed: u64, model: Option<&LoadedModel>) -> 
         seed,
         ..Default::default()
     };
-    episode(&ctx, &tiny(), 0, &PolicySpec::new(kind), model, &cfg).unwrap()
+    run_spec(&ctx, &tiny(), 0, &PolicySpec::new(kind), model, &cfg).unwrap()
 }
 
-/// Coverage after the initial full turn (every policy starts with it).
+/// Frames of the initial full turn (every policy starts with it): the
+/// first frame, then one per turn step of at most `max_turn_rad`.
+fn turn_frames() -> usize {
+    let max_turn = RobotConfig::default().max_turn_rad;
+    (std::f32::consts::TAU / max_turn).ceil() as usize
+}
+
+/// Coverage after the initial full turn.
 fn after_turn(r: &EpisodeResult) -> f64 {
-    r.records[20].coverage
+    r.records[turn_frames() - 1].coverage
 }
 
 fn check_explores(r: &EpisodeResult, min_coverage: f64) {
@@ -232,7 +241,7 @@ fn bad_start_poses_are_clear_errors() {
         step_budget: Some(5),
         ..Default::default()
     };
-    let mut policy = make_policy(&PolicySpec::new(PolicyKind::Frontier), None, None).unwrap();
+    let mut policy = make_policy(&PolicySpec::new(PolicyKind::Frontier), None).unwrap();
     let mut err = |pose: Pose| {
         run_episode_from(&ctx, &scene, pose, 0, &cfg, policy.as_mut())
             .expect_err("an error")
@@ -273,7 +282,7 @@ fn a_scene_with_nothing_to_explore_is_a_clear_error() {
         step_budget: Some(5),
         ..Default::default()
     };
-    let mut policy = make_policy(&PolicySpec::new(PolicyKind::Frontier), None, None).unwrap();
+    let mut policy = make_policy(&PolicySpec::new(PolicyKind::Frontier), None).unwrap();
     let e = run_episode_from(&ctx, &scene, scene.default_pose(), 0, &cfg, policy.as_mut())
         .expect_err("an error")
         .to_string();
@@ -320,7 +329,8 @@ fn a_suite_file_names_meshes_relative_to_itself_with_up_axis_budget_and_starts()
     let dir = common::tempdir();
     std::fs::create_dir(dir.path().join("meshes")).unwrap();
     // proc:tiny written Y-up, as HM3D's .glb files are.
-    scage::export::glb::write_mesh_glb(&dir.path().join("meshes/tiny.glb"), &tiny().mesh).unwrap();
+    scage::scene::write_glb::write_mesh_glb(&dir.path().join("meshes/tiny.glb"), &tiny().mesh)
+        .unwrap();
     let file = dir.path().join("suite.json");
     std::fs::write(
         &file,

@@ -5,6 +5,7 @@ mod common;
 
 use glam::{Mat4, Vec3};
 use rand::{Rng, SeedableRng};
+use scage::map::MapView;
 use scage::map::info_gain::{InfoGain, info_gain_cpu};
 use scage::map::query::MapQueries;
 use scage::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, MapQuery, VoxelState};
@@ -12,7 +13,7 @@ use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
 use scage::sensor::back_project::back_project_cpu;
 use scage::sensor::camera::{Intrinsics, Pose};
-use scage::sensor::depth_cpu::render_depth_cpu;
+use scage::sim::render_cpu::render_depth_cpu;
 
 fn built_map(ctx: &scage::gpu::GpuContext) -> (Scene, GpuVoxelMap) {
     let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
@@ -176,36 +177,18 @@ fn queries_answer_the_geometry() {
         map.state_at(Vec3::new(2.02, 0.0, 1.01)),
         VoxelState::Occupied
     );
+    assert!(map.sphere_free(Vec3::new(1.0, 0.0, 1.01), 0.01).unwrap());
     assert!(
-        map.is_free(&MapQuery::SphereFree {
-            center: Vec3::new(1.0, 0.0, 1.01),
-            radius_m: 0.01
-        })
-        .unwrap()
-    );
-    assert!(
-        !map.is_free(&MapQuery::SphereFree {
-            center: Vec3::new(1.0, 0.0, 1.01),
-            radius_m: 0.5
-        })
-        .unwrap(),
+        !map.sphere_free(Vec3::new(1.0, 0.0, 1.01), 0.5).unwrap(),
         "unknown around"
     );
     assert!(
-        map.is_free(&MapQuery::SegmentFree {
-            a: o,
-            b: Vec3::new(1.9, 0.0, 1.01),
-            allow_unknown: false
-        })
-        .unwrap()
+        map.segment_free(o, Vec3::new(1.9, 0.0, 1.01), false)
+            .unwrap()
     );
     assert!(
-        !map.is_free(&MapQuery::SegmentFree {
-            a: o,
-            b: Vec3::new(2.5, 0.0, 1.01),
-            allow_unknown: true
-        })
-        .unwrap()
+        !map.segment_free(o, Vec3::new(2.5, 0.0, 1.01), true)
+            .unwrap()
     );
     let d = map
         .nearest_occupied(Vec3::new(1.8, 0.0, 1.01), 0.5)
@@ -217,6 +200,13 @@ fn queries_answer_the_geometry() {
             .unwrap(),
         None
     );
+    // One fixed-point unit (1/16 voxel) from an occupied voxel's box: the
+    // smallest nonzero raw answer is a distance, not a "free" flag.
+    let wall = map.voxel_at(Vec3::new(2.02, 0.0, 1.01)).unwrap();
+    let unit = map.voxel_size() / 16.0;
+    let next_to_wall = Vec3::new(wall.x as f32 * map.voxel_size() - 0.5 * unit, 0.0, 1.01);
+    let d = map.nearest_occupied(next_to_wall, 0.1).unwrap().unwrap();
+    assert!(d > 0.0 && d <= unit, "{d} vs one unit {unit}");
     assert!(
         map.query_raw(&MapQuery::SphereFree {
             center: o,

@@ -6,10 +6,10 @@ mod common;
 use std::path::Path;
 
 use glam::Vec3;
-use scage::export::{glb::mesh_glb_bytes, ply::mesh_ply_bytes};
 use scage::scene::Scene;
 use scage::scene::load::{LoadOptions, MeshFormat, UpAxis, load_mesh, load_mesh_bytes};
 use scage::scene::mesh::TriangleMesh;
+use scage::scene::{write_glb::mesh_glb_bytes, write_ply::mesh_ply_bytes};
 
 fn cube(size: f32) -> TriangleMesh {
     let mut mesh = TriangleMesh::default();
@@ -117,7 +117,15 @@ fn malformed_ply_files_are_clear_errors() {
                property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\
                0 0 nan\n1 0 0\n0 1 0\n3 0 1 2\n";
     let e = err(nan.as_bytes(), MeshFormat::Ply);
-    assert!(e.contains("not finite") || e.contains("PLY"), "{e}");
+    assert!(e.contains("non-finite"), "{e}");
+    assert_eq!(e.lines().count(), 1, "one line, not a parser dump: {e}");
+    let inf = nan.replace("0 0 nan", "-inf 0 0");
+    let e = err(inf.as_bytes(), MeshFormat::Ply);
+    assert!(e.contains("non-finite") && e.lines().count() == 1, "{e}");
+    let garbage = nan.replace("0 0 nan", "0 0 zero");
+    let e = err(garbage.as_bytes(), MeshFormat::Ply);
+    assert!(e.contains("zero") && !e.contains("non-finite"), "{e}");
+    assert_eq!(e.lines().count(), 1, "{e}");
     let degenerate = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
                       property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\
                       0 0 0\n1 0 0\n2 0 0\n3 0 1 2\n";

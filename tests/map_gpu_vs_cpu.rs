@@ -11,7 +11,7 @@ use scage::scene::bvh::FlatBvh;
 use scage::sensor::back_project::{BackProjector, back_project_cpu};
 use scage::sensor::camera::{Intrinsics, Pose};
 use scage::sensor::depth::DepthImage;
-use scage::sensor::depth_cpu::render_depth_cpu;
+use scage::sim::render_cpu::render_depth_cpu;
 
 /// Ray ends of a few rendered frames of `scene` (from its start poses, turning).
 pub fn frames_of(scene: &Scene, n: usize, k: &Intrinsics) -> (Vec<Vec4>, Vec<Vec3>) {
@@ -70,8 +70,14 @@ fn assert_same_map(gpu: &CpuVoxelMap, cpu: &CpuVoxelMap) {
     let (g, c) = (gpu.observed_voxels(), cpu.observed_voxels());
     assert_eq!(g.len(), c.len(), "observed voxel counts differ");
     assert!(g == c, "voxel states differ");
-    let mut gk: Vec<_> = gpu.points.iter().map(|(k, v)| (k.to_array(), *v)).collect();
-    let mut ck: Vec<_> = cpu.points.iter().map(|(k, v)| (k.to_array(), *v)).collect();
+    let mut gk: Vec<_> = gpu
+        .point_entries()
+        .map(|(k, v)| (k.to_array(), *v))
+        .collect();
+    let mut ck: Vec<_> = cpu
+        .point_entries()
+        .map(|(k, v)| (k.to_array(), *v))
+        .collect();
     gk.sort_by_key(|(k, _)| *k);
     ck.sort_by_key(|(k, _)| *k);
     assert_eq!(gk.len(), ck.len(), "point store sizes differ");
@@ -79,8 +85,8 @@ fn assert_same_map(gpu: &CpuVoxelMap, cpu: &CpuVoxelMap) {
         panic!("point stores differ: gpu {g:?} cpu {c:?}");
     }
     // Raw words too (log-odds values, not just states).
-    for (b, words) in &cpu.blocks {
-        let gw = gpu.blocks.get(b).expect("block missing on GPU");
+    for (b, words) in cpu.block_words() {
+        let gw = gpu.words_of_block(b).expect("block missing on GPU");
         assert_eq!(&gw[..], &words[..], "block {b} words differ");
     }
 }
@@ -103,9 +109,9 @@ fn gpu_map_equals_cpu_twin_exactly_including_growth() {
         assert_same_map(&gpu.read_all(&ctx).unwrap(), &cpu);
         let (free, occ) = cpu.counts();
         assert!(free > 1000 && occ > 100, "free {free} occupied {occ}");
-        assert_eq!(stats.blocks_used as usize, cpu.blocks.len());
+        assert_eq!(stats.blocks_used as usize, cpu.block_count());
         // Discretize mode also keys free-ray end voxels (without returns) in the point table.
-        assert!(stats.points_used as usize >= cpu.points.len());
+        assert!(stats.points_used as usize >= cpu.point_count());
         if discretize {
             assert!(
                 stats.last_unique_ends > 100 && (stats.last_unique_ends as usize) < ends.len() / 4
@@ -239,7 +245,7 @@ fn rays_longer_than_the_listed_blocks_match_the_cpu_twin() {
         gpu.integrate_ray_ends(&ctx, &ends, &origins).unwrap();
         let cpu = cpu_map(config, &ends, &origins);
         assert_same_map(&gpu.mirror, &cpu);
-        assert_eq!(gpu.stats().blocks_used as usize, cpu.blocks.len());
+        assert_eq!(gpu.stats().blocks_used as usize, cpu.block_count());
     }
 }
 

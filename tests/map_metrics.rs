@@ -6,15 +6,15 @@ mod common;
 
 use glam::{IVec3, Vec3};
 use rand::{Rng, SeedableRng};
-use scage::eval::ground_truth::{GroundTruth, triangle_box_overlap};
-use scage::eval::metrics::{coverage, surface_metrics};
 use scage::map::export::{octomap_bt_bytes, parse_octomap_bt, top_down_rgb};
 use scage::map::{GpuVoxelMap, MapConfig, VoxelState};
 use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
 use scage::scene::mesh::TriangleMesh;
 use scage::sensor::camera::{Intrinsics, Pose};
-use scage::sensor::depth::DepthRenderer;
+use scage::sim::ground_truth::{GroundTruth, triangle_box_overlap};
+use scage::sim::metrics::{coverage, surface_metrics};
+use scage::sim::render::DepthRenderer;
 
 #[test]
 fn coverage_rises_and_reconstruction_matches_gt() {
@@ -131,7 +131,7 @@ fn gt_free_space_of_a_box_room_is_its_interior() {
     let area = 2.0 * (2.0 * 3.0 + 2.0 * 2.5 + 3.0 * 2.5);
     let per_m2 = gt.surface_points.len() as f32 / area;
     assert!(
-        (per_m2 / scage::eval::ground_truth::SURFACE_SAMPLES_PER_M2 - 1.0).abs() < 0.1,
+        (per_m2 / scage::sim::ground_truth::SURFACE_SAMPLES_PER_M2 - 1.0).abs() < 0.1,
         "{per_m2}"
     );
 }
@@ -139,7 +139,8 @@ fn gt_free_space_of_a_box_room_is_its_interior() {
 #[test]
 fn triangle_box_overlap_agrees_with_sampling() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
-    for _ in 0..300 {
+    let (mut positives, mut negatives) = (0, 0);
+    for _ in 0..600 {
         let mut r = || {
             Vec3::new(
                 rng.random_range(-1.0..1.0),
@@ -149,6 +150,7 @@ fn triangle_box_overlap_agrees_with_sampling() {
         };
         let tri = [r(), r(), r()];
         let (c, h) = (r() * 0.5, Vec3::splat(0.3));
+        let overlap = triangle_box_overlap(tri, c, h);
         let sampled = (0..=60).any(|i| {
             (0..=60 - i).any(|j| {
                 let (u, v) = (i as f32 / 60.0, j as f32 / 60.0);
@@ -158,9 +160,34 @@ fn triangle_box_overlap_agrees_with_sampling() {
         });
         // Sampling can only miss slivers, never invent overlaps.
         if sampled {
-            assert!(triangle_box_overlap(tri, c, h));
+            assert!(
+                overlap,
+                "sampled inside the box, but no overlap: {tri:?} {c} {h}"
+            );
+            positives += 1;
+        }
+        // Clearly separated (by 1 cm): every vertex beyond one face plane of
+        // the box, or the whole box on one side of the triangle's plane.
+        let margin = 0.01;
+        let beyond_a_face = (0..3).any(|axis| {
+            tri.iter().all(|p| p[axis] > c[axis] + h[axis] + margin)
+                || tri.iter().all(|p| p[axis] < c[axis] - h[axis] - margin)
+        });
+        let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+        let beyond_the_plane = n.length() > 1e-3 && {
+            let n = n.normalize();
+            (n.dot(c - tri[0])).abs() > h.dot(n.abs()) + margin
+        };
+        if beyond_a_face || beyond_the_plane {
+            assert!(!overlap, "clearly separated, but overlap: {tri:?} {c} {h}");
+            negatives += 1;
         }
     }
+    // Both kinds of case are exercised.
+    assert!(
+        positives > 50 && negatives > 50,
+        "{positives} / {negatives}"
+    );
 }
 
 #[test]

@@ -3,7 +3,7 @@
 use glam::Mat4;
 use scage::sensor::camera::Intrinsics;
 use scage::sensor::depth::DepthImage;
-use scage::sensor::noise::{DepthNoise, apply_depth_noise};
+use scage::sim::noise::{DepthNoise, apply_depth_noise};
 
 /// Left half at 2 m, right half at 4 m: one vertical depth edge.
 fn step_frame() -> DepthImage {
@@ -60,7 +60,12 @@ fn noise_is_small_relative_error_and_drops_edges() {
     assert_eq!(interior_drops, 0);
     let edge_pixels = 20 * 2 * 48;
     let frac = edge_drops as f32 / edge_pixels as f32;
-    assert!((frac - 0.6).abs() < 0.1, "edge dropout {frac}");
+    // 1920 Bernoulli draws: within 0.1 of the configured probability.
+    assert!(
+        (frac - n.edge_dropout).abs() < 0.1,
+        "edge dropout {frac}, configured {}",
+        n.edge_dropout
+    );
     let mean_abs = rel.iter().map(|r| r.abs()).sum::<f32>() / rel.len() as f32;
     assert!(
         mean_abs > 0.005 && mean_abs < 0.1,

@@ -6,10 +6,10 @@ mod common;
 use std::path::Path;
 
 use scage::anomaly::backend::{Backend, choose_device};
-use scage::anomaly::data::DataConfig;
 use scage::anomaly::delta_net::DeltaNetConfig;
-use scage::anomaly::train::{TrainConfig, TrainState, train};
 use scage::anomaly::weights;
+use scage::train::data::DataConfig;
+use scage::train::{TrainConfig, TrainState, train};
 
 /// The two tests train concurrently otherwise; determinism is promised for
 /// one training at a time in a process (concurrent trainings share Burn's

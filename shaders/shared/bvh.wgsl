@@ -2,8 +2,6 @@
 // (cast_ray, slab, intersect_triangle, safe_inverse): per ray, the same tests.
 // Needs: types.wgsl, and the bindings `bvh_nodes` and `bvh_triangles` in the kernel.
 
-const BVH_MAX_STACK: u32 = 64u;
-const BVH_NO_HIT: u32 = 0xffffffffu;
 
 // Packets: four rays from one origin (a 2x2 pixel block), traversed together.
 // Each node and triangle is fetched once for the four rays, and the terms of

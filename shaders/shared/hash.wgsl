@@ -7,7 +7,6 @@
 // table layout is owned by src/map/hash_table.rs.
 // Needs: voxel.wgsl, and a binding `table_keys: array<atomic<u32>>` (2 words per slot).
 
-const NOT_FOUND: u32 = 0xffffffffu;
 
 fn table_lookup(key: vec2<u32>, mask: u32, max_probes: u32) -> u32 {
     var slot = hash_key(key) & mask;

@@ -17,15 +17,14 @@
 @group(0) @binding(5) var<storage, read_write> stamps: array<atomic<u32>>;
 // Slots returns were added to since the last mirror sync (each once).
 @group(0) @binding(6) var<storage, read_write> touched: array<u32>;
-// [0] used slots, [1] slots in `touched` (reset at each mirror sync), [2] overflows, [3] rays out of range, [4] distinct ray ends
+// COUNTER_USED slots, COUNTER_TOUCHED: slots in `touched` (reset at each mirror
+// sync), COUNTER_OVERFLOW, COUNTER_OUT_OF_RANGE rays, COUNTER_UNIQUE_ENDS
 @group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>>;
 // Per slot, the last frame it was listed as a hit end / a free end.
 @group(0) @binding(8) var<storage, read_write> end_stamps: array<atomic<u32>>;
 // Distinct ray ends: key words (bit 31 of the second set for a free end), slot, unused.
 @group(0) @binding(9) var<storage, read_write> unique_ends: array<vec4<u32>>;
 
-const POINT_WORDS: u32 = 8u;
-const FREE_END_BIT: u32 = 0x80000000u;
 
 // A usable ray end's kind (1 hit, 2 free), fixed-point origin and end, and
 // end-voxel key; 0 to skip it (unusable, or out of range: counted).
@@ -44,7 +43,7 @@ fn usable_end_from(end: vec4<f32>, origin_ok: bool, qa: vec3<i32>, qb: ptr<funct
     if !origin_ok || !to_fixed(end.xyz, map, qb)
         || any(vec3<u32>(abs(*qb - qa)) > vec3<u32>(map.max_ray_fixed))
         || !pack_key(*qb >> vec3<u32>(4u), key) {
-        atomicAdd(&counters[3], 1u);
+        atomicAdd(&counters[COUNTER_OUT_OF_RANGE], 1u);
         return 0u;
     }
     return kind;
@@ -57,14 +56,14 @@ fn insert_end(i: u32, kind: u32, key: vec2<u32>) {
     var claims = 0u;
     let slot = table_insert(key, map.point_mask, map.max_probes, &claims);
     if claims > 0u {
-        atomicAdd(&counters[0], claims);
+        atomicAdd(&counters[COUNTER_USED], claims);
     }
     if slot == NOT_FOUND {
-        atomicAdd(&counters[2], 1u);
+        atomicAdd(&counters[COUNTER_OVERFLOW], 1u);
         return;
     }
     if map.discretize != 0u {
-        if kind == 1u {
+        if kind == RAY_KIND_HIT {
             // The lowest-index return of the frame represents the voxel in P̃.
             let mine = ~i;
             let rep = &point_data[slot * POINT_WORDS + 7u];
@@ -76,7 +75,7 @@ fn insert_end(i: u32, kind: u32, key: vec2<u32>) {
         let stamp = 2u * slot + kind - 1u;
         if atomicLoad(&end_stamps[stamp]) != map.frame_id
             && atomicExchange(&end_stamps[stamp], map.frame_id) != map.frame_id {
-            unique_ends[atomicAdd(&counters[4], 1u)] = vec4<u32>(key.x, key.y | select(0u, FREE_END_BIT, kind == 2u), slot, 0u);
+            unique_ends[atomicAdd(&counters[COUNTER_UNIQUE_ENDS], 1u)] = vec4<u32>(key.x, key.y | select(0u, FREE_END_BIT, kind == RAY_KIND_FREE), slot, 0u);
         }
     }
 }
@@ -97,7 +96,7 @@ fn add_return(slot: u32, qa: vec3<i32>, qb: vec3<i32>) {
     // Listed once between two mirror syncs (stamps hold the last frame that added to the slot).
     if atomicLoad(&stamps[slot]) < map.sync_frame {
         if atomicMax(&stamps[slot], map.frame_id) < map.sync_frame {
-            touched[atomicAdd(&counters[1], 1u)] = slot;
+            touched[atomicAdd(&counters[COUNTER_TOUCHED], 1u)] = slot;
         }
     }
 }
@@ -105,7 +104,7 @@ fn add_return(slot: u32, qa: vec3<i32>, qb: vec3<i32>) {
 // The representative ray (lowest index) of the frame's distinct end t, its
 // election reset; NOT_FOUND for a free-space end or t past the list.
 fn representative(t: u32, slot: ptr<function, u32>) -> u32 {
-    if t >= atomicLoad(&counters[4]) {
+    if t >= atomicLoad(&counters[COUNTER_UNIQUE_ENDS]) {
         return NOT_FOUND;
     }
     let entry = unique_ends[t];
@@ -124,7 +123,7 @@ fn add_representative(slot: u32, end: vec3<f32>) {
     var qa: vec3<i32>;
     var qb: vec3<i32>;
     if !to_fixed(origins[map.frame_origin].xyz, map, &qa) || !to_fixed(end, map, &qb) {
-        atomicAdd(&counters[2], 1u);
+        atomicAdd(&counters[COUNTER_OVERFLOW], 1u);
         return;
     }
     add_return(slot, qa, qb);

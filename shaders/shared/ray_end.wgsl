@@ -20,5 +20,5 @@ fn ray_end(cam: Camera, pose: mat4x4<f32>, u: u32, v: u32, d: f32, carve: bool) 
     let z = select(cam.max_depth_m, d, valid);
     let p_cam = pixel_dir_camera(cam, u, v) * z;
     let p_world = pose * vec4<f32>(p_cam, 1.0);
-    return vec4<f32>(p_world.xyz, select(2.0, 1.0, valid));
+    return vec4<f32>(p_world.xyz, select(f32(RAY_KIND_FREE), f32(RAY_KIND_HIT), valid));
 }

@@ -1,26 +1,13 @@
 // Voxel words, keys and fixed-point coordinates of the voxel map.
-// Keep in sync with src/map/voxel.rs.
+// The CPU twin is src/map/voxel.rs; shared constants come from src/gpu/constants.rs.
 // Needs: types.wgsl.
 
-// One voxel is one u32: bits 0..15 log-odds (i16, 1/1024 units), bit 16 observed,
-// bit 17 "passed by a ray this frame", bit 18 "ended a ray this frame".
-const VOXEL_OBSERVED: u32 = 0x10000u;
-const VOXEL_FRAME_MISS: u32 = 0x20000u;
-const VOXEL_FRAME_HIT: u32 = 0x40000u;
-const VOXELS_PER_BLOCK: u32 = 512u;
-// Fixed-point units per voxel (q = v * 16 + sub-voxel offset).
-const FIXED_PER_VOXEL: i32 = 16;
-// Keys store coordinates biased by 2^20; usable coordinates lie strictly inside ±(2^20 - 2).
-const KEY_BIAS: i32 = 1048576;
-const KEY_LIMIT: i32 = 1048574;
-const EMPTY_KEY: u32 = 0xffffffffu;
-// Largest |q| that stays exact in f32 and inside the key range.
-const FIXED_LIMIT: f32 = 16777000.0;
-
-// Voxel states returned by queries.
-const STATE_UNKNOWN: u32 = 0u;
-const STATE_FREE: u32 = 1u;
-const STATE_OCCUPIED: u32 = 2u;
+// One voxel is one u32: bits 0..15 log-odds (i16, 1/1024 units), bit 16 observed
+// (VOXEL_OBSERVED), bit 17 "passed by a ray this frame" (VOXEL_FRAME_MISS), bit 18
+// "ended a ray this frame" (VOXEL_FRAME_HIT). Fixed-point coordinates are
+// q = v * FIXED_PER_VOXEL + sub-voxel offset; keys store block coordinates biased
+// by KEY_BIAS. These constants, the STATE_* codes and every other constant the
+// Rust side shares come from the generated prelude (src/gpu/constants.rs).
 
 fn voxel_logodds(word: u32) -> i32 {
     // Sign-extend the low 16 bits.
@@ -61,7 +48,7 @@ fn floor_to_i32(s: vec3<f32>) -> vec3<i32> {
 // Kind of a ray end from its w (back_project.wgsl): 1 a return, 2 a
 // free-space ray, 0 anything else (compared as floats, like the CPU twin).
 fn ray_kind(w: f32) -> u32 {
-    return select(select(0u, 2u, w == 2.0), 1u, w == 1.0);
+    return select(select(0u, RAY_KIND_FREE, w == f32(RAY_KIND_FREE)), RAY_KIND_HIT, w == f32(RAY_KIND_HIT));
 }
 
 // Packs a (block or voxel) coordinate into two key words; false when out of range.

@@ -28,9 +28,8 @@ use glam::{IVec3, Vec3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 use super::backend::ModelDevice;
-use super::data::to_chunk_frame;
 use super::delta_net::{DeltaNet, GeometryTensors};
-use super::geometry::{build_geometry, grid_coords};
+use super::geometry::{build_geometry, grid_coords, to_chunk_frame};
 use super::serialize::Order;
 use super::weights::ModelMeta;
 use crate::error::Result;
@@ -326,7 +325,7 @@ impl AnomalyScorer {
                 None => to_run.push((key, ch, signature, core_signature)),
             }
         }
-        let bar = crate::jobs::progress(to_run.len() as u64, "Δ-Net chunks");
+        let bar = crate::progress::progress(to_run.len() as u64, "Δ-Net chunks");
         for batch in to_run.chunks(self.config.batch.max(1)) {
             let inputs: Vec<Vec<Vec3>> = batch
                 .iter()
@@ -380,5 +379,19 @@ impl AnomalyScorer {
             chunks_run: to_run.len(),
             chunks_reused: reused,
         })
+    }
+}
+
+/// Anomaly scores of P̃: what SCAGE asks of the prior. [`AnomalyScorer`]
+/// (Δ-Net on overlapping chunks) is the implementation; the trait lets a
+/// policy be tested with scores set by hand, and other scores be compared.
+pub trait PointScorer {
+    /// Scores of `points`, one per point, in their order.
+    fn score_points(&mut self, points: &[SurfacePoint]) -> Result<AnomalyScores>;
+}
+
+impl PointScorer for AnomalyScorer {
+    fn score_points(&mut self, points: &[SurfacePoint]) -> Result<AnomalyScores> {
+        self.score(points)
     }
 }

@@ -8,9 +8,8 @@ use burn::prelude::*;
 use glam::Vec3;
 
 use super::chunks::{AnomalyScorer, make_chunks};
-use super::data::to_chunk_frame;
 use super::delta_net::GeometryTensors;
-use super::geometry::{build_geometry, grid_coords};
+use super::geometry::{build_geometry, grid_coords, to_chunk_frame};
 use super::serialize::Order;
 use crate::error::{Error, Result};
 

@@ -8,8 +8,8 @@ use burn::module::Module;
 use burn::prelude::*;
 use burn::store::ModuleRecord;
 
-use super::data::DataConfig;
 use super::delta_net::{DeltaNet, DeltaNetConfig};
+use super::recipe::DataConfig;
 use crate::error::{Error, Result};
 
 /// What a weight file's sidecar records.
@@ -32,17 +32,19 @@ pub fn meta_path(weights: &Path) -> PathBuf {
 
 /// Saves `model` and its sidecar atomically.
 pub fn save(model: &DeltaNet, meta: &ModelMeta, path: &Path) -> Result<()> {
-    let bytes = model.clone().into_record().into_bytes().map_err(|e| {
-        Error::invalid(path.display().to_string(), format!("encoding weights: {e}"))
-    })?;
+    let bytes = model
+        .clone()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| Error::decode(path.display(), "encoding weights", e))?;
     crate::export::write_atomic(path, &bytes)?;
     let json = serde_json::to_vec_pretty(meta).expect("meta serialises");
     crate::export::write_atomic(&meta_path(path), &json)
 }
 
 pub(crate) fn parse_meta(text: &str, origin: &str) -> Result<ModelMeta> {
-    let meta: ModelMeta = serde_json::from_str(text)
-        .map_err(|e| Error::invalid(origin.to_string(), format!("not a Δ-Net sidecar: {e}")))?;
+    let meta: ModelMeta =
+        serde_json::from_str(text).map_err(|e| Error::decode(origin, "not a Δ-Net sidecar", e))?;
     meta.model.validate()?;
     Ok(meta)
 }
@@ -55,9 +57,10 @@ pub(crate) fn apply(
 ) -> Result<(DeltaNet, ModelMeta)> {
     let record =
         ModuleRecord::from_bytes(burn::tensor::Bytes::from_bytes_vec(bytes)).map_err(|e| {
-            Error::invalid(
-                origin.to_string(),
-                format!("not a readable burnpack weight file (truncated?): {e}"),
+            Error::decode(
+                origin,
+                "not a readable burnpack weight file (truncated?)",
+                e,
             )
         })?;
     let model = meta
@@ -65,11 +68,10 @@ pub(crate) fn apply(
         .init(device)
         .try_load_record(record)
         .map_err(|e| {
-            Error::invalid(
-                origin.to_string(),
-                format!(
-                    "weights do not match the model in the sidecar (wrong file or preset?): {e}"
-                ),
+            Error::decode(
+                origin,
+                "weights do not match the model in the sidecar (wrong file or preset?)",
+                e,
             )
         })?;
     Ok((model, meta))
@@ -82,12 +84,12 @@ pub fn copy_to_device(model: &DeltaNet, cfg: &DeltaNetConfig, device: &Device) -
         .clone()
         .into_record()
         .into_bytes()
-        .map_err(|e| Error::invalid("weights", format!("encoding weights: {e}")))?;
+        .map_err(|e| Error::decode("weights", "encoding weights", e))?;
     let record = ModuleRecord::from_bytes(bytes)
-        .map_err(|e| Error::invalid("weights", format!("decoding weights: {e}")))?;
+        .map_err(|e| Error::decode("weights", "decoding weights", e))?;
     cfg.init(device)
         .try_load_record(record)
-        .map_err(|e| Error::invalid("weights", e.to_string()))
+        .map_err(|e| Error::decode("weights", "loading weights", e))
 }
 
 /// Loads `path` (and its `.json` sidecar) onto `device`.

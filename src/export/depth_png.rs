@@ -67,7 +67,7 @@ pub fn write_depth_color_png(path: &Path, frame: &DepthImage) -> Result<()> {
 /// Reads a 16-bit millimetre depth PNG back into metres (0 stays 0 = no return).
 pub fn read_depth_mm_png(path: &Path) -> Result<(u32, u32, Vec<f32>)> {
     let img =
-        image::open(path).map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
+        image::open(path).map_err(|e| Error::decode(path.display(), "reading a depth PNG", e))?;
     let img = match img {
         image::DynamicImage::ImageLuma16(i) => i,
         other => {

@@ -1,9 +1,9 @@
-//! Files scage writes: depth PNGs, point clouds and meshes (PLY, GLB).
+//! Files scage writes: PNG images, depth PNGs and point clouds (PLY); scene
+//! meshes are written by `scene::write_ply` / `scene::write_glb`.
 //! Every writer creates parent folders and writes atomically (temp file + rename),
 //! so an interrupted run never leaves a half-written file behind.
 
 pub mod depth_png;
-pub mod glb;
 pub mod ply;
 pub mod splat;
 
@@ -36,7 +36,7 @@ pub fn encode_png(
     let mut out = Vec::new();
     image::codecs::png::PngEncoder::new(&mut out)
         .write_image(data, width, height, color)
-        .map_err(|e| Error::invalid("png", e.to_string()))?;
+        .map_err(|e| Error::decode("png", "encoding", e))?;
     Ok(out)
 }
 

@@ -24,7 +24,7 @@ pub struct KernelSource {
 impl KernelSource {
     /// The complete module text handed to naga/wgpu: shared snippets, then the kernel.
     pub fn full_source(&self) -> String {
-        let mut s = String::new();
+        let mut s = super::constants::wgsl_prelude();
         for snippet in self.shared {
             s.push_str(&format!("// ---- shared/{} ----\n", snippet.file));
             s.push_str(snippet.source);
@@ -37,6 +37,12 @@ impl KernelSource {
 
     /// Parses and validates the module with naga, returning a readable error.
     pub fn validate(&self) -> Result<naga::Module> {
+        Ok(self.validate_with_info()?.0)
+    }
+
+    /// [`KernelSource::validate`], also returning naga's analysis of the
+    /// module (which globals each entry point uses).
+    pub fn validate_with_info(&self) -> Result<(naga::Module, naga::valid::ModuleInfo)> {
         let text = self.full_source();
         let module = naga::front::wgsl::parse_str(&text).map_err(|e| {
             Error::gpu(
@@ -44,7 +50,7 @@ impl KernelSource {
                 e.emit_to_string(&text),
             )
         })?;
-        naga::valid::Validator::new(
+        let info = naga::valid::Validator::new(
             naga::valid::ValidationFlags::all(),
             naga::valid::Capabilities::empty(),
         )
@@ -55,8 +61,94 @@ impl KernelSource {
                 e.emit_to_string(&text),
             )
         })?;
+        Ok((module, info))
+    }
+}
+
+/// A kernel entry point and the buffers it binds: group 0, bindings 0.. in
+/// order. Every layout is checked against naga's reflection of its shader
+/// when the kernel is created (and for all of them in `tests/shaders_valid.rs`).
+pub struct KernelLayout {
+    pub source: &'static KernelSource,
+    pub entry_point: &'static str,
+    pub bindings: &'static [Access],
+}
+
+impl KernelLayout {
+    /// Checks the declared bindings against the shader (see [`check_bindings`]).
+    pub fn check(&self) -> Result<naga::Module> {
+        let (module, info) = self.source.validate_with_info()?;
+        check_bindings(&module, &info, self)?;
         Ok(module)
     }
+}
+
+/// The access a WGSL global variable needs, or `None` for non-buffer globals.
+fn wgsl_access(space: naga::AddressSpace) -> Option<Access> {
+    match space {
+        naga::AddressSpace::Uniform => Some(Access::Uniform),
+        naga::AddressSpace::Storage { access } => {
+            Some(if access.contains(naga::StorageAccess::STORE) {
+                Access::ReadWrite
+            } else {
+                Access::Read
+            })
+        }
+        _ => None,
+    }
+}
+
+/// Compares `layout` with the shader: the entry point exists; every buffer
+/// the module declares is in group 0; each one the entry point uses is
+/// declared in `layout.bindings` at its binding index with the same access
+/// (uniform, read-only or read-write storage); and every buffer the module
+/// declares at an index the layout lists has the layout's access. A
+/// mismatch is an error naming the file, entry point and binding.
+pub fn check_bindings(
+    module: &naga::Module,
+    info: &naga::valid::ModuleInfo,
+    layout: &KernelLayout,
+) -> Result<()> {
+    let file = layout.source.file;
+    let entry = layout.entry_point;
+    let fail =
+        |problem: String| Error::gpu(format!("bindings of shaders/{file} ({entry})"), problem);
+    let index = module
+        .entry_points
+        .iter()
+        .position(|e| e.name == entry)
+        .ok_or_else(|| fail("no such entry point".into()))?;
+    let uses = info.get_entry_point(index);
+    for (handle, var) in module.global_variables.iter() {
+        let (Some(binding), Some(access)) = (&var.binding, wgsl_access(var.space)) else {
+            continue;
+        };
+        let name = var.name.as_deref().unwrap_or("?");
+        if binding.group != 0 {
+            return Err(fail(format!(
+                "`{name}` is in group {}, expected 0",
+                binding.group
+            )));
+        }
+        let used = !uses[handle].is_empty();
+        match layout.bindings.get(binding.binding as usize) {
+            Some(declared) if *declared != access => {
+                return Err(fail(format!(
+                    "binding {} (`{name}`) is {access:?} in the shader, {declared:?} in the layout",
+                    binding.binding
+                )));
+            }
+            None if used => {
+                return Err(fail(format!(
+                    "binding {} (`{name}`) is used but the layout declares only {}",
+                    binding.binding,
+                    layout.bindings.len()
+                )));
+            }
+            _ => {}
+        }
+    }
+    Ok(())
 }
 
 /// How a kernel binds one buffer. Bindings are numbered 0.. in group 0, in order.
@@ -76,14 +168,15 @@ pub struct Kernel {
 }
 
 impl Kernel {
-    /// Compiles `entry_point` of `source`; GPU validation errors become [`Error::Gpu`].
-    pub fn new(
-        ctx: &GpuContext,
-        source: &KernelSource,
-        entry_point: &'static str,
-        bindings: &[Access],
-    ) -> Result<Self> {
-        source.validate()?;
+    /// Compiles the layout's entry point after checking its bindings against
+    /// the shader; GPU validation errors become [`Error::Gpu`].
+    pub fn new(ctx: &GpuContext, kernel_layout: &KernelLayout) -> Result<Self> {
+        kernel_layout.check()?;
+        let (source, entry_point, bindings) = (
+            kernel_layout.source,
+            kernel_layout.entry_point,
+            kernel_layout.bindings,
+        );
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let entries: Vec<wgpu::BindGroupLayoutEntry> = bindings

@@ -1,6 +1,7 @@
 //! GPU plumbing: the shared device, kernel loading and the Pod types the
 //! WGSL kernels read and write.
 
+pub mod constants;
 pub mod context;
 pub mod kernel;
 pub mod shaders;

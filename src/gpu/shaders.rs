@@ -1,8 +1,9 @@
 //! Every WGSL kernel of scage with the shared snippets it is compiled with.
-//! `tests/shaders_valid.rs` validates each with naga and checks that every
-//! file under `shaders/` appears here.
+//! `tests/shaders_valid.rs` validates each with naga, checks that every
+//! file under `shaders/` appears here, and checks every entry point's
+//! [`KernelLayout`] (below) against naga's reflection of the shader.
 
-use super::kernel::{KernelSource, SharedSnippet};
+use super::kernel::{Access, KernelLayout, KernelSource, SharedSnippet};
 
 macro_rules! snippet {
     ($file:literal) => {
@@ -72,4 +73,94 @@ pub static ALL_KERNELS: &[&KernelSource] = &[
     &MAP_GATHER,
     &INFO_GAIN,
     &MAP_QUERY,
+];
+
+use Access::{Read, ReadWrite, Uniform};
+
+macro_rules! layout {
+    ($source:expr, $entry:literal, $bindings:expr) => {
+        KernelLayout {
+            source: &$source,
+            entry_point: $entry,
+            bindings: &$bindings,
+        }
+    };
+}
+
+/// Bindings of the block-table kernels (occupancy_raycast.wgsl, occupancy_update.wgsl).
+const BLOCK_TABLE: [Access; 10] = [
+    Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite, Read, ReadWrite,
+];
+/// Bindings of the point-store kernels (voxel_hash.wgsl).
+const POINT_TABLE: [Access; 10] = [
+    Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite,
+    ReadWrite,
+];
+/// map_from_depth.wgsl: the point-store kernels', then the depth batch's
+/// camera, poses, depth and options.
+const POINT_TABLE_FROM_DEPTH: [Access; 14] = [
+    Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite,
+    ReadWrite, Uniform, Read, Read, Uniform,
+];
+
+pub static RENDER_DEPTH: KernelLayout = layout!(
+    DEPTH_RENDER,
+    "render_depth",
+    [Uniform, Read, Read, Read, ReadWrite]
+);
+pub static BACK_PROJECT_RAYS: KernelLayout = layout!(
+    BACK_PROJECT,
+    "back_project",
+    [Uniform, Read, Read, ReadWrite, Uniform]
+);
+pub static TRAVERSE_RAYS: KernelLayout = layout!(OCCUPANCY_RAYCAST, "traverse_rays", BLOCK_TABLE);
+pub static TRAVERSE_UNIQUE: KernelLayout =
+    layout!(OCCUPANCY_RAYCAST, "traverse_unique", BLOCK_TABLE);
+pub static APPLY_FRAME: KernelLayout = layout!(OCCUPANCY_UPDATE, "apply_frame", BLOCK_TABLE);
+pub static INSERT_POINTS: KernelLayout = layout!(VOXEL_HASH, "insert_points", POINT_TABLE);
+pub static ACCUMULATE_POINTS: KernelLayout = layout!(VOXEL_HASH, "accumulate_points", POINT_TABLE);
+pub static ACCUMULATE_UNIQUE: KernelLayout = layout!(VOXEL_HASH, "accumulate_unique", POINT_TABLE);
+pub static INSERT_FROM_DEPTH: KernelLayout =
+    layout!(MAP_FROM_DEPTH, "insert_from_depth", POINT_TABLE_FROM_DEPTH);
+pub static ACCUMULATE_FROM_DEPTH: KernelLayout = layout!(
+    MAP_FROM_DEPTH,
+    "accumulate_from_depth",
+    POINT_TABLE_FROM_DEPTH
+);
+pub static REHASH: KernelLayout = layout!(
+    MAP_REHASH,
+    "rehash",
+    [
+        Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite, ReadWrite
+    ]
+);
+pub static GATHER: KernelLayout =
+    layout!(MAP_GATHER, "gather", [Uniform, Read, Read, Read, ReadWrite]);
+pub static INFO_GAIN_RAYS: KernelLayout = layout!(
+    INFO_GAIN,
+    "info_gain",
+    [Uniform, Uniform, Read, ReadWrite, ReadWrite, ReadWrite]
+);
+pub static MAP_QUERIES: KernelLayout = layout!(
+    MAP_QUERY,
+    "map_query",
+    [Uniform, Read, ReadWrite, ReadWrite, ReadWrite]
+);
+
+/// Every kernel entry point's layout.
+pub static ALL_LAYOUTS: &[&KernelLayout] = &[
+    &RENDER_DEPTH,
+    &BACK_PROJECT_RAYS,
+    &TRAVERSE_RAYS,
+    &TRAVERSE_UNIQUE,
+    &APPLY_FRAME,
+    &INSERT_POINTS,
+    &ACCUMULATE_POINTS,
+    &ACCUMULATE_UNIQUE,
+    &INSERT_FROM_DEPTH,
+    &ACCUMULATE_FROM_DEPTH,
+    &REHASH,
+    &GATHER,
+    &INFO_GAIN_RAYS,
+    &MAP_QUERIES,
 ];

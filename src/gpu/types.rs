@@ -135,3 +135,18 @@ const _: () = assert!(size_of::<GpuBvhNode>() == 32);
 const _: () = assert!(size_of::<GpuBackProjectParams>() == 16);
 const _: () = assert!(size_of::<GpuTriangle>() == 48);
 const _: () = assert!(size_of::<GpuCamera>() == 32);
+
+/// Each Pod mirror by its WGSL struct name, with its Rust size in bytes;
+/// `tests/shaders_valid.rs` compares every size with naga's layout of the
+/// struct in each kernel that declares it.
+pub const WGSL_MIRRORS: &[(&str, usize)] = &[
+    ("BvhNode", size_of::<GpuBvhNode>()),
+    ("Triangle", size_of::<GpuTriangle>()),
+    ("Camera", size_of::<GpuCamera>()),
+    ("BackProjectParams", size_of::<GpuBackProjectParams>()),
+    ("MapParams", size_of::<GpuMapParams>()),
+    ("GainParams", size_of::<GpuGainParams>()),
+    ("MapQuery", size_of::<GpuMapQuery>()),
+    ("RehashParams", size_of::<GpuRehashParams>()),
+    ("GatherParams", size_of::<GpuGatherParams>()),
+];

@@ -11,16 +11,15 @@ use serde::Serialize;
 use crate::anomaly::chunks::{AnomalyScorer, ScoreConfig};
 use crate::anomaly::pca::{encoder_features, pca_rgb};
 use crate::error::Result;
-use crate::eval::ground_truth::GroundTruth;
 use crate::export::depth_png::turbo;
 use crate::export::ply::write_points_ply;
 use crate::export::splat::write_splat_png;
 use crate::gpu::GpuContext;
 use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, VoxelState};
 use crate::scene::Scene;
-use crate::scene::bvh::FlatBvh;
 use crate::sensor::camera::{Intrinsics, Pose};
-use crate::sensor::depth::DepthRenderer;
+use crate::sim::SimCamera;
+use crate::sim::ground_truth::GroundTruth;
 
 /// Options of `scage anomalies`.
 #[derive(Clone, Debug)]
@@ -67,19 +66,10 @@ pub struct AnomalySummary {
 
 /// Views for a partial map: `spin` yaw steps covering half a turn at the first start pose.
 pub fn partial_views(scene: &Scene, spin: usize) -> Vec<Pose> {
-    let s = scene
-        .start_poses
-        .first()
-        .copied()
-        .unwrap_or_else(|| scene.default_pose());
-    (0..spin.max(1))
-        .map(|i| {
-            Pose::new(
-                s.position,
-                s.yaw_rad + std::f32::consts::PI * i as f32 / spin.max(1) as f32,
-                -0.15,
-            )
-        })
+    let n = spin.max(1);
+    let start = scene.default_pose();
+    (0..n)
+        .map(|i| start.yaw_step(i, n, std::f32::consts::PI, -0.15))
         .collect()
 }
 
@@ -203,11 +193,10 @@ pub fn anomalies(
     } else {
         job.poses.clone()
     };
-    let bvh = FlatBvh::build(&scene.mesh)?;
-    let renderer = DepthRenderer::new(ctx, &bvh)?;
+    let camera = SimCamera::new(ctx, scene, None)?;
     let mut map = GpuVoxelMap::new(ctx, job.map)?;
     let matrices: Vec<_> = poses.iter().map(|p| p.world_from_camera()).collect();
-    let frames = renderer.render(ctx, &job.intrinsics, &matrices)?;
+    let frames = camera.capture_batch(ctx, &job.intrinsics, &matrices)?;
     for f in &frames {
         map.integrate_frames(ctx, std::slice::from_ref(f), true)?;
     }

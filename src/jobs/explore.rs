@@ -3,156 +3,20 @@
 //! time), `reconstruction.ply` (P̃), `map.bt`, and with `--dump-anomalies`
 //! the scored P̃ of every SCAGE iteration.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use glam::Vec3;
 
-use crate::anomaly::backend::ModelDevice;
-use crate::anomaly::chunks::{AnomalyScorer, ScoreConfig};
-use crate::anomaly::delta_net::DeltaNet;
-use crate::anomaly::weights::ModelMeta;
+use crate::episode::{EpisodeConfig, EpisodeResult, StepRecord, run_spec_with_map};
 use crate::error::Result;
-use crate::explore::{EpisodeConfig, EpisodeResult, StepRecord};
 use crate::export::depth_png::turbo;
 use crate::export::write_atomic;
+use crate::geom::Aabb;
 use crate::gpu::GpuContext;
-use crate::map::CpuVoxelMap;
+use crate::map::MapView;
 use crate::map::export::{indoor_band, top_down_rgb, upscale_rgb};
-use crate::plan::utility::UtilityKind;
-use crate::policy::frontier::{FrontierConfig, FrontierPolicy};
-use crate::policy::nbvp::{NbvpConfig, NbvpPolicy};
-use crate::policy::scage::{ScageConfig, ScagePolicy};
-use crate::policy::{Policy, PolicyKind};
+use crate::policy::registry::{LoadedModel, PolicySpec};
 use crate::scene::Scene;
-use crate::scene::mesh::Aabb;
-
-/// A policy and its options, as the CLI and the bench name them.
-#[derive(Clone, Debug)]
-pub struct PolicySpec {
-    pub kind: PolicyKind,
-    pub utility: UtilityKind,
-    pub lookahead: Option<f64>,
-    /// Noisy depth (the paper's starred rows, e.g. `scage*`).
-    pub noisy: bool,
-}
-
-/// Discount of the second target when a bench names `scage+lookahead`.
-pub const DEFAULT_LOOKAHEAD_GAMMA: f64 = 0.5;
-
-impl PolicySpec {
-    pub fn new(kind: PolicyKind) -> Self {
-        Self {
-            kind,
-            utility: UtilityKind::GSOverD,
-            lookahead: None,
-            noisy: false,
-        }
-    }
-
-    /// Parses a label: `scage`, `frontier`, `nbvp`, `scage[s]`, `scage[s/d]`,
-    /// `scage[g/d]`, `scage+lookahead`, each optionally ending in `*` (noisy depth).
-    pub fn parse(label: &str) -> crate::Result<Self> {
-        let bad = || {
-            crate::Error::invalid(
-                "--policies",
-                format!(
-                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, optionally with a trailing * for noisy depth"
-                ),
-            )
-        };
-        let mut s = label.trim();
-        let noisy = s.ends_with('*');
-        s = s.trim_end_matches('*');
-        let lookahead = s.ends_with("+lookahead");
-        s = s.trim_end_matches("+lookahead");
-        let (base, utility) = match s.split_once('[') {
-            Some((b, u)) => {
-                let u = u.strip_suffix(']').ok_or_else(bad)?;
-                let kind = [
-                    UtilityKind::S,
-                    UtilityKind::SOverD,
-                    UtilityKind::GOverD,
-                    UtilityKind::GSOverD,
-                ]
-                .into_iter()
-                .find(|k| k.label() == u)
-                .ok_or_else(bad)?;
-                (b, kind)
-            }
-            None => (s, UtilityKind::GSOverD),
-        };
-        let kind = PolicyKind::parse(base).ok_or_else(bad)?;
-        if kind != PolicyKind::Scage && (lookahead || utility != UtilityKind::GSOverD) {
-            return Err(bad());
-        }
-        Ok(Self {
-            kind,
-            utility,
-            lookahead: lookahead.then_some(DEFAULT_LOOKAHEAD_GAMMA),
-            noisy,
-        })
-    }
-
-    pub fn label(&self) -> String {
-        let mut s = self.base_label();
-        if self.noisy {
-            s.push('*');
-        }
-        s
-    }
-
-    fn base_label(&self) -> String {
-        match self.kind {
-            PolicyKind::Scage => {
-                let mut s = "scage".to_string();
-                if self.utility != UtilityKind::GSOverD {
-                    s = format!("scage[{}]", self.utility.label());
-                }
-                if self.lookahead.is_some() {
-                    s.push_str("+lookahead");
-                }
-                s
-            }
-            k => k.label().to_string(),
-        }
-    }
-}
-
-/// The Δ-Net a SCAGE policy scores with.
-pub struct LoadedModel {
-    pub model: DeltaNet,
-    pub meta: ModelMeta,
-    pub device: ModelDevice,
-}
-
-/// Builds the policy (SCAGE needs the model).
-pub fn make_policy(
-    spec: &PolicySpec,
-    model: Option<&LoadedModel>,
-    dump_dir: Option<PathBuf>,
-) -> Result<Box<dyn Policy>> {
-    Ok(match spec.kind {
-        PolicyKind::Scage => {
-            let m = model
-                .ok_or_else(|| crate::Error::invalid("--policy scage", "needs Δ-Net weights"))?;
-            let scorer = AnomalyScorer::new(
-                m.model.clone(),
-                m.meta.clone(),
-                m.device.clone(),
-                ScoreConfig::default(),
-            );
-            let cfg = ScageConfig {
-                utility: spec.utility,
-                lookahead: spec.lookahead,
-                dump_dir,
-                ..Default::default()
-            };
-            Box::new(ScagePolicy::new(scorer, cfg))
-        }
-        PolicyKind::Frontier => Box::new(FrontierPolicy::new(FrontierConfig::default())),
-        PolicyKind::Nbvp => Box::new(NbvpPolicy::new(NbvpConfig::default())),
-    })
-}
 
 /// Writes `steps.csv`: step, coverage, Chamfer (when computed), position, yaw, pitch, path length.
 pub fn write_steps_csv(path: &Path, records: &[StepRecord]) -> Result<()> {
@@ -178,7 +42,7 @@ pub fn write_steps_csv(path: &Path, records: &[StepRecord]) -> Result<()> {
 /// Top-down map with the trajectory drawn over it, coloured by time (blue early, red late).
 pub fn write_trajectory_png(
     path: &Path,
-    map: &CpuVoxelMap,
+    map: &dyn MapView,
     bounds: &Aabb,
     records: &[StepRecord],
 ) -> Result<()> {
@@ -239,7 +103,7 @@ pub fn explore(
     if ep_cfg.dump_dir.is_some() {
         ep_cfg.dump_dir = Some(out_dir.join("anomalies"));
     }
-    let (result, map) = run_spec(ctx, scene, start, spec, model, &ep_cfg)?;
+    let (result, map) = run_spec_with_map(ctx, scene, start, spec, model, &ep_cfg)?;
     write_steps_csv(&out_dir.join("steps.csv"), &result.records)?;
     write_trajectory_png(
         &out_dir.join("topdown.png"),
@@ -254,36 +118,4 @@ pub fn explore(
         &serde_json::to_vec_pretty(&result).expect("serialisable"),
     )?;
     Ok(result)
-}
-
-/// For callers that only need the numbers.
-pub fn episode(
-    ctx: &GpuContext,
-    scene: &Scene,
-    start: usize,
-    spec: &PolicySpec,
-    model: Option<&LoadedModel>,
-    cfg: &EpisodeConfig,
-) -> Result<EpisodeResult> {
-    run_spec(ctx, scene, start, spec, model, cfg).map(|(result, _)| result)
-}
-
-/// One episode of `spec` (noisy depth for `*` labels), with its final map.
-fn run_spec(
-    ctx: &GpuContext,
-    scene: &Scene,
-    start: usize,
-    spec: &PolicySpec,
-    model: Option<&LoadedModel>,
-    cfg: &EpisodeConfig,
-) -> Result<(EpisodeResult, crate::map::CpuVoxelMap)> {
-    let mut cfg = cfg.clone();
-    if spec.noisy && cfg.noise.is_none() {
-        cfg.noise = Some(crate::sensor::noise::DepthNoise::default());
-    }
-    let mut policy = make_policy(spec, model, cfg.dump_dir.clone())?;
-    let (mut result, map) =
-        crate::explore::run_episode_with_map(ctx, scene, start, &cfg, policy.as_mut())?;
-    result.policy = spec.label();
-    Ok((result, map))
 }

@@ -6,8 +6,6 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use crate::error::Result;
-use crate::eval::ground_truth::GroundTruth;
-use crate::eval::metrics::{SurfaceMetrics, coverage, surface_metrics};
 use crate::export::write_atomic;
 use crate::gpu::GpuContext;
 use crate::map::export::{
@@ -16,10 +14,11 @@ use crate::map::export::{
 use crate::map::voxel_map::MapStats;
 use crate::map::{GpuVoxelMap, MapConfig};
 use crate::scene::Scene;
-use crate::scene::bvh::FlatBvh;
 use crate::sensor::camera::{Intrinsics, Pose};
-use crate::sensor::depth::DepthRenderer;
-use crate::sensor::noise::DepthNoise;
+use crate::sim::SimCamera;
+use crate::sim::ground_truth::GroundTruth;
+use crate::sim::metrics::{SurfaceMetrics, coverage, surface_metrics};
+use crate::sim::noise::DepthNoise;
 
 /// Options of `scage map`.
 #[derive(Clone, Debug)]
@@ -53,22 +52,11 @@ pub struct MapSummary {
 
 /// The poses `scage map` uses by default: `spin` yaw steps (looking 10° down) at each start pose.
 pub fn spin_poses(scene: &Scene, spin: usize) -> Vec<Pose> {
-    let starts = if scene.start_poses.is_empty() {
-        vec![scene.default_pose()]
-    } else {
-        scene.start_poses.clone()
-    };
-    starts
+    let n = spin.max(1);
+    scene
+        .starts_or_default()
         .iter()
-        .flat_map(|s| {
-            (0..spin.max(1)).map(move |i| {
-                Pose::new(
-                    s.position,
-                    s.yaw_rad + std::f32::consts::TAU * i as f32 / spin.max(1) as f32,
-                    -0.17,
-                )
-            })
-        })
+        .flat_map(|s| (0..n).map(move |i| s.yaw_step(i, n, std::f32::consts::TAU, -0.17)))
         .collect()
 }
 
@@ -84,20 +72,18 @@ pub fn map(ctx: &GpuContext, scene: &Scene, job: &MapJob) -> Result<MapSummary> 
         p.validate(&format!("pose {i}"))?;
     }
     let gt = GroundTruth::build(scene, job.map.voxel_size_m, job.seed)?;
-    let bvh = FlatBvh::build(&scene.mesh)?;
-    let renderer = DepthRenderer::new(ctx, &bvh)?;
+    let camera = SimCamera::new(ctx, scene, job.noise)?;
     let mut map = GpuVoxelMap::new(ctx, job.map)?;
-    let bar = super::progress(poses.len() as u64, "integrating");
+    let bar = crate::progress::progress(poses.len() as u64, "integrating");
     let mut curve = Vec::new();
     for (i, p) in poses.iter().enumerate() {
-        let frames = renderer.render(ctx, &job.intrinsics, &[p.world_from_camera()])?;
-        let frames = match job.noise {
-            Some((n, seed)) => vec![crate::sensor::noise::apply_depth_noise(
-                &frames[0], &n, seed, i as u64,
-            )?],
-            None => frames,
-        };
-        map.integrate_frames(ctx, &frames, true)?;
+        camera.capture_into(
+            ctx,
+            &mut map,
+            &job.intrinsics,
+            p.world_from_camera(),
+            i as u64,
+        )?;
         curve.push(coverage(&gt, &map.mirror));
         bar.inc(1);
     }

@@ -10,21 +10,17 @@ use crate::gpu::GpuContext;
 use crate::scene::Scene;
 use crate::scene::bvh::FlatBvh;
 use crate::sensor::camera::{Intrinsics, Pose};
-use crate::sensor::depth::DepthRenderer;
-use crate::sensor::depth_cpu::render_depth_cpu;
+use crate::sim::render::DepthRenderer;
+use crate::sim::render_cpu::render_depth_cpu;
 
 /// Poses for profiling: `n` yaw steps around each start pose (or the default pose).
 pub fn profile_poses(scene: &Scene, n: usize) -> Vec<Mat4> {
-    let bases = if scene.start_poses.is_empty() {
-        vec![scene.default_pose()]
-    } else {
-        scene.start_poses.clone()
-    };
+    let bases = scene.starts_or_default();
     (0..n)
         .map(|k| {
-            let b = bases[k % bases.len()];
-            let yaw = b.yaw_rad + std::f32::consts::TAU * k as f32 / n as f32;
-            Pose::new(b.position, yaw, 0.0).world_from_camera()
+            bases[k % bases.len()]
+                .yaw_step(k, n, std::f32::consts::TAU, 0.0)
+                .world_from_camera()
         })
         .collect()
 }
@@ -72,7 +68,7 @@ pub fn profile_render(
     let cpu_s = t.elapsed().as_secs_f64();
     let renderer = DepthRenderer::new(ctx, &bvh)?;
     let gpu_first = renderer.render_batch(ctx, intrinsics, matrices)?; // warm-up + comparison
-    let bar = super::progress(repeats as u64, "GPU render");
+    let bar = crate::progress::progress(repeats as u64, "GPU render");
     let t = Instant::now();
     for _ in 0..repeats {
         renderer.render_batch(ctx, intrinsics, matrices)?;

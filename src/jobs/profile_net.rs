@@ -9,14 +9,14 @@ use burn::prelude::*;
 use serde::Serialize;
 
 use crate::anomaly::backend::{Backend, ModelDevice, choose_device};
-use crate::anomaly::data::{DataConfig, Sample, TrainingData};
 use crate::anomaly::delta_net::{DeltaNet, DeltaNetConfig, GeometryTensors, Preset};
 use crate::anomaly::geometry::{build_geometry, grid_coords};
 use crate::anomaly::serialize::Order;
-use crate::anomaly::train::batch_loss;
 use crate::anomaly::weights::copy_to_device;
 use crate::error::Result;
 use crate::gpu::GpuContext;
+use crate::train::batch_loss;
+use crate::train::data::{DataConfig, Sample, TrainingData};
 
 /// One preset on one backend.
 #[derive(Debug, Serialize)]

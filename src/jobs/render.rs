@@ -12,9 +12,10 @@ use crate::scene::Scene;
 use crate::scene::bvh::FlatBvh;
 use crate::sensor::back_project::{BackProjector, valid_points};
 use crate::sensor::camera::{Intrinsics, Pose};
-use crate::sensor::depth::{DepthImage, DepthRenderer};
-use crate::sensor::depth_cpu::render_depth_cpu;
-use crate::sensor::noise::{DepthNoise, apply_depth_noise};
+use crate::sensor::depth::DepthImage;
+use crate::sim::noise::{DepthNoise, apply_depth_noise};
+use crate::sim::render::DepthRenderer;
+use crate::sim::render_cpu::render_depth_cpu;
 
 /// Which implementation renders depth.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]

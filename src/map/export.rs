@@ -5,14 +5,14 @@ use std::path::Path;
 
 use glam::{IVec3, Vec3};
 
+use super::view::MapView;
 use super::voxel::VoxelState;
-use super::voxel_map_cpu::CpuVoxelMap;
 use crate::error::{Error, Result};
 use crate::export::{ply::write_points_ply, write_atomic};
-use crate::scene::mesh::Aabb;
+use crate::geom::Aabb;
 
 /// Writes the centres of occupied voxels as a PLY point cloud.
-pub fn write_occupied_ply(path: &Path, map: &CpuVoxelMap) -> Result<()> {
+pub fn write_occupied_ply(path: &Path, map: &dyn MapView) -> Result<()> {
     let pts: Vec<Vec3> = map
         .observed_voxels()
         .into_iter()
@@ -25,7 +25,7 @@ pub fn write_occupied_ply(path: &Path, map: &CpuVoxelMap) -> Result<()> {
 /// Writes P̃ (one mean point per voxel), optionally coloured per point.
 pub fn write_point_store_ply(
     path: &Path,
-    map: &CpuVoxelMap,
+    map: &dyn MapView,
     colors: Option<&[[u8; 3]]>,
 ) -> Result<()> {
     let pts: Vec<Vec3> = map.surface_points().iter().map(|p| p.position).collect();
@@ -61,7 +61,7 @@ impl OcNode {
 /// the `.bt` format: a text header, then per inner node two bytes of 2-bit
 /// child codes (children 0–3, 4–7; 01 occupied leaf, 10 free leaf, 11 inner,
 /// 00 absent) followed by its inner children, depth first.
-pub fn octomap_bt_bytes(map: &CpuVoxelMap) -> Result<Vec<u8>> {
+pub fn octomap_bt_bytes(map: &dyn MapView) -> Result<Vec<u8>> {
     let mut root = OcNode::default();
     for (v, state) in map.observed_voxels() {
         let key = v + IVec3::splat(KEY_OFFSET);
@@ -113,7 +113,7 @@ fn write_bt_node(node: &OcNode, out: &mut Vec<u8>) {
 }
 
 /// Writes the map as an OctoMap `.bt` file.
-pub fn write_octomap_bt(path: &Path, map: &CpuVoxelMap) -> Result<()> {
+pub fn write_octomap_bt(path: &Path, map: &dyn MapView) -> Result<()> {
     write_atomic(path, &octomap_bt_bytes(map)?)
 }
 
@@ -172,7 +172,7 @@ fn read_bt_node(
 /// Top-down image of the map over `bounds` (x right, y up in the image):
 /// per column within `z_band`, black if any voxel is occupied, white if any is
 /// free, grey if all unknown. One pixel per voxel. Returns RGB rows.
-pub fn top_down_rgb(map: &CpuVoxelMap, bounds: &Aabb, z_band: (f32, f32)) -> (u32, u32, Vec<u8>) {
+pub fn top_down_rgb(map: &dyn MapView, bounds: &Aabb, z_band: (f32, f32)) -> (u32, u32, Vec<u8>) {
     let s = map.voxel_size();
     let lo = (bounds.min / s).floor().as_ivec3();
     let hi = (bounds.max / s).ceil().as_ivec3();
@@ -227,7 +227,7 @@ pub fn upscale_rgb(w: u32, h: u32, rgb: &[u8], factor: u32) -> (u32, u32, Vec<u8
 /// Writes the top-down image as PNG, `scale` pixels per voxel.
 pub fn write_top_down_png(
     path: &Path,
-    map: &CpuVoxelMap,
+    map: &dyn MapView,
     bounds: &Aabb,
     z_band: (f32, f32),
     scale: u32,

@@ -11,15 +11,17 @@ use crate::gpu::GpuContext;
 use crate::gpu::kernel::{self, Kernel};
 use crate::gpu::types::{GpuGatherParams, GpuRehashParams};
 
-/// Index of each counter in [`GpuTable::counters`].
-pub const USED: usize = 0;
-pub const TOUCHED: usize = 1;
-pub const OVERFLOW: usize = 2;
-pub const OUT_OF_RANGE: usize = 3;
+use crate::gpu::constants as shared;
+
+/// Index of each counter in [`GpuTable::counters`] (`COUNTER_*` in WGSL).
+pub const USED: usize = shared::COUNTER_USED as usize;
+pub const TOUCHED: usize = shared::COUNTER_TOUCHED as usize;
+pub const OVERFLOW: usize = shared::COUNTER_OVERFLOW as usize;
+pub const OUT_OF_RANGE: usize = shared::COUNTER_OUT_OF_RANGE as usize;
 /// Point table only: distinct ray ends this frame (discretize mode).
-pub const UNIQUE_ENDS: usize = 4;
+pub const UNIQUE_ENDS: usize = shared::COUNTER_UNIQUE_ENDS as usize;
 /// Words in [`GpuTable::counters`].
-pub const COUNTERS: usize = 8;
+pub const COUNTERS: usize = shared::COUNTERS as usize;
 /// Slots of at least this many data words are moved by copy commands when a
 /// table grows (a memcpy on CPU adapters), smaller ones by the rehash kernel.
 const HOST_COPY_WORDS: u32 = 64;

@@ -16,7 +16,7 @@ use super::voxel::{FIXED_PER_VOXEL, VoxelState, to_fixed};
 use super::voxel_map::GpuVoxelMap;
 use super::voxel_map_cpu::CpuVoxelMap;
 use crate::error::{Error, Result};
-use crate::gpu::kernel::{self, Access, Kernel};
+use crate::gpu::kernel::{self, Kernel};
 use crate::gpu::types::GpuGainParams;
 use crate::gpu::{GpuContext, shaders};
 use crate::sensor::camera::{Intrinsics, validate_world_from_camera};
@@ -130,19 +130,7 @@ pub struct InfoGain {
 impl InfoGain {
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         Ok(Self {
-            kernel: Kernel::new(
-                ctx,
-                &shaders::INFO_GAIN,
-                "info_gain",
-                &[
-                    Access::Uniform,
-                    Access::Uniform,
-                    Access::Read,
-                    Access::ReadWrite,
-                    Access::ReadWrite,
-                    Access::ReadWrite,
-                ],
-            )?,
+            kernel: Kernel::new(ctx, &shaders::INFO_GAIN_RAYS)?,
         })
     }
 

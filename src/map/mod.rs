@@ -8,11 +8,13 @@ pub mod export;
 pub mod hash_table;
 pub mod info_gain;
 pub mod query;
+pub mod view;
 pub mod voxel;
 pub mod voxel_map;
 pub mod voxel_map_cpu;
 
 pub use config::MapConfig;
+pub use view::MapView;
 pub use voxel::VoxelState;
 pub use voxel_map::GpuVoxelMap;
 pub use voxel_map_cpu::{CpuVoxelMap, MapQuery, SurfacePoint};

@@ -4,7 +4,7 @@
 use super::voxel_map::GpuVoxelMap;
 use super::voxel_map_cpu::{CpuVoxelMap, MapQuery};
 use crate::error::Result;
-use crate::gpu::kernel::{self, Access, Kernel};
+use crate::gpu::kernel::{self, Kernel};
 use crate::gpu::types::GpuMapQuery;
 use crate::gpu::{GpuContext, shaders};
 
@@ -50,18 +50,7 @@ pub fn to_gpu(map: &CpuVoxelMap, q: &MapQuery) -> Result<GpuMapQuery> {
 impl MapQueries {
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         Ok(Self {
-            kernel: Kernel::new(
-                ctx,
-                &shaders::MAP_QUERY,
-                "map_query",
-                &[
-                    Access::Uniform,
-                    Access::Read,
-                    Access::ReadWrite,
-                    Access::ReadWrite,
-                    Access::ReadWrite,
-                ],
-            )?,
+            kernel: Kernel::new(ctx, &shaders::MAP_QUERIES)?,
         })
     }
 

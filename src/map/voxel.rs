@@ -1,5 +1,6 @@
 //! Voxel words, keys and fixed-point coordinates of the voxel map: the Rust
-//! mirror of `shaders/shared/voxel.wgsl` (keep in sync).
+//! twin of `shaders/shared/voxel.wgsl`. The constants both sides use are
+//! defined once, in `gpu::constants`, and written into the WGSL prelude.
 //!
 //! Coordinates: voxel `v = floor(p / voxel_size)`; fixed point
 //! `q = floor(p · 16 / voxel_size)` (16 units per voxel) so that `v = q >> 4`
@@ -9,27 +10,22 @@
 
 use glam::{IVec3, Vec3};
 
-/// Log-odds (i16, 1/1024 units) in bits 0..15.
-pub const LOGODDS_MASK: u32 = 0xffff;
-pub const VOXEL_OBSERVED: u32 = 0x1_0000;
-pub const VOXEL_FRAME_MISS: u32 = 0x2_0000;
-pub const VOXEL_FRAME_HIT: u32 = 0x4_0000;
+pub use crate::gpu::constants::{
+    EMPTY_KEY, FIXED_LIMIT, FIXED_PER_VOXEL, KEY_BIAS, KEY_LIMIT, LOGODDS_MASK, VOXEL_FRAME_HIT,
+    VOXEL_FRAME_MISS, VOXEL_OBSERVED,
+};
 pub const BLOCK_SIDE: i32 = 8;
-pub const VOXELS_PER_BLOCK: usize = 512;
-pub const FIXED_PER_VOXEL: i32 = 16;
-pub const KEY_BIAS: i32 = 1 << 20;
-pub const KEY_LIMIT: i32 = (1 << 20) - 2;
-pub const EMPTY_KEY: u32 = u32::MAX;
-pub const FIXED_LIMIT: f32 = 16_777_000.0;
+/// Voxels per block, as an index bound.
+pub const VOXELS_PER_BLOCK: usize = crate::gpu::constants::VOXELS_PER_BLOCK as usize;
 /// Log-odds fixed-point scale (units per nat).
 pub const LOGODDS_SCALE: f32 = 1024.0;
 
 /// Occupancy of one voxel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
 pub enum VoxelState {
-    Unknown = 0,
-    Free = 1,
-    Occupied = 2,
+    Unknown = crate::gpu::constants::STATE_UNKNOWN as isize,
+    Free = crate::gpu::constants::STATE_FREE as isize,
+    Occupied = crate::gpu::constants::STATE_OCCUPIED as isize,
 }
 
 impl VoxelState {

@@ -21,22 +21,19 @@ use super::hash_table::{self, GpuTable, OUT_OF_RANGE, OVERFLOW, TOUCHED, UNIQUE_
 use super::voxel::{VOXELS_PER_BLOCK, unpack_key};
 use super::voxel_map_cpu::{CpuVoxelMap, PointEntry};
 use crate::error::{Error, Result};
-use crate::gpu::kernel::{self, Access, Kernel};
+use crate::gpu::kernel::{self, Kernel};
 use crate::gpu::{GpuContext, shaders};
 use crate::sensor::back_project::{BackProjector, DepthBatch};
 use crate::sensor::depth::DepthImage;
 
+/// Image rows each map_from_depth.wgsl invocation walks.
+use crate::gpu::constants::COLUMN_RUN;
 /// Data words per point-store slot (see voxel_hash.wgsl).
-pub const POINT_WORDS: u32 = 8;
+pub use crate::gpu::constants::POINT_WORDS;
 
-/// Blocks per side of the traversal passes' slot window around the sensor
-/// (`WINDOW` in occupancy_raycast.wgsl).
-const WINDOW_BLOCKS: u64 = 64;
-/// Bytes of that window (one slot word per block).
-const WINDOW_BYTES: u64 = WINDOW_BLOCKS * WINDOW_BLOCKS * WINDOW_BLOCKS * 4;
-
-/// Image rows each map_from_depth.wgsl invocation walks (`COLUMN_RUN` there).
-const COLUMN_RUN: u32 = 16;
+/// Bytes of the traversal passes' block-slot window around the sensor
+/// (`WINDOW_BLOCKS`³ slot words, occupancy_raycast.wgsl).
+const WINDOW_BYTES: u64 = (crate::gpu::constants::WINDOW_BLOCKS as u64).pow(3) * 4;
 
 /// Memory and work counters of the GPU map.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
@@ -101,101 +98,21 @@ pub struct GpuVoxelMap {
     ray_ends: kernel::Readback,
 }
 
-/// Bindings of the block-table kernels (occupancy_raycast.wgsl).
-const BLOCK_BINDINGS: [Access; 10] = [
-    Access::Uniform,
-    Access::Read,
-    Access::Read,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::Read,
-    Access::ReadWrite,
-];
-
-/// Bindings of the point-store kernels (voxel_hash.wgsl).
-const POINT_BINDINGS: [Access; 10] = [
-    Access::Uniform,
-    Access::Read,
-    Access::Read,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-    Access::ReadWrite,
-];
-
-/// Bindings of map_from_depth.wgsl: the point-store kernels', then the depth
-/// batch's camera, poses, depth and options.
-const FROM_DEPTH_BINDINGS: [Access; 14] = {
-    let mut b = [Access::Uniform; 14];
-    let mut i = 0;
-    while i < POINT_BINDINGS.len() {
-        b[i] = POINT_BINDINGS[i];
-        i += 1;
-    }
-    b[11] = Access::Read;
-    b[12] = Access::Read;
-    b
-};
-
 impl GpuVoxelMap {
     pub fn new(ctx: &GpuContext, config: MapConfig) -> Result<Self> {
         config.validate()?;
-        let k = |src, entry, bindings: &[Access]| Kernel::new(ctx, src, entry, bindings);
+        let k = |layout| Kernel::new(ctx, layout);
         let kernels = MapKernels {
-            traverse: k(
-                &shaders::OCCUPANCY_RAYCAST,
-                "traverse_rays",
-                &BLOCK_BINDINGS,
-            )?,
-            traverse_unique: k(
-                &shaders::OCCUPANCY_RAYCAST,
-                "traverse_unique",
-                &BLOCK_BINDINGS,
-            )?,
-            apply: k(&shaders::OCCUPANCY_UPDATE, "apply_frame", &BLOCK_BINDINGS)?,
-            insert_points: k(&shaders::VOXEL_HASH, "insert_points", &POINT_BINDINGS)?,
-            insert_from_depth: k(
-                &shaders::MAP_FROM_DEPTH,
-                "insert_from_depth",
-                &FROM_DEPTH_BINDINGS,
-            )?,
-            accumulate_from_depth: k(
-                &shaders::MAP_FROM_DEPTH,
-                "accumulate_from_depth",
-                &FROM_DEPTH_BINDINGS,
-            )?,
-            accumulate_points: k(&shaders::VOXEL_HASH, "accumulate_points", &POINT_BINDINGS)?,
-            accumulate_unique: k(&shaders::VOXEL_HASH, "accumulate_unique", &POINT_BINDINGS)?,
-            rehash: k(
-                &shaders::MAP_REHASH,
-                "rehash",
-                &[
-                    Access::Uniform,
-                    Access::Read,
-                    Access::Read,
-                    Access::ReadWrite,
-                    Access::ReadWrite,
-                    Access::ReadWrite,
-                    Access::ReadWrite,
-                ],
-            )?,
-            gather: k(
-                &shaders::MAP_GATHER,
-                "gather",
-                &[
-                    Access::Uniform,
-                    Access::Read,
-                    Access::Read,
-                    Access::Read,
-                    Access::ReadWrite,
-                ],
-            )?,
+            traverse: k(&shaders::TRAVERSE_RAYS)?,
+            traverse_unique: k(&shaders::TRAVERSE_UNIQUE)?,
+            apply: k(&shaders::APPLY_FRAME)?,
+            insert_points: k(&shaders::INSERT_POINTS)?,
+            insert_from_depth: k(&shaders::INSERT_FROM_DEPTH)?,
+            accumulate_from_depth: k(&shaders::ACCUMULATE_FROM_DEPTH)?,
+            accumulate_points: k(&shaders::ACCUMULATE_POINTS)?,
+            accumulate_unique: k(&shaders::ACCUMULATE_UNIQUE)?,
+            rehash: k(&shaders::REHASH)?,
+            gather: k(&shaders::GATHER)?,
         };
         let blocks = GpuTable::new(
             ctx,
@@ -758,11 +675,7 @@ impl GpuVoxelMap {
                 let s = slot as usize;
                 let b = unpack_key([keys[2 * s], keys[2 * s + 1]]);
                 touched.push(b);
-                mirror
-                    .blocks
-                    .entry(b)
-                    .or_insert_with(|| Box::new([0u32; VOXELS_PER_BLOCK]))
-                    .copy_from_slice(&data[i * VOXELS_PER_BLOCK..(i + 1) * VOXELS_PER_BLOCK]);
+                mirror.copy_block_words(b, &data[i * VOXELS_PER_BLOCK..(i + 1) * VOXELS_PER_BLOCK]);
             }
         })?;
         self.dirty_blocks = slots;
@@ -780,7 +693,7 @@ impl GpuVoxelMap {
             .gather_touched(ctx, &self.kernels.gather, self.dirty_points, |gathered| {
                 for rec in gathered.chunks_exact(stride) {
                     let v: IVec3 = unpack_key([rec[0], rec[1]]);
-                    mirror.points.insert(v, point_entry(&rec[2..]));
+                    mirror.set_point(v, point_entry(&rec[2..]));
                 }
             })?;
         self.points.reset_counters(ctx, TOUCHED..TOUCHED + 1);
@@ -825,10 +738,10 @@ impl GpuVoxelMap {
             if keys[2 * s] == u32::MAX {
                 continue;
             }
-            let mut words = Box::new([0u32; VOXELS_PER_BLOCK]);
-            words.copy_from_slice(&data[s * VOXELS_PER_BLOCK..(s + 1) * VOXELS_PER_BLOCK]);
-            out.blocks
-                .insert(unpack_key([keys[2 * s], keys[2 * s + 1]]), words);
+            out.copy_block_words(
+                unpack_key([keys[2 * s], keys[2 * s + 1]]),
+                &data[s * VOXELS_PER_BLOCK..(s + 1) * VOXELS_PER_BLOCK],
+            );
         }
         let pw = POINT_WORDS as usize;
         let keys: Vec<u32> = kernel::submit_and_read(
@@ -850,8 +763,7 @@ impl GpuVoxelMap {
             let entry = point_entry(&data[s * pw..(s + 1) * pw]);
             // Free-ray end voxels (discretize mode) hold no returns.
             if entry.count > 0 {
-                out.points
-                    .insert(unpack_key([keys[2 * s], keys[2 * s + 1]]), entry);
+                out.set_point(unpack_key([keys[2 * s], keys[2 * s + 1]]), entry);
             }
         }
         out.frames = self.stats.frames;

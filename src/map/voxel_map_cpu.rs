@@ -15,7 +15,7 @@ use super::voxel::{
     voxel_state,
 };
 use crate::error::{Error, Result};
-use crate::scene::mesh::Aabb;
+use crate::geom::Aabb;
 use crate::sensor::back_project::{RAY_FREE, RAY_HIT};
 
 /// One entry of the point store P̃ (integer sums, order independent).
@@ -68,7 +68,7 @@ pub enum MapQuery {
 /// Largest radius a sphere/nearest query may use, metres.
 pub const MAX_QUERY_RADIUS_M: f32 = 2.0;
 /// Raw answer of a nearest-occupied query with nothing in range.
-pub const NO_OCCUPIED: u32 = u32::MAX;
+pub use crate::gpu::constants::NO_OCCUPIED;
 
 /// Counts of one integrated frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
@@ -83,8 +83,8 @@ pub struct FrameStats {
 #[derive(Clone, Debug)]
 pub struct CpuVoxelMap {
     pub config: MapConfig,
-    pub blocks: HashMap<IVec3, Box<[u32; VOXELS_PER_BLOCK]>>,
-    pub points: HashMap<IVec3, PointEntry>,
+    blocks: HashMap<IVec3, Box<[u32; VOXELS_PER_BLOCK]>>,
+    points: HashMap<IVec3, PointEntry>,
     /// Frames integrated so far.
     pub frames: u32,
 }
@@ -388,15 +388,63 @@ impl CpuVoxelMap {
         })
     }
 
-    /// Boolean queries answered on the CPU (what the planners call).
-    pub fn is_free(&self, q: &MapQuery) -> Result<bool> {
-        Ok(self.query_raw(q)? == 1)
+    /// Every allocated block and its raw voxel words (for twin comparisons
+    /// and exporters; planners use [`super::MapView`]).
+    pub fn block_words(&self) -> impl Iterator<Item = (IVec3, &[u32; VOXELS_PER_BLOCK])> {
+        self.blocks.iter().map(|(k, w)| (*k, &**w))
     }
 
-    /// Distance to the nearest occupied voxel's box within `radius_m`, metres.
-    pub fn nearest_occupied(&self, point: Vec3, radius_m: f32) -> Result<Option<f32>> {
-        let raw = self.query_raw(&MapQuery::NearestOccupied { point, radius_m })?;
-        Ok((raw != NO_OCCUPIED).then(|| (raw as f32).sqrt() / self.config.fixed_per_m()))
+    /// The raw words of block `key`, if allocated.
+    pub fn words_of_block(&self, key: IVec3) -> Option<&[u32; VOXELS_PER_BLOCK]> {
+        self.blocks.get(&key).map(|w| &**w)
+    }
+
+    /// Allocated blocks.
+    pub fn block_count(&self) -> usize {
+        self.blocks.len()
+    }
+
+    /// Every P̃ entry (raw sums) by voxel.
+    pub fn point_entries(&self) -> impl Iterator<Item = (IVec3, &PointEntry)> {
+        self.points.iter().map(|(k, p)| (*k, p))
+    }
+
+    /// P̃ entries held.
+    pub fn point_count(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Calls `visit` for each observed voxel of block `block`.
+    pub fn visit_observed_in_block(&self, block: IVec3, visit: &mut dyn FnMut(IVec3)) {
+        let Some(words) = self.blocks.get(&block) else {
+            return;
+        };
+        for (i, w) in words.iter().enumerate() {
+            if w & VOXEL_OBSERVED != 0 {
+                visit(voxel_of_local(block, i));
+            }
+        }
+    }
+
+    /// The inclusive voxel range of all allocated blocks (`None` when empty).
+    pub fn allocated_voxel_range(&self) -> Option<(IVec3, IVec3)> {
+        let mut keys = self.blocks.keys();
+        let first = *keys.next()?;
+        let (lo, hi) = keys.fold((first, first), |(lo, hi), b| (lo.min(*b), hi.max(*b)));
+        Some((lo * 8, hi * 8 + IVec3::splat(7)))
+    }
+
+    /// Mirror sync (GPU map → this map): replaces block `key`'s voxel words.
+    pub(super) fn copy_block_words(&mut self, key: IVec3, words: &[u32]) {
+        self.blocks
+            .entry(key)
+            .or_insert_with(|| Box::new([0u32; VOXELS_PER_BLOCK]))
+            .copy_from_slice(words);
+    }
+
+    /// Mirror sync: replaces the P̃ entry of voxel `v`.
+    pub(super) fn set_point(&mut self, v: IVec3, entry: PointEntry) {
+        self.points.insert(v, entry);
     }
 
     fn segment_free(&self, qa: IVec3, qb: IVec3, allow_unknown: bool) -> bool {

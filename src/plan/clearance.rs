@@ -7,8 +7,8 @@
 
 use glam::{IVec3, Vec3};
 
-use crate::map::{CpuVoxelMap, VoxelState};
-use crate::scene::mesh::Aabb;
+use crate::geom::Aabb;
+use crate::map::{MapView, VoxelState};
 
 /// Distances to the nearest non-free voxel, metres, on a dense grid.
 pub struct ClearanceGrid {
@@ -56,18 +56,11 @@ fn edt_1d(f: &[f64], out: &mut [f64], v: &mut [usize], z: &mut [f64]) {
 impl ClearanceGrid {
     /// Builds the grid over the observed voxels' bounds (plus `margin_m`),
     /// clipped to `limit` when given.
-    pub fn build(map: &CpuVoxelMap, margin_m: f32, limit: Option<&Aabb>) -> ClearanceGrid {
+    pub fn build(map: &dyn MapView, margin_m: f32, limit: Option<&Aabb>) -> ClearanceGrid {
         let s = map.voxel_size();
-        let mut lo = IVec3::MAX;
-        let mut hi = IVec3::MIN;
-        for b in map.blocks.keys() {
-            lo = lo.min(*b * 8);
-            hi = hi.max(*b * 8 + IVec3::splat(7));
-        }
-        if lo.x > hi.x {
-            lo = IVec3::ZERO;
-            hi = IVec3::ZERO;
-        }
+        let (mut lo, mut hi) = map
+            .allocated_voxel_range()
+            .unwrap_or((IVec3::ZERO, IVec3::ZERO));
         let m = (margin_m / s).ceil() as i32;
         lo -= IVec3::splat(m);
         hi += IVec3::splat(m);

@@ -10,7 +10,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::clearance::ClearanceGrid;
-use crate::scene::mesh::Aabb;
+use crate::geom::Aabb;
 
 /// RRT* settings.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -16,7 +16,7 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 use super::clearance::ClearanceGrid;
 use super::cluster::Cluster;
-use crate::map::{CpuVoxelMap, MapQuery, SurfacePoint};
+use crate::map::{MapView, SurfacePoint};
 use crate::sensor::camera::Pose;
 
 /// View generation settings.
@@ -186,7 +186,7 @@ pub fn merge_views(mut views: Vec<CandidateView>, cfg: &ViewConfig) -> Vec<Candi
 pub fn validate_views(
     views: Vec<CandidateView>,
     grid: &ClearanceGrid,
-    map: &CpuVoxelMap,
+    map: &dyn MapView,
     cfg: &ViewConfig,
 ) -> Vec<CandidateView> {
     views
@@ -198,12 +198,7 @@ pub fn validate_views(
             }
             // Stop one voxel short of the anchor, which lies on the (occupied) surface.
             let to = v.anchor - (v.anchor - p).normalize_or_zero() * (2.0 * map.voxel_size());
-            map.is_free(&MapQuery::SegmentFree {
-                a: p,
-                b: to,
-                allow_unknown: true,
-            })
-            .unwrap_or(false)
+            map.segment_free(p, to, true).unwrap_or(false)
         })
         .collect()
 }

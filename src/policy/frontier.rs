@@ -12,7 +12,7 @@ use std::collections::{HashMap, VecDeque};
 use glam::{IVec3, Vec3};
 use rand::{Rng, SeedableRng};
 
-use super::{PlanInput, Policy, Target};
+use super::{PlanContext, Policy, Stage, Target};
 use crate::error::Result;
 use crate::plan::rrt_star::{RrtConfig, plan_path};
 use crate::sensor::camera::Pose;
@@ -27,6 +27,12 @@ pub struct FrontierConfig {
     pub max_pitch_rad: f32,
     pub rrt: RrtConfig,
     pub skip_radius_m: f32,
+    /// Frontiers are taken from the height band widened by this much, metres.
+    pub band_margin_m: f32,
+    /// Nearest clusters tried per iteration.
+    pub clusters_tried: usize,
+    /// Random view positions drawn per cluster.
+    pub view_samples: usize,
 }
 
 impl Default for FrontierConfig {
@@ -37,6 +43,9 @@ impl Default for FrontierConfig {
             max_pitch_rad: 0.6,
             rrt: RrtConfig::default(),
             skip_radius_m: 0.5,
+            band_margin_m: 0.3,
+            clusters_tried: 6,
+            view_samples: 300,
         }
     }
 }
@@ -93,14 +102,14 @@ impl Policy for FrontierPolicy {
         "frontier"
     }
 
-    fn next_target(&mut self, input: &mut PlanInput) -> Result<Option<Target>> {
-        let world = &mut *input.world;
-        let t = std::time::Instant::now();
-        let map = &world.map.mirror;
-        let (lo, hi) = world.band;
-        let mut band = world.scene.explore_bounds;
-        band.min.z = lo - 0.3;
-        band.max.z = hi + 0.3;
+    fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {
+        ctx.clock.restart();
+        let map = ctx.map;
+        let (lo, hi) = ctx.limits.height_band_m;
+        // Frontiers within the declared box, in a slab around the height band.
+        let mut band = ctx.explore_box;
+        band.min.z = lo - self.cfg.band_margin_m;
+        band.max.z = hi + self.cfg.band_margin_m;
         let frontiers = map.frontiers(Some(&band));
         let s = map.voxel_size();
         let mut clusters: Vec<(Vec3, usize)> = connected_components(&frontiers)
@@ -118,25 +127,20 @@ impl Policy for FrontierPolicy {
                     .all(|u| u.distance(*c) > self.cfg.skip_radius_m)
             })
             .collect();
-        let robot = world.robot.position;
-        clusters.sort_by(|a, b| {
-            a.0.distance(robot)
-                .partial_cmp(&b.0.distance(robot))
-                .unwrap()
-        });
-        world.timing.views += t.elapsed().as_secs_f64();
+        let robot = ctx.robot.position;
+        clusters.sort_by(|a, b| a.0.distance(robot).total_cmp(&b.0.distance(robot)));
+        ctx.clock.lap(Stage::Views);
 
-        let t = std::time::Instant::now();
-        let r = world.cfg.robot.radius_m;
-        let bounds = world.sampling_bounds(input.grid);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(input.seed);
+        let r = ctx.limits.radius_m;
+        let bounds = ctx.sampling_bounds();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(ctx.seed);
         let mut result = None;
-        for (i, (centroid, _)) in clusters.iter().enumerate().take(6) {
+        for (i, (centroid, _)) in clusters.iter().enumerate().take(self.cfg.clusters_tried) {
             // A safe view about a metre from the centroid within the height band.
             let (near, far) = self.cfg.view_distance_m;
             let preferred = 0.5 * (near + far);
             let mut goal: Option<Vec3> = None;
-            for _ in 0..300 {
+            for _ in 0..self.cfg.view_samples {
                 let dir = Vec3::new(
                     rng.random_range(-1.0..1.0),
                     rng.random_range(-1.0..1.0),
@@ -149,7 +153,7 @@ impl Policy for FrontierPolicy {
                     (p.distance(*centroid) - preferred).abs()
                         < (g.distance(*centroid) - preferred).abs()
                 };
-                if input.grid.is_safe(p, r) && goal.is_none_or(better) {
+                if ctx.clearance.is_safe(p, r) && goal.is_none_or(better) {
                     goal = Some(p);
                 }
             }
@@ -158,16 +162,16 @@ impl Policy for FrontierPolicy {
             if let Some(path) = plan_path(
                 robot,
                 goal,
-                input.grid,
+                ctx.clearance,
                 r,
                 &bounds,
                 &self.cfg.rrt,
-                input.seed ^ i as u64,
+                ctx.seed ^ i as u64,
             ) {
                 let look = if goal.distance(*centroid) > s {
                     Pose::looking_at(goal, *centroid)
                 } else {
-                    world.robot
+                    ctx.robot
                 };
                 let pitch = look
                     .pitch_rad
@@ -180,7 +184,7 @@ impl Policy for FrontierPolicy {
                 break;
             }
         }
-        world.timing.planning += t.elapsed().as_secs_f64();
+        ctx.clock.lap(Stage::Planning);
         Ok(result)
     }
 }

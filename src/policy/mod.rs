@@ -2,17 +2,32 @@
 //! classic frontier exploration (Yamauchi 1997) and NBVP (receding-horizon
 //! next-best-view, Bircher et al. 2016). FrontierNet needs its trained 2D
 //! network, which is not available offline, so it is not included.
+//!
+//! A policy sees only a [`PlanContext`]: the robot's map through the
+//! read-only [`MapView`], an information-gain oracle over that map, the
+//! clearance grid, the robot's own pose and limits, and a seed. It cannot
+//! name the simulator (`sim`: scene, renderer, ground truth); the module
+//! order that keeps it so is checked by `tests/architecture.rs`.
 
+pub mod clock;
 pub mod frontier;
 pub mod nbvp;
+pub mod registry;
 pub mod scage;
 
-use glam::Vec3;
+use std::path::Path;
+
+use glam::{Mat4, Vec3};
 
 use crate::error::Result;
-use crate::explore::World;
+use crate::geom::Aabb;
+use crate::map::MapView;
+use crate::map::info_gain::Gain;
 use crate::plan::clearance::ClearanceGrid;
-use crate::sensor::camera::Pose;
+use crate::sensor::camera::{Intrinsics, Pose};
+
+pub use clock::{Stage, StageClock, StageTimes};
+pub use registry::{PolicyKind, PolicySpec};
 
 /// Where to go next: the final view and the path there (robot position first).
 #[derive(Clone, Debug, PartialEq)]
@@ -23,48 +38,74 @@ pub struct Target {
     pub look_around: bool,
 }
 
-/// What a policy sees when asked for a target.
-pub struct PlanInput<'w, 'a> {
-    pub world: &'w mut World<'a>,
-    /// Known-free clearance of the current map.
-    pub grid: &'w ClearanceGrid,
-    /// Seed for this iteration's random choices.
+/// Information gain of candidate camera poses over the robot's current map
+/// (the GPU kernel in an episode, its CPU twin in unit tests).
+pub trait GainOracle {
+    /// Gains of `world_from_camera` poses, rays on the pinhole grid `grid`.
+    fn gains(&mut self, world_from_camera: &[Mat4], grid: &Intrinsics) -> Result<Vec<Gain>>;
+}
+
+/// What the robot knows of itself, in the world frame (metres).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RobotLimits {
+    /// Collision radius against non-free voxels.
+    pub radius_m: f32,
+    /// Lowest and highest allowed camera height (absolute z).
+    pub height_band_m: (f32, f32),
+}
+
+/// What a policy is given when asked for a target, and nothing more.
+pub struct PlanContext<'p> {
+    /// The robot's map (occupancy and P̃), read-only.
+    pub map: &'p dyn MapView,
+    /// Information gain over `map`.
+    pub gain: &'p mut dyn GainOracle,
+    /// Known-free clearance of `map`.
+    pub clearance: &'p ClearanceGrid,
+    /// The robot's current camera pose.
+    pub robot: Pose,
+    pub limits: RobotLimits,
+    /// The depth camera's intrinsics (FOV and range for view and gain grids).
+    pub sensor: Intrinsics,
+    /// The box the robot was told to explore (the user's declared box; for a
+    /// simulated scene the episode declares the scene's explorable bounds, as
+    /// an operator would tell a robot the extent of a building).
+    pub explore_box: Aabb,
+    /// Seed of this iteration's random choices.
     pub seed: u64,
+    /// 1-based iteration number of the episode.
     pub iteration: u32,
+    /// Stage timing: a policy marks where its stages end.
+    pub clock: &'p mut StageClock,
+    /// Where a policy may write per-iteration diagnostics (`--dump-anomalies`).
+    pub dump_dir: Option<&'p Path>,
+}
+
+impl PlanContext<'_> {
+    /// The floor height: the bottom of the declared exploration box. Views
+    /// below it are not considered.
+    pub fn floor_z(&self) -> f32 {
+        self.explore_box.min.z
+    }
+
+    /// Where planners may sample positions: the clearance grid's extent
+    /// within the robot's height band.
+    pub fn sampling_bounds(&self) -> Aabb {
+        let grid = self.clearance;
+        let s = grid.voxel_m;
+        let lo = grid.origin.as_vec3() * s;
+        let hi = (grid.origin + grid.dims).as_vec3() * s;
+        let (band_lo, band_hi) = self.limits.height_band_m;
+        Aabb::new(
+            Vec3::new(lo.x, lo.y, band_lo),
+            Vec3::new(hi.x, hi.y, band_hi.max(band_lo)),
+        )
+    }
 }
 
 /// An exploration policy.
 pub trait Policy {
     fn name(&self) -> &str;
     /// The next target, or `None` when there is nothing worth going to.
-    fn next_target(&mut self, input: &mut PlanInput) -> Result<Option<Target>>;
-}
-
-/// Policies by name, for the CLI and the bench.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
-)]
-pub enum PolicyKind {
-    Scage,
-    Frontier,
-    Nbvp,
-}
-
-impl PolicyKind {
-    pub fn label(self) -> &'static str {
-        match self {
-            PolicyKind::Scage => "scage",
-            PolicyKind::Frontier => "frontier",
-            PolicyKind::Nbvp => "nbvp",
-        }
-    }
-
-    pub fn parse(s: &str) -> Option<Self> {
-        match s.trim() {
-            "scage" => Some(PolicyKind::Scage),
-            "frontier" => Some(PolicyKind::Frontier),
-            "nbvp" => Some(PolicyKind::Nbvp),
-            _ => None,
-        }
-    }
+    fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>>;
 }

@@ -9,7 +9,7 @@
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 
-use super::{PlanInput, Policy, Target};
+use super::{PlanContext, Policy, Stage, Target};
 use crate::error::Result;
 use crate::sensor::camera::{Intrinsics, Pose};
 
@@ -66,15 +66,14 @@ impl Policy for NbvpPolicy {
         "nbvp"
     }
 
-    fn next_target(&mut self, input: &mut PlanInput) -> Result<Option<Target>> {
-        let world = &mut *input.world;
-        let t = std::time::Instant::now();
-        let grid = input.grid;
-        let r = world.cfg.robot.radius_m;
-        let bounds = world.sampling_bounds(grid);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(input.seed);
+    fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {
+        ctx.clock.restart();
+        let grid = ctx.clearance;
+        let r = ctx.limits.radius_m;
+        let bounds = ctx.sampling_bounds();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(ctx.seed);
         let mut nodes = vec![Node {
-            pose: world.robot,
+            pose: ctx.robot,
             parent: None,
             dist: 0.0,
             gain: 0.0,
@@ -108,10 +107,9 @@ impl Policy for NbvpPolicy {
                         .pose
                         .position
                         .distance(s)
-                        .partial_cmp(&nodes[b].pose.position.distance(s))
-                        .unwrap()
+                        .total_cmp(&nodes[b].pose.position.distance(s))
                 })
-                .unwrap();
+                .expect("the tree has its root");
             let from = nodes[near].pose.position;
             let d = s - from;
             let len = d.length();
@@ -134,12 +132,11 @@ impl Policy for NbvpPolicy {
                 gain: 0.0,
             });
         }
-        world.timing.planning += t.elapsed().as_secs_f64();
+        ctx.clock.lap(Stage::Planning);
         if nodes.len() < 2 {
             return Ok(None);
         }
-        let t = std::time::Instant::now();
-        let k = world.cfg.intrinsics;
+        let k = ctx.sensor;
         let grid_k = Intrinsics::from_fov(
             self.cfg.gain_grid,
             self.cfg.gain_grid,
@@ -150,10 +147,8 @@ impl Policy for NbvpPolicy {
             .iter()
             .map(|n| n.pose.world_from_camera())
             .collect();
-        let gains = world
-            .info_gain
-            .compute(world.ctx, &world.map, &poses, &grid_k)?;
-        world.timing.gain += t.elapsed().as_secs_f64();
+        let gains = ctx.gain.gains(&poses, &grid_k)?;
+        ctx.clock.lap(Stage::Gain);
         // Nodes are appended after their parents, so one forward pass accumulates.
         for i in 1..nodes.len() {
             let parent = nodes[i].parent.expect("non-root");
@@ -161,8 +156,8 @@ impl Policy for NbvpPolicy {
                 + gains[i - 1].volume_m3 * (-(self.cfg.lambda * nodes[i].dist) as f64).exp();
         }
         let best = (1..nodes.len())
-            .max_by(|&a, &b| nodes[a].gain.partial_cmp(&nodes[b].gain).unwrap())
-            .unwrap();
+            .max_by(|&a, &b| nodes[a].gain.total_cmp(&nodes[b].gain))
+            .expect("at least one node beside the root");
         if nodes[best].gain < self.cfg.min_gain_m3 {
             return Ok(None);
         }
@@ -178,7 +173,7 @@ impl Policy for NbvpPolicy {
         self.kept = branch[1..].iter().map(|&i| nodes[i].pose).collect();
         Ok(Some(Target {
             pose: first,
-            path: vec![world.robot.position, first.position],
+            path: vec![ctx.robot.position, first.position],
             look_around: false,
         }))
     }

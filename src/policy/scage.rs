@@ -5,13 +5,10 @@
 //! at, are not chosen again; when no valid view is left at τ, lower
 //! thresholds are tried (`relaxed_taus`) before the iteration counts as idle.
 
-use std::path::PathBuf;
-use std::time::Instant;
-
 use glam::Vec3;
 
-use super::{PlanInput, Policy, Target};
-use crate::anomaly::chunks::AnomalyScorer;
+use super::{PlanContext, Policy, Stage, Target};
+use crate::anomaly::chunks::PointScorer;
 use crate::error::Result;
 use crate::export::depth_png::turbo;
 use crate::export::ply::write_points_ply;
@@ -44,8 +41,9 @@ pub struct ScageConfig {
     /// looked at are skipped, metres: an anomaly that is still anomalous
     /// after a close look is intrinsic to the scene, not missing geometry.
     pub inspected_radius_m: f32,
-    /// Write the scored P̃ of every iteration here.
-    pub dump_dir: Option<PathBuf>,
+    /// Best-ranked views for which a path is tried per iteration (set by
+    /// hand, not tuned).
+    pub paths_tried: usize,
 }
 
 impl Default for ScageConfig {
@@ -60,13 +58,13 @@ impl Default for ScageConfig {
             relaxed_taus: vec![0.35, 0.2],
             visited_radius_m: 0.5,
             inspected_radius_m: 0.5,
-            dump_dir: None,
+            paths_tried: 8,
         }
     }
 }
 
 pub struct ScagePolicy {
-    pub scorer: AnomalyScorer,
+    pub scorer: Box<dyn PointScorer>,
     pub cfg: ScageConfig,
     name: String,
     visited: Vec<Vec3>,
@@ -75,7 +73,7 @@ pub struct ScagePolicy {
 }
 
 impl ScagePolicy {
-    pub fn new(scorer: AnomalyScorer, cfg: ScageConfig) -> Self {
+    pub fn new(scorer: Box<dyn PointScorer>, cfg: ScageConfig) -> Self {
         let mut name = match cfg.utility {
             UtilityKind::GSOverD => "scage".to_string(),
             u => format!("scage[{}]", u.label()),
@@ -98,28 +96,27 @@ impl Policy for ScagePolicy {
         &self.name
     }
 
-    fn next_target(&mut self, input: &mut PlanInput) -> Result<Option<Target>> {
-        let world = &mut *input.world;
-        let t = Instant::now();
-        let points = world.map.mirror.surface_points();
+    fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {
+        ctx.clock.restart();
+        let points = ctx.map.surface_points();
         if points.is_empty() {
             return Ok(None);
         }
-        let scores = self.scorer.score(&points)?;
-        world.timing.anomaly += t.elapsed().as_secs_f64();
-        if let Some(dir) = &self.cfg.dump_dir {
+        let scores = self.scorer.score_points(&points)?;
+        ctx.clock.lap(Stage::Anomaly);
+        if let Some(dir) = ctx.dump_dir {
             let pos: Vec<Vec3> = points.iter().map(|p| p.position).collect();
             let colors: Vec<[u8; 3]> = scores.score.iter().map(|s| turbo(*s)).collect();
             write_points_ply(
-                &dir.join(format!("anomaly_{:03}.ply", input.iteration)),
+                &dir.join(format!("anomaly_{:03}.ply", ctx.iteration)),
                 &pos,
                 Some(&colors),
             )?;
+            ctx.clock.restart();
         }
 
-        let t = Instant::now();
         let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
-        let floor = world.scene.explore_bounds.min.z;
+        let floor = ctx.floor_z();
         let mut views = Vec::new();
         // τ first; only when every view of A = {s > τ} is visited, unreachable
         // or invalid, the relaxed thresholds (lower anomaly, still ranked by s̄).
@@ -133,7 +130,7 @@ impl Policy for ScagePolicy {
             let clusters = cluster_anomalies(&positions, &scores.score, &cluster_cfg);
             let candidates = views_for_clusters(&clusters, &points, &self.cfg.views, floor);
             let candidates = merge_views(candidates, &self.cfg.views);
-            views = validate_views(candidates, input.grid, &world.map.mirror, &self.cfg.views);
+            views = validate_views(candidates, ctx.clearance, ctx.map, &self.cfg.views);
             views.retain(|v| {
                 self.visited
                     .iter()
@@ -147,13 +144,12 @@ impl Policy for ScagePolicy {
                 break;
             }
         }
-        world.timing.views += t.elapsed().as_secs_f64();
+        ctx.clock.lap(Stage::Views);
         if views.is_empty() {
             return Ok(None);
         }
 
-        let t = Instant::now();
-        let k = world.cfg.intrinsics;
+        let k = ctx.sensor;
         let grid_k = Intrinsics::from_fov(
             self.cfg.gain_grid,
             self.cfg.gain_grid,
@@ -161,10 +157,8 @@ impl Policy for ScagePolicy {
             k.max_depth_m,
         );
         let poses: Vec<_> = views.iter().map(|v| v.pose.world_from_camera()).collect();
-        let gains = world
-            .info_gain
-            .compute(world.ctx, &world.map, &poses, &grid_k)?;
-        world.timing.gain += t.elapsed().as_secs_f64();
+        let gains = ctx.gain.gains(&poses, &grid_k)?;
+        ctx.clock.lap(Stage::Gain);
 
         let scored: Vec<Scored> = views
             .iter()
@@ -178,24 +172,23 @@ impl Policy for ScagePolicy {
         let order = rank(
             self.cfg.utility,
             &scored,
-            world.robot.position,
+            ctx.robot.position,
             self.cfg.lookahead,
         );
 
-        let t = Instant::now();
-        let bounds = world.sampling_bounds(input.grid);
-        let r = world.cfg.robot.radius_m;
+        let bounds = ctx.sampling_bounds();
+        let r = ctx.limits.radius_m;
         let mut chosen: Option<(CandidateView, Vec<Vec3>)> = None;
-        for (i, (k, _)) in order.iter().enumerate().take(8) {
+        for (i, (k, _)) in order.iter().enumerate().take(self.cfg.paths_tried) {
             let v = views[*k];
             if let Some(path) = plan_path(
-                world.robot.position,
+                ctx.robot.position,
                 v.pose.position,
-                input.grid,
+                ctx.clearance,
                 r,
                 &bounds,
                 &self.cfg.rrt,
-                input.seed ^ i as u64,
+                ctx.seed ^ i as u64,
             ) {
                 chosen = Some((v, path));
                 break;
@@ -203,7 +196,7 @@ impl Policy for ScagePolicy {
             // Unreachable now: do not try it again.
             self.visited.push(v.pose.position);
         }
-        world.timing.planning += t.elapsed().as_secs_f64();
+        ctx.clock.lap(Stage::Planning);
         Ok(chosen.map(|(v, path)| {
             self.visited.push(v.pose.position);
             self.inspected.push(v.anchor);

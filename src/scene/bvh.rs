@@ -16,7 +16,7 @@ use crate::error::{Error, Result};
 use crate::gpu::types::{GpuBvhNode, GpuTriangle};
 
 /// Traversal stack size in the shader; trees deeper than this are rejected.
-pub const MAX_STACK: usize = 64;
+pub const MAX_STACK: usize = crate::gpu::constants::BVH_MAX_STACK as usize;
 
 /// A flattened BVH over a mesh's triangles, ready for upload.
 #[derive(Clone, Debug)]

@@ -118,6 +118,34 @@ fn scalar_bytes(s: &ply_rs_bw::ply::ScalarType) -> u64 {
     }
 }
 
+/// The PLY parser's multi-line message (its grammar dump) as one line: the
+/// first line and the offending text, naming non-finite numbers.
+fn one_line(message: &str) -> String {
+    let head = message
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty())
+        .unwrap_or("unreadable data")
+        .trim_end_matches('.');
+    let offending = message
+        .lines()
+        .find_map(|l| l.trim().strip_prefix("String:"))
+        .map(|l| l.trim().trim_matches('\''));
+    let Some(text) = offending else {
+        return head.to_string();
+    };
+    let shown: String = text.chars().take(80).collect();
+    let non_finite = text.split_whitespace().any(|w| {
+        let w = w.trim_start_matches(['+', '-']).to_ascii_lowercase();
+        w == "nan" || w.starts_with("inf")
+    });
+    if non_finite {
+        format!("{head} {shown:?}: non-finite numbers (nan, inf) are not valid coordinates")
+    } else {
+        format!("{head} {shown:?}")
+    }
+}
+
 /// Parses a PLY file's bytes (file frame, file units).
 pub fn parse(bytes: &[u8], origin: &Path) -> Result<TriangleMesh> {
     if !bytes.starts_with(b"ply") {
@@ -126,7 +154,9 @@ pub fn parse(bytes: &[u8], origin: &Path) -> Result<TriangleMesh> {
             "not a PLY file: it does not start with the 'ply' magic line",
         ));
     }
-    let fail = |what: &str, e: &dyn std::fmt::Display| Error::mesh(origin, format!("{what}: {e}"));
+    let fail = |what: &str, e: &dyn std::fmt::Display| {
+        Error::mesh(origin, format!("{what}: {}", one_line(&e.to_string())))
+    };
     let mut reader = Reader::new(Cursor::new(bytes));
     let header = Parser::<Skip>::new()
         .read_header(&mut reader)

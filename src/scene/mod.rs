@@ -17,6 +17,8 @@ pub mod mesh;
 pub mod procedural;
 pub mod solid;
 pub mod suite;
+pub mod write_glb;
+pub mod write_ply;
 
 use std::path::Path;
 
@@ -131,5 +133,14 @@ impl Scene {
                 0.0,
             )
         })
+    }
+
+    /// The listed start poses, or [`Scene::default_pose`] when there are none.
+    pub fn starts_or_default(&self) -> Vec<Pose> {
+        if self.start_poses.is_empty() {
+            vec![self.default_pose()]
+        } else {
+            self.start_poses.clone()
+        }
     }
 }

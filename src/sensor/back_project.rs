@@ -18,7 +18,7 @@ use glam::{Vec3, Vec4};
 use super::camera::validate_world_from_camera;
 use super::depth::DepthImage;
 use crate::error::{Error, Result};
-use crate::gpu::kernel::{self, Access, Kernel};
+use crate::gpu::kernel::{self, Kernel};
 use crate::gpu::types::GpuBackProjectParams;
 use crate::gpu::{GpuContext, shaders};
 
@@ -48,9 +48,9 @@ fn check_frames(frames: &[DepthImage]) -> Result<()> {
 }
 
 /// `w` of a ray end that hit a surface.
-pub const RAY_HIT: f32 = 1.0;
+pub const RAY_HIT: f32 = crate::gpu::constants::RAY_KIND_HIT as f32;
 /// `w` of a ray end with no return: free space up to the sensor range.
-pub const RAY_FREE: f32 = 2.0;
+pub const RAY_FREE: f32 = crate::gpu::constants::RAY_KIND_FREE as f32;
 
 /// True when `d` is a usable return for a sensor of range `max_depth_m`.
 pub fn is_valid_depth(d: f32, max_depth_m: f32) -> bool {
@@ -99,18 +99,7 @@ pub struct BackProjector {
 impl BackProjector {
     pub fn new(ctx: &GpuContext) -> Result<Self> {
         Ok(Self {
-            kernel: Kernel::new(
-                ctx,
-                &shaders::BACK_PROJECT,
-                "back_project",
-                &[
-                    Access::Uniform,
-                    Access::Read,
-                    Access::Read,
-                    Access::ReadWrite,
-                    Access::Uniform,
-                ],
-            )?,
+            kernel: Kernel::new(ctx, &shaders::BACK_PROJECT_RAYS)?,
         })
     }
 

@@ -136,6 +136,17 @@ pub struct Pose {
 }
 
 impl Pose {
+    /// Step `i` of `n` of a yaw sweep over `span_rad` from this pose's yaw,
+    /// at the same position and the given pitch (views of a spin or a
+    /// half turn; `n` is at least 1).
+    pub fn yaw_step(&self, i: usize, n: usize, span_rad: f32, pitch_rad: f32) -> Pose {
+        Pose::new(
+            self.position,
+            self.yaw_rad + span_rad * i as f32 / n.max(1) as f32,
+            pitch_rad,
+        )
+    }
+
     pub fn new(position: Vec3, yaw_rad: f32, pitch_rad: f32) -> Self {
         Self {
             position,

@@ -4,10 +4,10 @@
 use glam::Mat4;
 use rayon::prelude::*;
 
-use super::camera::{Intrinsics, validate_world_from_camera};
-use super::depth::DepthImage;
 use crate::error::Result;
 use crate::scene::bvh::FlatBvh;
+use crate::sensor::camera::{Intrinsics, validate_world_from_camera};
+use crate::sensor::depth::DepthImage;
 
 /// Renders one depth image per pose; rows are spread over the rayon pool.
 pub fn render_depth_cpu(

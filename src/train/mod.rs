@@ -13,13 +13,15 @@ use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use glam::Vec3;
 
-use super::backend::ModelDevice;
-use super::chamfer::chamfer_loss;
-use super::data::{DataConfig, Sample, TrainingData};
-use super::delta_net::{DeltaNet, DeltaNetConfig, GeometryTensors, shuffled_orders};
-use super::geometry::{build_geometry, grid_coords};
-use super::weights::{self, ModelMeta};
+pub mod data;
+
+use crate::anomaly::backend::ModelDevice;
+use crate::anomaly::chamfer::chamfer_loss;
+use crate::anomaly::delta_net::{DeltaNet, DeltaNetConfig, GeometryTensors, shuffled_orders};
+use crate::anomaly::geometry::{build_geometry, grid_coords};
+use crate::anomaly::weights::{self, ModelMeta};
 use crate::error::{Error, Result};
+use data::{DataConfig, Sample, TrainingData};
 
 /// Training settings.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -168,14 +170,11 @@ pub fn train(
     if resume && ck_state.exists() {
         let text = std::fs::read_to_string(&ck_state).map_err(|e| Error::io(&ck_state, e))?;
         state = serde_json::from_str(&text)
-            .map_err(|e| Error::invalid(ck_state.display().to_string(), e.to_string()))?;
+            .map_err(|e| Error::decode(ck_state.display(), "training state", e))?;
         model = weights::load(&ck_model, &device)?.0;
-        optim = optim.load(&ck_optim).map_err(|e| {
-            Error::invalid(
-                ck_optim.display().to_string(),
-                format!("optimizer state: {e}"),
-            )
-        })?;
+        optim = optim
+            .load(&ck_optim)
+            .map_err(|e| Error::decode(ck_optim.display(), "optimizer state", e))?;
         eprintln!(
             "scage: resuming at step {} from {}",
             state.step,
@@ -184,7 +183,7 @@ pub fn train(
     }
 
     let parameters = model.num_params();
-    let bar = crate::jobs::progress(cfg.steps, "training");
+    let bar = crate::progress::progress(cfg.steps, "training");
     bar.set_position(state.step);
     let t0 = Instant::now();
     let start_step = state.step;
@@ -270,12 +269,9 @@ fn write_checkpoint(
     let recent = tail.iter().sum::<f32>() / tail.len().max(1) as f32;
     weights::save(model, &meta_for(cfg, state, recent), &ck_model)?;
     let tmp = ck_optim.with_extension("bpk.tmp");
-    optim.save(&tmp).map_err(|e| {
-        Error::invalid(
-            ck_optim.display().to_string(),
-            format!("saving optimizer state: {e}"),
-        )
-    })?;
+    optim
+        .save(&tmp)
+        .map_err(|e| Error::decode(ck_optim.display(), "saving optimizer state", e))?;
     std::fs::rename(&tmp, &ck_optim).map_err(|e| Error::io(&ck_optim, e))?;
     crate::export::write_atomic(&ck_state, &serde_json::to_vec(state).expect("serialisable"))?;
     write_loss_png(&out_dir.join("loss.png"), &state.losses)?;

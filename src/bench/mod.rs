@@ -10,11 +10,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::episode::{EpisodeConfig, EpisodeResult, run_spec};
 use crate::error::{Error, Result};
-use crate::explore::{EpisodeConfig, EpisodeResult};
 use crate::export::write_atomic;
 use crate::gpu::GpuContext;
-use crate::jobs::explore::{LoadedModel, PolicySpec, episode};
+use crate::policy::registry::{LoadedModel, PolicySpec};
 use crate::scene::Scene;
 use crate::scene::load::{LoadOptions, UpAxis};
 use crate::sensor::camera::Pose;
@@ -247,7 +247,7 @@ pub fn run_bench(
         .collect();
     let (mut ran, mut skipped) = (0, 0);
     let mut scene_cache: Option<(usize, Scene)> = None;
-    let bar = crate::jobs::progress(mine.len() as u64, "episodes");
+    let bar = crate::progress::progress(mine.len() as u64, "episodes");
     for id in mine {
         let path = dir.join(format!("{}.json", id.key()));
         if path.exists() {
@@ -276,7 +276,7 @@ pub fn run_bench(
             seed: id.seed(),
             ..template.clone()
         };
-        let result = episode(ctx, scene, id.start, &id.policy, model, &cfg)?;
+        let result = run_spec(ctx, scene, id.start, &id.policy, model, &cfg)?;
         write_atomic(
             &path,
             &serde_json::to_vec_pretty(&result).expect("serialisable"),

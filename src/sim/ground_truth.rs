@@ -15,8 +15,8 @@ use std::collections::VecDeque;
 use glam::{IVec3, UVec3, Vec3};
 
 use crate::error::{Error, Result};
+use crate::geom::Aabb;
 use crate::scene::Scene;
-use crate::scene::mesh::Aabb;
 
 /// Surface samples per square metre of mesh before the observability filter.
 pub const SURFACE_SAMPLES_PER_M2: f32 = 2000.0;

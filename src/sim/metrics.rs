@@ -15,10 +15,10 @@ use glam::Vec3;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 use super::ground_truth::GroundTruth;
-use crate::map::{CpuVoxelMap, VoxelState};
+use crate::map::{MapView, VoxelState};
 
 /// Fraction of GT free voxels the map has observed.
-pub fn coverage(gt: &GroundTruth, map: &CpuVoxelMap) -> f64 {
+pub fn coverage(gt: &GroundTruth, map: &dyn MapView) -> f64 {
     if gt.free_count == 0 {
         return 0.0;
     }
@@ -109,16 +109,9 @@ impl CoverageTracker {
     }
 
     /// Adds the observed GT free voxels of `blocks`.
-    pub fn update(&mut self, gt: &GroundTruth, map: &CpuVoxelMap, blocks: &[glam::IVec3]) {
+    pub fn update(&mut self, gt: &GroundTruth, map: &dyn MapView, blocks: &[glam::IVec3]) {
         for b in blocks {
-            let Some(words) = map.blocks.get(b) else {
-                continue;
-            };
-            for (i, w) in words.iter().enumerate() {
-                if w & crate::map::voxel::VOXEL_OBSERVED == 0 {
-                    continue;
-                }
-                let v = crate::map::voxel::voxel_of_local(*b, i);
+            map.visit_observed_in_block(*b, &mut |v| {
                 if let Some(k) = gt.index(v)
                     && gt.free[k]
                     && !self.counted[k]
@@ -126,7 +119,7 @@ impl CoverageTracker {
                     self.counted[k] = true;
                     self.seen += 1;
                 }
-            }
+            });
         }
     }
 

@@ -4,10 +4,10 @@
 
 use std::path::Path;
 
-use super::write_atomic;
+use super::load::UpAxis;
+use super::mesh::TriangleMesh;
 use crate::error::Result;
-use crate::scene::load::UpAxis;
-use crate::scene::mesh::TriangleMesh;
+use crate::export::write_atomic;
 
 /// GLB bytes for `mesh` (world frame +Z up → file frame +Y up).
 pub fn mesh_glb_bytes(mesh: &TriangleMesh) -> Vec<u8> {

@@ -1,30 +1,31 @@
-//! explore: one episode, the paper's loop. Per iteration the policy picks a
-//! target (a view and a path through known-free space); the robot executes
-//! the path in increments of at most 0.3 m / 0.3 rad, capturing one frame per
-//! step: render depth → (noise) → back-project → integrate → metrics. The
-//! episode ends at the step budget or after `max_idle` iterations without a
-//! valid target.
+//! episode: one exploration episode, the paper's loop. The loop owns the
+//! simulator (`sim`: camera, ground truth) and the robot (its pose, its map);
+//! per iteration the policy, given only a [`PlanContext`], picks a target (a
+//! view and a path through known-free space); the robot executes the path in
+//! increments of at most 0.3 m / 0.3 rad, capturing one frame per step:
+//! render depth → (noise) → back-project → integrate → metrics. The episode
+//! ends at the step budget or after `max_idle` iterations without a valid
+//! target. The loop times every stage ([`StageTimes`]).
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 
 use crate::error::{Error, Result};
-use crate::eval::ground_truth::GroundTruth;
-use crate::eval::metrics::{CoverageTracker, SurfaceMetrics, surface_metrics};
 use crate::gpu::GpuContext;
-use crate::map::info_gain::InfoGain;
-use crate::map::{GpuVoxelMap, MapConfig, MapQuery};
+use crate::map::info_gain::{Gain, InfoGain};
+use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, MapView};
 use crate::plan::clearance::ClearanceGrid;
-use crate::policy::{PlanInput, Policy, Target};
+pub use crate::policy::StageTimes;
+use crate::policy::registry::{LoadedModel, PolicySpec, make_policy};
+use crate::policy::{GainOracle, PlanContext, Policy, RobotLimits, Stage, StageClock, Target};
 use crate::scene::Scene;
 use crate::scene::bvh::FlatBvh;
-use crate::scene::mesh::Aabb;
 use crate::sensor::camera::{Intrinsics, Pose};
-use crate::sensor::depth::DepthRenderer;
-use crate::sensor::noise::{DepthNoise, apply_depth_noise};
+use crate::sim::metrics::SurfaceMetrics;
+use crate::sim::noise::DepthNoise;
+use crate::sim::{Judge, SimCamera};
 
 /// The free-flying camera robot.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -64,6 +65,11 @@ pub struct EpisodeConfig {
     pub chamfer_every: u32,
     /// Optional folder for per-iteration dumps (anomaly maps).
     pub dump_dir: Option<PathBuf>,
+    /// Margin of the planners' clearance grid around the observed blocks, metres.
+    pub clearance_margin_m: f32,
+    /// Yaw turned after an iteration without a target, radians (about 86°; set by
+    /// hand, not tuned).
+    pub idle_turn_rad: f32,
 }
 
 impl Default for EpisodeConfig {
@@ -78,6 +84,8 @@ impl Default for EpisodeConfig {
             max_idle: 3,
             chamfer_every: 25,
             dump_dir: None,
+            clearance_margin_m: 0.3,
+            idle_turn_rad: 1.5,
         }
     }
 }
@@ -93,18 +101,6 @@ pub struct StepRecord {
     /// Chamfer ×10⁻³ m² when computed at this step.
     pub chamfer_e3: Option<f64>,
     pub path_length_m: f32,
-}
-
-/// Seconds spent per stage.
-#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
-pub struct StageTimes {
-    pub render: f64,
-    pub integrate: f64,
-    pub anomaly: f64,
-    pub views: f64,
-    pub gain: f64,
-    pub planning: f64,
-    pub metrics: f64,
 }
 
 /// What an episode produced.
@@ -128,23 +124,25 @@ pub struct EpisodeResult {
     pub records: Vec<StepRecord>,
 }
 
-/// The simulated world and the robot's state during an episode.
-pub struct World<'a> {
-    pub ctx: &'a GpuContext,
-    pub scene: &'a Scene,
-    pub cfg: &'a EpisodeConfig,
-    pub renderer: DepthRenderer,
-    pub map: GpuVoxelMap,
-    pub info_gain: InfoGain,
-    pub gt: GroundTruth,
-    coverage: CoverageTracker,
-    pub robot: Pose,
-    pub records: Vec<StepRecord>,
-    pub timing: StageTimes,
-    pub path_length_m: f32,
-    pub budget: u32,
+/// An episode in progress: the simulator (camera and judge) on one side,
+/// the robot (its pose, its map, its gain kernel) on the other. Policies get
+/// only a [`PlanContext`] built from the robot's side.
+struct Episode<'a> {
+    ctx: &'a GpuContext,
+    cfg: &'a EpisodeConfig,
+    camera: SimCamera,
+    judge: Judge,
+    map: GpuVoxelMap,
+    info_gain: InfoGain,
+    robot: Pose,
+    records: Vec<StepRecord>,
+    clock: StageClock,
+    path_length_m: f32,
+    budget: u32,
     /// Lowest and highest allowed camera height, metres.
-    pub band: (f32, f32),
+    band: (f32, f32),
+    /// The box the robot is told to explore: the scene's explorable bounds.
+    explore_box: crate::geom::Aabb,
 }
 
 /// Checks a start pose: finite, within bounds and height band, not inside an obstacle.
@@ -205,78 +203,75 @@ pub fn check_start(scene: &Scene, bvh: &FlatBvh, pose: &Pose, robot: &RobotConfi
     Ok(())
 }
 
-impl<'a> World<'a> {
-    pub fn new(
+impl<'a> Episode<'a> {
+    fn new(
         ctx: &'a GpuContext,
-        scene: &'a Scene,
+        scene: &Scene,
         cfg: &'a EpisodeConfig,
         start: Pose,
     ) -> Result<Self> {
-        let bvh = FlatBvh::build(&scene.mesh)?;
-        check_start(scene, &bvh, &start, &cfg.robot)?;
+        let camera = SimCamera::new(ctx, scene, cfg.noise.map(|n| (n, cfg.seed)))?;
+        check_start(scene, &camera.bvh, &start, &cfg.robot)?;
         cfg.map.check_range(cfg.intrinsics.max_depth_m)?;
-        let gt = GroundTruth::build(scene, cfg.map.voxel_size_m, cfg.seed)?;
+        let judge = Judge::new(scene, cfg.map.voxel_size_m, cfg.seed)?;
+        // The robot is told the floor height (the explore box's bottom); it
+        // does not see the scene's bounds otherwise.
         let floor = scene.explore_bounds.min.z;
         Ok(Self {
             ctx,
-            scene,
             cfg,
-            renderer: DepthRenderer::new(ctx, &bvh)?,
+            camera,
+            judge,
             map: GpuVoxelMap::new(ctx, cfg.map)?,
             info_gain: InfoGain::new(ctx)?,
-            coverage: CoverageTracker::new(&gt),
-            gt,
             robot: start,
             records: Vec::new(),
-            timing: StageTimes::default(),
+            clock: StageClock::default(),
             path_length_m: 0.0,
             budget: cfg.step_budget.unwrap_or(scene.step_budget).max(1),
             band: (
                 floor + cfg.robot.height_band_m.0,
                 floor + cfg.robot.height_band_m.1,
             ),
+            explore_box: scene.explore_bounds,
         })
     }
 
-    pub fn steps(&self) -> u32 {
+    fn steps(&self) -> u32 {
         self.records.len() as u32
     }
 
-    pub fn budget_left(&self) -> bool {
+    fn budget_left(&self) -> bool {
         self.steps() < self.budget
     }
 
     /// Captures one frame at the robot's pose and integrates it.
-    pub fn capture(&mut self) -> Result<()> {
-        let t = Instant::now();
-        let mut frames = self.renderer.render(
+    fn capture(&mut self) -> Result<()> {
+        self.clock.restart();
+        let frame = self.camera.capture(
             self.ctx,
             &self.cfg.intrinsics,
-            &[self.robot.world_from_camera()],
+            self.robot.world_from_camera(),
+            self.steps() as u64,
         )?;
-        if let Some(n) = &self.cfg.noise {
-            frames[0] = apply_depth_noise(&frames[0], n, self.cfg.seed, self.steps() as u64)?;
-        }
-        self.timing.render += t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        self.map.integrate_frames(self.ctx, &frames, true)?;
-        self.timing.integrate += t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        self.coverage
-            .update(&self.gt, &self.map.mirror, &self.map.last_touched);
+        self.clock.lap(Stage::Render);
+        self.map
+            .integrate_frames(self.ctx, std::slice::from_ref(&frame), true)?;
+        self.clock.lap(Stage::Integrate);
+        self.judge.observe(&self.map.mirror, &self.map.last_touched);
         let step = self.steps() + 1;
         let chamfer_e3 = (step.is_multiple_of(self.cfg.chamfer_every) || step == self.budget)
-            .then(|| self.surface().chamfer_e3);
+            .then(|| self.judge.surface_metrics(&self.map.mirror).chamfer_e3);
         self.records.push(StepRecord {
             step,
             position: self.robot.position,
             yaw_rad: self.robot.yaw_rad,
             pitch_rad: self.robot.pitch_rad,
-            coverage: self.coverage.coverage(&self.gt),
+            coverage: self.judge.coverage(),
             chamfer_e3,
             path_length_m: self.path_length_m,
         });
-        self.timing.metrics += t.elapsed().as_secs_f64();
+        self.clock.lap(Stage::Metrics);
         Ok(())
     }
 
@@ -285,8 +280,8 @@ impl<'a> World<'a> {
     /// free: the camera never sees the voxels right above and below it, so
     /// without this no plan could start. Integrated as free-to-range rays from
     /// the robot's position, through the same map update as depth frames.
-    pub fn clear_body(&mut self) -> Result<()> {
-        let t = Instant::now();
+    fn clear_body(&mut self) -> Result<()> {
+        self.clock.restart();
         let radius = self.cfg.robot.radius_m + 2.0 * self.cfg.map.voxel_size_m;
         let n = 2048usize;
         let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
@@ -301,44 +296,12 @@ impl<'a> World<'a> {
             })
             .collect();
         self.map.integrate_ray_ends(self.ctx, &ends, &[o])?;
-        self.timing.integrate += t.elapsed().as_secs_f64();
+        self.clock.lap(Stage::Integrate);
         Ok(())
     }
 
-    /// Surface metrics of the current reconstruction.
-    pub fn surface(&self) -> SurfaceMetrics {
-        let rec: Vec<Vec3> = self
-            .map
-            .mirror
-            .surface_points()
-            .iter()
-            .map(|p| p.position)
-            .collect();
-        surface_metrics(&rec, &self.gt.surface_points)
-    }
-
-    pub fn coverage(&self) -> f64 {
-        self.coverage.coverage(&self.gt)
-    }
-
-    /// The clearance grid of the current map (within the explore bounds).
-    pub fn clearance(&self) -> ClearanceGrid {
-        ClearanceGrid::build(&self.map.mirror, 0.3, Some(&self.scene.explore_bounds))
-    }
-
-    /// Where planners may sample positions: the map's extent within the height band.
-    pub fn sampling_bounds(&self, grid: &ClearanceGrid) -> Aabb {
-        let s = grid.voxel_m;
-        let lo = grid.origin.as_vec3() * s;
-        let hi = (grid.origin + grid.dims).as_vec3() * s;
-        Aabb::new(
-            Vec3::new(lo.x, lo.y, self.band.0),
-            Vec3::new(hi.x, hi.y, self.band.1.max(self.band.0)),
-        )
-    }
-
     /// Turns toward (yaw, pitch) by at most the robot's turn rate, capturing a frame per step.
-    pub fn turn_to(&mut self, yaw: f32, pitch: f32) -> Result<()> {
+    fn turn_to(&mut self, yaw: f32, pitch: f32) -> Result<()> {
         let max = self.cfg.robot.max_turn_rad;
         loop {
             let dyaw = wrap_angle(yaw - self.robot.yaw_rad);
@@ -360,7 +323,7 @@ impl<'a> World<'a> {
     /// step and turn limits, facing along the motion, then turns to `look`.
     /// Stops early when the next position is no longer known free. Returns
     /// false when it had to stop early.
-    pub fn follow(&mut self, target: &Target) -> Result<bool> {
+    fn follow(&mut self, target: &Target) -> Result<bool> {
         let r = self.cfg.robot.radius_m;
         for w in target.path.windows(2) {
             let (a, b) = (w[0], w[1]);
@@ -378,15 +341,7 @@ impl<'a> World<'a> {
                     return Ok(true);
                 }
                 let next = a + d * (i as f32 / n as f32);
-                let free = self
-                    .map
-                    .mirror
-                    .is_free(&MapQuery::SphereFree {
-                        center: next,
-                        radius_m: r,
-                    })
-                    .unwrap_or(false);
-                if !free {
+                if !self.map.mirror.sphere_free(next, r).unwrap_or(false) {
                     return Ok(false);
                 }
                 self.path_length_m += self.robot.position.distance(next);
@@ -408,6 +363,76 @@ impl<'a> World<'a> {
             }
         }
         Ok(true)
+    }
+
+    /// Every policy starts the same way: its body known free, a frame, then a full turn.
+    fn start_sequence(&mut self) -> Result<()> {
+        self.clear_body()?;
+        self.capture()?;
+        let max_turn = self.cfg.robot.max_turn_rad;
+        let turn = std::f32::consts::TAU / (std::f32::consts::TAU / max_turn).ceil();
+        let start_yaw = self.robot.yaw_rad;
+        for i in 1..(std::f32::consts::TAU / turn).round() as usize {
+            if !self.budget_left() {
+                break;
+            }
+            self.robot.yaw_rad = wrap_angle(start_yaw + turn * i as f32);
+            self.capture()?;
+        }
+        Ok(())
+    }
+
+    /// Asks `policy` for a target with what the robot knows now.
+    fn plan(
+        &mut self,
+        policy: &mut dyn Policy,
+        seed: u64,
+        iteration: u32,
+    ) -> Result<Option<Target>> {
+        self.clock.restart();
+        // The clearance grid is limited to the declared exploration box.
+        let clearance = ClearanceGrid::build(
+            &self.map.mirror,
+            self.cfg.clearance_margin_m,
+            Some(&self.explore_box),
+        );
+        self.clock.lap(Stage::Planning);
+        let mut gain = GpuGain {
+            ctx: self.ctx,
+            kernel: &self.info_gain,
+            map: &self.map,
+        };
+        let mut plan_ctx = PlanContext {
+            map: &self.map.mirror,
+            gain: &mut gain,
+            clearance: &clearance,
+            robot: self.robot,
+            limits: RobotLimits {
+                radius_m: self.cfg.robot.radius_m,
+                height_band_m: self.band,
+            },
+            sensor: self.cfg.intrinsics,
+            explore_box: self.explore_box,
+            seed,
+            iteration,
+            clock: &mut self.clock,
+            dump_dir: self.cfg.dump_dir.as_deref(),
+        };
+        policy.next_target(&mut plan_ctx)
+    }
+}
+
+/// The GPU information-gain kernel over the robot's GPU map.
+struct GpuGain<'e> {
+    ctx: &'e GpuContext,
+    kernel: &'e InfoGain,
+    map: &'e GpuVoxelMap,
+}
+
+impl GainOracle for GpuGain<'_> {
+    fn gains(&mut self, world_from_camera: &[glam::Mat4], grid: &Intrinsics) -> Result<Vec<Gain>> {
+        self.kernel
+            .compute(self.ctx, self.map, world_from_camera, grid)
     }
 }
 
@@ -439,7 +464,7 @@ pub fn run_episode_with_map(
     start: usize,
     cfg: &EpisodeConfig,
     policy: &mut dyn Policy,
-) -> Result<(EpisodeResult, crate::map::CpuVoxelMap)> {
+) -> Result<(EpisodeResult, CpuVoxelMap)> {
     // A mesh file without listed start poses starts at its default pose.
     if scene.start_poses.is_empty() && start == 0 {
         return run_episode_from(ctx, scene, scene.default_pose(), start, cfg, policy);
@@ -465,54 +490,28 @@ pub fn run_episode_from(
     start: usize,
     cfg: &EpisodeConfig,
     policy: &mut dyn Policy,
-) -> Result<(EpisodeResult, crate::map::CpuVoxelMap)> {
-    let t0 = Instant::now();
-    let mut world = World::new(ctx, scene, cfg, pose)?;
+) -> Result<(EpisodeResult, CpuVoxelMap)> {
+    let t0 = std::time::Instant::now();
+    let mut ep = Episode::new(ctx, scene, cfg, pose)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xe9_1502);
-    // Every policy starts the same way: its body known free, a frame, then a full turn.
-    world.clear_body()?;
-    world.capture()?;
-    let turn = std::f32::consts::TAU / (std::f32::consts::TAU / cfg.robot.max_turn_rad).ceil();
-    let start_yaw = world.robot.yaw_rad;
-    for i in 1..(std::f32::consts::TAU / turn).round() as usize {
-        if !world.budget_left() {
-            break;
-        }
-        world.robot.yaw_rad = wrap_angle(start_yaw + turn * i as f32);
-        world.capture()?;
-    }
-    let bar = crate::jobs::progress(world.budget as u64, policy.name());
+    ep.start_sequence()?;
+    let bar = crate::progress::progress(ep.budget as u64, policy.name());
     let mut idle = 0;
     let mut iterations = 0;
     let mut stop_reason = "step budget".to_string();
-    while world.budget_left() {
+    while ep.budget_left() {
         iterations += 1;
-        bar.set_position(world.steps() as u64);
+        bar.set_position(ep.steps() as u64);
         bar.set_message(format!(
             "{} {:.0}%",
             policy.name(),
-            100.0 * world.coverage()
+            100.0 * ep.judge.coverage()
         ));
-        let grid = {
-            let t = Instant::now();
-            let g = world.clearance();
-            world.timing.planning += t.elapsed().as_secs_f64();
-            g
-        };
         let seed = rng.random::<u64>();
-        let target = {
-            let mut input = PlanInput {
-                world: &mut world,
-                grid: &grid,
-                seed,
-                iteration: iterations,
-            };
-            policy.next_target(&mut input)?
-        };
-        match target {
+        match ep.plan(policy, seed, iterations)? {
             Some(t) => {
                 idle = 0;
-                world.follow(&t)?;
+                ep.follow(&t)?;
             }
             None => {
                 idle += 1;
@@ -521,16 +520,16 @@ pub fn run_episode_from(
                     break;
                 }
                 // Look somewhere else before asking again.
-                let yaw = world.robot.yaw_rad + 1.5;
-                world.turn_to(yaw, 0.0)?;
+                let yaw = ep.robot.yaw_rad + cfg.idle_turn_rad;
+                ep.turn_to(yaw, 0.0)?;
             }
         }
     }
     bar.finish_and_clear();
-    let t = Instant::now();
-    let surface = world.surface();
-    world.timing.metrics += t.elapsed().as_secs_f64();
-    if let Some(last) = world.records.last_mut() {
+    ep.clock.restart();
+    let surface = ep.judge.surface_metrics(&ep.map.mirror);
+    ep.clock.lap(Stage::Metrics);
+    if let Some(last) = ep.records.last_mut() {
         last.chamfer_e3 = Some(surface.chamfer_e3);
     }
     let seconds = t0.elapsed().as_secs_f64();
@@ -539,17 +538,49 @@ pub fn run_episode_from(
         policy: policy.name().to_string(),
         start,
         seed: cfg.seed,
-        steps: world.steps(),
-        step_budget: world.budget,
+        steps: ep.steps(),
+        step_budget: ep.budget,
         iterations,
-        coverage: world.coverage(),
+        coverage: ep.judge.coverage(),
         surface,
-        path_length_m: world.path_length_m,
+        path_length_m: ep.path_length_m,
         stop_reason,
         seconds,
-        steps_per_s: world.steps() as f64 / seconds,
-        timing: world.timing,
-        records: world.records,
+        steps_per_s: ep.steps() as f64 / seconds,
+        timing: ep.clock.times(),
+        records: ep.records,
     };
-    Ok((result, world.map.mirror))
+    Ok((result, ep.map.mirror))
+}
+
+/// One episode of the policy `spec` names (noisy depth for `*` labels),
+/// labelled with the spec's label.
+pub fn run_spec(
+    ctx: &GpuContext,
+    scene: &Scene,
+    start: usize,
+    spec: &PolicySpec,
+    model: Option<&LoadedModel>,
+    cfg: &EpisodeConfig,
+) -> Result<EpisodeResult> {
+    run_spec_with_map(ctx, scene, start, spec, model, cfg).map(|(result, _)| result)
+}
+
+/// One episode of `spec` (noisy depth for `*` labels), with its final map.
+pub fn run_spec_with_map(
+    ctx: &GpuContext,
+    scene: &Scene,
+    start: usize,
+    spec: &PolicySpec,
+    model: Option<&LoadedModel>,
+    cfg: &EpisodeConfig,
+) -> Result<(EpisodeResult, CpuVoxelMap)> {
+    let mut cfg = cfg.clone();
+    if spec.noisy && cfg.noise.is_none() {
+        cfg.noise = Some(DepthNoise::default());
+    }
+    let mut policy = make_policy(spec, model)?;
+    let (mut result, map) = run_episode_with_map(ctx, scene, start, &cfg, policy.as_mut())?;
+    result.policy = spec.label();
+    Ok((result, map))
 }

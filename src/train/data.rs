@@ -17,12 +17,14 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::corrupt::{CorruptionConfig, corrupt};
+use crate::anomaly::corrupt::corrupt;
+use crate::anomaly::geometry::to_chunk_frame;
+pub use crate::anomaly::recipe::DataConfig;
 use crate::error::{Error, Result};
-use crate::eval::ground_truth::GroundTruth;
 use crate::scene::Scene;
 use crate::scene::procedural::ApartmentSpec;
 use crate::scene::suite::TRAINING_SEED_BASE;
+use crate::sim::ground_truth::GroundTruth;
 
 /// One mean point per voxel (sorted by voxel), from arbitrary samples.
 pub fn voxel_downsample(samples: &[Vec3], voxel_m: f32) -> Vec<Vec3> {
@@ -69,7 +71,7 @@ impl SurfaceCloud {
             Ok(gt) if gt.surface_points.len() > 1000 => gt.surface_points,
             _ => scene.mesh.sample_surface(
                 (scene.stats.surface_area_m2 as f32
-                    * crate::eval::ground_truth::SURFACE_SAMPLES_PER_M2) as usize,
+                    * crate::sim::ground_truth::SURFACE_SAMPLES_PER_M2) as usize,
                 seed,
             ),
         };
@@ -89,48 +91,6 @@ impl SurfaceCloud {
     }
 }
 
-/// Moves world points into a chunk frame centred on `center`'s voxel centre.
-pub fn to_chunk_frame(
-    points: &[Vec3],
-    center: Vec3,
-    voxel_m: f32,
-    quarter_turns: u32,
-    mirror: bool,
-) -> Vec<Vec3> {
-    let origin = ((center / voxel_m).floor() + 0.5) * voxel_m;
-    points
-        .iter()
-        .map(|p| {
-            let mut d = *p - origin;
-            for _ in 0..quarter_turns % 4 {
-                d = Vec3::new(-d.y, d.x, d.z);
-            }
-            if mirror {
-                d.x = -d.x;
-            }
-            d
-        })
-        .collect()
-}
-
-/// Settings of the training data stream.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct DataConfig {
-    pub chunk_points: usize,
-    pub voxel_m: f32,
-    pub corruption: CorruptionConfig,
-}
-
-impl Default for DataConfig {
-    fn default() -> Self {
-        Self {
-            chunk_points: 4096,
-            voxel_m: 0.05,
-            corruption: CorruptionConfig::default(),
-        }
-    }
-}
-
 /// A training pair in the chunk frame.
 pub struct Sample {
     pub input: Vec<Vec3>,
@@ -146,7 +106,7 @@ pub struct TrainingData {
 impl TrainingData {
     /// `n` procedural apartments with seeds from [`TRAINING_SEED_BASE`] (disjoint from proc-10).
     pub fn procedural(n: usize, config: DataConfig) -> Result<Self> {
-        let bar = crate::jobs::progress(n as u64, "training scenes");
+        let bar = crate::progress::progress(n as u64, "training scenes");
         let clouds = (0..n as u64)
             .map(|i| {
                 let seed = TRAINING_SEED_BASE + i;

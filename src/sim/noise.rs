@@ -18,8 +18,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::depth::DepthImage;
 use crate::error::{Error, Result};
+use crate::sensor::depth::DepthImage;
 
 /// Parameters of [`apply_depth_noise`]. Defaults mimic a good monocular estimator indoors.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -1,0 +1,595 @@
+//! The command line's flags (clap). Parsing only: each flag's meaning is
+//! documented here, what a command does is in `jobs`.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::gpu::context;
+use crate::scene::Scene;
+use crate::scene::load::{LoadOptions, UpAxis};
+use crate::sensor::camera::{self, Intrinsics};
+use crate::{Error, Result};
+
+/// SCAGE: scene-anomaly guided exploration with a GPU depth/mapping pipeline.
+///
+/// Scenes are named as a mesh file (.glb/.gltf/.ply/.obj), `proc:NAME` for a
+/// named procedural scene (see `scage scene list`) or `proc:seed=N`.
+/// World frame: +Z up, metres.
+#[derive(Parser)]
+#[command(name = "scage", version, about, long_about)]
+pub struct Cli {
+    /// GPU adapter to use: case-insensitive substring of its name (see `scage adapters`).
+    #[arg(long, global = true, env = context::ADAPTER_ENV)]
+    pub adapter: Option<String>,
+    /// GPU backends to consider: vulkan, gl, metal, dx12 or all (comma separated).
+    #[arg(long, global = true, env = context::BACKEND_ENV)]
+    pub backend: Option<String>,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// List the GPU adapters wgpu can see.
+    Adapters,
+    /// Generate, inspect and export scenes.
+    #[command(subcommand)]
+    Scene(SceneCommand),
+    /// Render depth images (16-bit mm PNG + colour PNG) and world points (PLY).
+    Render(RenderArgs),
+    /// Integrate rendered frames into the voxel map; write the map (PLY, OctoMap .bt,
+    /// top-down PNG) and metrics (coverage curve, Chamfer).
+    Map(MapArgs),
+    /// Train Δ-Net on procedural apartments (and mesh folders); checkpoints, resume, loss curve.
+    Train(TrainArgs),
+    /// Score a partial map of a scene with Δ-Net: anomaly PLY, per-view anomaly images,
+    /// encoder-feature PCA, and optionally AUROC against unobserved GT surface.
+    Anomalies(AnomalyArgs),
+    /// Run one exploration episode (SCAGE or a baseline) and write its metrics and images.
+    Explore(ExploreArgs),
+    /// Measure throughput, GPU kernels beside their CPU twins.
+    #[command(subcommand)]
+    Profile(ProfileCommand),
+    /// Benchmark policies over a suite (scenes × start poses × runs); resumable,
+    /// shardable; writes report.md/csv/json. `bench merge` / `bench report` below.
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    pub command: Option<BenchCommand>,
+    #[command(flatten)]
+    pub run: BenchRunArgs,
+}
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Copy the finished episodes of shard folders into --out and write the report.
+    Merge {
+        /// Shard output folders (each with episodes/).
+        #[arg(required = true)]
+        shards: Vec<PathBuf>,
+        #[arg(long, default_value = "out/bench")]
+        out: PathBuf,
+    },
+    /// Rewrite report.md/csv/json from the episodes in --out.
+    Report {
+        #[arg(long, default_value = "out/bench")]
+        out: PathBuf,
+    },
+}
+
+#[derive(Args)]
+pub struct BenchRunArgs {
+    /// proc-10, a suite .json file (scenes, start poses, budgets) or a folder of meshes.
+    #[arg(long, default_value = "proc-10")]
+    pub suite: String,
+    /// Comma-separated policies: scage, frontier, nbvp, scage[s], scage[s/d], scage[g/d],
+    /// scage+lookahead; a trailing * runs it on noisy depth (e.g. scage*).
+    #[arg(long, default_value = "scage,frontier,nbvp")]
+    pub policies: String,
+    /// Also run the utility ablations (scage[s], scage[s/d], scage[g/d], scage+lookahead).
+    #[arg(long)]
+    pub ablations: bool,
+    /// Start poses per scene (the first K of each scene's list).
+    #[arg(long, default_value_t = 3)]
+    pub starts: usize,
+    /// Runs (seeds) per scene, policy and start.
+    #[arg(long, default_value_t = 3)]
+    pub runs: usize,
+    /// Frames per episode (default: each scene's step budget).
+    #[arg(long)]
+    pub steps: Option<u32>,
+    /// Run every N-th episode, offset i: `i/N` (default from SLURM_ARRAY_TASK_ID/COUNT).
+    #[arg(long)]
+    pub shard: Option<String>,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    #[arg(long, default_value = "out/bench")]
+    pub out: PathBuf,
+}
+
+#[derive(Args, Clone)]
+pub struct ModelArgs {
+    /// Δ-Net weights (.bpk with its .json sidecar); default: the embedded shipped weights.
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Burn backend for Δ-Net: auto (wgpu on a hardware GPU, else flex), flex or wgpu.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub nn_backend: crate::anomaly::backend::Backend,
+}
+
+#[derive(Args)]
+pub struct AnomalyArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Views building the partial map, x,y,z[,yaw_deg[,pitch_deg]]; default: --spin views at start pose 0.
+    #[arg(long = "pose", allow_hyphen_values = true)]
+    pub poses: Vec<String>,
+    /// Views over half a turn when no --pose is given.
+    #[arg(long, default_value_t = 4)]
+    pub spin: usize,
+    #[command(flatten)]
+    pub camera: CameraArgs,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Compute AUROC of the scores (and baselines) at finding unobserved GT surface.
+    #[arg(long)]
+    pub evaluate: bool,
+    /// Encoder level for the PCA feature dump (0 = finest); omit to skip.
+    #[arg(long)]
+    pub pca_level: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value = "out/anomalies")]
+    pub out: PathBuf,
+}
+
+#[derive(Args)]
+pub struct ExploreArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Policy: scage, frontier or nbvp.
+    #[arg(long, value_enum, default_value = "scage")]
+    pub policy: crate::policy::PolicyKind,
+    /// SCAGE utility: g*s/d (paper), g/d, s/d or s.
+    #[arg(long, value_enum, default_value = "g*s/d")]
+    pub utility: crate::plan::utility::UtilityKind,
+    /// SCAGE two-step lookahead with discount γ.
+    #[arg(long)]
+    pub lookahead: Option<f64>,
+    /// Index of the scene's start pose.
+    #[arg(long, default_value_t = 0)]
+    pub start: usize,
+    /// Seed of the episode (planning, noise).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Frames to capture (default: the scene's step budget).
+    #[arg(long)]
+    pub steps: Option<u32>,
+    /// Noisy depth (monocular-estimate model), the paper's SCAGE* variant.
+    #[arg(long)]
+    pub noise: bool,
+    /// Write the scored P̃ of every SCAGE iteration to anomalies/.
+    #[arg(long)]
+    pub dump_anomalies: bool,
+    #[command(flatten)]
+    pub camera: CameraArgs,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    #[arg(long, default_value = "out/explore")]
+    pub out: PathBuf,
+}
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Model size.
+    #[arg(long, value_enum, default_value = "tiny")]
+    pub preset: crate::anomaly::delta_net::Preset,
+    /// Optimiser steps.
+    #[arg(long, default_value_t = 3000)]
+    pub steps: u64,
+    /// Chunks per step.
+    #[arg(long, default_value_t = 4)]
+    pub batch: usize,
+    /// Peak learning rate (AdamW; linear warmup, cosine decay to 5 %).
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Warmup steps.
+    #[arg(long, default_value_t = 100)]
+    pub warmup: u64,
+    /// AdamW weight decay.
+    #[arg(long, default_value_t = 1e-4)]
+    pub weight_decay: f32,
+    /// Seed of the data stream and the initial weights.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Procedural training apartments (seeds from 1 000 000, disjoint from proc-10).
+    #[arg(long, default_value_t = 24)]
+    pub scenes: usize,
+    /// Folder of extra training meshes (repeatable).
+    #[arg(long = "meshes")]
+    pub mesh_dirs: Vec<PathBuf>,
+    /// Points per chunk.
+    #[arg(long, default_value_t = 4096)]
+    pub chunk_points: usize,
+    /// Write a checkpoint every K steps.
+    #[arg(long, default_value_t = 100)]
+    pub checkpoint_every: u64,
+    /// Continue from the checkpoint in --out.
+    #[arg(long)]
+    pub resume: bool,
+    /// Burn backend for Δ-Net: auto (wgpu on a hardware GPU, else flex), flex or wgpu.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub nn_backend: crate::anomaly::backend::Backend,
+    /// Output folder.
+    #[arg(long, default_value = "out/train")]
+    pub out: PathBuf,
+}
+
+#[derive(Args, Clone)]
+pub struct MapConfigArgs {
+    /// Voxel edge, metres.
+    #[arg(long, default_value_t = 0.05)]
+    pub voxel: f32,
+    /// Refuse to grow the GPU map beyond this many MiB.
+    #[arg(long, default_value_t = 2048)]
+    pub max_map_mib: u64,
+}
+
+impl MapConfigArgs {
+    pub fn config(&self) -> crate::map::MapConfig {
+        crate::map::MapConfig {
+            voxel_size_m: self.voxel,
+            max_gpu_bytes: self.max_map_mib << 20,
+            ..Default::default()
+        }
+    }
+}
+
+#[derive(Args)]
+pub struct MapArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Camera pose x,y,z[,yaw_deg[,pitch_deg]]; repeat. Default: --spin views at each start pose.
+    #[arg(long = "pose", allow_hyphen_values = true)]
+    pub poses: Vec<String>,
+    /// Yaw steps per start pose when no --pose is given.
+    #[arg(long, default_value_t = 8)]
+    pub spin: usize,
+    #[command(flatten)]
+    pub camera: CameraArgs,
+    #[command(flatten)]
+    pub map: MapConfigArgs,
+    /// Apply the noisy-depth model.
+    #[arg(long)]
+    pub noise: bool,
+    /// Seed of the depth noise and of the GT surface sampling.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder.
+    #[arg(long, default_value = "out/map")]
+    pub out: PathBuf,
+}
+
+#[derive(Args, Clone)]
+pub struct SceneArgs {
+    /// Scene: mesh file, proc:NAME or proc:seed=N.
+    #[arg(long, default_value = "proc:default")]
+    pub scene: String,
+    /// Up axis of a mesh file (default: y for glTF, z for PLY/OBJ).
+    #[arg(long)]
+    pub up: Option<UpAxis>,
+    /// Factor from file units to metres (e.g. 0.001 for millimetres).
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f32,
+}
+
+impl SceneArgs {
+    pub fn load(&self) -> Result<Scene> {
+        Scene::load(
+            &self.scene,
+            &LoadOptions {
+                up: self.up,
+                scale: self.scale,
+            },
+        )
+    }
+}
+
+#[derive(Subcommand)]
+pub enum SceneCommand {
+    /// List the named procedural scenes (default, tiny and the proc-10 suite).
+    List,
+    /// Print a scene's size, bounds, start poses and rooms as JSON.
+    Info(SceneArgs),
+    /// Generate a random apartment and write it as .ply or .glb.
+    Generate {
+        /// Seed of the apartment.
+        #[arg(long)]
+        seed: u64,
+        /// Number of rooms (default: drawn from the seed).
+        #[arg(long)]
+        rooms: Option<usize>,
+        /// Interior size WxL in metres, e.g. 9x7 (default: drawn from the seed).
+        #[arg(long)]
+        size: Option<String>,
+        /// Output file (.ply or .glb).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Write a scene's mesh as .ply or .glb.
+    Export {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Output file (.ply or .glb).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Args, Clone)]
+pub struct CameraArgs {
+    /// Image width, pixels.
+    #[arg(long, default_value_t = camera::DEFAULT_WIDTH)]
+    pub width: u32,
+    /// Image height, pixels.
+    #[arg(long, default_value_t = camera::DEFAULT_HEIGHT)]
+    pub height: u32,
+    /// Horizontal field of view, degrees (square pixels).
+    #[arg(long, default_value_t = camera::DEFAULT_FOV_DEG)]
+    pub fov_deg: f32,
+    /// Sensor range (largest z-depth reported), metres.
+    #[arg(long, default_value_t = camera::DEFAULT_MAX_DEPTH_M)]
+    pub max_depth: f32,
+}
+
+impl CameraArgs {
+    pub fn intrinsics(&self) -> Result<Intrinsics> {
+        if !(self.fov_deg > 1.0 && self.fov_deg < 179.0) {
+            return Err(Error::invalid(
+                "--fov-deg",
+                format!("{}; expected 1..179 degrees", self.fov_deg),
+            ));
+        }
+        let k = Intrinsics::from_fov(
+            self.width,
+            self.height,
+            self.fov_deg.to_radians(),
+            self.max_depth,
+        );
+        k.validate()?;
+        Ok(k)
+    }
+}
+
+#[derive(Args)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Camera pose x,y,z[,yaw_deg[,pitch_deg]] (metres, degrees; yaw 0 looks along +X).
+    /// Repeat for several frames. Default: the scene's start poses.
+    #[arg(long = "pose", allow_hyphen_values = true)]
+    pub poses: Vec<String>,
+    #[command(flatten)]
+    pub camera: CameraArgs,
+    /// Apply the noisy-depth model (monocular-estimate stand-in).
+    #[arg(long)]
+    pub noise: bool,
+    /// Seed of the depth noise.
+    #[arg(long, default_value_t = 0)]
+    pub noise_seed: u64,
+    /// Render with the GPU kernels or their CPU twins.
+    #[arg(long, value_enum, default_value = "gpu")]
+    pub device: crate::jobs::Device,
+    /// Output folder.
+    #[arg(long, default_value = "out/render")]
+    pub out: PathBuf,
+}
+
+#[derive(Subcommand)]
+pub enum ProfileCommand {
+    /// Depth rendering rays/s: GPU kernel vs CPU twin on the same scene and poses.
+    Render {
+        #[command(flatten)]
+        scene: SceneArgs,
+        #[command(flatten)]
+        camera: CameraArgs,
+        /// Poses per batch (yaw steps around the start poses) when no --pose is given.
+        #[arg(long, default_value_t = 8)]
+        poses: usize,
+        /// Camera pose x,y,z[,yaw_deg[,pitch_deg]]; repeat (e.g. a peer benchmark's poses).
+        #[arg(long = "pose", allow_hyphen_values = true)]
+        pose: Vec<String>,
+        /// Timed GPU batches (after one warm-up).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
+    /// Map integration rays/s and information-gain rays/s: GPU kernels vs CPU twins.
+    Map {
+        #[command(flatten)]
+        scene: SceneArgs,
+        #[command(flatten)]
+        camera: CameraArgs,
+        /// Depth frames integrated (yaw steps around the start poses) when no --pose is given.
+        #[arg(long, default_value_t = 8)]
+        frames: usize,
+        /// Camera pose x,y,z[,yaw_deg[,pitch_deg]] of a frame; repeat.
+        #[arg(long = "pose", allow_hyphen_values = true)]
+        pose: Vec<String>,
+        /// Candidate poses for information gain.
+        #[arg(long, default_value_t = 100)]
+        candidates: usize,
+        /// Rays per candidate: a GRID x GRID grid.
+        #[arg(long, default_value_t = 64)]
+        grid: u32,
+        /// Timed integrations of all frames into an empty map (after one
+        /// warm-up); the median is reported.
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
+    /// Δ-Net inference chunks/s and training steps/s per preset and Burn backend,
+    /// each backend's output checked against flex on the same input.
+    DeltaNet {
+        /// Presets, comma separated (tiny, small, base).
+        #[arg(long, value_delimiter = ',', default_value = "tiny,base")]
+        presets: Vec<crate::anomaly::delta_net::Preset>,
+        /// Backends, comma separated (flex, wgpu).
+        #[arg(long, value_delimiter = ',', default_value = "flex,wgpu")]
+        backends: Vec<crate::anomaly::backend::Backend>,
+        #[arg(long, default_value_t = 4096)]
+        chunk_points: usize,
+        /// Chunks per call.
+        #[arg(long, default_value_t = 4)]
+        batch: usize,
+        /// Timed calls (after one warm-up).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// Skip the training-step measurement.
+        #[arg(long)]
+        no_train: bool,
+    },
+}
+
+impl ModelArgs {
+    /// Loads the Δ-Net these flags name, onto the backend they pick.
+    pub fn load(
+        &self,
+        ctx: Option<&crate::gpu::GpuContext>,
+    ) -> Result<crate::policy::registry::LoadedModel> {
+        let m = crate::policy::registry::LoadedModel::load(
+            self.weights.as_deref(),
+            self.nn_backend,
+            ctx,
+        )?;
+        eprintln!("scage: Δ-Net on {}", m.device.description);
+        Ok(m)
+    }
+}
+
+impl RenderArgs {
+    pub fn job(&self) -> Result<crate::jobs::RenderJob> {
+        Ok(crate::jobs::RenderJob {
+            poses: parse_poses(&self.poses)?,
+            intrinsics: self.camera.intrinsics()?,
+            noise: self
+                .noise
+                .then_some((crate::sim::noise::DepthNoise::default(), self.noise_seed)),
+            device: self.device,
+            out_dir: self.out.clone(),
+        })
+    }
+}
+
+impl MapArgs {
+    pub fn job(&self) -> Result<crate::jobs::MapJob> {
+        Ok(crate::jobs::MapJob {
+            poses: parse_poses(&self.poses)?,
+            spin: self.spin,
+            intrinsics: self.camera.intrinsics()?,
+            map: self.map.config(),
+            noise: self
+                .noise
+                .then_some((crate::sim::noise::DepthNoise::default(), self.seed)),
+            out_dir: self.out.clone(),
+            seed: self.seed,
+        })
+    }
+}
+
+impl AnomalyArgs {
+    pub fn job(&self) -> Result<crate::jobs::anomalies::AnomalyJob> {
+        Ok(crate::jobs::anomalies::AnomalyJob {
+            poses: parse_poses(&self.poses)?,
+            spin: self.spin,
+            intrinsics: self.camera.intrinsics()?,
+            map: crate::map::MapConfig::default(),
+            score: Default::default(),
+            out_dir: self.out.clone(),
+            evaluate: self.evaluate,
+            pca_level: self.pca_level,
+            seed: self.seed,
+        })
+    }
+}
+
+impl ExploreArgs {
+    pub fn spec(&self) -> crate::policy::PolicySpec {
+        crate::policy::PolicySpec {
+            kind: self.policy,
+            utility: self.utility,
+            lookahead: self.lookahead,
+            noisy: self.noise,
+        }
+    }
+
+    pub fn episode_config(&self) -> Result<crate::episode::EpisodeConfig> {
+        Ok(crate::episode::EpisodeConfig {
+            step_budget: self.steps,
+            seed: self.seed,
+            noise: self.noise.then(crate::sim::noise::DepthNoise::default),
+            intrinsics: self.camera.intrinsics()?,
+            dump_dir: self.dump_anomalies.then(|| self.out.join("anomalies")),
+            ..Default::default()
+        })
+    }
+}
+
+impl TrainArgs {
+    pub fn config(&self) -> crate::train::TrainConfig {
+        crate::train::TrainConfig {
+            model: crate::anomaly::delta_net::DeltaNetConfig::preset(self.preset),
+            data: crate::train::data::DataConfig {
+                chunk_points: self.chunk_points,
+                ..Default::default()
+            },
+            scenes: self.scenes,
+            mesh_dirs: self.mesh_dirs.clone(),
+            steps: self.steps,
+            batch: self.batch,
+            learning_rate: self.lr,
+            warmup_steps: self.warmup,
+            weight_decay: self.weight_decay,
+            seed: self.seed,
+            checkpoint_every: self.checkpoint_every,
+            recipe: std::env::args().collect::<Vec<_>>().join(" "),
+        }
+    }
+}
+
+impl BenchRunArgs {
+    pub fn request(&self) -> crate::jobs::bench::BenchRequest {
+        crate::jobs::bench::BenchRequest {
+            suite: self.suite.clone(),
+            policies: self.policies.clone(),
+            ablations: self.ablations,
+            starts: self.starts,
+            runs: self.runs,
+            steps: self.steps,
+            shard: self.shard.clone(),
+            out: self.out.clone(),
+        }
+    }
+}
+
+/// The `--pose` values, parsed.
+pub fn parse_poses(poses: &[String]) -> Result<Vec<crate::sensor::camera::Pose>> {
+    poses
+        .iter()
+        .map(|p| crate::sensor::camera::Pose::parse(p))
+        .collect()
+}
+
+/// Profiling poses: the `--pose` values, or `n` yaw steps around the start poses.
+pub fn profile_matrices(scene: &Scene, pose: &[String], n: usize) -> Result<Vec<glam::Mat4>> {
+    if pose.is_empty() {
+        return Ok(crate::jobs::profile_poses(scene, n.max(1)));
+    }
+    Ok(parse_poses(pose)?
+        .iter()
+        .map(|p| p.world_from_camera())
+        .collect())
+}

@@ -1,0 +1,264 @@
+//! `scage` command line: parses flags ([`args`]), calls the job a command
+//! names (`jobs`), prints its summary and one-line errors.
+
+pub mod args;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use crate::anomaly::backend::Backend;
+use crate::anomaly::chunks::AnomalyScorer;
+use crate::gpu::{GpuContext, GpuOptions, context};
+use crate::jobs;
+use crate::{Error, Result};
+use args::{BenchArgs, BenchCommand, Cli, Command, ProfileCommand, SceneCommand, profile_matrices};
+
+/// Parses the process's arguments and runs the command; the binary's `main`.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("scage: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn gpu(cli: &Cli) -> Result<GpuContext> {
+    let options = GpuOptions::default().with_overrides(cli.adapter.clone(), cli.backend.clone())?;
+    let ctx = GpuContext::new(&options)?;
+    eprintln!("scage: using GPU adapter {}", ctx.describe());
+    Ok(ctx)
+}
+
+fn print_json<T: serde::Serialize>(value: &T) {
+    use std::io::Write;
+    // A closed pipe (e.g. `| head`) is not an error worth a panic.
+    let _ = writeln!(
+        std::io::stdout(),
+        "{}",
+        serde_json::to_string_pretty(value).expect("serialisable")
+    );
+}
+
+/// Runs one parsed command.
+pub fn run(cli: &Cli) -> Result<()> {
+    match &cli.command {
+        Command::Adapters => {
+            let options = GpuOptions::default().with_overrides(None, cli.backend.clone())?;
+            let adapters = context::list_adapters(options.backends);
+            if adapters.is_empty() {
+                return Err(Error::NoAdapter {
+                    details: "none listed".into(),
+                });
+            }
+            for a in adapters {
+                println!("{}", context::describe_adapter(&a));
+            }
+        }
+        Command::Scene(SceneCommand::List) => {
+            for line in jobs::scene::scene_list() {
+                println!("{line}");
+            }
+        }
+        Command::Scene(SceneCommand::Info(args)) => print_json(&jobs::scene_info(&args.load()?)),
+        Command::Scene(SceneCommand::Generate {
+            seed,
+            rooms,
+            size,
+            out,
+        }) => print_json(&jobs::scene::scene_generate(
+            *seed,
+            *rooms,
+            size.as_deref(),
+            out,
+        )?),
+        Command::Scene(SceneCommand::Export { scene, out }) => {
+            jobs::scene_export(&scene.load()?, out)?;
+            eprintln!("scage: wrote {}", out.display());
+        }
+        Command::Render(args) => {
+            let scene = args.scene.load()?;
+            let job = args.job()?;
+            let ctx = match args.device {
+                jobs::Device::Gpu => Some(gpu(cli)?),
+                jobs::Device::Cpu => None,
+            };
+            let summary = jobs::render(ctx.as_ref(), &scene, &job)?;
+            eprintln!(
+                "scage: wrote {} frame(s) of {} to {}",
+                summary.frames.len(),
+                scene.name,
+                args.out.display()
+            );
+        }
+        Command::Map(args) => {
+            let scene = args.scene.load()?;
+            let job = args.job()?;
+            let summary = jobs::map(&gpu(cli)?, &scene, &job)?;
+            eprintln!(
+                "scage: {} frames of {}: coverage {:.1} %, Chamfer {:.3} x 1e-3 m²; wrote {}",
+                summary.frames,
+                scene.name,
+                100.0 * summary.coverage,
+                summary.surface.chamfer_e3,
+                args.out.display()
+            );
+        }
+        Command::Anomalies(args) => {
+            let scene = args.scene.load()?;
+            let job = args.job()?;
+            let ctx = gpu(cli)?;
+            let m = args.model.load(Some(&ctx))?;
+            let mut scorer = AnomalyScorer::new(m.model, m.meta, m.device, Default::default());
+            print_json(&jobs::anomalies::anomalies(
+                &ctx,
+                &scene,
+                &mut scorer,
+                &job,
+            )?);
+        }
+        Command::Explore(args) => {
+            let scene = args.scene.load()?;
+            let cfg = args.episode_config()?;
+            let ctx = gpu(cli)?;
+            let spec = args.spec();
+            let model = match spec.kind {
+                crate::policy::PolicyKind::Scage => Some(args.model.load(Some(&ctx))?),
+                _ => None,
+            };
+            let r = jobs::explore::explore(
+                &ctx,
+                &scene,
+                args.start,
+                &spec,
+                model.as_ref(),
+                &cfg,
+                &args.out,
+            )?;
+            eprintln!(
+                "scage: {} on {} from start {}: {} steps, coverage {:.1} %, Chamfer {:.2} x 1e-3 m², path {:.1} m ({}); wrote {}",
+                r.policy,
+                scene.name,
+                args.start,
+                r.steps,
+                100.0 * r.coverage,
+                r.surface.chamfer_e3,
+                r.path_length_m,
+                r.stop_reason,
+                args.out.display()
+            );
+        }
+        Command::Train(args) => {
+            let ctx = match args.nn_backend {
+                Backend::Flex => None,
+                _ => Some(gpu(cli)?),
+            };
+            let md = crate::anomaly::backend::choose_device(ctx.as_ref(), args.nn_backend)?;
+            eprintln!("scage: training on {}", md.description);
+            print_json(&crate::train::train(
+                &args.config(),
+                &args.out,
+                args.resume,
+                &md,
+            )?);
+        }
+        Command::Profile(ProfileCommand::Map {
+            scene,
+            camera,
+            frames,
+            pose,
+            candidates,
+            grid,
+            repeats,
+        }) => {
+            let scene = scene.load()?;
+            let poses = profile_matrices(&scene, pose, *frames)?;
+            let k = camera.intrinsics()?;
+            let ctx = gpu(cli)?;
+            print_json(&jobs::profile_map(
+                &ctx,
+                &scene,
+                &k,
+                &poses,
+                *candidates,
+                *grid,
+                *repeats,
+            )?);
+        }
+        Command::Profile(ProfileCommand::DeltaNet {
+            presets,
+            backends,
+            chunk_points,
+            batch,
+            repeats,
+            no_train,
+        }) => {
+            let ctx = if backends.iter().any(|b| *b != Backend::Flex) {
+                Some(gpu(cli)?)
+            } else {
+                None
+            };
+            print_json(&jobs::profile_net::profile_delta_net(
+                ctx.as_ref(),
+                presets,
+                backends,
+                *chunk_points,
+                *batch,
+                *repeats,
+                !no_train,
+            )?);
+        }
+        Command::Profile(ProfileCommand::Render {
+            scene,
+            camera,
+            poses,
+            pose,
+            repeats,
+        }) => {
+            let scene = scene.load()?;
+            let matrices = profile_matrices(&scene, pose, *poses)?;
+            let k = camera.intrinsics()?;
+            let ctx = gpu(cli)?;
+            print_json(&jobs::profile_render(
+                &ctx, &scene, &k, &matrices, *repeats,
+            )?);
+        }
+        Command::Bench(args) => bench(cli, args)?,
+    }
+    Ok(())
+}
+
+fn bench(cli: &Cli, args: &BenchArgs) -> Result<()> {
+    let out = match &args.command {
+        Some(BenchCommand::Merge { shards, out }) => {
+            let n = crate::bench::merge(shards, out)?;
+            eprintln!("scage: merged {n} new episode(s) into {}", out.display());
+            out
+        }
+        Some(BenchCommand::Report { out }) => out,
+        None => {
+            let req = args.run.request();
+            // Bad flags are reported before the GPU is opened.
+            req.policy_specs()?;
+            req.shard()?;
+            let ctx = gpu(cli)?;
+            let o = jobs::bench::run(&ctx, &req, || args.run.model.load(Some(&ctx)))?;
+            eprintln!(
+                "scage: bench {} shard {}/{}: ran {} episode(s), {} already done",
+                o.suite, o.shard.0, o.shard.1, o.ran, o.already_done
+            );
+            &args.run.out
+        }
+    };
+    let rep = jobs::bench::report(out)?;
+    eprintln!(
+        "scage: report of {} scene(s) × {} policies in {}/report.md",
+        rep.scenes.len(),
+        rep.policies.len(),
+        out.display()
+    );
+    Ok(())
+}

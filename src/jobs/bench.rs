@@ -1,0 +1,122 @@
+//! `scage bench`: what a bench request means (policy labels, ablations,
+//! shards) and running it; the suite, episode and report logic is `bench`.
+
+use std::path::{Path, PathBuf};
+
+use crate::bench::{self, Report, Suite};
+use crate::episode::EpisodeConfig;
+use crate::error::{Error, Result};
+use crate::gpu::GpuContext;
+use crate::policy::PolicyKind;
+use crate::policy::registry::{LoadedModel, PolicySpec};
+
+/// The utility ablations `--ablations` adds (paper, Table III).
+pub const ABLATION_LABELS: [&str; 4] = ["scage[s]", "scage[s/d]", "scage[g/d]", "scage+lookahead"];
+
+/// A bench run as the command line states it.
+#[derive(Clone, Debug)]
+pub struct BenchRequest {
+    /// `proc-10`, a suite `.json` or a folder of meshes.
+    pub suite: String,
+    /// Comma-separated policy labels.
+    pub policies: String,
+    pub ablations: bool,
+    pub starts: usize,
+    pub runs: usize,
+    pub steps: Option<u32>,
+    /// `i/N`; `None`: from Slurm's array variables, else the whole bench.
+    pub shard: Option<String>,
+    pub out: PathBuf,
+}
+
+impl BenchRequest {
+    /// The policies to run: the labels given, then the ablations not named yet.
+    pub fn policy_specs(&self) -> Result<Vec<PolicySpec>> {
+        let mut labels: Vec<String> = self
+            .policies
+            .split(',')
+            .map(|p| p.trim().to_string())
+            .filter(|p| !p.is_empty())
+            .collect();
+        if self.ablations {
+            for l in ABLATION_LABELS {
+                if !labels.iter().any(|x| x == l) {
+                    labels.push(l.to_string());
+                }
+            }
+        }
+        let specs = labels
+            .iter()
+            .map(|l| PolicySpec::parse(l))
+            .collect::<Result<Vec<_>>>()?;
+        if specs.is_empty() {
+            return Err(Error::invalid(
+                "--policies",
+                "empty; expected e.g. scage,frontier,nbvp",
+            ));
+        }
+        Ok(specs)
+    }
+
+    /// This process's shard `(i, N)`.
+    pub fn shard(&self) -> Result<(usize, usize)> {
+        match &self.shard {
+            Some(s) => bench::parse_shard(s),
+            None => Ok(bench::shard_from_env().unwrap_or((0, 1))),
+        }
+    }
+}
+
+/// What one bench process did.
+#[derive(Clone, Debug)]
+pub struct BenchOutcome {
+    pub suite: String,
+    pub shard: (usize, usize),
+    pub ran: usize,
+    pub already_done: usize,
+}
+
+/// Runs the request's episodes of this shard (skipping finished ones);
+/// `load_model` is called only when a SCAGE policy is among them.
+pub fn run(
+    ctx: &GpuContext,
+    req: &BenchRequest,
+    load_model: impl FnOnce() -> Result<LoadedModel>,
+) -> Result<BenchOutcome> {
+    let suite = Suite::load(&req.suite)?;
+    let policies = req.policy_specs()?;
+    if req.starts == 0 || req.runs == 0 {
+        return Err(Error::invalid("--starts/--runs", "expected at least 1"));
+    }
+    let shard = req.shard()?;
+    let model = if policies.iter().any(|p| p.kind == PolicyKind::Scage) {
+        Some(load_model()?)
+    } else {
+        None
+    };
+    let episodes = bench::plan_episodes(&suite, &policies, req.starts, req.runs);
+    let template = EpisodeConfig {
+        step_budget: req.steps,
+        ..Default::default()
+    };
+    let (ran, already_done) = bench::run_bench(
+        ctx,
+        &suite,
+        &episodes,
+        model.as_ref(),
+        &template,
+        &req.out,
+        shard,
+    )?;
+    Ok(BenchOutcome {
+        suite: suite.name,
+        shard,
+        ran,
+        already_done,
+    })
+}
+
+/// Rewrites `report.md/csv/json` in `out` from its episodes.
+pub fn report(out: &Path) -> Result<Report> {
+    bench::write_report(out)
+}

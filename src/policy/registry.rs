@@ -1,0 +1,188 @@
+//! The one place that names policies: their kinds, the labels the CLI and
+//! the bench use (`scage[s/d]`, `nbvp*`, ...), and how each is built.
+
+use std::path::Path;
+
+use super::Policy;
+use super::frontier::{FrontierConfig, FrontierPolicy};
+use super::nbvp::{NbvpConfig, NbvpPolicy};
+use super::scage::{ScageConfig, ScagePolicy};
+use crate::anomaly::backend::{Backend, ModelDevice, choose_device};
+use crate::anomaly::chunks::{AnomalyScorer, ScoreConfig};
+use crate::anomaly::delta_net::DeltaNet;
+use crate::anomaly::weights::ModelMeta;
+use crate::error::{Error, Result};
+use crate::gpu::GpuContext;
+use crate::plan::utility::UtilityKind;
+
+/// Policies by name, for the CLI and the bench.
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+pub enum PolicyKind {
+    Scage,
+    Frontier,
+    Nbvp,
+}
+
+impl PolicyKind {
+    pub fn label(self) -> &'static str {
+        match self {
+            PolicyKind::Scage => "scage",
+            PolicyKind::Frontier => "frontier",
+            PolicyKind::Nbvp => "nbvp",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.trim() {
+            "scage" => Some(PolicyKind::Scage),
+            "frontier" => Some(PolicyKind::Frontier),
+            "nbvp" => Some(PolicyKind::Nbvp),
+            _ => None,
+        }
+    }
+}
+
+/// A policy and its options, as the CLI and the bench name them.
+#[derive(Clone, Debug)]
+pub struct PolicySpec {
+    pub kind: PolicyKind,
+    pub utility: UtilityKind,
+    pub lookahead: Option<f64>,
+    /// Noisy depth (the paper's starred rows, e.g. `scage*`).
+    pub noisy: bool,
+}
+
+/// Discount of the second target when a bench names `scage+lookahead`.
+pub const DEFAULT_LOOKAHEAD_GAMMA: f64 = 0.5;
+
+impl PolicySpec {
+    pub fn new(kind: PolicyKind) -> Self {
+        Self {
+            kind,
+            utility: UtilityKind::GSOverD,
+            lookahead: None,
+            noisy: false,
+        }
+    }
+
+    /// Parses a label: `scage`, `frontier`, `nbvp`, `scage[s]`, `scage[s/d]`,
+    /// `scage[g/d]`, `scage+lookahead`, each optionally ending in `*` (noisy depth).
+    pub fn parse(label: &str) -> Result<Self> {
+        let bad = || {
+            Error::invalid(
+                "--policies",
+                format!(
+                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, optionally with a trailing * for noisy depth"
+                ),
+            )
+        };
+        let mut s = label.trim();
+        let noisy = s.ends_with('*');
+        s = s.trim_end_matches('*');
+        let lookahead = s.ends_with("+lookahead");
+        s = s.trim_end_matches("+lookahead");
+        let (base, utility) = match s.split_once('[') {
+            Some((b, u)) => {
+                let u = u.strip_suffix(']').ok_or_else(bad)?;
+                let kind = [
+                    UtilityKind::S,
+                    UtilityKind::SOverD,
+                    UtilityKind::GOverD,
+                    UtilityKind::GSOverD,
+                ]
+                .into_iter()
+                .find(|k| k.label() == u)
+                .ok_or_else(bad)?;
+                (b, kind)
+            }
+            None => (s, UtilityKind::GSOverD),
+        };
+        let kind = PolicyKind::parse(base).ok_or_else(bad)?;
+        if kind != PolicyKind::Scage && (lookahead || utility != UtilityKind::GSOverD) {
+            return Err(bad());
+        }
+        Ok(Self {
+            kind,
+            utility,
+            lookahead: lookahead.then_some(DEFAULT_LOOKAHEAD_GAMMA),
+            noisy,
+        })
+    }
+
+    pub fn label(&self) -> String {
+        let mut s = self.base_label();
+        if self.noisy {
+            s.push('*');
+        }
+        s
+    }
+
+    fn base_label(&self) -> String {
+        match self.kind {
+            PolicyKind::Scage => {
+                let mut s = "scage".to_string();
+                if self.utility != UtilityKind::GSOverD {
+                    s = format!("scage[{}]", self.utility.label());
+                }
+                if self.lookahead.is_some() {
+                    s.push_str("+lookahead");
+                }
+                s
+            }
+            k => k.label().to_string(),
+        }
+    }
+}
+
+/// The Δ-Net a SCAGE policy scores with.
+pub struct LoadedModel {
+    pub model: DeltaNet,
+    pub meta: ModelMeta,
+    pub device: ModelDevice,
+}
+
+impl LoadedModel {
+    /// Loads `weights` (a `.bpk` with its `.json` sidecar), or the embedded
+    /// shipped weights when `None`, onto the Burn device `backend` picks.
+    pub fn load(
+        weights: Option<&Path>,
+        backend: Backend,
+        ctx: Option<&GpuContext>,
+    ) -> Result<Self> {
+        let device = choose_device(ctx, backend)?;
+        let (model, meta) = match weights {
+            Some(p) => crate::anomaly::weights::load(p, &device.device)?,
+            None => crate::anomaly::default_weights::load(&device.device)?,
+        };
+        Ok(Self {
+            model,
+            meta,
+            device,
+        })
+    }
+}
+
+/// Builds the policy (SCAGE needs the model).
+pub fn make_policy(spec: &PolicySpec, model: Option<&LoadedModel>) -> Result<Box<dyn Policy>> {
+    Ok(match spec.kind {
+        PolicyKind::Scage => {
+            let m = model.ok_or_else(|| Error::invalid("--policy scage", "needs Δ-Net weights"))?;
+            let scorer = AnomalyScorer::new(
+                m.model.clone(),
+                m.meta.clone(),
+                m.device.clone(),
+                ScoreConfig::default(),
+            );
+            let cfg = ScageConfig {
+                utility: spec.utility,
+                lookahead: spec.lookahead,
+                ..Default::default()
+            };
+            Box::new(ScagePolicy::new(Box::new(scorer), cfg))
+        }
+        PolicyKind::Frontier => Box::new(FrontierPolicy::new(FrontierConfig::default())),
+        PolicyKind::Nbvp => Box::new(NbvpPolicy::new(NbvpConfig::default())),
+    })
+}

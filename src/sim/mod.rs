@@ -1,0 +1,129 @@
+//! The simulator: everything an episode knows that the robot does not. The
+//! scene mesh, the depth renderer (GPU kernel and CPU twin), the noisy-depth
+//! model, and the judge (ground truth, coverage, Chamfer). The episode loop
+//! owns it and hands policies only what a robot would have; policies sit
+//! before `sim` in the module order and cannot name it.
+
+pub mod ground_truth;
+pub mod metrics;
+pub mod noise;
+pub mod render;
+pub mod render_cpu;
+
+use glam::{IVec3, Mat4};
+
+use crate::error::Result;
+use crate::gpu::GpuContext;
+use crate::map::{GpuVoxelMap, MapView};
+use crate::scene::Scene;
+use crate::scene::bvh::FlatBvh;
+use crate::sensor::camera::Intrinsics;
+use crate::sensor::depth::DepthImage;
+use ground_truth::GroundTruth;
+use metrics::{CoverageTracker, SurfaceMetrics, surface_metrics};
+use noise::{DepthNoise, apply_depth_noise};
+use render::DepthRenderer;
+
+/// The simulated depth camera: renders a scene and, when set, corrupts each
+/// frame with the noise model (seeded by `seed` and the frame's index, so a
+/// frame is the same whatever was rendered before it).
+pub struct SimCamera {
+    pub bvh: FlatBvh,
+    renderer: DepthRenderer,
+    noise: Option<(DepthNoise, u64)>,
+}
+
+impl SimCamera {
+    pub fn new(ctx: &GpuContext, scene: &Scene, noise: Option<(DepthNoise, u64)>) -> Result<Self> {
+        let bvh = FlatBvh::build(&scene.mesh)?;
+        let renderer = DepthRenderer::new(ctx, &bvh)?;
+        Ok(Self {
+            bvh,
+            renderer,
+            noise,
+        })
+    }
+
+    /// Frame number `index` seen from `world_from_camera`.
+    pub fn capture(
+        &self,
+        ctx: &GpuContext,
+        intrinsics: &Intrinsics,
+        world_from_camera: Mat4,
+        index: u64,
+    ) -> Result<DepthImage> {
+        let mut frames = self
+            .renderer
+            .render(ctx, intrinsics, &[world_from_camera])?;
+        let frame = frames.pop().expect("one pose, one frame");
+        match &self.noise {
+            Some((n, seed)) => apply_depth_noise(&frame, n, *seed, index),
+            None => Ok(frame),
+        }
+    }
+
+    /// Frames `0..` of a batch of poses, rendered in as few dispatches as fit.
+    pub fn capture_batch(
+        &self,
+        ctx: &GpuContext,
+        intrinsics: &Intrinsics,
+        world_from_camera: &[Mat4],
+    ) -> Result<Vec<DepthImage>> {
+        let frames = self.renderer.render(ctx, intrinsics, world_from_camera)?;
+        match &self.noise {
+            Some((n, seed)) => frames
+                .iter()
+                .enumerate()
+                .map(|(i, f)| apply_depth_noise(f, n, *seed, i as u64))
+                .collect(),
+            None => Ok(frames),
+        }
+    }
+
+    /// Captures frame `index` and integrates it into `map` (pixels without a
+    /// return carve free space to the range).
+    pub fn capture_into(
+        &self,
+        ctx: &GpuContext,
+        map: &mut GpuVoxelMap,
+        intrinsics: &Intrinsics,
+        world_from_camera: Mat4,
+        index: u64,
+    ) -> Result<()> {
+        let frame = self.capture(ctx, intrinsics, world_from_camera, index)?;
+        map.integrate_frames(ctx, std::slice::from_ref(&frame), true)
+    }
+}
+
+/// The judge of an episode: ground truth of the scene and the coverage so far.
+pub struct Judge {
+    pub gt: GroundTruth,
+    coverage: CoverageTracker,
+}
+
+impl Judge {
+    /// Ground truth at the map's voxel size (`seed`: GT surface sampling).
+    pub fn new(scene: &Scene, voxel_size_m: f32, seed: u64) -> Result<Self> {
+        let gt = GroundTruth::build(scene, voxel_size_m, seed)?;
+        Ok(Self {
+            coverage: CoverageTracker::new(&gt),
+            gt,
+        })
+    }
+
+    /// Counts the GT free voxels of `touched_blocks` that `map` has observed.
+    pub fn observe(&mut self, map: &dyn MapView, touched_blocks: &[IVec3]) {
+        self.coverage.update(&self.gt, map, touched_blocks);
+    }
+
+    /// Fraction of GT free space observed so far.
+    pub fn coverage(&self) -> f64 {
+        self.coverage.coverage(&self.gt)
+    }
+
+    /// Chamfer, accuracy and completeness of `map`'s P̃ against the GT surface.
+    pub fn surface_metrics(&self, map: &dyn MapView) -> SurfaceMetrics {
+        let rec: Vec<glam::Vec3> = map.surface_points().iter().map(|p| p.position).collect();
+        surface_metrics(&rec, &self.gt.surface_points)
+    }
+}

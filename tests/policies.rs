@@ -1,0 +1,201 @@
+//! Each policy's choice on a small hand-built map, through the same
+//! `PlanContext` the episode loop gives it: a 4 × 4 × 2.4 m room seen from
+//! its centre, its walls observed except toward +X, where the rays end free
+//! after 1.2 m (a doorway into unknown space).
+
+use glam::{Mat4, Vec3, Vec4};
+use scage::anomaly::chunks::{AnomalyScores, PointScorer};
+use scage::geom::Aabb;
+use scage::map::info_gain::{Gain, info_gain_cpu};
+use scage::map::{CpuVoxelMap, MapConfig, SurfacePoint};
+use scage::plan::clearance::ClearanceGrid;
+use scage::policy::frontier::{FrontierConfig, FrontierPolicy};
+use scage::policy::nbvp::{NbvpConfig, NbvpPolicy};
+use scage::policy::scage::{ScageConfig, ScagePolicy};
+use scage::policy::{GainOracle, PlanContext, Policy, RobotLimits, StageClock, Target};
+use scage::sensor::back_project::{RAY_FREE, RAY_HIT};
+use scage::sensor::camera::{Intrinsics, Pose};
+
+const ROBOT: Vec3 = Vec3::new(0.02, 0.03, 1.01);
+
+fn room() -> Aabb {
+    Aabb::new(Vec3::new(-2.0, -2.0, 0.0), Vec3::new(2.0, 2.0, 2.4))
+}
+
+/// The room as seen from `ROBOT`; with `doorway`, rays within ~37° of +X end
+/// free at 1.2 m instead of hitting the wall.
+fn room_map(doorway: bool) -> CpuVoxelMap {
+    let mut map = CpuVoxelMap::new(MapConfig::default()).unwrap();
+    let b = room();
+    let n = 120_000;
+    let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
+    let ends: Vec<Vec4> = (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+            let r = (1.0 - z * z).sqrt();
+            let phi = golden * i as f32;
+            let d = Vec3::new(r * phi.cos(), r * phi.sin(), z);
+            if doorway && d.x > 0.8 {
+                return (ROBOT + d * 1.2).extend(RAY_FREE);
+            }
+            // Distance to the room's walls along d (just inside them).
+            let t = (0..3)
+                .map(|a| {
+                    let bound = if d[a] > 0.0 { b.max[a] } else { b.min[a] };
+                    if d[a].abs() < 1e-6 {
+                        f32::INFINITY
+                    } else {
+                        (bound - ROBOT[a]) / d[a]
+                    }
+                })
+                .fold(f32::INFINITY, f32::min);
+            (ROBOT + d * (t - 1e-3)).extend(RAY_HIT)
+        })
+        .collect();
+    map.integrate_frame(&ends, ROBOT).unwrap();
+    map
+}
+
+/// Gains from the CPU twin of the information-gain kernel.
+struct CpuGain<'m>(&'m CpuVoxelMap);
+
+impl GainOracle for CpuGain<'_> {
+    fn gains(&mut self, poses: &[Mat4], grid: &Intrinsics) -> scage::Result<Vec<Gain>> {
+        info_gain_cpu(self.0, poses, grid)
+    }
+}
+
+/// Asks `policy` for a target on `map` as the episode loop would.
+fn choose(policy: &mut dyn Policy, map: &CpuVoxelMap, seed: u64) -> Option<Target> {
+    let clearance = ClearanceGrid::build(map, 0.3, Some(&room()));
+    let mut gain = CpuGain(map);
+    let mut clock = StageClock::default();
+    let mut ctx = PlanContext {
+        map,
+        gain: &mut gain,
+        clearance: &clearance,
+        robot: Pose::new(ROBOT, std::f32::consts::PI, 0.0),
+        limits: RobotLimits {
+            radius_m: 0.2,
+            height_band_m: (0.4, 1.8),
+        },
+        sensor: Intrinsics::default(),
+        explore_box: room(),
+        seed,
+        iteration: 1,
+        clock: &mut clock,
+        dump_dir: None,
+    };
+    policy.next_target(&mut ctx).unwrap()
+}
+
+fn assert_path_is_safe(t: &Target, map: &CpuVoxelMap) {
+    let clearance = ClearanceGrid::build(map, 0.3, Some(&room()));
+    assert_eq!(t.path[0], ROBOT, "the path starts at the robot");
+    assert_eq!(*t.path.last().unwrap(), t.pose.position);
+    for w in t.path.windows(2) {
+        assert!(clearance.segment_safe(w[0], w[1], 0.2), "unsafe edge {w:?}");
+    }
+}
+
+#[test]
+fn frontier_goes_to_the_doorway_and_looks_around() {
+    let map = room_map(true);
+    let mut policy = FrontierPolicy::new(FrontierConfig::default());
+    let t = choose(&mut policy, &map, 1).expect("a frontier target");
+    assert!(t.look_around, "frontier exploration turns on arrival");
+    assert_path_is_safe(&t, &map);
+    // The only large frontier is the doorway's edge of free space, 1.2 m
+    // toward +X: the goal lies toward it and the view faces +X.
+    assert!(t.pose.position.x > 0.0, "goal {}", t.pose.position);
+    assert!(
+        t.pose.yaw_rad.abs() < 1.0,
+        "faces the doorway (+X), yaw {}",
+        t.pose.yaw_rad
+    );
+}
+
+#[test]
+fn frontier_has_nothing_to_do_in_a_closed_room() {
+    let map = room_map(false);
+    let mut policy = FrontierPolicy::new(FrontierConfig::default());
+    assert!(choose(&mut policy, &map, 1).is_none());
+}
+
+#[test]
+fn nbvp_heads_for_the_unknown_space() {
+    let map = room_map(true);
+    let mut policy = NbvpPolicy::new(NbvpConfig::default());
+    let t = choose(&mut policy, &map, 3).expect("an NBVP target");
+    assert!(!t.look_around);
+    assert_path_is_safe(&t, &map);
+    // The best branch gains from the unknown beyond the doorway: its first
+    // pose sees more unknown volume than the robot's own pose would.
+    let k = Intrinsics::from_fov(24, 24, Intrinsics::default().hfov_rad(), 3.0);
+    let g = info_gain_cpu(
+        &map,
+        &[
+            t.pose.world_from_camera(),
+            Pose::new(ROBOT, std::f32::consts::PI, 0.0).world_from_camera(),
+        ],
+        &k,
+    )
+    .unwrap();
+    assert!(
+        g[0].volume_m3 > g[1].volume_m3,
+        "chosen {:?} vs staying {:?}",
+        g[0],
+        g[1]
+    );
+}
+
+#[test]
+fn nbvp_stops_when_nothing_is_unknown_nearby() {
+    let map = room_map(false);
+    let mut policy = NbvpPolicy::new(NbvpConfig::default());
+    assert!(choose(&mut policy, &map, 3).is_none());
+}
+
+/// Scores set by hand: 1 on the points of the −Y wall near x = 0, else 0.
+struct WallPatch;
+
+impl PointScorer for WallPatch {
+    fn score_points(&mut self, points: &[SurfacePoint]) -> scage::Result<AnomalyScores> {
+        let score: Vec<f32> = points
+            .iter()
+            .map(|p| {
+                let on_patch = p.position.y < -1.9 && p.position.x.abs() < 0.4 && {
+                    let z = p.position.z;
+                    (0.6..1.4).contains(&z)
+                };
+                on_patch as u8 as f32
+            })
+            .collect();
+        Ok(AnomalyScores {
+            raw: score.clone(),
+            score,
+            ..Default::default()
+        })
+    }
+}
+
+#[test]
+fn scage_goes_to_look_at_the_anomalous_patch() {
+    let map = room_map(false);
+    assert!(!map.surface_points().is_empty());
+    let mut policy = ScagePolicy::new(Box::new(WallPatch), ScageConfig::default());
+    let t = choose(&mut policy, &map, 5).expect("a SCAGE target");
+    assert_path_is_safe(&t, &map);
+    // One cluster, on the −Y wall: the view stands off it (in front of the
+    // wall, inside the room) and looks at it, toward −Y.
+    let p = t.pose.position;
+    assert!(p.y > -1.9 + 0.5 && p.x.abs() < 0.6, "view position {p}");
+    let yaw = t.pose.yaw_rad;
+    assert!(
+        (yaw + std::f32::consts::FRAC_PI_2).abs() < 0.4,
+        "looks toward −Y, yaw {yaw}"
+    );
+    // Looked at once, the patch is not chosen again.
+    let again = choose(&mut policy, &map, 6);
+    assert!(again.is_none(), "{again:?}");
+}
