@@ -5,7 +5,7 @@
 
 use burn::prelude::Device;
 use glam::Vec3;
-use scage::anomaly::backend::{Backend, choose_device};
+use scage::anomaly::backend::{NnBackend, choose_device};
 use scage::anomaly::chunks::{AnomalyScorer, ScoreConfig, make_chunks};
 use scage::map::SurfacePoint;
 
@@ -157,7 +157,7 @@ fn assert_same(got: &[f32], want: &[f32], what: &str) {
 
 #[test]
 fn scores_are_normalised_and_unchanged_chunks_are_reused_exactly() {
-    let md = choose_device(None, Backend::Flex).unwrap();
+    let md = choose_device(None, NnBackend::Flex).unwrap();
     let (model, meta) = scage::anomaly::default_weights::load(&Device::flex()).unwrap();
     let voxel = meta.data.voxel_m;
     let config = ScoreConfig {

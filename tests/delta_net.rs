@@ -51,16 +51,16 @@ fn shapes_through_every_stage() {
         .map(|c| grid_coords(c, cfg.grid_size_m))
         .collect();
     let geo = build_geometry(&grids, cfg.levels(), cfg.patch_size, &Order::ALL);
-    let gt = GeometryTensors::new(&geo, &device);
+    let tensors = GeometryTensors::new(&geo, &device);
     let all: Vec<Vec3> = chunks.concat();
     let mut taps = Vec::new();
-    let latent = model.encode(tensor_of(&all, &device), &gt, Some(&mut taps));
+    let latent = model.encode(tensor_of(&all, &device), &tensors, Some(&mut taps));
     assert_eq!(taps.len(), cfg.levels());
     for (l, t) in taps.iter().enumerate() {
         assert_eq!(t.dims(), [geo.levels[l].len, cfg.channels[l]], "level {l}");
     }
     assert_eq!(latent.dims(), [geo.levels[cfg.levels() - 1].len, 512]);
-    let delta = model.decode(latent, &gt);
+    let delta = model.decode(latent, &tensors);
     assert_eq!(delta.dims(), [500, 3]);
     // The untrained head starts at Δ = 0.
     let max: f32 = delta.abs().max().into_scalar::<f32>();
@@ -75,7 +75,7 @@ fn sparse_conv_matches_a_naive_neighbour_loop() {
     let pts = corner(60, 3);
     let grid = grid_coords(&pts, 0.05);
     let geo = build_geometry(std::slice::from_ref(&grid), 1, 8, &[Order::Z]);
-    let gt = GeometryTensors::new(&geo, &device);
+    let tensors = GeometryTensors::new(&geo, &device);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
     let feats: Vec<f32> = (0..pts.len() * c)
         .map(|_| rng.random_range(-1.0..1.0))
@@ -83,7 +83,7 @@ fn sparse_conv_matches_a_naive_neighbour_loop() {
     let x = Tensor::<2>::from_data(TensorData::new(feats.clone(), [pts.len(), c]), &device);
     // What SparseConv::forward computes from the neighbour table.
     let out: Vec<f32> = conv
-        .forward(x, &gt.levels[0])
+        .forward(x, &tensors.levels[0])
         .to_data()
         .try_into_vec::<f32>()
         .unwrap();
@@ -155,21 +155,21 @@ fn decoder_depends_on_encoder_features_only_through_the_latent() {
         cfg.patch_size,
         &Order::ALL,
     );
-    let gt = GeometryTensors::new(&geo, &device);
+    let tensors = GeometryTensors::new(&geo, &device);
     // Level-0 encoder features as a leaf we can take gradients for.
     let enc0 =
         Tensor::<2>::random([120, 16], burn::tensor::Distribution::Default, &device).require_grad();
     // Through the latent: a gradient reaches the level-0 features.
-    let out = model.decode(model.encode_from(0, enc0.clone(), &gt, None), &gt);
+    let out = model.decode(model.encode_from(0, enc0.clone(), &tensors, None), &tensors);
     let grads = out.sum().backward();
     let through = enc0.grad(&grads).expect("a gradient through the latent");
     assert!(through.abs().sum().into_scalar::<f32>() > 0.0);
     // With the latent cut, no gradient reaches them: there is no other (skip) path.
     let latent = model
-        .encode_from(0, enc0.clone(), &gt, None)
+        .encode_from(0, enc0.clone(), &tensors, None)
         .detach()
         .require_grad();
-    let out = model.decode(latent.clone(), &gt);
+    let out = model.decode(latent.clone(), &tensors);
     let grads = out.sum().backward();
     assert!(
         enc0.grad(&grads).is_none(),
@@ -218,12 +218,12 @@ fn training_steps_reduce_the_loss_on_a_tiny_chunk() {
         cfg.patch_size,
         &Order::ALL,
     );
-    let gt = GeometryTensors::new(&geo, &device);
+    let tensors = GeometryTensors::new(&geo, &device);
     let (x, target) = (tensor_of(&noisy, &device), tensor_of(&clean, &device));
     let mut optim = AdamWConfig::new().init();
     let mut losses = Vec::new();
     for _ in 0..30 {
-        let pred = x.clone() + model.forward(x.clone(), &gt);
+        let pred = x.clone() + model.forward(x.clone(), &tensors);
         let loss = chamfer_loss(pred, target.clone());
         losses.push(loss.clone().into_scalar::<f32>());
         let grads = GradientsParams::from_grads(loss.backward(), &model);

@@ -7,7 +7,7 @@
 mod common;
 
 use glam::Vec3;
-use scage::anomaly::backend::{Backend, choose_device};
+use scage::anomaly::backend::{NnBackend, choose_device};
 use scage::bench::{self, Suite};
 use scage::episode::{
     EpisodeConfig, EpisodeResult, RobotConfig, run_episode, run_episode_from, run_spec,
@@ -22,7 +22,7 @@ fn tiny() -> Scene {
 }
 
 fn model() -> LoadedModel {
-    let device = choose_device(None, Backend::Flex).unwrap();
+    let device = choose_device(None, NnBackend::Flex).unwrap();
     let (model, meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
     LoadedModel {
         model,
@@ -131,8 +131,58 @@ fn tiny_suite() -> Suite {
             up: None,
             scale: None,
         }],
+        policy_config: Default::default(),
         base: ".".into(),
     }
+}
+
+#[test]
+fn a_suite_file_sets_policy_configs_and_episodes_record_them() {
+    let dir = common::tempdir();
+    let file = dir.path().join("suite.json");
+    std::fs::write(
+        &file,
+        r#"{"name": "t", "scenes": [{"scene": "proc:tiny", "step_budget": 25}],
+            "policy_config": {"frontier": {"min_cluster_voxels": 40}, "nbvp": {"nodes": 12}}}"#,
+    )
+    .unwrap();
+    let suite = Suite::load(file.to_str().unwrap()).unwrap();
+    assert_eq!(suite.policy_config.frontier.min_cluster_voxels, 40);
+    assert_eq!(suite.policy_config.nbvp.nodes, 12);
+    // Fields not named keep their defaults.
+    assert_eq!(
+        suite.policy_config.nbvp.lambda,
+        scage::policy::nbvp::NbvpConfig::default().lambda
+    );
+    let ctx = common::gpu();
+    let policies = [PolicySpec::new(PolicyKind::Nbvp)];
+    let episodes = bench::plan_episodes(&suite, &policies, 1, 1);
+    let out = common::tempdir();
+    bench::run_bench(
+        &ctx,
+        &suite,
+        &episodes,
+        None,
+        &EpisodeConfig::default(),
+        out.path(),
+        (0, 1),
+    )
+    .unwrap();
+    let recorded = bench::read_episodes(out.path()).unwrap();
+    assert_eq!(
+        recorded[0].policy_config["nodes"], 12,
+        "{:?}",
+        recorded[0].policy_config
+    );
+
+    // A misspelt field is an error naming the file, not silently ignored.
+    std::fs::write(
+        &file,
+        r#"{"name": "t", "scenes": [], "policy_config": {"nbvp": {"node": 12}}}"#,
+    )
+    .unwrap();
+    let e = Suite::load(file.to_str().unwrap()).unwrap_err().to_string();
+    assert!(e.contains("suite.json") && e.contains("node"), "{e}");
 }
 
 #[test]
@@ -241,7 +291,12 @@ fn bad_start_poses_are_clear_errors() {
         step_budget: Some(5),
         ..Default::default()
     };
-    let mut policy = make_policy(&PolicySpec::new(PolicyKind::Frontier), None).unwrap();
+    let mut policy = make_policy(
+        &PolicySpec::new(PolicyKind::Frontier),
+        None,
+        &Default::default(),
+    )
+    .unwrap();
     let mut err = |pose: Pose| {
         run_episode_from(&ctx, &scene, pose, 0, &cfg, policy.as_mut())
             .expect_err("an error")
@@ -282,7 +337,12 @@ fn a_scene_with_nothing_to_explore_is_a_clear_error() {
         step_budget: Some(5),
         ..Default::default()
     };
-    let mut policy = make_policy(&PolicySpec::new(PolicyKind::Frontier), None).unwrap();
+    let mut policy = make_policy(
+        &PolicySpec::new(PolicyKind::Frontier),
+        None,
+        &Default::default(),
+    )
+    .unwrap();
     let e = run_episode_from(&ctx, &scene, scene.default_pose(), 0, &cfg, policy.as_mut())
         .expect_err("an error")
         .to_string();

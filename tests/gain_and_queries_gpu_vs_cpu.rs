@@ -1,5 +1,5 @@
-//! info_gain.wgsl and map_query.wgsl against their CPU twins on a map built
-//! from rendered frames; plus geometric sanity of the gain and frontiers.
+//! info_gain.wgsl against its CPU twin on a map built from rendered frames;
+//! geometric sanity of the gain, the typed map queries and frontiers.
 
 mod common;
 
@@ -7,8 +7,7 @@ use glam::{Mat4, Vec3};
 use rand::{Rng, SeedableRng};
 use scage::map::MapView;
 use scage::map::info_gain::{InfoGain, info_gain_cpu};
-use scage::map::query::MapQueries;
-use scage::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, MapQuery, VoxelState};
+use scage::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, VoxelState};
 use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
 use scage::sensor::back_project::back_project_cpu;
@@ -112,59 +111,6 @@ fn gain_drops_after_looking() {
 }
 
 #[test]
-fn gpu_queries_match_cpu_twin() {
-    let ctx = common::gpu();
-    let (scene, map) = built_map(&ctx);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-    let b = scene.explore_bounds;
-    let mut rp = || {
-        Vec3::new(
-            rng.random_range(b.min.x..b.max.x),
-            rng.random_range(b.min.y..b.max.y),
-            rng.random_range(0.2..2.4),
-        )
-    };
-    let mut queries = Vec::new();
-    for i in 0..400 {
-        let (a, c) = (rp(), rp());
-        queries.push(match i % 5 {
-            0 => MapQuery::State(a),
-            1 => MapQuery::SphereFree {
-                center: a,
-                radius_m: 0.1 + 0.05 * (i % 7) as f32,
-            },
-            2 => MapQuery::SegmentFree {
-                a,
-                b: c,
-                allow_unknown: false,
-            },
-            3 => MapQuery::SegmentFree {
-                a,
-                b: c,
-                allow_unknown: true,
-            },
-            _ => MapQuery::NearestOccupied {
-                point: a,
-                radius_m: 0.4,
-            },
-        });
-    }
-    let gpu = MapQueries::new(&ctx)
-        .unwrap()
-        .run(&ctx, &map, &queries)
-        .unwrap();
-    let cpu: Vec<u32> = queries
-        .iter()
-        .map(|q| map.mirror.query_raw(q).unwrap())
-        .collect();
-    assert_eq!(gpu, cpu);
-    // Answers are informative: some of each outcome.
-    let states: Vec<u32> = gpu.iter().step_by(5).copied().collect();
-    assert!(states.contains(&0) && states.contains(&1), "{states:?}");
-    assert!(gpu.iter().skip(4).step_by(5).any(|&d| d != u32::MAX));
-}
-
-#[test]
 fn queries_answer_the_geometry() {
     let mut map = CpuVoxelMap::new(MapConfig::default()).unwrap();
     let o = Vec3::new(0.01, 0.01, 1.01);
@@ -207,13 +153,8 @@ fn queries_answer_the_geometry() {
     let next_to_wall = Vec3::new(wall.x as f32 * map.voxel_size() - 0.5 * unit, 0.0, 1.01);
     let d = map.nearest_occupied(next_to_wall, 0.1).unwrap().unwrap();
     assert!(d > 0.0 && d <= unit, "{d} vs one unit {unit}");
-    assert!(
-        map.query_raw(&MapQuery::SphereFree {
-            center: o,
-            radius_m: 5.0
-        })
-        .is_err()
-    );
+    // Radii beyond the query limit are an error, not a slow scan.
+    assert!(map.sphere_free(o, 5.0).is_err());
     // Frontiers: free voxels bordering unknown space exist around the carved fan.
     let f = map.frontiers(None);
     assert!(!f.is_empty());

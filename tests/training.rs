@@ -5,7 +5,7 @@ mod common;
 
 use std::path::Path;
 
-use scage::anomaly::backend::{Backend, choose_device};
+use scage::anomaly::backend::{NnBackend, choose_device};
 use scage::anomaly::delta_net::DeltaNetConfig;
 use scage::anomaly::weights;
 use scage::train::data::DataConfig;
@@ -46,7 +46,7 @@ fn losses(dir: &Path) -> Vec<f32> {
 #[test]
 fn same_seed_same_losses_and_resume_matches_an_uninterrupted_run() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let md = choose_device(None, Backend::Flex).unwrap();
+    let md = choose_device(None, NnBackend::Flex).unwrap();
     let (a, b, c) = (common::tempdir(), common::tempdir(), common::tempdir());
     train(&config(4), a.path(), false, &md).unwrap();
     train(&config(4), b.path(), false, &md).unwrap();
@@ -74,7 +74,7 @@ fn same_seed_same_losses_and_resume_matches_an_uninterrupted_run() {
 #[test]
 fn weights_round_trip_and_bad_files_are_clear_errors() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let md = choose_device(None, Backend::Flex).unwrap();
+    let md = choose_device(None, NnBackend::Flex).unwrap();
     let dir = common::tempdir();
     train(&config(2), dir.path(), false, &md).unwrap();
     let path = dir.path().join("delta_net.bpk");

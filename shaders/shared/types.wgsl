@@ -96,16 +96,3 @@ struct GainParams {
     _pad1: u32,
     _pad2: u32,
 }
-
-// One batched map query, 48 bytes. Keep in sync with GpuMapQuery (src/gpu/types.rs).
-struct MapQuery {
-    // 0 state at a, 1 sphere at a free, 2 segment a→b free, 3 squared distance to nearest occupied
-    kind: u32,
-    // sphere / search radius, fixed units (16 per voxel)
-    radius_fixed: u32,
-    // kind 2: bit 0 lets unknown voxels pass (line of sight through unobserved space)
-    flags: u32,
-    _pad: u32,
-    a: vec4<f32>,
-    b: vec4<f32>,
-}

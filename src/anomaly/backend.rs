@@ -8,7 +8,7 @@ use burn::prelude::Device;
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 
-/// Backend selection for training and inference.
+/// Which Burn backend runs Δ-Net (`--nn-backend`; not wgpu's graphics backends).
 #[derive(
     Clone,
     Copy,
@@ -20,7 +20,7 @@ use crate::gpu::GpuContext;
     serde::Serialize,
     serde::Deserialize,
 )]
-pub enum Backend {
+pub enum NnBackend {
     /// wgpu on a hardware GPU, else flex.
     #[default]
     Auto,
@@ -35,15 +35,15 @@ pub enum Backend {
 pub struct ModelDevice {
     pub device: Device,
     pub description: String,
-    pub backend: Backend,
+    pub backend: NnBackend,
 }
 
 /// Picks the device. `ctx` is scage's GPU context (needed for wgpu).
-pub fn choose_device(ctx: Option<&GpuContext>, backend: Backend) -> Result<ModelDevice> {
+pub fn choose_device(ctx: Option<&GpuContext>, backend: NnBackend) -> Result<ModelDevice> {
     let wgpu = |ctx: &GpuContext| ModelDevice {
         device: ctx.burn_device(),
         description: format!("Burn wgpu on {}", ctx.describe()),
-        backend: Backend::Wgpu,
+        backend: NnBackend::Wgpu,
     };
     let flex = |why: &str| ModelDevice {
         device: Device::flex(),
@@ -51,18 +51,18 @@ pub fn choose_device(ctx: Option<&GpuContext>, backend: Backend) -> Result<Model
             "Burn flex (CPU, {} threads){why}",
             rayon::current_num_threads()
         ),
-        backend: Backend::Flex,
+        backend: NnBackend::Flex,
     };
     Ok(match (backend, ctx) {
-        (Backend::Flex, _) => flex(""),
-        (Backend::Wgpu, Some(ctx)) => wgpu(ctx),
-        (Backend::Wgpu, None) => {
+        (NnBackend::Flex, _) => flex(""),
+        (NnBackend::Wgpu, Some(ctx)) => wgpu(ctx),
+        (NnBackend::Wgpu, None) => {
             return Err(Error::invalid("--backend", "wgpu needs a GPU context"));
         }
-        (Backend::Auto, Some(ctx)) if !ctx.is_software() => wgpu(ctx),
-        (Backend::Auto, Some(_)) => {
+        (NnBackend::Auto, Some(ctx)) if !ctx.is_software() => wgpu(ctx),
+        (NnBackend::Auto, Some(_)) => {
             flex(": the only GPU adapter is a CPU rasteriser, so the CPU backend is faster")
         }
-        (Backend::Auto, None) => flex(""),
+        (NnBackend::Auto, None) => flex(""),
     })
 }

@@ -260,7 +260,7 @@ impl AnomalyScorer {
             .map(|p| grid_coords(p, cfg.grid_size_m))
             .collect();
         let geo = build_geometry(&grids, cfg.levels(), cfg.patch_size, &Order::ALL);
-        let gt = GeometryTensors::new(&geo, device);
+        let tensors = GeometryTensors::new(&geo, device);
         let flat: Vec<f32> = inputs
             .iter()
             .flat_map(|c| c.iter().flat_map(|p| p.to_array()))
@@ -269,7 +269,7 @@ impl AnomalyScorer {
         let x = Tensor::<2>::from_data(TensorData::new(flat, [n, 3]), device);
         let d: Vec<f32> = self
             .model
-            .forward(x, &gt)
+            .forward(x, &tensors)
             .to_data()
             .convert::<f32>()
             .try_into_vec::<f32>()

@@ -46,11 +46,11 @@ pub fn encoder_features(
             cfg.patch_size,
             &Order::ALL,
         );
-        let gt = GeometryTensors::new(&geo, device);
+        let tensors = GeometryTensors::new(&geo, device);
         let flat: Vec<f32> = local.iter().flat_map(|p| p.to_array()).collect();
         let x = Tensor::<2>::from_data(TensorData::new(flat, [local.len(), 3]), device);
         let mut taps = Vec::new();
-        scorer.model.encode(x, &gt, Some(&mut taps));
+        scorer.model.encode(x, &tensors, Some(&mut taps));
         let c = cfg.channels[level];
         let feats: Vec<f32> = taps[level]
             .to_data()

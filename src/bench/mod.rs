@@ -40,6 +40,10 @@ pub struct SuiteEntry {
 pub struct Suite {
     pub name: String,
     pub scenes: Vec<SuiteEntry>,
+    /// Policy settings for every episode of the suite (any subset of
+    /// `scage`, `frontier`, `nbvp` fields; the rest keep their defaults).
+    #[serde(default)]
+    pub policy_config: crate::policy::registry::PolicyConfigs,
     /// Folder relative paths resolve against.
     #[serde(skip)]
     pub base: PathBuf,
@@ -61,6 +65,7 @@ impl Suite {
                         scale: None,
                     })
                     .collect(),
+                policy_config: Default::default(),
                 base: PathBuf::from("."),
             });
         }
@@ -93,6 +98,7 @@ impl Suite {
                         scale: None,
                     })
                     .collect(),
+                policy_config: Default::default(),
                 base: PathBuf::from("."),
             });
         }
@@ -274,6 +280,7 @@ pub fn run_bench(
         }
         let cfg = EpisodeConfig {
             seed: id.seed(),
+            policies: suite.policy_config.clone(),
             ..template.clone()
         };
         let result = run_spec(ctx, scene, id.start, &id.policy, model, &cfg)?;

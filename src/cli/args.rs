@@ -119,7 +119,7 @@ pub struct ModelArgs {
     pub weights: Option<PathBuf>,
     /// Burn backend for Δ-Net: auto (wgpu on a hardware GPU, else flex), flex or wgpu.
     #[arg(long, value_enum, default_value = "auto")]
-    pub nn_backend: crate::anomaly::backend::Backend,
+    pub nn_backend: crate::anomaly::backend::NnBackend,
 }
 
 #[derive(Args)]
@@ -224,7 +224,7 @@ pub struct TrainArgs {
     pub resume: bool,
     /// Burn backend for Δ-Net: auto (wgpu on a hardware GPU, else flex), flex or wgpu.
     #[arg(long, value_enum, default_value = "auto")]
-    pub nn_backend: crate::anomaly::backend::Backend,
+    pub nn_backend: crate::anomaly::backend::NnBackend,
     /// Output folder.
     #[arg(long, default_value = "out/train")]
     pub out: PathBuf,
@@ -384,7 +384,7 @@ pub struct RenderArgs {
     pub noise_seed: u64,
     /// Render with the GPU kernels or their CPU twins.
     #[arg(long, value_enum, default_value = "gpu")]
-    pub device: crate::jobs::Device,
+    pub device: crate::jobs::RenderDevice,
     /// Output folder.
     #[arg(long, default_value = "out/render")]
     pub out: PathBuf,
@@ -439,7 +439,7 @@ pub enum ProfileCommand {
         presets: Vec<crate::anomaly::delta_net::Preset>,
         /// Backends, comma separated (flex, wgpu).
         #[arg(long, value_delimiter = ',', default_value = "flex,wgpu")]
-        backends: Vec<crate::anomaly::backend::Backend>,
+        backends: Vec<crate::anomaly::backend::NnBackend>,
         #[arg(long, default_value_t = 4096)]
         chunk_points: usize,
         /// Chunks per call.

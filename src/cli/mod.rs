@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
-use crate::anomaly::backend::Backend;
+use crate::anomaly::backend::NnBackend;
 use crate::anomaly::chunks::AnomalyScorer;
 use crate::gpu::{GpuContext, GpuOptions, context};
 use crate::jobs;
@@ -58,33 +58,13 @@ pub fn run(cli: &Cli) -> Result<()> {
                 println!("{}", context::describe_adapter(&a));
             }
         }
-        Command::Scene(SceneCommand::List) => {
-            for line in jobs::scene::scene_list() {
-                println!("{line}");
-            }
-        }
-        Command::Scene(SceneCommand::Info(args)) => print_json(&jobs::scene_info(&args.load()?)),
-        Command::Scene(SceneCommand::Generate {
-            seed,
-            rooms,
-            size,
-            out,
-        }) => print_json(&jobs::scene::scene_generate(
-            *seed,
-            *rooms,
-            size.as_deref(),
-            out,
-        )?),
-        Command::Scene(SceneCommand::Export { scene, out }) => {
-            jobs::scene_export(&scene.load()?, out)?;
-            eprintln!("scage: wrote {}", out.display());
-        }
+        Command::Scene(command) => scene(command)?,
         Command::Render(args) => {
             let scene = args.scene.load()?;
             let job = args.job()?;
             let ctx = match args.device {
-                jobs::Device::Gpu => Some(gpu(cli)?),
-                jobs::Device::Cpu => None,
+                jobs::RenderDevice::Gpu => Some(gpu(cli)?),
+                jobs::RenderDevice::Cpu => None,
             };
             let summary = jobs::render(ctx.as_ref(), &scene, &job)?;
             eprintln!(
@@ -153,7 +133,7 @@ pub fn run(cli: &Cli) -> Result<()> {
         }
         Command::Train(args) => {
             let ctx = match args.nn_backend {
-                Backend::Flex => None,
+                NnBackend::Flex => None,
                 _ => Some(gpu(cli)?),
             };
             let md = crate::anomaly::backend::choose_device(ctx.as_ref(), args.nn_backend)?;
@@ -165,7 +145,42 @@ pub fn run(cli: &Cli) -> Result<()> {
                 &md,
             )?);
         }
-        Command::Profile(ProfileCommand::Map {
+        Command::Profile(command) => profile(cli, command)?,
+        Command::Bench(args) => bench(cli, args)?,
+    }
+    Ok(())
+}
+
+fn scene(command: &SceneCommand) -> Result<()> {
+    match command {
+        SceneCommand::List => {
+            for line in jobs::scene::scene_list() {
+                println!("{line}");
+            }
+        }
+        SceneCommand::Info(args) => print_json(&jobs::scene_info(&args.load()?)),
+        SceneCommand::Generate {
+            seed,
+            rooms,
+            size,
+            out,
+        } => print_json(&jobs::scene::scene_generate(
+            *seed,
+            *rooms,
+            size.as_deref(),
+            out,
+        )?),
+        SceneCommand::Export { scene, out } => {
+            jobs::scene_export(&scene.load()?, out)?;
+            eprintln!("scage: wrote {}", out.display());
+        }
+    }
+    Ok(())
+}
+
+fn profile(cli: &Cli, command: &ProfileCommand) -> Result<()> {
+    match command {
+        ProfileCommand::Map {
             scene,
             camera,
             frames,
@@ -173,7 +188,7 @@ pub fn run(cli: &Cli) -> Result<()> {
             candidates,
             grid,
             repeats,
-        }) => {
+        } => {
             let scene = scene.load()?;
             let poses = profile_matrices(&scene, pose, *frames)?;
             let k = camera.intrinsics()?;
@@ -188,15 +203,15 @@ pub fn run(cli: &Cli) -> Result<()> {
                 *repeats,
             )?);
         }
-        Command::Profile(ProfileCommand::DeltaNet {
+        ProfileCommand::DeltaNet {
             presets,
             backends,
             chunk_points,
             batch,
             repeats,
             no_train,
-        }) => {
-            let ctx = if backends.iter().any(|b| *b != Backend::Flex) {
+        } => {
+            let ctx = if backends.iter().any(|b| *b != NnBackend::Flex) {
                 Some(gpu(cli)?)
             } else {
                 None
@@ -211,13 +226,13 @@ pub fn run(cli: &Cli) -> Result<()> {
                 !no_train,
             )?);
         }
-        Command::Profile(ProfileCommand::Render {
+        ProfileCommand::Render {
             scene,
             camera,
             poses,
             pose,
             repeats,
-        }) => {
+        } => {
             let scene = scene.load()?;
             let matrices = profile_matrices(&scene, pose, *poses)?;
             let k = camera.intrinsics()?;
@@ -226,7 +241,6 @@ pub fn run(cli: &Cli) -> Result<()> {
                 &ctx, &scene, &k, &matrices, *repeats,
             )?);
         }
-        Command::Bench(args) => bench(cli, args)?,
     }
     Ok(())
 }

@@ -18,7 +18,7 @@ use crate::map::info_gain::{Gain, InfoGain};
 use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, MapView};
 use crate::plan::clearance::ClearanceGrid;
 pub use crate::policy::StageTimes;
-use crate::policy::registry::{LoadedModel, PolicySpec, make_policy};
+use crate::policy::registry::{LoadedModel, PolicyConfigs, PolicySpec, make_policy};
 use crate::policy::{GainOracle, PlanContext, Policy, RobotLimits, Stage, StageClock, Target};
 use crate::scene::Scene;
 use crate::scene::bvh::FlatBvh;
@@ -67,6 +67,8 @@ pub struct EpisodeConfig {
     pub dump_dir: Option<PathBuf>,
     /// Margin of the planners' clearance grid around the observed blocks, metres.
     pub clearance_margin_m: f32,
+    /// Settings of the policies (`run_spec` builds the policy from them).
+    pub policies: PolicyConfigs,
     /// Yaw turned after an iteration without a target, radians (about 86°; set by
     /// hand, not tuned).
     pub idle_turn_rad: f32,
@@ -86,6 +88,7 @@ impl Default for EpisodeConfig {
             dump_dir: None,
             clearance_margin_m: 0.3,
             idle_turn_rad: 1.5,
+            policies: PolicyConfigs::default(),
         }
     }
 }
@@ -117,6 +120,9 @@ pub struct EpisodeResult {
     pub surface: SurfaceMetrics,
     pub path_length_m: f32,
     pub stop_reason: String,
+    /// The policy's settings in this episode.
+    #[serde(default)]
+    pub policy_config: serde_json::Value,
     pub seconds: f64,
     pub steps_per_s: f64,
     pub timing: StageTimes,
@@ -545,6 +551,7 @@ pub fn run_episode_from(
         surface,
         path_length_m: ep.path_length_m,
         stop_reason,
+        policy_config: policy.config_json(),
         seconds,
         steps_per_s: ep.steps() as f64 / seconds,
         timing: ep.clock.times(),
@@ -579,7 +586,7 @@ pub fn run_spec_with_map(
     if spec.noisy && cfg.noise.is_none() {
         cfg.noise = Some(DepthNoise::default());
     }
-    let mut policy = make_policy(spec, model)?;
+    let mut policy = make_policy(spec, model, &cfg.policies)?;
     let (mut result, map) = run_episode_with_map(ctx, scene, start, &cfg, policy.as_mut())?;
     result.policy = spec.label();
     Ok((result, map))

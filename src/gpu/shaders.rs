@@ -47,7 +47,6 @@ pub static MAP_FROM_DEPTH: KernelSource = kernel!(
 pub static MAP_REHASH: KernelSource = kernel!("map_rehash.wgsl", [&TYPES, &VOXEL, &HASH]);
 pub static MAP_GATHER: KernelSource = kernel!("map_gather.wgsl", []);
 pub static INFO_GAIN: KernelSource = kernel!("info_gain.wgsl", [&TYPES, &VOXEL, &DDA, &HASH]);
-pub static MAP_QUERY: KernelSource = kernel!("map_query.wgsl", [&TYPES, &VOXEL, &DDA, &HASH]);
 
 /// All shared snippets, for the coverage check in tests.
 pub static ALL_SHARED: &[&SharedSnippet] = &[
@@ -72,7 +71,6 @@ pub static ALL_KERNELS: &[&KernelSource] = &[
     &MAP_REHASH,
     &MAP_GATHER,
     &INFO_GAIN,
-    &MAP_QUERY,
 ];
 
 use Access::{Read, ReadWrite, Uniform};
@@ -141,11 +139,6 @@ pub static INFO_GAIN_RAYS: KernelLayout = layout!(
     "info_gain",
     [Uniform, Uniform, Read, ReadWrite, ReadWrite, ReadWrite]
 );
-pub static MAP_QUERIES: KernelLayout = layout!(
-    MAP_QUERY,
-    "map_query",
-    [Uniform, Read, ReadWrite, ReadWrite, ReadWrite]
-);
 
 /// Every kernel entry point's layout.
 pub static ALL_LAYOUTS: &[&KernelLayout] = &[
@@ -162,5 +155,4 @@ pub static ALL_LAYOUTS: &[&KernelLayout] = &[
     &REHASH,
     &GATHER,
     &INFO_GAIN_RAYS,
-    &MAP_QUERIES,
 ];

@@ -92,18 +92,6 @@ pub struct GpuGainParams {
     pub _pad: [u32; 3],
 }
 
-/// One batched map query (48 bytes); see `MapQuery` in types.wgsl.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuMapQuery {
-    pub kind: u32,
-    pub radius_fixed: u32,
-    pub flags: u32,
-    pub _pad: u32,
-    pub a: [f32; 4],
-    pub b: [f32; 4],
-}
-
 /// Parameters of `map_rehash.wgsl` (32 bytes).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
@@ -128,7 +116,6 @@ pub struct GpuGatherParams {
 
 const _: () = assert!(size_of::<GpuMapParams>() == 80);
 const _: () = assert!(size_of::<GpuGainParams>() == 48);
-const _: () = assert!(size_of::<GpuMapQuery>() == 48);
 const _: () = assert!(size_of::<GpuRehashParams>() == 32);
 const _: () = assert!(size_of::<GpuGatherParams>() == 16);
 const _: () = assert!(size_of::<GpuBvhNode>() == 32);
@@ -146,7 +133,6 @@ pub const WGSL_MIRRORS: &[(&str, usize)] = &[
     ("BackProjectParams", size_of::<GpuBackProjectParams>()),
     ("MapParams", size_of::<GpuMapParams>()),
     ("GainParams", size_of::<GpuGainParams>()),
-    ("MapQuery", size_of::<GpuMapQuery>()),
     ("RehashParams", size_of::<GpuRehashParams>()),
     ("GatherParams", size_of::<GpuGatherParams>()),
 ];

@@ -12,5 +12,5 @@ pub mod scene;
 
 pub use map::{MapJob, MapSummary, map};
 pub use profile::{MapProfile, RenderProfile, profile_map, profile_poses, profile_render};
-pub use render::{Device, RenderJob, render};
+pub use render::{RenderDevice, RenderJob, render};
 pub use scene::{SceneInfo, scene_export, scene_info};

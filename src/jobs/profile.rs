@@ -7,9 +7,13 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
+use crate::map::info_gain::{InfoGain, info_gain_cpu};
+use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig};
 use crate::scene::Scene;
 use crate::scene::bvh::FlatBvh;
+use crate::sensor::back_project::back_project_cpu;
 use crate::sensor::camera::{Intrinsics, Pose};
+use crate::sensor::depth::DepthImage;
 use crate::sim::render::DepthRenderer;
 use crate::sim::render_cpu::render_depth_cpu;
 
@@ -157,92 +161,18 @@ pub fn profile_map(
     gain_grid: u32,
     repeats: usize,
 ) -> Result<MapProfile> {
-    use crate::map::info_gain::{InfoGain, info_gain_cpu};
-    use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig};
-    use crate::sensor::back_project::back_project_cpu;
-    use rand::{Rng, SeedableRng};
-
     if poses.is_empty() {
         return Err(Error::invalid("poses", "expected at least one pose"));
     }
     let bvh = FlatBvh::build(&scene.mesh)?;
     let depth = DepthRenderer::new(ctx, &bvh)?.render(ctx, intrinsics, poses)?;
     let config = MapConfig::default();
-
     let repeats = repeats.max(1);
-    let mut cpu = CpuVoxelMap::new(config)?;
-    let mut cpu_times = Vec::new();
-    let mut cpu_frames = vec![Vec::new(); depth.len()];
-    for r in 0..repeats {
-        if r > 0 {
-            cpu = CpuVoxelMap::new(config)?;
-        }
-        let t = Instant::now();
-        for (f, times) in depth.iter().zip(&mut cpu_frames) {
-            let tf = Instant::now();
-            let ends = back_project_cpu(std::slice::from_ref(f), true)?;
-            cpu.integrate_frame(&ends, f.world_from_camera.w_axis.truncate())?;
-            times.push(tf.elapsed().as_secs_f64());
-        }
-        cpu_times.push(t.elapsed().as_secs_f64());
-    }
-    let cpu_s = median(cpu_times);
-
-    let mut gpu = GpuVoxelMap::new(ctx, config)?;
-    gpu.warm_up(ctx, &depth[0])?;
-    let (mut gpu_times, mut sync_times, mut synced_times) = (Vec::new(), Vec::new(), Vec::new());
-    let mut gpu_frames = vec![Vec::new(); depth.len()];
-    // Alternating the two modes spreads machine noise over both.
-    for _ in 0..repeats {
-        for each_frame in [false, true] {
-            gpu.reset(ctx)?;
-            gpu.sync_each_frame = each_frame;
-            let t = Instant::now();
-            for (f, times) in depth.iter().zip(&mut gpu_frames) {
-                let tf = Instant::now();
-                gpu.integrate_frames(ctx, std::slice::from_ref(f), true)?;
-                if !each_frame {
-                    times.push(tf.elapsed().as_secs_f64());
-                }
-            }
-            let integrated = t.elapsed().as_secs_f64();
-            gpu.sync_mirror(ctx)?;
-            if each_frame {
-                synced_times.push(integrated);
-            } else {
-                gpu_times.push(integrated);
-                sync_times.push(t.elapsed().as_secs_f64() - integrated);
-            }
-        }
-    }
-    let gpu_s = median(gpu_times);
-    let synced_s = median(synced_times);
-    let gpu_frame_s = median(gpu_frames.into_iter().map(median).collect());
-    let cpu_frame_s = median(cpu_frames.into_iter().map(median).collect());
-    // GPU back-projection rounds differently from the CPU's, so compare on
-    // identical ray ends for the exactness check.
-    // The check map syncs its mirror once, at the end, as the timed runs did.
-    let mut check = GpuVoxelMap::new(ctx, config)?;
-    check.sync_each_frame = false;
-    for f in &depth {
-        let ends = back_project_cpu(std::slice::from_ref(f), true)?;
-        check.integrate_ray_ends(ctx, &ends, &[f.world_from_camera.w_axis.truncate()])?;
-    }
-    check.sync_mirror(ctx)?;
-    let twins_agree = check.mirror.observed_voxels() == cpu.observed_voxels();
-
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-    let b = scene.explore_bounds;
-    let cands: Vec<Mat4> = (0..candidates)
-        .map(|_| {
-            let p = glam::Vec3::new(
-                rng.random_range(b.min.x..b.max.x),
-                rng.random_range(b.min.y..b.max.y),
-                rng.random_range((b.min.z + 0.4).min(b.max.z)..(b.min.z + 1.8).min(b.max.z)),
-            );
-            Pose::new(p, rng.random_range(-3.1..3.1), 0.0).world_from_camera()
-        })
-        .collect();
+    let (cpu, cpu_s, cpu_frame_s) = time_cpu_twin(&depth, config, repeats)?;
+    let (gpu, g) = time_gpu_map(ctx, &depth, config, repeats)?;
+    let twins_agree =
+        gpu_map_of_cpu_ends(ctx, &depth, config)?.observed_voxels() == cpu.observed_voxels();
+    let cands = gain_candidates(scene, candidates);
     let grid = Intrinsics::from_fov(
         gain_grid,
         gain_grid,
@@ -269,18 +199,18 @@ pub fn profile_map(
         frames: depth.len(),
         rays_per_frame: rays,
         integrate_repeats: repeats,
-        gpu_integrate_ms_per_frame: 1e3 * gpu_s / n,
-        gpu_integrate_mrays_per_s: rays as f64 * n / gpu_s / 1e6,
-        gpu_integrate_ms_median_frame: 1e3 * gpu_frame_s,
-        gpu_integrate_mrays_per_s_median_frame: rays as f64 / gpu_frame_s / 1e6,
+        gpu_integrate_ms_per_frame: 1e3 * g.integrate_s / n,
+        gpu_integrate_mrays_per_s: rays as f64 * n / g.integrate_s / 1e6,
+        gpu_integrate_ms_median_frame: 1e3 * g.median_frame_s,
+        gpu_integrate_mrays_per_s_median_frame: rays as f64 / g.median_frame_s / 1e6,
         cpu_twin_integrate_ms_median_frame: 1e3 * cpu_frame_s,
         cpu_twin_integrate_mrays_per_s_median_frame: rays as f64 / cpu_frame_s / 1e6,
-        gpu_mirror_sync_ms: 1e3 * median(sync_times),
-        gpu_integrate_synced_ms_per_frame: 1e3 * synced_s / n,
-        gpu_integrate_synced_mrays_per_s: rays as f64 * n / synced_s / 1e6,
+        gpu_mirror_sync_ms: 1e3 * g.sync_s,
+        gpu_integrate_synced_ms_per_frame: 1e3 * g.synced_s / n,
+        gpu_integrate_synced_mrays_per_s: rays as f64 * n / g.synced_s / 1e6,
         cpu_twin_integrate_ms_per_frame: 1e3 * cpu_s / n,
         cpu_twin_integrate_mrays_per_s: rays as f64 * n / cpu_s / 1e6,
-        integrate_gpu_over_cpu: cpu_s / gpu_s,
+        integrate_gpu_over_cpu: cpu_s / g.integrate_s,
         gain_candidates: candidates,
         gain_rays_per_candidate: grid.pixel_count(),
         gpu_gain_ms: 1e3 * gpu_gain_s,
@@ -295,6 +225,125 @@ pub fn profile_map(
             / ((free + occ) as f64 / 1e6),
         twins_agree,
     })
+}
+
+/// The CPU twin integrating all frames `repeats` times into an empty map:
+/// the last map, the median total seconds and the median frame's seconds.
+fn time_cpu_twin(
+    depth: &[DepthImage],
+    config: MapConfig,
+    repeats: usize,
+) -> Result<(CpuVoxelMap, f64, f64)> {
+    let mut cpu = CpuVoxelMap::new(config)?;
+    let mut totals = Vec::new();
+    let mut frames = vec![Vec::new(); depth.len()];
+    for r in 0..repeats {
+        if r > 0 {
+            cpu = CpuVoxelMap::new(config)?;
+        }
+        let t = Instant::now();
+        for (f, times) in depth.iter().zip(&mut frames) {
+            let tf = Instant::now();
+            let ends = back_project_cpu(std::slice::from_ref(f), true)?;
+            cpu.integrate_frame(&ends, f.world_from_camera.w_axis.truncate())?;
+            times.push(tf.elapsed().as_secs_f64());
+        }
+        totals.push(t.elapsed().as_secs_f64());
+    }
+    let frame = median(frames.into_iter().map(median).collect());
+    Ok((cpu, median(totals), frame))
+}
+
+/// Median timings of the GPU map over `repeats` integrations of all frames.
+struct GpuMapTimes {
+    /// All frames, mirror synced once afterwards (not included).
+    integrate_s: f64,
+    /// That one mirror sync.
+    sync_s: f64,
+    /// All frames with the mirror synced after every frame (as `explore` runs).
+    synced_s: f64,
+    /// The median frame of the first mode.
+    median_frame_s: f64,
+}
+
+/// Times the GPU map in both mirror modes, alternating (which spreads
+/// machine noise over both); returns the map as the last run left it
+/// (synced after every frame) and the median times.
+fn time_gpu_map(
+    ctx: &GpuContext,
+    depth: &[DepthImage],
+    config: MapConfig,
+    repeats: usize,
+) -> Result<(GpuVoxelMap, GpuMapTimes)> {
+    let mut gpu = GpuVoxelMap::new(ctx, config)?;
+    gpu.warm_up(ctx, &depth[0])?;
+    let (mut gpu_times, mut sync_times, mut synced_times) = (Vec::new(), Vec::new(), Vec::new());
+    let mut gpu_frames = vec![Vec::new(); depth.len()];
+    for _ in 0..repeats {
+        for each_frame in [false, true] {
+            gpu.reset(ctx)?;
+            gpu.sync_each_frame = each_frame;
+            let t = Instant::now();
+            for (f, times) in depth.iter().zip(&mut gpu_frames) {
+                let tf = Instant::now();
+                gpu.integrate_frames(ctx, std::slice::from_ref(f), true)?;
+                if !each_frame {
+                    times.push(tf.elapsed().as_secs_f64());
+                }
+            }
+            let integrated = t.elapsed().as_secs_f64();
+            gpu.sync_mirror(ctx)?;
+            if each_frame {
+                synced_times.push(integrated);
+            } else {
+                gpu_times.push(integrated);
+                sync_times.push(t.elapsed().as_secs_f64() - integrated);
+            }
+        }
+    }
+    let times = GpuMapTimes {
+        integrate_s: median(gpu_times),
+        sync_s: median(sync_times),
+        synced_s: median(synced_times),
+        median_frame_s: median(gpu_frames.into_iter().map(median).collect()),
+    };
+    Ok((gpu, times))
+}
+
+/// The GPU map of the CPU's back-projected ends (GPU back-projection rounds
+/// differently, so the exactness check compares identical ray ends), its
+/// mirror synced once at the end as the timed runs did.
+fn gpu_map_of_cpu_ends(
+    ctx: &GpuContext,
+    depth: &[DepthImage],
+    config: MapConfig,
+) -> Result<CpuVoxelMap> {
+    let mut check = GpuVoxelMap::new(ctx, config)?;
+    check.sync_each_frame = false;
+    for f in depth {
+        let ends = back_project_cpu(std::slice::from_ref(f), true)?;
+        check.integrate_ray_ends(ctx, &ends, &[f.world_from_camera.w_axis.truncate()])?;
+    }
+    check.sync_mirror(ctx)?;
+    Ok(check.mirror)
+}
+
+/// `n` seeded candidate poses for the gain benchmark, within the scene's
+/// bounds and the robot's height band.
+fn gain_candidates(scene: &Scene, n: usize) -> Vec<Mat4> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let b = scene.explore_bounds;
+    (0..n)
+        .map(|_| {
+            let p = glam::Vec3::new(
+                rng.random_range(b.min.x..b.max.x),
+                rng.random_range(b.min.y..b.max.y),
+                rng.random_range((b.min.z + 0.4).min(b.max.z)..(b.min.z + 1.8).min(b.max.z)),
+            );
+            Pose::new(p, rng.random_range(-3.1..3.1), 0.0).world_from_camera()
+        })
+        .collect()
 }
 
 /// Median of non-empty `v` (the middle two averaged for an even count, like

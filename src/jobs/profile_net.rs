@@ -8,7 +8,7 @@ use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use serde::Serialize;
 
-use crate::anomaly::backend::{Backend, ModelDevice, choose_device};
+use crate::anomaly::backend::{ModelDevice, NnBackend, choose_device};
 use crate::anomaly::delta_net::{DeltaNet, DeltaNetConfig, GeometryTensors, Preset};
 use crate::anomaly::geometry::{build_geometry, grid_coords};
 use crate::anomaly::serialize::Order;
@@ -57,7 +57,7 @@ pub fn delta_for_samples(
         .map(|s| grid_coords(&s.input, cfg.grid_size_m))
         .collect();
     let geo = build_geometry(&grids, cfg.levels(), cfg.patch_size, &Order::ALL);
-    let gt = GeometryTensors::new(&geo, device);
+    let tensors = GeometryTensors::new(&geo, device);
     let flat: Vec<f32> = samples
         .iter()
         .flat_map(|s| s.input.iter().flat_map(|p| p.to_array()))
@@ -65,7 +65,7 @@ pub fn delta_for_samples(
     let n = flat.len() / 3;
     let x = Tensor::<2>::from_data(TensorData::new(flat, [n, 3]), device);
     model
-        .forward(x, &gt)
+        .forward(x, &tensors)
         .to_data()
         .convert::<f32>()
         .try_into_vec::<f32>()
@@ -78,7 +78,7 @@ pub fn delta_for_samples(
 pub fn profile_delta_net(
     ctx: Option<&GpuContext>,
     presets: &[Preset],
-    backends: &[Backend],
+    backends: &[NnBackend],
     chunk_points: usize,
     batch: usize,
     repeats: usize,

@@ -19,7 +19,7 @@ use crate::sim::render_cpu::render_depth_cpu;
 
 /// Which implementation renders depth.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize)]
-pub enum Device {
+pub enum RenderDevice {
     /// WGSL kernels on the GPU context's adapter.
     Gpu,
     /// The CPU twins (reference implementation).
@@ -33,7 +33,7 @@ pub struct RenderJob {
     pub intrinsics: Intrinsics,
     /// Apply the noisy-depth model with this seed.
     pub noise: Option<(DepthNoise, u64)>,
-    pub device: Device,
+    pub device: RenderDevice,
     pub out_dir: PathBuf,
 }
 
@@ -55,7 +55,7 @@ pub struct FrameRecord {
 #[derive(Debug, Serialize)]
 pub struct RenderSummary {
     pub scene: String,
-    pub device: Device,
+    pub device: RenderDevice,
     pub adapter: Option<String>,
     pub intrinsics: Intrinsics,
     pub noise: Option<DepthNoise>,
@@ -81,19 +81,19 @@ pub fn render(ctx: Option<&GpuContext>, scene: &Scene, job: &RenderJob) -> Resul
     let matrices: Vec<Mat4> = poses.iter().map(|p| p.world_from_camera()).collect();
     let bvh = FlatBvh::build(&scene.mesh)?;
     let (mut frames, points) = match (job.device, ctx) {
-        (Device::Gpu, Some(ctx)) => {
+        (RenderDevice::Gpu, Some(ctx)) => {
             let frames = DepthRenderer::new(ctx, &bvh)?.render(ctx, &job.intrinsics, &matrices)?;
             let frames = add_noise(frames, job.noise)?;
             let points = BackProjector::new(ctx)?.run(ctx, &frames, false)?;
             (frames, points)
         }
-        (Device::Gpu, None) => {
+        (RenderDevice::Gpu, None) => {
             return Err(Error::invalid(
                 "--device",
                 "gpu rendering needs a GPU context",
             ));
         }
-        (Device::Cpu, _) => {
+        (RenderDevice::Cpu, _) => {
             let frames = add_noise(
                 render_depth_cpu(&bvh, &job.intrinsics, &matrices)?,
                 job.noise,

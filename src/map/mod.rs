@@ -7,7 +7,6 @@ pub mod dda;
 pub mod export;
 pub mod hash_table;
 pub mod info_gain;
-pub mod query;
 pub mod view;
 pub mod voxel;
 pub mod voxel_map;

@@ -50,6 +50,60 @@ pub struct MapStats {
     pub last_unique_ends: u32,
 }
 
+/// The rays of one frame within a multi-frame batch: indices `first..end`
+/// (for a distinct-end pass, `end` is the number of distinct ends), with
+/// `per_frame` rays per frame of the batch.
+#[derive(Clone, Copy, Debug)]
+struct FrameRays {
+    first: usize,
+    end: usize,
+    per_frame: usize,
+}
+
+impl FrameRays {
+    fn count(&self) -> usize {
+        self.end - self.first
+    }
+}
+
+/// The per-batch buffers a frame's passes bind: ray ends and sensor origins,
+/// or (discretized mode from depth) the depth batch the kernels back-project.
+#[derive(Clone, Copy)]
+struct FrameBuffers<'b> {
+    ends: &'b wgpu::Buffer,
+    origins: &'b wgpu::Buffer,
+    depth: Option<&'b DepthBatch>,
+}
+
+/// Which table a growing pass writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum TableKind {
+    Blocks,
+    Points,
+}
+
+/// The block-table passes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum BlockPass {
+    /// Every ray of the frame.
+    Traverse,
+    /// One ray per distinct end (discretized mode).
+    TraverseUnique,
+    /// The per-frame log-odds update of the touched blocks.
+    Apply,
+}
+
+/// The point-store passes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum PointPass {
+    /// P̃ entries (and, discretized, the frame's distinct ends).
+    Insert,
+    /// The return sums of every ray.
+    Accumulate,
+    /// The return sums of each distinct end's representative.
+    AccumulateUnique,
+}
+
 struct MapKernels {
     traverse: Kernel,
     traverse_unique: Kernel,
@@ -98,6 +152,23 @@ pub struct GpuVoxelMap {
     ray_ends: kernel::Readback,
 }
 
+/// The block and point tables at their initial capacities.
+fn empty_tables(ctx: &GpuContext, config: &MapConfig) -> Result<(GpuTable, GpuTable)> {
+    let blocks = GpuTable::new(
+        ctx,
+        "blocks",
+        config.initial_blocks.next_power_of_two(),
+        VOXELS_PER_BLOCK as u32,
+    )?;
+    let points = GpuTable::new(
+        ctx,
+        "points",
+        config.initial_points.next_power_of_two(),
+        POINT_WORDS,
+    )?;
+    Ok((blocks, points))
+}
+
 impl GpuVoxelMap {
     pub fn new(ctx: &GpuContext, config: MapConfig) -> Result<Self> {
         config.validate()?;
@@ -114,18 +185,7 @@ impl GpuVoxelMap {
             rehash: k(&shaders::REHASH)?,
             gather: k(&shaders::GATHER)?,
         };
-        let blocks = GpuTable::new(
-            ctx,
-            "blocks",
-            config.initial_blocks.next_power_of_two(),
-            VOXELS_PER_BLOCK as u32,
-        )?;
-        let points = GpuTable::new(
-            ctx,
-            "points",
-            config.initial_points.next_power_of_two(),
-            POINT_WORDS,
-        )?;
+        let (blocks, points) = empty_tables(ctx, &config)?;
         let map = Self {
             config,
             params: kernel::uniform_from(
@@ -158,18 +218,7 @@ impl GpuVoxelMap {
     /// Empties the map (fresh tables at the initial capacity), keeping the
     /// compiled kernels, so one map object can serve many episodes.
     pub fn reset(&mut self, ctx: &GpuContext) -> Result<()> {
-        self.blocks = GpuTable::new(
-            ctx,
-            "blocks",
-            self.config.initial_blocks.next_power_of_two(),
-            VOXELS_PER_BLOCK as u32,
-        )?;
-        self.points = GpuTable::new(
-            ctx,
-            "points",
-            self.config.initial_points.next_power_of_two(),
-            POINT_WORDS,
-        )?;
+        (self.blocks, self.points) = empty_tables(ctx, &self.config)?;
         self.frame_id = 0;
         self.stats = MapStats::default();
         self.mirror = CpuVoxelMap::new(self.config)?;
@@ -334,127 +383,141 @@ impl GpuVoxelMap {
                 .map(|o| o.extend(0.0).to_array())
                 .collect::<Vec<_>>(),
         )?;
+        let bufs = FrameBuffers {
+            ends,
+            origins: &origin_buf,
+            depth,
+        };
         for f in 0..origins.len() {
-            self.integrate_one(
-                ctx,
-                ends,
-                &origin_buf,
-                depth,
-                (f * per_frame, (f + 1) * per_frame, per_frame),
-            )?;
+            let rays = FrameRays {
+                first: f * per_frame,
+                end: (f + 1) * per_frame,
+                per_frame,
+            };
+            self.integrate_one(ctx, bufs, rays)?;
         }
         Ok(())
     }
 
-    fn write_params(&self, ctx: &GpuContext, first: usize, end: usize, per_frame: usize) {
+    fn write_params(&self, ctx: &GpuContext, rays: FrameRays) {
         let mut p = self.config.to_gpu(
             self.blocks.capacity,
             self.points.capacity,
             self.frame_id,
-            end as u32,
-            (first / per_frame) as u32,
+            rays.end as u32,
+            (rays.first / rays.per_frame) as u32,
         );
-        p.first_ray = first as u32;
+        p.first_ray = rays.first as u32;
         p.sync_frame = self.sync_frame;
         ctx.queue
             .write_buffer(&self.params, 0, bytemuck::bytes_of(&p));
     }
 
-    /// Records and submits `kernel` over `groups` with a table's 8 standard
-    /// bindings plus the unique-ends list (and the point table's end stamps,
-    /// or the block table's slot window, zeroed before a traversal pass).
-    fn dispatch(
+    /// Records and submits a block-table kernel (occupancy_raycast.wgsl,
+    /// occupancy_update.wgsl) over `groups`: the table's standard bindings,
+    /// the unique-ends list and the slot window, which a traversal pass
+    /// (a frame, or its rerun after growth) starts with empty.
+    fn dispatch_blocks(
         &self,
         ctx: &GpuContext,
-        kernel: &Kernel,
-        table: &GpuTable,
-        ends: &wgpu::Buffer,
-        origins: &wgpu::Buffer,
+        pass: BlockPass,
+        bufs: FrameBuffers,
         groups: [u32; 3],
     ) {
+        let (kernel, clear_window) = match pass {
+            BlockPass::Traverse => (&self.kernels.traverse, true),
+            BlockPass::TraverseUnique => (&self.kernels.traverse_unique, true),
+            BlockPass::Apply => (&self.kernels.apply, false),
+        };
+        let t = &self.blocks;
+        let mut enc = kernel::encoder(ctx, kernel.name);
+        if clear_window {
+            enc.clear_buffer(&self.window_slots, 0, None);
+        }
+        let buffers = [
+            &self.params,
+            bufs.ends,
+            bufs.origins,
+            &t.keys,
+            &t.data,
+            &t.stamps,
+            &t.touched,
+            &t.counters,
+            &self.unique_ends,
+            &self.window_slots,
+        ];
+        kernel.record(ctx, &mut enc, &buffers, groups);
+        ctx.queue.submit([enc.finish()]);
+    }
+
+    /// Records and submits a point-store kernel over `groups`: from ray ends
+    /// (voxel_hash.wgsl) or, with a depth batch, back-projecting in place
+    /// (map_from_depth.wgsl).
+    fn dispatch_points(
+        &self,
+        ctx: &GpuContext,
+        pass: PointPass,
+        bufs: FrameBuffers,
+        groups: [u32; 3],
+    ) {
+        let t = &self.points;
+        let kernel = match (pass, bufs.depth) {
+            (PointPass::Insert, None) => &self.kernels.insert_points,
+            (PointPass::Insert, Some(_)) => &self.kernels.insert_from_depth,
+            (PointPass::Accumulate, None) => &self.kernels.accumulate_points,
+            (PointPass::AccumulateUnique, None) => &self.kernels.accumulate_unique,
+            // Depth batches come only in discretized mode, which accumulates
+            // each distinct end's representative.
+            (PointPass::AccumulateUnique | PointPass::Accumulate, Some(_)) => {
+                &self.kernels.accumulate_from_depth
+            }
+        };
         let mut enc = kernel::encoder(ctx, kernel.name);
         let mut buffers = vec![
             &self.params,
-            ends,
-            origins,
-            &table.keys,
-            &table.data,
-            &table.stamps,
-            &table.touched,
-            &table.counters,
+            bufs.depth.map_or(bufs.ends, |b| &b.ends),
+            bufs.origins,
+            &t.keys,
+            &t.data,
+            &t.stamps,
+            &t.touched,
+            &t.counters,
+            &t.end_stamps,
+            &self.unique_ends,
         ];
-        let blocks = std::ptr::eq(table, &self.blocks);
-        if !blocks {
-            buffers.push(&table.end_stamps);
-        }
-        buffers.push(&self.unique_ends);
-        if blocks {
-            buffers.push(&self.window_slots);
-            if !std::ptr::eq(kernel, &self.kernels.apply) {
-                // Each traversal pass (frame, or rerun after growth) starts with an empty window.
-                enc.clear_buffer(&self.window_slots, 0, None);
-            }
+        if let Some(batch) = bufs.depth {
+            buffers.extend([&batch.camera, &batch.poses, &batch.depth, &batch.params]);
         }
         kernel.record(ctx, &mut enc, &buffers, groups);
         ctx.queue.submit([enc.finish()]);
     }
 
-    /// Records and submits a map_from_depth.wgsl kernel over `groups` for the
-    /// current frame of `batch`.
-    fn dispatch_from_depth(
-        &self,
-        ctx: &GpuContext,
-        kernel: &Kernel,
-        batch: &DepthBatch,
-        origins: &wgpu::Buffer,
-        groups: [u32; 3],
-    ) {
-        let mut enc = kernel::encoder(ctx, kernel.name);
-        let t = &self.points;
-        kernel.record(
-            ctx,
-            &mut enc,
-            &[
-                &self.params,
-                &batch.ends,
-                origins,
-                &t.keys,
-                &t.data,
-                &t.stamps,
-                &t.touched,
-                &t.counters,
-                &t.end_stamps,
-                &self.unique_ends,
-                &batch.camera,
-                &batch.poses,
-                &batch.depth,
-                &batch.params,
-            ],
-            groups,
-        );
-        ctx.queue.submit([enc.finish()]);
-    }
-
-    /// Runs a table pass, growing the table and rerunning until nothing overflows.
+    /// Runs a pass over `table`, growing the table and rerunning until
+    /// nothing overflows; returns the table's counters.
     fn run_growing(
         &mut self,
         ctx: &GpuContext,
-        blocks: bool,
-        params: (usize, usize, usize),
+        table: TableKind,
+        rays: FrameRays,
         run: impl Fn(&Self),
     ) -> Result<[u32; hash_table::COUNTERS]> {
         loop {
-            self.write_params(ctx, params.0, params.1, params.2);
-            // The point table's touched list runs from one mirror sync to the next.
-            if blocks {
-                self.blocks
-                    .reset_counters(ctx, TOUCHED..hash_table::COUNTERS);
-            } else {
-                self.points
-                    .reset_counters(ctx, OVERFLOW..hash_table::COUNTERS);
+            self.write_params(ctx, rays);
+            match table {
+                TableKind::Blocks => self
+                    .blocks
+                    .reset_counters(ctx, TOUCHED..hash_table::COUNTERS),
+                // The point table's touched list runs from one mirror sync to the next.
+                TableKind::Points => self
+                    .points
+                    .reset_counters(ctx, OVERFLOW..hash_table::COUNTERS),
             }
             run(self);
-            let c = if blocks { &self.blocks } else { &self.points }.read_counters(ctx)?;
+            let c = match table {
+                TableKind::Blocks => &self.blocks,
+                TableKind::Points => &self.points,
+            }
+            .read_counters(ctx)?;
             if c[OUT_OF_RANGE] > 0 {
                 return Err(Error::invalid(
                     "ray ends",
@@ -467,26 +530,48 @@ impl GpuVoxelMap {
             if c[OVERFLOW] == 0 {
                 return Ok(c);
             }
-            if blocks {
-                self.grow_blocks(ctx)?;
-            } else {
-                self.grow_points(ctx)?;
+            match table {
+                TableKind::Blocks => self.grow_blocks(ctx)?,
+                TableKind::Points => self.grow_points(ctx)?,
             }
             self.stats.reruns += 1;
         }
     }
 
+    /// Integrates one frame: rays `rays` of `bufs`.
     fn integrate_one(
         &mut self,
         ctx: &GpuContext,
-        ends: &wgpu::Buffer,
-        origins: &wgpu::Buffer,
-        depth: Option<&DepthBatch>,
-        (first, end, per_frame): (usize, usize, usize),
+        bufs: FrameBuffers,
+        rays: FrameRays,
     ) -> Result<()> {
+        self.make_room(ctx, rays.per_frame)?;
+        self.frame_id += 1;
+        let (block_counts, point_counts) = self.cast_rays(ctx, bufs, rays)?;
+        // Once per frame: the log-odds update and the P̃ sums.
+        self.write_params(ctx, rays);
+        self.dispatch_blocks(
+            ctx,
+            BlockPass::Apply,
+            bufs,
+            hash_table::grid_2d(block_counts[TOUCHED]),
+        );
+        if self.config.discretize {
+            // With depth, the representatives' ends are back-projected again.
+            let groups = hash_table::grid_2d(point_counts[UNIQUE_ENDS].div_ceil(64));
+            self.dispatch_points(ctx, PointPass::AccumulateUnique, bufs, groups);
+        } else {
+            let groups = hash_table::grid_2d((rays.count() as u32).div_ceil(64));
+            self.dispatch_points(ctx, PointPass::Accumulate, bufs, groups);
+        }
+        self.finish_frame(ctx, block_counts, point_counts)
+    }
+
+    /// Grows the tables before a frame when they are too full to probe well
+    /// (use counts as of the end of the last frame), and the unique-ends list
+    /// to hold a frame of `per_frame` rays.
+    fn make_room(&mut self, ctx: &GpuContext, per_frame: usize) -> Result<()> {
         let max_load = self.config.max_load as f64;
-        // Grow before the frame when the tables are too full to probe well
-        // (use counts as of the end of the last frame).
         if self.stats.blocks_used as f64 > max_load * self.blocks.capacity as f64 {
             self.grow_blocks(ctx)?;
         }
@@ -498,120 +583,62 @@ impl GpuVoxelMap {
             self.unique_ends =
                 kernel::storage_zeroed(ctx, "unique ray ends", self.unique_capacity as u64 * 16)?;
         }
-        self.frame_id += 1;
-        let rays = end - first;
-        let ray_groups = hash_table::grid_2d((rays as u32).div_ceil(64));
-        // insert_points runs 256 rays per workgroup (fewer, larger workgroups
-        // cost llvmpipe less per pixel).
-        let insert_groups = hash_table::grid_2d((rays as u32).div_ceil(256));
-        let frame = (first, end, per_frame);
+        Ok(())
+    }
 
-        // Idempotent passes, rerun after growth until nothing overflows.
-        let (block_counts, point_counts) = if self.config.discretize {
+    /// The idempotent passes of a frame, each rerun after growth until nothing
+    /// overflows: P̃ entries and ray traversal. Returns the block and point
+    /// tables' counters.
+    fn cast_rays(
+        &mut self,
+        ctx: &GpuContext,
+        bufs: FrameBuffers,
+        rays: FrameRays,
+    ) -> Result<([u32; hash_table::COUNTERS], [u32; hash_table::COUNTERS])> {
+        let ray_groups = hash_table::grid_2d((rays.count() as u32).div_ceil(64));
+        // insert_points runs 256 rays per workgroup (fewer, larger workgroups
+        // cost llvmpipe less per pixel); map_from_depth one column run per invocation.
+        let insert_groups = match bufs.depth {
+            Some(batch) => [
+                batch.width.div_ceil(64),
+                batch.height.div_ceil(COLUMN_RUN),
+                1,
+            ],
+            None => hash_table::grid_2d((rays.count() as u32).div_ceil(256)),
+        };
+        let insert = |m: &Self| m.dispatch_points(ctx, PointPass::Insert, bufs, insert_groups);
+        if self.config.discretize {
             // P̃ entries first: they list the frame's distinct ray ends ...
-            let points = self.run_growing(ctx, false, frame, |m| match depth {
-                Some(batch) => m.dispatch_from_depth(
-                    ctx,
-                    &m.kernels.insert_from_depth,
-                    batch,
-                    origins,
-                    [
-                        batch.width.div_ceil(64),
-                        batch.height.div_ceil(COLUMN_RUN),
-                        1,
-                    ],
-                ),
-                None => m.dispatch(
-                    ctx,
-                    &m.kernels.insert_points,
-                    &m.points,
-                    ends,
-                    origins,
-                    insert_groups,
-                ),
-            })?;
-            // ... which are then cast once each.
+            let points = self.run_growing(ctx, TableKind::Points, rays, insert)?;
+            // ... which are then cast once each (the pass's ray count).
             let unique = points[UNIQUE_ENDS];
-            // The pass's ray count is the number of distinct ends.
-            let distinct = (first, unique as usize, per_frame);
-            let blocks = self.run_growing(ctx, true, distinct, |m| {
+            let distinct = FrameRays {
+                end: unique as usize,
+                ..rays
+            };
+            let blocks = self.run_growing(ctx, TableKind::Blocks, distinct, |m| {
                 let groups = hash_table::grid_2d(unique.div_ceil(64));
-                m.dispatch(
-                    ctx,
-                    &m.kernels.traverse_unique,
-                    &m.blocks,
-                    ends,
-                    origins,
-                    groups,
-                )
+                m.dispatch_blocks(ctx, BlockPass::TraverseUnique, bufs, groups)
             })?;
             self.stats.last_unique_ends = unique;
-            (blocks, points)
+            Ok((blocks, points))
         } else {
-            let blocks = self.run_growing(ctx, true, frame, |m| {
-                m.dispatch(
-                    ctx,
-                    &m.kernels.traverse,
-                    &m.blocks,
-                    ends,
-                    origins,
-                    ray_groups,
-                )
+            let blocks = self.run_growing(ctx, TableKind::Blocks, rays, |m| {
+                m.dispatch_blocks(ctx, BlockPass::Traverse, bufs, ray_groups)
             })?;
-            let points = self.run_growing(ctx, false, frame, |m| {
-                m.dispatch(
-                    ctx,
-                    &m.kernels.insert_points,
-                    &m.points,
-                    ends,
-                    origins,
-                    insert_groups,
-                )
-            })?;
-            (blocks, points)
-        };
-
-        // Once per frame: the log-odds update and the P̃ sums.
-        self.write_params(ctx, first, end, per_frame);
-        self.dispatch(
-            ctx,
-            &self.kernels.apply,
-            &self.blocks,
-            ends,
-            origins,
-            hash_table::grid_2d(block_counts[TOUCHED]),
-        );
-        if self.config.discretize {
-            let groups = hash_table::grid_2d(point_counts[UNIQUE_ENDS].div_ceil(64));
-            match depth {
-                // The representatives' ends are back-projected again from depth.
-                Some(batch) => self.dispatch_from_depth(
-                    ctx,
-                    &self.kernels.accumulate_from_depth,
-                    batch,
-                    origins,
-                    groups,
-                ),
-                None => self.dispatch(
-                    ctx,
-                    &self.kernels.accumulate_unique,
-                    &self.points,
-                    ends,
-                    origins,
-                    groups,
-                ),
-            }
-        } else {
-            self.dispatch(
-                ctx,
-                &self.kernels.accumulate_points,
-                &self.points,
-                ends,
-                origins,
-                ray_groups,
-            );
+            let points = self.run_growing(ctx, TableKind::Points, rays, insert)?;
+            Ok((blocks, points))
         }
-        // One readback: the point counters and the slots of the blocks touched.
+    }
+
+    /// One readback at the end of a frame (the point counters and the slots
+    /// of the blocks touched), then the counters and the optional mirror sync.
+    fn finish_frame(
+        &mut self,
+        ctx: &GpuContext,
+        block_counts: [u32; hash_table::COUNTERS],
+        point_counts: [u32; hash_table::COUNTERS],
+    ) -> Result<()> {
         let n_blocks = block_counts[TOUCHED] as usize;
         let counter_bytes = (hash_table::COUNTERS * 4) as u64;
         let staging = self
@@ -646,7 +673,6 @@ impl GpuVoxelMap {
                 "an inserted point was not found",
             ));
         }
-
         self.dirty_points = after[TOUCHED];
         self.stats.frames += 1;
         self.stats.blocks_used = block_counts[USED];

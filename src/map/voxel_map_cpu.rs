@@ -1,5 +1,5 @@
 //! The voxel map on the CPU: the reference twin of the GPU map kernels
-//! (`occupancy_raycast.wgsl`, `voxel_hash.wgsl`, `map_query.wgsl`) and the
+//! (`occupancy_raycast.wgsl`, `voxel_hash.wgsl`) and the
 //! mirror the planners query. Same integer DDA, same fixed-point log-odds,
 //! same per-frame "occupied wins" rule, so both produce identical maps.
 
@@ -345,7 +345,7 @@ impl CpuVoxelMap {
     }
 
     /// Converts a radius to fixed units, checking its range.
-    pub fn radius_fixed(&self, radius_m: f32) -> Result<u32> {
+    fn radius_fixed(&self, radius_m: f32) -> Result<u32> {
         if !(radius_m.is_finite() && (0.0..=MAX_QUERY_RADIUS_M).contains(&radius_m)) {
             return Err(Error::invalid(
                 "query radius",
@@ -355,8 +355,9 @@ impl CpuVoxelMap {
         Ok((radius_m * self.config.fixed_per_m()).round() as u32)
     }
 
-    /// Raw answer of a query, as `map_query.wgsl` computes it.
-    pub fn query_raw(&self, q: &MapQuery) -> Result<u32> {
+    /// Raw answer of a query (state code, 1/0, or d² in fixed units²);
+    /// [`super::MapView`] turns these into typed answers.
+    pub(super) fn query_raw(&self, q: &MapQuery) -> Result<u32> {
         let per_m = self.config.fixed_per_m();
         let fixed = |p: Vec3| to_fixed(p, per_m);
         Ok(match *q {

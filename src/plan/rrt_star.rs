@@ -14,6 +14,7 @@ use crate::geom::Aabb;
 
 /// RRT* settings.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct RrtConfig {
     pub max_iterations: usize,
     /// Longest tree edge, metres.

@@ -21,6 +21,7 @@ use crate::sensor::camera::Pose;
 
 /// View generation settings.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ViewConfig {
     pub d_min_m: f32,
     /// The sensor's horizontal field of view.

@@ -18,7 +18,8 @@ use crate::plan::rrt_star::{RrtConfig, plan_path};
 use crate::sensor::camera::Pose;
 
 /// Frontier settings.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct FrontierConfig {
     pub min_cluster_voxels: usize,
     /// Views are sampled at these distances from the cluster centroid, metres.
@@ -100,6 +101,10 @@ pub fn connected_components(voxels: &[IVec3]) -> Vec<Vec<IVec3>> {
 impl Policy for FrontierPolicy {
     fn name(&self) -> &str {
         "frontier"
+    }
+
+    fn config_json(&self) -> serde_json::Value {
+        serde_json::to_value(&self.cfg).expect("policy configs serialise")
     }
 
     fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {

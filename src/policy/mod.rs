@@ -106,6 +106,8 @@ impl PlanContext<'_> {
 /// An exploration policy.
 pub trait Policy {
     fn name(&self) -> &str;
+    /// The settings this policy runs with (written into `metrics.json`).
+    fn config_json(&self) -> serde_json::Value;
     /// The next target, or `None` when there is nothing worth going to.
     fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>>;
 }

@@ -14,7 +14,8 @@ use crate::error::Result;
 use crate::sensor::camera::{Intrinsics, Pose};
 
 /// NBVP settings (defaults close to the paper's).
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct NbvpConfig {
     /// Tree nodes per iteration.
     pub nodes: usize,
@@ -64,6 +65,10 @@ impl NbvpPolicy {
 impl Policy for NbvpPolicy {
     fn name(&self) -> &str {
         "nbvp"
+    }
+
+    fn config_json(&self) -> serde_json::Value {
+        serde_json::to_value(&self.cfg).expect("policy configs serialise")
     }
 
     fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {

@@ -7,7 +7,7 @@ use super::Policy;
 use super::frontier::{FrontierConfig, FrontierPolicy};
 use super::nbvp::{NbvpConfig, NbvpPolicy};
 use super::scage::{ScageConfig, ScagePolicy};
-use crate::anomaly::backend::{Backend, ModelDevice, choose_device};
+use crate::anomaly::backend::{ModelDevice, NnBackend, choose_device};
 use crate::anomaly::chunks::{AnomalyScorer, ScoreConfig};
 use crate::anomaly::delta_net::DeltaNet;
 use crate::anomaly::weights::ModelMeta;
@@ -148,7 +148,7 @@ impl LoadedModel {
     /// shipped weights when `None`, onto the Burn device `backend` picks.
     pub fn load(
         weights: Option<&Path>,
-        backend: Backend,
+        backend: NnBackend,
         ctx: Option<&GpuContext>,
     ) -> Result<Self> {
         let device = choose_device(ctx, backend)?;
@@ -164,8 +164,23 @@ impl LoadedModel {
     }
 }
 
-/// Builds the policy (SCAGE needs the model).
-pub fn make_policy(spec: &PolicySpec, model: Option<&LoadedModel>) -> Result<Box<dyn Policy>> {
+/// The settings of every policy, as a suite file's `policy_config` (any
+/// subset; unnamed fields keep their defaults) or the defaults.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PolicyConfigs {
+    pub scage: ScageConfig,
+    pub frontier: FrontierConfig,
+    pub nbvp: NbvpConfig,
+}
+
+/// Builds the policy `spec` names with `configs` (SCAGE needs the model; a
+/// spec's utility and lookahead override the SCAGE config's).
+pub fn make_policy(
+    spec: &PolicySpec,
+    model: Option<&LoadedModel>,
+    configs: &PolicyConfigs,
+) -> Result<Box<dyn Policy>> {
     Ok(match spec.kind {
         PolicyKind::Scage => {
             let m = model.ok_or_else(|| Error::invalid("--policy scage", "needs Δ-Net weights"))?;
@@ -178,11 +193,11 @@ pub fn make_policy(spec: &PolicySpec, model: Option<&LoadedModel>) -> Result<Box
             let cfg = ScageConfig {
                 utility: spec.utility,
                 lookahead: spec.lookahead,
-                ..Default::default()
+                ..configs.scage.clone()
             };
             Box::new(ScagePolicy::new(Box::new(scorer), cfg))
         }
-        PolicyKind::Frontier => Box::new(FrontierPolicy::new(FrontierConfig::default())),
-        PolicyKind::Nbvp => Box::new(NbvpPolicy::new(NbvpConfig::default())),
+        PolicyKind::Frontier => Box::new(FrontierPolicy::new(configs.frontier)),
+        PolicyKind::Nbvp => Box::new(NbvpPolicy::new(configs.nbvp)),
     })
 }

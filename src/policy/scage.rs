@@ -21,7 +21,8 @@ use crate::plan::views::{
 use crate::sensor::camera::Intrinsics;
 
 /// SCAGE settings.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ScageConfig {
     pub cluster: ClusterConfig,
     pub views: ViewConfig,
@@ -94,6 +95,10 @@ impl ScagePolicy {
 impl Policy for ScagePolicy {
     fn name(&self) -> &str {
         &self.name
+    }
+
+    fn config_json(&self) -> serde_json::Value {
+        serde_json::to_value(&self.cfg).expect("policy configs serialise")
     }
 
     fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {

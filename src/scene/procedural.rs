@@ -532,6 +532,10 @@ fn place_in_open(
     None
 }
 
+/// Furnishes `room` by its kind. One long function on purpose: it is a
+/// sequence of seeded draws from `rng`, and the order of those draws defines
+/// every named scene (and the suites' results), so it reads as one recipe
+/// per room kind rather than being split where a reordering could slip in.
 fn furnish(
     rng: &mut ChaCha8Rng,
     room: &Room,

@@ -100,13 +100,13 @@ pub fn batch_loss(
         cfg.patch_size,
         &shuffled_orders(step_seed),
     );
-    let gt = GeometryTensors::new(&geo, device);
+    let tensors = GeometryTensors::new(&geo, device);
     let input: Vec<Vec3> = samples
         .iter()
         .flat_map(|s| s.input.iter().copied())
         .collect();
     let x = tensor_of(&input, device);
-    let pred = x.clone() + model.forward(x, &gt); // pred = noisy + Δ
+    let pred = x.clone() + model.forward(x, &tensors); // pred = noisy + Δ
     let mut start = 0;
     let mut total: Option<Tensor<1>> = None;
     for s in samples {
