@@ -1,7 +1,17 @@
 //! Geometry shared by every stage: axis-aligned boxes in the world frame
 //! (metres, +Z up). A leaf: it uses nothing else of the crate.
 
-use glam::Vec3;
+use glam::{IVec3, Vec3};
+
+/// The six face neighbours of a voxel (grid offsets).
+pub const FACE_NEIGHBOURS: [IVec3; 6] = [
+    IVec3::X,
+    IVec3::NEG_X,
+    IVec3::Y,
+    IVec3::NEG_Y,
+    IVec3::Z,
+    IVec3::NEG_Z,
+];
 
 /// Axis-aligned box, metres.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -133,6 +133,20 @@ fn bad_input_is_a_one_line_error() {
         vec!["render", "--scene", "proc:nope"],
         vec!["scene", "export", "--scene", "proc:tiny", "--out", "x.stl"],
         vec![
+            "explore",
+            "--scene",
+            "proc:tiny",
+            "--explore-box",
+            "0,0,0,1,1",
+        ],
+        vec![
+            "explore",
+            "--scene",
+            "proc:tiny",
+            "--explore-box",
+            "0,0,0,-1,1,1",
+        ],
+        vec![
             "--adapter",
             "no-such-gpu-xyz",
             "render",

@@ -419,3 +419,29 @@ fn a_suite_file_names_meshes_relative_to_itself_with_up_axis_budget_and_starts()
         .to_string();
     assert!(e.contains("suite.json"), "{e}");
 }
+
+#[test]
+fn the_declared_explore_box_is_what_planners_see() {
+    let ctx = common::gpu();
+    let scene = tiny();
+    let spec = PolicySpec::new(PolicyKind::Frontier);
+    let run_with = |explore_box| {
+        let cfg = EpisodeConfig {
+            step_budget: Some(40),
+            seed: 3,
+            explore_box,
+            ..Default::default()
+        };
+        run_spec(&ctx, &scene, 0, &spec, None, &cfg).unwrap()
+    };
+    // Declaring the scene's own bounds is the default.
+    let default = run_with(None);
+    let declared = run_with(Some(scene.explore_bounds));
+    assert_eq!(trajectory(&default), trajectory(&declared));
+    // A box that ends just past the start keeps frontiers beyond it out of
+    // the planner's view, so the episode differs.
+    let mut small = scene.explore_bounds;
+    small.max.x = scene.start_poses[0].position.x + 0.5;
+    let boxed = run_with(Some(small));
+    assert_ne!(trajectory(&default), trajectory(&boxed));
+}

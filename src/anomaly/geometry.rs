@@ -232,6 +232,30 @@ fn pool(grid: &[UVec3], chunk: &[u32]) -> (PoolGeometry, Vec<UVec3>, Vec<u32>) {
     )
 }
 
+/// Moves world points into a chunk frame centred on `center`'s voxel centre.
+pub fn to_chunk_frame(
+    points: &[Vec3],
+    center: Vec3,
+    voxel_m: f32,
+    quarter_turns: u32,
+    mirror: bool,
+) -> Vec<Vec3> {
+    let origin = ((center / voxel_m).floor() + 0.5) * voxel_m;
+    points
+        .iter()
+        .map(|p| {
+            let mut d = *p - origin;
+            for _ in 0..quarter_turns % 4 {
+                d = Vec3::new(-d.y, d.x, d.z);
+            }
+            if mirror {
+                d.x = -d.x;
+            }
+            d
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -330,28 +354,4 @@ mod tests {
             }
         }
     }
-}
-
-/// Moves world points into a chunk frame centred on `center`'s voxel centre.
-pub fn to_chunk_frame(
-    points: &[Vec3],
-    center: Vec3,
-    voxel_m: f32,
-    quarter_turns: u32,
-    mirror: bool,
-) -> Vec<Vec3> {
-    let origin = ((center / voxel_m).floor() + 0.5) * voxel_m;
-    points
-        .iter()
-        .map(|p| {
-            let mut d = *p - origin;
-            for _ in 0..quarter_turns % 4 {
-                d = Vec3::new(-d.y, d.x, d.z);
-            }
-            if mirror {
-                d.x = -d.x;
-            }
-            d
-        })
-        .collect()
 }

@@ -50,24 +50,32 @@ pub struct Suite {
 }
 
 impl Suite {
+    /// A suite of `scenes` with their own budgets and start poses and the
+    /// default policy settings.
+    fn of_scenes(name: String, scenes: impl Iterator<Item = String>) -> Suite {
+        Suite {
+            name,
+            scenes: scenes
+                .map(|scene| SuiteEntry {
+                    scene,
+                    step_budget: None,
+                    starts: vec![],
+                    up: None,
+                    scale: None,
+                })
+                .collect(),
+            policy_config: Default::default(),
+            base: PathBuf::from("."),
+        }
+    }
+
     /// `proc-10`, a suite `.json` file, or a folder of meshes.
     pub fn load(spec: &str) -> Result<Suite> {
         if spec == "proc-10" {
-            return Ok(Suite {
-                name: "proc-10".into(),
-                scenes: crate::scene::suite::PROC_10
-                    .iter()
-                    .map(|s| SuiteEntry {
-                        scene: format!("proc:{}", s.name),
-                        step_budget: None,
-                        starts: vec![],
-                        up: None,
-                        scale: None,
-                    })
-                    .collect(),
-                policy_config: Default::default(),
-                base: PathBuf::from("."),
-            });
+            let scenes = crate::scene::suite::PROC_10
+                .iter()
+                .map(|s| format!("proc:{}", s.name));
+            return Ok(Suite::of_scenes("proc-10".into(), scenes));
         }
         let path = Path::new(spec);
         if path.is_dir() {
@@ -83,24 +91,12 @@ impl Suite {
                     format!("{spec}: no .glb/.gltf/.ply/.obj files"),
                 ));
             }
-            return Ok(Suite {
-                name: path
-                    .file_name()
-                    .map(|f| f.to_string_lossy().into_owned())
-                    .unwrap_or_default(),
-                scenes: files
-                    .iter()
-                    .map(|f| SuiteEntry {
-                        scene: f.display().to_string(),
-                        step_budget: None,
-                        starts: vec![],
-                        up: None,
-                        scale: None,
-                    })
-                    .collect(),
-                policy_config: Default::default(),
-                base: PathBuf::from("."),
-            });
+            let name = path
+                .file_name()
+                .map(|f| f.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            let scenes = files.iter().map(|f| f.display().to_string());
+            return Ok(Suite::of_scenes(name, scenes));
         }
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let mut suite: Suite = serde_json::from_str(&text)

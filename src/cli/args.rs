@@ -173,6 +173,11 @@ pub struct ExploreArgs {
     /// Noisy depth (monocular-estimate model), the paper's SCAGE* variant.
     #[arg(long)]
     pub noise: bool,
+    /// The box the robot is told to explore, xmin,ymin,zmin,xmax,ymax,zmax
+    /// in metres (default: the scene's explorable bounds). Planners take the
+    /// floor height and their grid's extent from it.
+    #[arg(long, allow_hyphen_values = true)]
+    pub explore_box: Option<String>,
     /// Write the scored P̃ of every SCAGE iteration to anomalies/.
     #[arg(long)]
     pub dump_anomalies: bool,
@@ -516,6 +521,31 @@ impl AnomalyArgs {
     }
 }
 
+/// Parses `xmin,ymin,zmin,xmax,ymax,zmax` (metres) into a box.
+pub fn parse_box(s: &str) -> Result<crate::geom::Aabb> {
+    let bad = || {
+        Error::invalid(
+            "--explore-box",
+            format!("{s:?}; expected xmin,ymin,zmin,xmax,ymax,zmax in metres with min < max"),
+        )
+    };
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>().map_err(|_| bad()))
+        .collect::<Result<_>>()?;
+    if v.len() != 6 || v.iter().any(|x| !x.is_finite()) {
+        return Err(bad());
+    }
+    let b = crate::geom::Aabb::new(
+        glam::Vec3::new(v[0], v[1], v[2]),
+        glam::Vec3::new(v[3], v[4], v[5]),
+    );
+    if b.min.cmpge(b.max).any() {
+        return Err(bad());
+    }
+    Ok(b)
+}
+
 impl ExploreArgs {
     pub fn spec(&self) -> crate::policy::PolicySpec {
         crate::policy::PolicySpec {
@@ -533,6 +563,7 @@ impl ExploreArgs {
             noise: self.noise.then(crate::sim::noise::DepthNoise::default),
             intrinsics: self.camera.intrinsics()?,
             dump_dir: self.dump_anomalies.then(|| self.out.join("anomalies")),
+            explore_box: self.explore_box.as_deref().map(parse_box).transpose()?,
             ..Default::default()
         })
     }

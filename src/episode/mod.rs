@@ -67,6 +67,11 @@ pub struct EpisodeConfig {
     pub dump_dir: Option<PathBuf>,
     /// Margin of the planners' clearance grid around the observed blocks, metres.
     pub clearance_margin_m: f32,
+    /// The box the robot is told to explore (world frame, metres); `None`:
+    /// the scene's explorable bounds, as an operator would give a building's
+    /// extent. Planners take the floor height and the clearance grid's
+    /// extent from it; they never see the scene itself.
+    pub explore_box: Option<crate::geom::Aabb>,
     /// Settings of the policies (`run_spec` builds the policy from them).
     pub policies: PolicyConfigs,
     /// Yaw turned after an iteration without a target, radians (about 86°; set by
@@ -89,6 +94,7 @@ impl Default for EpisodeConfig {
             clearance_margin_m: 0.3,
             idle_turn_rad: 1.5,
             policies: PolicyConfigs::default(),
+            explore_box: None,
         }
     }
 }
@@ -147,7 +153,7 @@ struct Episode<'a> {
     budget: u32,
     /// Lowest and highest allowed camera height, metres.
     band: (f32, f32),
-    /// The box the robot is told to explore: the scene's explorable bounds.
+    /// The box the robot is told to explore ([`EpisodeConfig::explore_box`]).
     explore_box: crate::geom::Aabb,
 }
 
@@ -220,9 +226,9 @@ impl<'a> Episode<'a> {
         check_start(scene, &camera.bvh, &start, &cfg.robot)?;
         cfg.map.check_range(cfg.intrinsics.max_depth_m)?;
         let judge = Judge::new(scene, cfg.map.voxel_size_m, cfg.seed)?;
-        // The robot is told the floor height (the explore box's bottom); it
-        // does not see the scene's bounds otherwise.
-        let floor = scene.explore_bounds.min.z;
+        // The robot is told the box to explore; its floor is the box's bottom.
+        let explore_box = cfg.explore_box.unwrap_or(scene.explore_bounds);
+        let floor = explore_box.min.z;
         Ok(Self {
             ctx,
             cfg,
@@ -239,7 +245,7 @@ impl<'a> Episode<'a> {
                 floor + cfg.robot.height_band_m.0,
                 floor + cfg.robot.height_band_m.1,
             ),
-            explore_box: scene.explore_bounds,
+            explore_box,
         })
     }
 

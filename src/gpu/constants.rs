@@ -20,17 +20,18 @@ trait WgslLiteral {
     fn wgsl(self) -> String;
 }
 
-impl WgslLiteral for u32 {
-    fn wgsl(self) -> String {
-        format!("{self}u")
-    }
+/// Integer literals carry WGSL's type suffix.
+macro_rules! suffixed {
+    ($($ty:ty => $suffix:literal),*) => {
+        $(impl WgslLiteral for $ty {
+            fn wgsl(self) -> String {
+                format!("{self}{}", $suffix)
+            }
+        })*
+    };
 }
 
-impl WgslLiteral for i32 {
-    fn wgsl(self) -> String {
-        format!("{self}i")
-    }
-}
+suffixed!(u32 => "u", i32 => "i");
 
 impl WgslLiteral for f32 {
     fn wgsl(self) -> String {

@@ -79,6 +79,8 @@ pub struct GpuContext {
     pub info: wgpu::AdapterInfo,
     /// Burn's view of the same device, registered on first use.
     burn: std::sync::OnceLock<burn::prelude::Device>,
+    /// One compiled shader module per WGSL file, shared by its entry points.
+    shader_modules: std::sync::Mutex<std::collections::HashMap<&'static str, wgpu::ShaderModule>>,
 }
 
 impl GpuContext {
@@ -111,12 +113,27 @@ impl GpuContext {
             queue,
             info,
             burn: std::sync::OnceLock::new(),
+            shader_modules: Default::default(),
         })
     }
 
     /// Same as [`GpuContext::new`] with options from the environment.
     pub fn from_env() -> Result<Self> {
         Self::new(&GpuOptions::from_env()?)
+    }
+
+    /// The shader module of `file`, made by `create` on first use and shared
+    /// by every kernel of that file afterwards.
+    pub fn shader_module(
+        &self,
+        file: &'static str,
+        create: impl FnOnce() -> wgpu::ShaderModule,
+    ) -> wgpu::ShaderModule {
+        let mut modules = self
+            .shader_modules
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        modules.entry(file).or_insert_with(create).clone()
     }
 
     /// True for CPU rasterisers such as llvmpipe/lavapipe.

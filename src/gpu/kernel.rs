@@ -223,7 +223,9 @@ impl Kernel {
         // finite tree, DDA walks count down per-axis crossings, hash probes
         // and CAS retries have fixed limits, and the rest are counted `for`
         // loops over uniform bounds.
-        let module = unsafe { device.create_shader_module_trusted(desc, checks) };
+        let module = ctx.shader_module(source.file, || unsafe {
+            device.create_shader_module_trusted(desc, checks)
+        });
         let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(entry_point),
             layout: Some(&pipeline_layout),

@@ -3,8 +3,12 @@
 //! plus the queries planners ask of it and the information-gain kernel.
 
 pub mod config;
+pub mod cpu_integrate;
+pub mod cpu_query;
 pub mod dda;
 pub mod export;
+mod gpu_integrate;
+mod gpu_mirror;
 pub mod hash_table;
 pub mod info_gain;
 pub mod view;
@@ -13,7 +17,8 @@ pub mod voxel_map;
 pub mod voxel_map_cpu;
 
 pub use config::MapConfig;
+pub use cpu_query::MapQuery;
 pub use view::MapView;
 pub use voxel::VoxelState;
 pub use voxel_map::GpuVoxelMap;
-pub use voxel_map_cpu::{CpuVoxelMap, MapQuery, SurfacePoint};
+pub use voxel_map_cpu::{CpuVoxelMap, SurfacePoint};

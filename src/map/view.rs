@@ -5,8 +5,9 @@
 
 use glam::{IVec3, Vec3};
 
+use super::cpu_query::{MapQuery, NO_OCCUPIED};
 use super::voxel::VoxelState;
-use super::voxel_map_cpu::{CpuVoxelMap, MapQuery, NO_OCCUPIED, SurfacePoint};
+use super::voxel_map_cpu::{CpuVoxelMap, SurfacePoint};
 use crate::error::Result;
 use crate::geom::Aabb;
 

@@ -1,22 +1,21 @@
-//! The voxel map on the CPU: the reference twin of the GPU map kernels
-//! (`occupancy_raycast.wgsl`, `voxel_hash.wgsl`) and the
-//! mirror the planners query. Same integer DDA, same fixed-point log-odds,
-//! same per-frame "occupied wins" rule, so both produce identical maps.
+//! The voxel map on the CPU, split the way voxblox splits layer, integrator
+//! and query utilities: this file is the store (blocks, P̃, states and
+//! read access); `cpu_integrate` writes it (the reference twin of the GPU
+//! map kernels: same integer DDA, same fixed-point log-odds, same per-frame
+//! "occupied wins" rule, so both produce identical maps); `cpu_query`
+//! answers planners' questions (through [`super::MapView`]) and lists
+//! frontiers. The GPU map's mirror is one of these.
 
-use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
+use rustc_hash::FxHashMap as HashMap;
 
-use glam::{IVec3, Vec3, Vec4};
+use glam::{IVec3, Vec3};
 
-use super::config::{MAX_RAY_VOXELS, MapConfig};
-use super::dda::Dda;
+use super::config::MapConfig;
 use super::voxel::{
-    FIXED_PER_VOXEL, VOXEL_FRAME_HIT, VOXEL_FRAME_MISS, VOXEL_OBSERVED, VOXELS_PER_BLOCK,
-    VoxelState, block_of, local_index, observed_word, to_fixed, voxel_logodds, voxel_of_local,
-    voxel_state,
+    FIXED_PER_VOXEL, VOXEL_OBSERVED, VOXELS_PER_BLOCK, VoxelState, block_of, local_index, to_fixed,
+    voxel_of_local, voxel_state,
 };
-use crate::error::{Error, Result};
-use crate::geom::Aabb;
-use crate::sensor::back_project::{RAY_FREE, RAY_HIT};
+use crate::error::Result;
 
 /// One entry of the point store P̃ (integer sums, order independent).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -48,28 +47,6 @@ impl SurfacePoint {
     }
 }
 
-/// A planner's question to the map (metres, world frame).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum MapQuery {
-    /// State of the voxel containing the point.
-    State(Vec3),
-    /// Is every voxel within `radius_m` of `center` (box distance) known free?
-    SphereFree { center: Vec3, radius_m: f32 },
-    /// Is every voxel on the segment free (unknown allowed when `allow_unknown`)?
-    SegmentFree {
-        a: Vec3,
-        b: Vec3,
-        allow_unknown: bool,
-    },
-    /// Distance to the nearest occupied voxel within `radius_m` (`None` if none).
-    NearestOccupied { point: Vec3, radius_m: f32 },
-}
-
-/// Largest radius a sphere/nearest query may use, metres.
-pub const MAX_QUERY_RADIUS_M: f32 = 2.0;
-/// Raw answer of a nearest-occupied query with nothing in range.
-pub use crate::gpu::constants::NO_OCCUPIED;
-
 /// Counts of one integrated frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct FrameStats {
@@ -83,8 +60,8 @@ pub struct FrameStats {
 #[derive(Clone, Debug)]
 pub struct CpuVoxelMap {
     pub config: MapConfig,
-    blocks: HashMap<IVec3, Box<[u32; VOXELS_PER_BLOCK]>>,
-    points: HashMap<IVec3, PointEntry>,
+    pub(super) blocks: HashMap<IVec3, Box<[u32; VOXELS_PER_BLOCK]>>,
+    pub(super) points: HashMap<IVec3, PointEntry>,
     /// Frames integrated so far.
     pub frames: u32,
 }
@@ -113,149 +90,6 @@ impl CpuVoxelMap {
     /// Voxel containing `p` (`None` outside the representable range).
     pub fn voxel_at(&self, p: Vec3) -> Option<IVec3> {
         to_fixed(p, self.config.fixed_per_m()).map(|q| q >> 4_i32)
-    }
-
-    /// Fixed-point ray endpoints, or an error naming the frame for bad input.
-    fn fixed_ray(&self, origin: Vec3, end: Vec3) -> Option<(IVec3, IVec3)> {
-        let per_m = self.config.fixed_per_m();
-        let qa = to_fixed(origin, per_m)?;
-        let qb = to_fixed(end, per_m)?;
-        let limit = (MAX_RAY_VOXELS * 16) as i32;
-        ((qb - qa).abs().max_element() <= limit).then_some((qa, qb))
-    }
-
-    /// Integrates one frame: `ends` are ray ends (`w` = 1 hit, 2 free to
-    /// range, anything else skipped) seen from `origin`. Mirrors
-    /// traverse_rays + apply_frame + the point store kernels.
-    pub fn integrate_frame(&mut self, ends: &[Vec4], origin: Vec3) -> Result<FrameStats> {
-        if !origin.is_finite() {
-            return Err(Error::invalid(
-                "sensor origin",
-                format!("{origin} is not finite"),
-            ));
-        }
-        let mut stats = FrameStats {
-            rays: ends.len(),
-            ..Default::default()
-        };
-        let mut touched: HashSet<IVec3> = HashSet::default();
-        // Discretize mode: each frame's distinct (end voxel, kind) pairs, cast once to the voxel centre.
-        let mut unique_ends: HashSet<(IVec3, bool)> = HashSet::default();
-        let mut representative: HashMap<IVec3, (IVec3, IVec3)> = HashMap::default();
-        for (i, e) in ends.iter().enumerate() {
-            let kind = e.w;
-            if kind != RAY_HIT && kind != RAY_FREE {
-                stats.skipped += 1;
-                continue;
-            }
-            let Some((qa, qb)) = self.fixed_ray(origin, e.truncate()) else {
-                return Err(Error::invalid(
-                    format!("ray {i}"),
-                    format!(
-                        "ray from {origin} to {} leaves the map's range",
-                        e.truncate()
-                    ),
-                ));
-            };
-            if self.config.discretize {
-                unique_ends.insert((qb >> 4_i32, kind == RAY_HIT));
-            } else {
-                self.walk(qa, qb, kind == RAY_HIT, &mut touched);
-            }
-            if kind == RAY_HIT && self.config.discretize {
-                // One representative return per voxel and frame: the lowest ray index.
-                stats.hits += 1;
-                representative.entry(qb >> 4_i32).or_insert((qa, qb));
-            } else if kind == RAY_HIT {
-                stats.hits += 1;
-                self.add_return(qb >> 4_i32, qa, qb);
-            } else {
-                stats.free_rays += 1;
-            }
-        }
-        for (v, (qa, qb)) in representative {
-            self.add_return(v, qa, qb);
-        }
-        if let Some(qa) = to_fixed(origin, self.config.fixed_per_m()) {
-            for (v, hit) in unique_ends {
-                let centre = v * FIXED_PER_VOXEL + IVec3::splat(FIXED_PER_VOXEL / 2);
-                self.walk(qa, centre, hit, &mut touched);
-            }
-        }
-        // Apply: one clamped log-odds update per flagged voxel ("occupied wins").
-        let (l_hit, l_miss, l_min, l_max) = (
-            self.config.l_hit(),
-            self.config.l_miss(),
-            self.config.l_min(),
-            self.config.l_max(),
-        );
-        for b in touched {
-            let block = self.blocks.get_mut(&b).expect("touched blocks exist");
-            for w in block.iter_mut() {
-                if *w & (VOXEL_FRAME_HIT | VOXEL_FRAME_MISS) == 0 {
-                    continue;
-                }
-                let mut l = if *w & VOXEL_OBSERVED != 0 {
-                    voxel_logodds(*w)
-                } else {
-                    0
-                };
-                l += if *w & VOXEL_FRAME_HIT != 0 {
-                    l_hit
-                } else {
-                    l_miss
-                };
-                *w = observed_word(l.clamp(l_min, l_max));
-            }
-        }
-        self.frames += 1;
-        Ok(stats)
-    }
-
-    /// Adds one return (from fixed-point `qa` to `qb`, ending in voxel `v`) to P̃.
-    fn add_return(&mut self, v: IVec3, qa: IVec3, qb: IVec3) {
-        let corner = v * FIXED_PER_VOXEL;
-        let off = (qb - corner).as_uvec3();
-        let org = qa - corner;
-        let p = self.points.entry(v).or_default();
-        for k in 0..3 {
-            p.offset_sum[k] = p.offset_sum[k].wrapping_add(off[k]);
-            p.origin_sum[k] = p.origin_sum[k].wrapping_add(org[k]);
-        }
-        p.count += 1;
-    }
-
-    /// Twin of `walk` in occupancy_raycast.wgsl: flags the voxels from `qa` to
-    /// `qb` as passed, the last one as ended when `hit`.
-    fn walk(&mut self, qa: IVec3, qb: IVec3, hit: bool, touched: &mut HashSet<IVec3>) {
-        let mut dda = Dda::new(qa, qb);
-        let mut b = block_of(dda.v);
-        let mut block = self
-            .blocks
-            .entry(b)
-            .or_insert_with(|| Box::new([0; VOXELS_PER_BLOCK]));
-        touched.insert(b);
-        loop {
-            if block_of(dda.v) != b {
-                b = block_of(dda.v);
-                block = self
-                    .blocks
-                    .entry(b)
-                    .or_insert_with(|| Box::new([0; VOXELS_PER_BLOCK]));
-                touched.insert(b);
-            }
-            let last = dda.done();
-            let bit = if last && hit {
-                VOXEL_FRAME_HIT
-            } else {
-                VOXEL_FRAME_MISS
-            };
-            block[local_index(dda.v)] |= bit;
-            if last {
-                break;
-            }
-            dda.step();
-        }
     }
 
     /// The word of voxel `v` (0 = unknown).
@@ -344,51 +178,6 @@ impl CpuVoxelMap {
         out
     }
 
-    /// Converts a radius to fixed units, checking its range.
-    fn radius_fixed(&self, radius_m: f32) -> Result<u32> {
-        if !(radius_m.is_finite() && (0.0..=MAX_QUERY_RADIUS_M).contains(&radius_m)) {
-            return Err(Error::invalid(
-                "query radius",
-                format!("{radius_m} m; expected 0..={MAX_QUERY_RADIUS_M} m"),
-            ));
-        }
-        Ok((radius_m * self.config.fixed_per_m()).round() as u32)
-    }
-
-    /// Raw answer of a query (state code, 1/0, or d² in fixed units²);
-    /// [`super::MapView`] turns these into typed answers.
-    pub(super) fn query_raw(&self, q: &MapQuery) -> Result<u32> {
-        let per_m = self.config.fixed_per_m();
-        let fixed = |p: Vec3| to_fixed(p, per_m);
-        Ok(match *q {
-            MapQuery::State(p) => fixed(p).map_or(0, |q| self.state(q >> 4_i32) as u32),
-            MapQuery::SphereFree { center, radius_m } => {
-                let r = self.radius_fixed(radius_m)?;
-                fixed(center).map_or(0, |q| self.scan_ball(q, r, true))
-            }
-            MapQuery::NearestOccupied { point, radius_m } => {
-                let r = self.radius_fixed(radius_m)?;
-                fixed(point).map_or(NO_OCCUPIED, |q| self.scan_ball(q, r, false))
-            }
-            MapQuery::SegmentFree {
-                a,
-                b,
-                allow_unknown,
-            } => match (fixed(a), fixed(b)) {
-                (Some(qa), Some(qb)) => {
-                    if (qb - qa).abs().max_element() > (MAX_RAY_VOXELS * 16) as i32 {
-                        return Err(Error::invalid(
-                            "segment query",
-                            format!("{a} → {b} is longer than {MAX_RAY_VOXELS} voxels"),
-                        ));
-                    }
-                    self.segment_free(qa, qb, allow_unknown) as u32
-                }
-                _ => 0,
-            },
-        })
-    }
-
     /// Every allocated block and its raw voxel words (for twin comparisons
     /// and exporters; planners use [`super::MapView`]).
     pub fn block_words(&self) -> impl Iterator<Item = (IVec3, &[u32; VOXELS_PER_BLOCK])> {
@@ -447,83 +236,4 @@ impl CpuVoxelMap {
     pub(super) fn set_point(&mut self, v: IVec3, entry: PointEntry) {
         self.points.insert(v, entry);
     }
-
-    fn segment_free(&self, qa: IVec3, qb: IVec3, allow_unknown: bool) -> bool {
-        let mut dda = Dda::new(qa, qb);
-        loop {
-            match self.state(dda.v) {
-                VoxelState::Occupied => return false,
-                VoxelState::Unknown if !allow_unknown => return false,
-                _ => {}
-            }
-            if dda.done() {
-                return true;
-            }
-            dda.step();
-        }
-    }
-
-    /// Twin of `scan_ball`: sphere-free (1/0) or nearest occupied d² (fixed units²).
-    fn scan_ball(&self, q: IVec3, r: u32, want_free: bool) -> u32 {
-        let ri = r as i32;
-        let lo = (q - IVec3::splat(ri)) >> 4_i32;
-        let hi = (q + IVec3::splat(ri)) >> 4_i32;
-        let r2 = r * r;
-        let mut best = NO_OCCUPIED;
-        for z in lo.z..=hi.z {
-            for y in lo.y..=hi.y {
-                for x in lo.x..=hi.x {
-                    let v = IVec3::new(x, y, z);
-                    let d2 = box_distance2(q, v);
-                    if d2 > r2 {
-                        continue;
-                    }
-                    let s = self.state(v);
-                    if want_free {
-                        if s != VoxelState::Free {
-                            return 0;
-                        }
-                    } else if s == VoxelState::Occupied {
-                        best = best.min(d2);
-                    }
-                }
-            }
-        }
-        if want_free { 1 } else { best }
-    }
-
-    /// Frontier voxels: free voxels with an unknown face neighbour, optionally
-    /// only those whose centre lies in `bounds`. Sorted by coordinate.
-    pub fn frontiers(&self, bounds: Option<&Aabb>) -> Vec<IVec3> {
-        const N6: [IVec3; 6] = [
-            IVec3::X,
-            IVec3::NEG_X,
-            IVec3::Y,
-            IVec3::NEG_Y,
-            IVec3::Z,
-            IVec3::NEG_Z,
-        ];
-        let mut out: Vec<IVec3> = self
-            .observed_voxels()
-            .into_iter()
-            .filter(|(v, s)| {
-                *s == VoxelState::Free
-                    && bounds.is_none_or(|b| b.contains(self.voxel_center(*v)))
-                    && N6
-                        .iter()
-                        .any(|d| self.state(*v + *d) == VoxelState::Unknown)
-            })
-            .map(|(v, _)| v)
-            .collect();
-        out.sort_by_key(|v| (v.z, v.y, v.x));
-        out
-    }
-}
-
-/// Squared distance (fixed units²) from `q` to voxel `v`'s box.
-pub fn box_distance2(q: IVec3, v: IVec3) -> u32 {
-    let lo = v * FIXED_PER_VOXEL;
-    let hi = lo + IVec3::splat(FIXED_PER_VOXEL - 1);
-    let d = (lo - q).max(q - hi).max(IVec3::ZERO).as_uvec3();
-    d.dot(d)
 }

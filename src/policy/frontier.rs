@@ -104,7 +104,7 @@ impl Policy for FrontierPolicy {
     }
 
     fn config_json(&self) -> serde_json::Value {
-        serde_json::to_value(&self.cfg).expect("policy configs serialise")
+        serde_json::to_value(self.cfg).expect("policy configs serialise")
     }
 
     fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {

@@ -68,7 +68,7 @@ impl Policy for NbvpPolicy {
     }
 
     fn config_json(&self) -> serde_json::Value {
-        serde_json::to_value(&self.cfg).expect("policy configs serialise")
+        serde_json::to_value(self.cfg).expect("policy configs serialise")
     }
 
     fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {

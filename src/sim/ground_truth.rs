@@ -158,14 +158,7 @@ impl GroundTruth {
                 queue.push_back(v);
             }
         }
-        const N6: [IVec3; 6] = [
-            IVec3::X,
-            IVec3::NEG_X,
-            IVec3::Y,
-            IVec3::NEG_Y,
-            IVec3::Z,
-            IVec3::NEG_Z,
-        ];
+        const N6: [IVec3; 6] = crate::geom::FACE_NEIGHBOURS;
         while let Some(v) = queue.pop_front() {
             for d in N6 {
                 let n = v + d;
