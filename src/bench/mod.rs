@@ -14,6 +14,7 @@ use crate::episode::{EpisodeConfig, EpisodeResult, run_spec};
 use crate::error::{Error, Result};
 use crate::export::write_atomic;
 use crate::gpu::GpuContext;
+use crate::policy::PolicyKind;
 use crate::policy::registry::{LoadedModel, PolicySpec};
 use crate::scene::Scene;
 use crate::scene::load::{LoadOptions, UpAxis};
@@ -470,16 +471,18 @@ pub fn markdown(report: &Report, policies: &[String], title: &str) -> String {
 pub fn write_report(out_dir: &Path) -> Result<Report> {
     let eps = read_episodes(out_dir)?;
     let rep = report(&eps);
+    // Tables by what each label means (the registry parses it), not by its spelling.
+    let spec = |p: &String| PolicySpec::parse(p).ok();
     let main: Vec<String> = rep
         .policies
         .iter()
-        .filter(|p| !p.starts_with("scage[") && !p.contains('+'))
+        .filter(|p| spec(p).is_none_or(|s| !s.is_utility_ablation()))
         .cloned()
         .collect();
     let ablation: Vec<String> = rep
         .policies
         .iter()
-        .filter(|p| p.starts_with("scage") && !p.ends_with('*'))
+        .filter(|p| spec(p).is_some_and(|s| s.kind == PolicyKind::Scage && !s.noisy))
         .cloned()
         .collect();
     let mut md = markdown(

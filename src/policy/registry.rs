@@ -111,6 +111,13 @@ impl PolicySpec {
         })
     }
 
+    /// A SCAGE variant of the utility ablation (another utility or the
+    /// lookahead), as opposed to the paper's SCAGE and the baselines.
+    pub fn is_utility_ablation(&self) -> bool {
+        self.kind == PolicyKind::Scage
+            && (self.utility != UtilityKind::GSOverD || self.lookahead.is_some())
+    }
+
     pub fn label(&self) -> String {
         let mut s = self.base_label();
         if self.noisy {
@@ -200,4 +207,32 @@ pub fn make_policy(
         PolicyKind::Frontier => Box::new(FrontierPolicy::new(configs.frontier)),
         PolicyKind::Nbvp => Box::new(NbvpPolicy::new(configs.nbvp)),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels_round_trip_and_ablations_are_recognised() {
+        for label in [
+            "scage",
+            "frontier",
+            "nbvp",
+            "scage[s]",
+            "scage[s/d]",
+            "scage[g/d]",
+            "scage+lookahead",
+            "scage*",
+            "nbvp*",
+            "scage[s]*",
+        ] {
+            assert_eq!(PolicySpec::parse(label).unwrap().label(), label);
+        }
+        let ablation = |l: &str| PolicySpec::parse(l).unwrap().is_utility_ablation();
+        assert!(ablation("scage[s]") && ablation("scage[g/d]") && ablation("scage+lookahead*"));
+        assert!(!ablation("scage") && !ablation("scage*") && !ablation("nbvp"));
+        assert!(PolicySpec::parse("nbvp[s]").is_err());
+        assert!(PolicySpec::parse("frontier+lookahead").is_err());
+    }
 }

@@ -1,7 +1,7 @@
 //! Training data: complete indoor surfaces cut into localized chunks.
 //!
 //! A training scene's surface is its observable GT surface (see
-//! `eval::ground_truth`), sampled densely and voxel-downsampled at the map's
+//! `sim::ground_truth`), sampled densely and voxel-downsampled at the map's
 //! voxel size (the mean sample per voxel), like the map's P̃. A chunk is the
 //! `chunk_points` nearest points to a random surface point. **Chunk frame**:
 //! origin at the centre of that point's voxel, axes the world's rotated by a
