@@ -214,21 +214,8 @@ mod tests {
     use super::*;
 
     #[test]
-    fn labels_round_trip_and_ablations_are_recognised() {
-        for label in [
-            "scage",
-            "frontier",
-            "nbvp",
-            "scage[s]",
-            "scage[s/d]",
-            "scage[g/d]",
-            "scage+lookahead",
-            "scage*",
-            "nbvp*",
-            "scage[s]*",
-        ] {
-            assert_eq!(PolicySpec::parse(label).unwrap().label(), label);
-        }
+    // Label parsing and round trips are tested in tests/explore.rs.
+    fn ablations_are_recognised_from_labels() {
         let ablation = |l: &str| PolicySpec::parse(l).unwrap().is_utility_ablation();
         assert!(ablation("scage[s]") && ablation("scage[g/d]") && ablation("scage+lookahead*"));
         assert!(!ablation("scage") && !ablation("scage*") && !ablation("nbvp"));

@@ -181,17 +181,7 @@ impl GroundTruth {
     fn is_observable(&self, p: Vec3) -> bool {
         let v = (p / self.voxel_size_m).floor().as_ivec3();
         let free_at = |d: IVec3| self.index(v + d).is_some_and(|i| self.free[i]);
-        if [
-            IVec3::X,
-            IVec3::NEG_X,
-            IVec3::Y,
-            IVec3::NEG_Y,
-            IVec3::Z,
-            IVec3::NEG_Z,
-        ]
-        .iter()
-        .any(|d| free_at(*d * 2))
-        {
+        if crate::geom::FACE_NEIGHBOURS.iter().any(|d| free_at(*d * 2)) {
             return true;
         }
         for dz in -1..=1 {
