@@ -13,13 +13,13 @@
 // One workgroup per 64 columns × COLUMN_RUN rows; map.frame_origin is the
 // frame's index in the batch, map.first_ray its first pixel.
 
-// Bindings 0 and 2-9 (map parameters, origins, the point table) are
+// Bindings 0 and 2-10 (map parameters, origins, the point table) are
 // declared in shared/point_insert.wgsl.
-@group(0) @binding(10) var<uniform> camera: Camera;
-@group(0) @binding(11) var<storage, read> world_from_camera: array<mat4x4<f32>>;
+@group(0) @binding(11) var<uniform> camera: Camera;
+@group(0) @binding(12) var<storage, read> world_from_camera: array<mat4x4<f32>>;
 // [frame][row v][column u], metres
-@group(0) @binding(12) var<storage, read> depth_m: array<f32>;
-@group(0) @binding(13) var<uniform> bp: BackProjectParams;
+@group(0) @binding(13) var<storage, read> depth_m: array<f32>;
+@group(0) @binding(14) var<uniform> bp: BackProjectParams;
 
 // Each invocation walks COLUMN_RUN rows (a shared constant, src/gpu/constants.rs).
 

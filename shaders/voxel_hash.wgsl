@@ -8,8 +8,8 @@
 // CPU twin: CpuVoxelMap::integrate_frame (src/map/voxel_map_cpu.rs).
 //
 // insert_points: creates the entries of every hit voxel (idempotent; rerun after growth).
-//   With map.discretize it also takes free-space rays (their end voxel gets an
-//   entry with count 0), lists each frame's distinct (end voxel, kind) pairs
+//   With map.discretize it also takes free-space rays (their end voxels go to
+//   the frame's free-end set, not to P̃), lists each frame's distinct (end voxel, kind) pairs
 //   once in `unique_ends` for traverse_unique (occupancy_raycast.wgsl), and
 //   elects each voxel's representative return (the lowest pixel index). A ray
 //   whose previous ray in the frame ends in the same voxel with the same kind
@@ -20,7 +20,7 @@
 // accumulate_unique (discretize): adds each voxel's representative return,
 //   one thread per distinct hit end, and resets the election.
 
-// Bindings 0 and 2-9 (map parameters, origins, the point table) are
+// Bindings 0 and 2-10 (map parameters, origins, the point table) are
 // declared in shared/point_insert.wgsl.
 @group(0) @binding(1) var<storage, read> ray_ends: array<vec4<f32>>;
 

@@ -180,3 +180,40 @@ fn no_adapter_says_what_to_install() {
         "{err}"
     );
 }
+
+#[test]
+fn a_bench_with_a_failed_episode_reports_it_and_exits_non_zero() {
+    let dir = common::tempdir();
+    let suite = dir.path().join("suite.json");
+    std::fs::write(
+        &suite,
+        r#"{"name": "t", "scenes": [{"scene": "gone.obj"}]}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("b");
+    let o = scage(&[
+        "bench",
+        "--suite",
+        suite.to_str().unwrap(),
+        "--policies",
+        "frontier",
+        "--starts",
+        "1",
+        "--runs",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("1 episode(s) failed") && stderr.contains("gone.obj"),
+        "{stderr}"
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("gone.obj"), "{report}");
+    assert!(
+        out.join("episodes/gone_obj__frontier__s0__r0.failed.json")
+            .exists()
+    );
+}

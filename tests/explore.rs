@@ -185,6 +185,77 @@ fn a_suite_file_sets_policy_configs_and_episodes_record_them() {
     assert!(e.contains("suite.json") && e.contains("node"), "{e}");
 }
 
+/// (episodes run, episodes skipped) of a bench call in which none failed.
+fn counts(p: scage::Result<bench::BenchProgress>) -> (usize, usize) {
+    let p = p.unwrap();
+    assert!(p.failed.is_empty(), "{:?}", p.failed);
+    (p.ran, p.skipped)
+}
+
+#[test]
+fn a_failed_episode_is_recorded_the_others_run_and_a_rerun_retries_only_it() {
+    let ctx = common::gpu();
+    let dir = common::tempdir();
+    let tiny = tiny();
+    let start = tiny.start_poses[0];
+    let mut suite = tiny_suite();
+    suite.base = dir.path().into();
+    suite.scenes.push(bench::SuiteEntry {
+        scene: "later.ply".into(),
+        step_budget: Some(20),
+        starts: vec![[
+            start.position.x,
+            start.position.y,
+            start.position.z,
+            start.yaw_rad.to_degrees(),
+        ]],
+        up: Some(scage::scene::load::UpAxis::Z),
+        scale: None,
+    });
+    // The mesh scene is listed first, so the failure comes before an episode that runs.
+    suite.scenes.reverse();
+    let policies = [PolicySpec::new(PolicyKind::Frontier)];
+    let episodes = bench::plan_episodes(&suite, &policies, 1, 1);
+    let out = common::tempdir();
+    let template = EpisodeConfig::default();
+    let first =
+        bench::run_bench(&ctx, &suite, &episodes, None, &template, out.path(), (0, 1)).unwrap();
+    assert_eq!((first.ran, first.skipped, first.failed.len()), (1, 0, 1));
+    let failure = &first.failed[0];
+    assert_eq!(
+        (failure.policy.as_str(), failure.start, failure.run),
+        ("frontier", 0, 0)
+    );
+    assert_eq!(failure.scene, "later.ply");
+    assert!(failure.error.contains("later.ply"), "{}", failure.error);
+    assert_eq!(bench::read_failures(out.path()).unwrap(), first.failed);
+    let report = std::fs::read_to_string(out.path().join("report.md")).unwrap();
+    assert!(
+        report.contains("Failed episodes (1") && report.contains("later.ply"),
+        "{report}"
+    );
+    assert_eq!(bench::read_episodes(out.path()).unwrap().len(), 1);
+
+    // The mesh appears; the rerun runs only the failed episode.
+    scage::scene::write_ply::write_mesh_ply(&dir.path().join("later.ply"), &tiny.mesh).unwrap();
+    assert_eq!(
+        counts(bench::run_bench(
+            &ctx,
+            &suite,
+            &episodes,
+            None,
+            &template,
+            out.path(),
+            (0, 1)
+        )),
+        (1, 1)
+    );
+    assert!(bench::read_failures(out.path()).unwrap().is_empty());
+    let report = std::fs::read_to_string(out.path().join("report.md")).unwrap();
+    assert!(!report.contains("Failed episodes"), "{report}");
+    assert_eq!(bench::read_episodes(out.path()).unwrap().len(), 2);
+}
+
 #[test]
 fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
     let ctx = common::gpu();
@@ -199,7 +270,7 @@ fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
 
     let whole = common::tempdir();
     assert_eq!(
-        bench::run_bench(
+        counts(bench::run_bench(
             &ctx,
             &suite,
             &episodes,
@@ -207,8 +278,7 @@ fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
             &template,
             whole.path(),
             (0, 1)
-        )
-        .unwrap(),
+        )),
         (4, 0)
     );
     let expected = std::fs::read_to_string({
@@ -239,7 +309,7 @@ fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
     )
     .unwrap();
     assert_eq!(
-        bench::run_bench(
+        counts(bench::run_bench(
             &ctx,
             &suite,
             &episodes,
@@ -247,8 +317,7 @@ fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
             &template,
             resumed.path(),
             (0, 1)
-        )
-        .unwrap(),
+        )),
         (3, 1)
     );
     bench::write_report(resumed.path()).unwrap();
@@ -261,11 +330,27 @@ fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
     // Two shards, merged.
     let (s0, s1, merged) = (common::tempdir(), common::tempdir(), common::tempdir());
     assert_eq!(
-        bench::run_bench(&ctx, &suite, &episodes, None, &template, s0.path(), (0, 2)).unwrap(),
+        counts(bench::run_bench(
+            &ctx,
+            &suite,
+            &episodes,
+            None,
+            &template,
+            s0.path(),
+            (0, 2)
+        )),
         (2, 0)
     );
     assert_eq!(
-        bench::run_bench(&ctx, &suite, &episodes, None, &template, s1.path(), (1, 2)).unwrap(),
+        counts(bench::run_bench(
+            &ctx,
+            &suite,
+            &episodes,
+            None,
+            &template,
+            s1.path(),
+            (1, 2)
+        )),
         (2, 0)
     );
     assert_eq!(

@@ -4,6 +4,8 @@
 
 mod common;
 
+use common::assert_same_map;
+
 use glam::{Vec3, Vec4};
 use scage::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, VoxelState};
 use scage::scene::Scene;
@@ -66,31 +68,6 @@ fn cpu_map(config: MapConfig, ends: &[Vec4], origins: &[Vec3]) -> CpuVoxelMap {
     map
 }
 
-fn assert_same_map(gpu: &CpuVoxelMap, cpu: &CpuVoxelMap) {
-    let (g, c) = (gpu.observed_voxels(), cpu.observed_voxels());
-    assert_eq!(g.len(), c.len(), "observed voxel counts differ");
-    assert!(g == c, "voxel states differ");
-    let mut gk: Vec<_> = gpu
-        .point_entries()
-        .map(|(k, v)| (k.to_array(), *v))
-        .collect();
-    let mut ck: Vec<_> = cpu
-        .point_entries()
-        .map(|(k, v)| (k.to_array(), *v))
-        .collect();
-    gk.sort_by_key(|(k, _)| *k);
-    ck.sort_by_key(|(k, _)| *k);
-    assert_eq!(gk.len(), ck.len(), "point store sizes differ");
-    if let Some((g, c)) = gk.iter().zip(&ck).find(|(g, c)| g != c) {
-        panic!("point stores differ: gpu {g:?} cpu {c:?}");
-    }
-    // Raw words too (log-odds values, not just states).
-    for (b, words) in cpu.block_words() {
-        let gw = gpu.words_of_block(b).expect("block missing on GPU");
-        assert_eq!(&gw[..], &words[..], "block {b} words differ");
-    }
-}
-
 #[test]
 fn gpu_map_equals_cpu_twin_exactly_including_growth() {
     let ctx = common::gpu();
@@ -110,8 +87,8 @@ fn gpu_map_equals_cpu_twin_exactly_including_growth() {
         let (free, occ) = cpu.counts();
         assert!(free > 1000 && occ > 100, "free {free} occupied {occ}");
         assert_eq!(stats.blocks_used as usize, cpu.block_count());
-        // Discretize mode also keys free-ray end voxels (without returns) in the point table.
-        assert!(stats.points_used as usize >= cpu.point_count());
+        // The point table holds P̃ and nothing else (free-ray ends live in a per-frame set).
+        assert_eq!(stats.points_used as usize, cpu.point_count());
         if discretize {
             assert!(
                 stats.last_unique_ends > 100 && (stats.last_unique_ends as usize) < ends.len() / 4

@@ -140,3 +140,31 @@ fn bad_specs_are_clear_errors() {
     spec.rooms = 0;
     assert!(generate(&spec).unwrap_err().to_string().contains("rooms"));
 }
+
+#[test]
+fn the_house_is_open_to_the_sky_centred_on_the_origin_and_otherwise_the_same_apartment() {
+    let house = Scene::load("proc:house", &Default::default()).unwrap();
+    let spec = house.procedural.as_ref().unwrap().spec;
+    assert!(spec.open_ceiling && spec.centred);
+    let b = house.stats.bounds;
+    assert!((b.min.x + b.max.x).abs() < 1e-3 && (b.min.y + b.max.y).abs() < 1e-3, "{b:?}");
+    assert!(house.explore_bounds.min.x < -9.9 && house.explore_bounds.max.y > 9.9);
+    // Nothing above the walls: no ceiling slab, no ceiling fans.
+    assert!(b.max.z <= spec.ceiling_m + 1e-4, "{b:?}");
+    assert_eq!(house.start_poses.len(), 3);
+    // The same seeded draws as the closed apartment: its mesh minus the ceiling, shifted.
+    let closed = generate(&ApartmentSpec {
+        open_ceiling: false,
+        centred: false,
+        ..spec
+    })
+    .unwrap();
+    let shift = Vec3::new(-10.0, -10.0, 0.0);
+    let open = house.procedural.as_ref().unwrap();
+    assert_eq!(open.rooms.len(), closed.rooms.len());
+    for (o, c) in open.rooms.iter().zip(&closed.rooms) {
+        assert!((o.min - (c.min + shift.truncate())).length() < 1e-4);
+    }
+    assert!(open.solids.len() < closed.solids.len());
+    assert!(closed.mesh.bounds().max.z > spec.ceiling_m);
+}

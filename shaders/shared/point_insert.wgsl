@@ -3,7 +3,7 @@
 // ends computed from depth in place). CPU twin: CpuVoxelMap::integrate_frame.
 // Also the per-frame accumulation of each distinct hit end's representative
 // return (accumulate_unique, accumulate_from_depth).
-// Declares the point-table kernels' bindings 0 and 2-9 (the layout of
+// Declares the point-table kernels' bindings 0 and 2-10 (the layout of
 // POINT_BINDINGS in src/map/voxel_map.rs); the kernels add their inputs.
 // Needs: types.wgsl, voxel.wgsl, hash.wgsl.
 
@@ -20,10 +20,17 @@
 // COUNTER_USED slots, COUNTER_TOUCHED: slots in `touched` (reset at each mirror
 // sync), COUNTER_OVERFLOW, COUNTER_OUT_OF_RANGE rays, COUNTER_UNIQUE_ENDS
 @group(0) @binding(7) var<storage, read_write> counters: array<atomic<u32>>;
-// Per slot, the last frame it was listed as a hit end / a free end.
+// Per slot, the last frame it was listed as a hit end.
 @group(0) @binding(8) var<storage, read_write> end_stamps: array<atomic<u32>>;
-// Distinct ray ends: key words (bit 31 of the second set for a free end), slot, unused.
+// Distinct ray ends: key words (bit 31 of the second set for a free end),
+// slot (hit ends; NOT_FOUND for free ends), unused.
 @group(0) @binding(9) var<storage, read_write> unique_ends: array<vec4<u32>>;
+// This frame's free-space ray ends, a set of keys (2 words per slot, 0 =
+// empty: packed keys never have a zero word; a power of two of slots),
+// cleared before every insert pass. Free ends live here, not in P̃: they are
+// needed only to cast each distinct one once per frame, and kept in the
+// point table they would fill it with entries that never get a return.
+@group(0) @binding(10) var<storage, read_write> free_end_keys: array<atomic<u32>>;
 
 
 // A usable ray end's kind (1 hit, 2 free), fixed-point origin and end, and
@@ -49,10 +56,62 @@ fn usable_end_from(end: vec4<f32>, origin_ok: bool, qa: vec3<i32>, qb: ptr<funct
     return kind;
 }
 
-// Creates the P̃ entry of ray i's end voxel `key` (kind 1 hit, 2 free); with
-// map.discretize also elects the voxel's representative return (the lowest
-// ray index) and lists the frame's first (voxel, kind) pair in `unique_ends`.
+// Compare-and-swap on the free-end set that retries spurious failures.
+fn free_end_cas(index: u32, value: u32) -> u32 {
+    for (var tries = 0u; tries < 64u; tries++) {
+        let r = atomicCompareExchangeWeak(&free_end_keys[index], 0u, value);
+        if r.exchanged || r.old_value != 0u {
+            return r.old_value;
+        }
+    }
+    return atomicLoad(&free_end_keys[index]);
+}
+
+// Adds `key` to the frame's free-end set: true for the one call that adds
+// it, false for the others; also true once max_probes run out (an end listed
+// twice is cast twice, which changes nothing: a frame's flags are OR-ed).
+// The claim protocol is table_insert's (shared/hash.wgsl) with 0 as empty.
+fn first_free_end(key: vec2<u32>) -> bool {
+    let mask = arrayLength(&free_end_keys) / 2u - 1u;
+    var slot = hash_key(key) & mask;
+    for (var probe = 0u; probe < map.max_probes; probe++) {
+        var k0 = atomicLoad(&free_end_keys[2u * slot]);
+        if k0 == 0u {
+            k0 = free_end_cas(2u * slot, key.x);
+            if k0 == 0u {
+                k0 = key.x;
+            }
+        }
+        if k0 == key.x {
+            let k1 = free_end_cas(2u * slot + 1u, key.y);
+            if k1 == 0u {
+                return true;
+            }
+            if k1 == key.y {
+                return false;
+            }
+        }
+        slot = (slot + 1u) & mask;
+    }
+    return true;
+}
+
+// Lists a distinct end of this frame for traverse_unique.
+fn list_end(key: vec2<u32>, free: bool, slot: u32) {
+    unique_ends[atomicAdd(&counters[COUNTER_UNIQUE_ENDS], 1u)] = vec4<u32>(key.x, key.y | select(0u, FREE_END_BIT, free), slot, 0u);
+}
+
+// Handles ray i's end voxel `key` (kind 1 hit, 2 free): a hit gets its P̃
+// entry; with map.discretize a hit also elects the voxel's representative
+// return (the lowest ray index), and the frame's first ray to each (voxel,
+// kind) lists it in `unique_ends` (free ends only in discretize mode).
 fn insert_end(i: u32, kind: u32, key: vec2<u32>) {
+    if kind == RAY_KIND_FREE {
+        if first_free_end(key) {
+            list_end(key, true, NOT_FOUND);
+        }
+        return;
+    }
     var claims = 0u;
     let slot = table_insert(key, map.point_mask, map.max_probes, &claims);
     if claims > 0u {
@@ -63,19 +122,16 @@ fn insert_end(i: u32, kind: u32, key: vec2<u32>) {
         return;
     }
     if map.discretize != 0u {
-        if kind == RAY_KIND_HIT {
-            // The lowest-index return of the frame represents the voxel in P̃.
-            let mine = ~i;
-            let rep = &point_data[slot * POINT_WORDS + 7u];
-            if atomicLoad(rep) < mine {
-                atomicMax(rep, mine);
-            }
+        // The lowest-index return of the frame represents the voxel in P̃.
+        let mine = ~i;
+        let rep = &point_data[slot * POINT_WORDS + 7u];
+        if atomicLoad(rep) < mine {
+            atomicMax(rep, mine);
         }
-        // First ray of this frame to end in this voxel with this kind lists it.
-        let stamp = 2u * slot + kind - 1u;
-        if atomicLoad(&end_stamps[stamp]) != map.frame_id
-            && atomicExchange(&end_stamps[stamp], map.frame_id) != map.frame_id {
-            unique_ends[atomicAdd(&counters[COUNTER_UNIQUE_ENDS], 1u)] = vec4<u32>(key.x, key.y | select(0u, FREE_END_BIT, kind == RAY_KIND_FREE), slot, 0u);
+        // First ray of this frame to end in this voxel lists it.
+        if atomicLoad(&end_stamps[slot]) != map.frame_id
+            && atomicExchange(&end_stamps[slot], map.frame_id) != map.frame_id {
+            list_end(key, false, slot);
         }
     }
 }

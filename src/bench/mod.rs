@@ -4,6 +4,12 @@
 //! where it stopped (finished ids are skipped) with nothing lost or
 //! duplicated; `--shard i/N` runs every N-th episode for job arrays, and
 //! `merge` combines shard folders. The report is the paper-style table.
+//!
+//! An episode that fails (an error or a panic: a scene that does not load,
+//! a map over the GPU's limits, ...) is written to
+//! `OUT/episodes/<id>.failed.json` ([`EpisodeFailure`]) and the bench goes
+//! on; `report.md` lists the failures and the command exits non-zero. A
+//! rerun retries only the failed episodes (finished ids are skipped).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -183,6 +189,56 @@ impl EpisodeId {
     }
 }
 
+/// An episode that did not finish: what it was and why
+/// (`episodes/<id>.failed.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeFailure {
+    pub scene: String,
+    pub policy: String,
+    pub start: usize,
+    pub run: usize,
+    pub seed: u64,
+    /// The error (or panic message), one line.
+    pub error: String,
+}
+
+/// File name suffix of a failed episode's record.
+const FAILED_SUFFIX: &str = ".failed.json";
+
+fn is_failure_file(p: &Path) -> bool {
+    p.file_name()
+        .is_some_and(|f| f.to_string_lossy().ends_with(FAILED_SUFFIX))
+}
+
+/// What one call of [`run_bench`] did.
+#[derive(Clone, Debug, Default)]
+pub struct BenchProgress {
+    /// Episodes run to the end now.
+    pub ran: usize,
+    /// Episodes skipped as finished before.
+    pub skipped: usize,
+    /// Episodes that failed now (each also in `episodes/<id>.failed.json`).
+    pub failed: Vec<EpisodeFailure>,
+}
+
+/// Runs one episode, turning a panic into an error so the bench can go on.
+fn run_guarded(
+    run: impl FnOnce() -> Result<EpisodeResult>,
+) -> std::result::Result<EpisodeResult, String> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)) {
+        Ok(Ok(r)) => Ok(r),
+        Ok(Err(e)) => Err(e.to_string()),
+        Err(payload) => {
+            let msg = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            Err(format!("panic: {msg}"))
+        }
+    }
+}
+
 /// Parses `i/N` (0 ≤ i < N).
 pub fn parse_shard(s: &str) -> Result<(usize, usize)> {
     let bad = || Error::invalid("--shard", format!("{s:?}; expected i/N with 0 <= i < N"));
@@ -230,8 +286,9 @@ pub fn plan_episodes(
     out
 }
 
-/// Runs the bench's episodes of shard `shard` that are not finished yet.
-/// Returns (run now, skipped as already done).
+/// Runs the bench's episodes of shard `shard` that are not finished yet
+/// (failed ones are retried). A failing episode is recorded and skipped;
+/// only errors of the bench itself (writing results, bad flags) stop it.
 pub fn run_bench(
     ctx: &GpuContext,
     suite: &Suite,
@@ -240,7 +297,7 @@ pub fn run_bench(
     template: &EpisodeConfig,
     out_dir: &Path,
     shard: (usize, usize),
-) -> Result<(usize, usize)> {
+) -> Result<BenchProgress> {
     let dir = out_dir.join("episodes");
     let mine: Vec<&EpisodeId> = episodes
         .iter()
@@ -248,13 +305,14 @@ pub fn run_bench(
         .filter(|(i, _)| i % shard.1 == shard.0)
         .map(|(_, e)| e)
         .collect();
-    let (mut ran, mut skipped) = (0, 0);
-    let mut scene_cache: Option<(usize, Scene)> = None;
+    let mut progress = BenchProgress::default();
+    let mut scene_cache: Option<(usize, std::result::Result<Scene, String>)> = None;
     let bar = crate::progress::progress(mine.len() as u64, "episodes");
     for id in mine {
         let path = dir.join(format!("{}.json", id.key()));
+        let failed_path = dir.join(format!("{}{FAILED_SUFFIX}", id.key()));
         if path.exists() {
-            skipped += 1;
+            progress.skipped += 1;
             bar.inc(1);
             continue;
         }
@@ -262,10 +320,15 @@ pub fn run_bench(
             .as_ref()
             .is_none_or(|(i, _)| *i != id.scene_index)
         {
-            scene_cache = Some((id.scene_index, suite.scene(&suite.scenes[id.scene_index])?));
+            let scene = suite
+                .scene(&suite.scenes[id.scene_index])
+                .map_err(|e| e.to_string());
+            scene_cache = Some((id.scene_index, scene));
         }
-        let scene = &scene_cache.as_ref().expect("loaded").1;
-        if id.start >= scene.start_poses.len() {
+        let loaded = &scene_cache.as_ref().expect("loaded").1;
+        if let Ok(scene) = loaded
+            && id.start >= scene.start_poses.len()
+        {
             return Err(Error::invalid(
                 "--starts",
                 format!(
@@ -280,19 +343,45 @@ pub fn run_bench(
             policies: suite.policy_config.clone(),
             ..template.clone()
         };
-        let result = run_spec(ctx, scene, id.start, &id.policy, model, &cfg)?;
-        write_atomic(
-            &path,
-            &serde_json::to_vec_pretty(&result).expect("serialisable"),
-        )?;
+        let outcome = match loaded {
+            Ok(scene) => run_guarded(|| run_spec(ctx, scene, id.start, &id.policy, model, &cfg)),
+            Err(e) => Err(e.clone()),
+        };
+        match outcome {
+            Ok(result) => {
+                write_atomic(
+                    &path,
+                    &serde_json::to_vec_pretty(&result).expect("serialisable"),
+                )?;
+                if failed_path.exists() {
+                    std::fs::remove_file(&failed_path).map_err(|e| Error::io(&failed_path, e))?;
+                }
+                progress.ran += 1;
+            }
+            Err(error) => {
+                let failure = EpisodeFailure {
+                    scene: id.scene.clone(),
+                    policy: id.policy.label(),
+                    start: id.start,
+                    run: id.run,
+                    seed: cfg.seed,
+                    error: error.replace('\n', " "),
+                };
+                bar.suspend(|| eprintln!("scage: episode {} failed: {}", id.key(), failure.error));
+                write_atomic(
+                    &failed_path,
+                    &serde_json::to_vec_pretty(&failure).expect("serialisable"),
+                )?;
+                progress.failed.push(failure);
+            }
+        }
         // The report always reflects every finished episode, so a long run
         // can be read (and a crash loses nothing) before it ends.
         write_report(out_dir)?;
-        ran += 1;
         bar.inc(1);
     }
     bar.finish_and_clear();
-    Ok((ran, skipped))
+    Ok(progress)
 }
 
 /// Copies finished episodes from shard folders into `out_dir` (ids are unique, so nothing duplicates).
@@ -306,7 +395,16 @@ pub fn merge(shard_dirs: &[PathBuf], out_dir: &Path) -> Result<usize> {
             let p = e.map_err(|e| Error::io(&src, e))?.path();
             if p.extension().is_some_and(|x| x == "json") {
                 let to = dst.join(p.file_name().expect("file"));
-                if !to.exists() {
+                let succeeded = is_failure_file(&p)
+                    && dst
+                        .join(
+                            p.file_name()
+                                .expect("file")
+                                .to_string_lossy()
+                                .replace(FAILED_SUFFIX, ".json"),
+                        )
+                        .exists();
+                if !to.exists() && !succeeded {
                     std::fs::copy(&p, &to).map_err(|e| Error::io(&to, e))?;
                     n += 1;
                 }
@@ -367,15 +465,20 @@ fn cell(results: &[&EpisodeResult]) -> Cell {
     }
 }
 
-/// Reads every finished episode of `out_dir`.
-pub fn read_episodes(out_dir: &Path) -> Result<Vec<EpisodeResult>> {
+/// The `.json` files of `out_dir/episodes`, sorted; `failed` picks the
+/// failure records, else the finished episodes.
+fn episode_files(out_dir: &Path, failed: bool) -> Result<Vec<PathBuf>> {
     let dir = out_dir.join("episodes");
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .map_err(|e| Error::io(&dir, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .filter(|p| p.extension().is_some_and(|x| x == "json") && is_failure_file(p) == failed)
         .collect();
     files.sort();
+    Ok(files)
+}
+
+fn read_json_files<T: serde::de::DeserializeOwned>(files: &[PathBuf]) -> Result<Vec<T>> {
     files
         .iter()
         .map(|p| {
@@ -384,6 +487,39 @@ pub fn read_episodes(out_dir: &Path) -> Result<Vec<EpisodeResult>> {
                 .map_err(|e| Error::invalid(p.display().to_string(), e.to_string()))
         })
         .collect()
+}
+
+/// Reads every finished episode of `out_dir`.
+pub fn read_episodes(out_dir: &Path) -> Result<Vec<EpisodeResult>> {
+    read_json_files(&episode_files(out_dir, false)?)
+}
+
+/// Reads every failed episode of `out_dir` not retried successfully since.
+pub fn read_failures(out_dir: &Path) -> Result<Vec<EpisodeFailure>> {
+    read_json_files(&episode_files(out_dir, true)?)
+}
+
+/// The `report.md` section listing failed episodes (empty when none).
+fn failures_markdown(failures: &[EpisodeFailure]) -> String {
+    if failures.is_empty() {
+        return String::new();
+    }
+    let mut s = format!(
+        "\n### Failed episodes ({}; not in the tables above; rerun the bench to retry them)\n\n\
+         | scene | policy | start | run | error |\n|---|---|---|---|---|\n",
+        failures.len()
+    );
+    for f in failures {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} |\n",
+            f.scene,
+            f.policy,
+            f.start,
+            f.run,
+            f.error.replace('|', "\\|")
+        ));
+    }
+    s
 }
 
 /// Aggregates episodes per scene and policy (and overall).
@@ -498,6 +634,7 @@ pub fn write_report(out_dir: &Path) -> Result<Report> {
             "Utility ablation (SCAGE variants)",
         ));
     }
+    md.push_str(&failures_markdown(&read_failures(out_dir)?));
     write_atomic(&out_dir.join("report.md"), md.as_bytes())?;
     let mut csv = String::from(
         "scene,policy,episodes,coverage_pct_mean,coverage_pct_std,chamfer_e3_mean,chamfer_e3_std,steps_mean,steps_per_s_mean\n",

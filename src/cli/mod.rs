@@ -246,6 +246,7 @@ fn profile(cli: &Cli, command: &ProfileCommand) -> Result<()> {
 }
 
 fn bench(cli: &Cli, args: &BenchArgs) -> Result<()> {
+    let mut failed = 0;
     let out = match &args.command {
         Some(BenchCommand::Merge { shards, out }) => {
             let n = crate::bench::merge(shards, out)?;
@@ -261,9 +262,15 @@ fn bench(cli: &Cli, args: &BenchArgs) -> Result<()> {
             let ctx = gpu(cli)?;
             let o = jobs::bench::run(&ctx, &req, || args.run.model.load(Some(&ctx)))?;
             eprintln!(
-                "scage: bench {} shard {}/{}: ran {} episode(s), {} already done",
-                o.suite, o.shard.0, o.shard.1, o.ran, o.already_done
+                "scage: bench {} shard {}/{}: ran {} episode(s), {} already done, {} failed",
+                o.suite,
+                o.shard.0,
+                o.shard.1,
+                o.ran,
+                o.already_done,
+                o.failed.len()
             );
+            failed = o.failed.len();
             &args.run.out
         }
     };
@@ -274,5 +281,15 @@ fn bench(cli: &Cli, args: &BenchArgs) -> Result<()> {
         rep.policies.len(),
         out.display()
     );
+    if failed > 0 {
+        return Err(Error::invalid(
+            "bench",
+            format!(
+                "{failed} episode(s) failed (listed in {}/report.md, records in episodes/*.failed.json); \
+                 rerun the same command to retry only those",
+                out.display()
+            ),
+        ));
+    }
     Ok(())
 }

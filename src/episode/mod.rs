@@ -15,6 +15,7 @@ use rand::{Rng, SeedableRng};
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::map::info_gain::{Gain, InfoGain};
+use crate::map::voxel_map::{MapStats, TableGrowth};
 use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, MapView};
 use crate::plan::clearance::ClearanceGrid;
 pub use crate::policy::StageTimes;
@@ -132,8 +133,14 @@ pub struct EpisodeResult {
     pub seconds: f64,
     pub steps_per_s: f64,
     pub timing: StageTimes,
+    /// The GPU map's table sizes and counters at the end (its peaks).
+    #[serde(default)]
+    pub map: Option<MapStats>,
     #[serde(skip)]
     pub records: Vec<StepRecord>,
+    /// Every table growth of the episode (`map_growth.csv`).
+    #[serde(skip)]
+    pub growth_log: Vec<TableGrowth>,
 }
 
 /// An episode in progress: the simulator (camera and judge) on one side,
@@ -561,7 +568,9 @@ pub fn run_episode_from(
         seconds,
         steps_per_s: ep.steps() as f64 / seconds,
         timing: ep.clock.times(),
+        map: Some(ep.map.stats()),
         records: ep.records,
+        growth_log: ep.map.growth_log().to_vec(),
     };
     Ok((result, ep.map.mirror))
 }

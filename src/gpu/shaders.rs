@@ -90,15 +90,15 @@ const BLOCK_TABLE: [Access; 10] = [
     Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite, Read, ReadWrite,
 ];
 /// Bindings of the point-store kernels (voxel_hash.wgsl).
-const POINT_TABLE: [Access; 10] = [
+const POINT_TABLE: [Access; 11] = [
     Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite,
-    ReadWrite,
+    ReadWrite, ReadWrite,
 ];
 /// map_from_depth.wgsl: the point-store kernels', then the depth batch's
 /// camera, poses, depth and options.
-const POINT_TABLE_FROM_DEPTH: [Access; 14] = [
+const POINT_TABLE_FROM_DEPTH: [Access; 15] = [
     Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite,
-    ReadWrite, Uniform, Read, Read, Uniform,
+    ReadWrite, ReadWrite, Uniform, Read, Read, Uniform,
 ];
 
 pub static RENDER_DEPTH: KernelLayout = layout!(

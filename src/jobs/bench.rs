@@ -74,6 +74,8 @@ pub struct BenchOutcome {
     pub shard: (usize, usize),
     pub ran: usize,
     pub already_done: usize,
+    /// Episodes that failed in this process (recorded in `episodes/`).
+    pub failed: Vec<bench::EpisodeFailure>,
 }
 
 /// Runs the request's episodes of this shard (skipping finished ones);
@@ -99,7 +101,7 @@ pub fn run(
         step_budget: req.steps,
         ..Default::default()
     };
-    let (ran, already_done) = bench::run_bench(
+    let progress = bench::run_bench(
         ctx,
         &suite,
         &episodes,
@@ -111,8 +113,9 @@ pub fn run(
     Ok(BenchOutcome {
         suite: suite.name,
         shard,
-        ran,
-        already_done,
+        ran: progress.ran,
+        already_done: progress.skipped,
+        failed: progress.failed,
     })
 }
 

@@ -1,6 +1,7 @@
 //! `scage explore`: one episode of a policy, with its outputs:
 //! `metrics.json`, `steps.csv`, `topdown.png` (map + trajectory coloured by
-//! time), `reconstruction.ply` (P̃), `map.bt`, and with `--dump-anomalies`
+//! time), `reconstruction.ply` (P̃), `map.bt`, `map_growth.csv` (each GPU
+//! table growth with its load and probe lengths), and with `--dump-anomalies`
 //! the scored P̃ of every SCAGE iteration.
 
 use std::path::Path;
@@ -15,6 +16,7 @@ use crate::geom::Aabb;
 use crate::gpu::GpuContext;
 use crate::map::MapView;
 use crate::map::export::{indoor_band, top_down_rgb, upscale_rgb};
+use crate::map::voxel_map::TableGrowth;
 use crate::policy::registry::{LoadedModel, PolicySpec};
 use crate::scene::Scene;
 
@@ -89,6 +91,30 @@ pub fn write_trajectory_png(
     crate::export::write_rgb_png(path, w, h, &rgb)
 }
 
+/// Writes one row per table growth: when, which table, why, its slots and
+/// used slots then, the entries the CPU mirror held, and its probe lengths.
+pub fn write_growth_csv(path: &Path, log: &[TableGrowth]) -> Result<()> {
+    let mut s = String::from(
+        "frame,table,cause,slots,used,mirrored,load,longest_probe,mean_probe,longest_run\n",
+    );
+    for g in log {
+        s += &format!(
+            "{},{},{:?},{},{},{},{:.3},{},{:.2},{}\n",
+            g.frame,
+            g.table,
+            g.cause,
+            g.slots,
+            g.used,
+            g.mirrored,
+            g.used as f64 / g.slots as f64,
+            g.probes.longest,
+            g.probes.mean,
+            g.probes.longest_run
+        );
+    }
+    write_atomic(path, s.as_bytes())
+}
+
 /// Runs one episode and writes its outputs into `out_dir`.
 pub fn explore(
     ctx: &GpuContext,
@@ -105,6 +131,7 @@ pub fn explore(
     }
     let (result, map) = run_spec_with_map(ctx, scene, start, spec, model, &ep_cfg)?;
     write_steps_csv(&out_dir.join("steps.csv"), &result.records)?;
+    write_growth_csv(&out_dir.join("map_growth.csv"), &result.growth_log)?;
     write_trajectory_png(
         &out_dir.join("topdown.png"),
         &map,

@@ -5,7 +5,7 @@
 //! [`GpuVoxelMap::integrate_ray_ends`].
 
 use super::hash_table::{self, OUT_OF_RANGE, OVERFLOW, TOUCHED, UNIQUE_ENDS, USED};
-use super::voxel_map::GpuVoxelMap;
+use super::voxel_map::{GpuVoxelMap, GrowthCause};
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::gpu::constants::COLUMN_RUN;
@@ -39,7 +39,7 @@ pub(super) struct FrameBuffers<'b> {
 
 /// Which table a growing pass writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum TableKind {
+pub(super) enum TableKind {
     Blocks,
     Points,
 }
@@ -141,6 +141,10 @@ impl GpuVoxelMap {
             }
         };
         let mut enc = kernel::encoder(ctx, kernel.name);
+        if pass == PointPass::Insert {
+            // A frame's insert pass, or its rerun after growth, starts with no free ends.
+            enc.clear_buffer(&self.free_ends, 0, None);
+        }
         let mut buffers = vec![
             &self.params,
             bufs.depth.map_or(bufs.ends, |b| &b.ends),
@@ -152,6 +156,7 @@ impl GpuVoxelMap {
             &t.counters,
             &t.end_stamps,
             &self.unique_ends,
+            &self.free_ends,
         ];
         if let Some(batch) = bufs.depth {
             buffers.extend([&batch.camera, &batch.poses, &batch.depth, &batch.params]);
@@ -199,8 +204,8 @@ impl GpuVoxelMap {
                 return Ok(c);
             }
             match table {
-                TableKind::Blocks => self.grow_blocks(ctx)?,
-                TableKind::Points => self.grow_points(ctx)?,
+                TableKind::Blocks => self.grow_blocks(ctx, GrowthCause::Overflow, c[USED])?,
+                TableKind::Points => self.grow_points(ctx, GrowthCause::Overflow, c[USED])?,
             }
             self.stats.reruns += 1;
         }
@@ -240,16 +245,20 @@ impl GpuVoxelMap {
     /// to hold a frame of `per_frame` rays.
     fn make_room(&mut self, ctx: &GpuContext, per_frame: usize) -> Result<()> {
         let max_load = self.config.max_load as f64;
-        if self.stats.blocks_used as f64 > max_load * self.blocks.capacity as f64 {
-            self.grow_blocks(ctx)?;
+        let (blocks, points) = (self.stats.blocks_used, self.stats.points_used);
+        if blocks as f64 > max_load * self.blocks.capacity as f64 {
+            self.grow_blocks(ctx, GrowthCause::Load, blocks)?;
         }
-        if self.stats.points_used as f64 > max_load * self.points.capacity as f64 {
-            self.grow_points(ctx)?;
+        if points as f64 > max_load * self.points.capacity as f64 {
+            self.grow_points(ctx, GrowthCause::Load, points)?;
         }
         if self.config.discretize && self.unique_capacity < 2 * per_frame {
             self.unique_capacity = 2 * per_frame;
             self.unique_ends =
                 kernel::storage_zeroed(ctx, "unique ray ends", self.unique_capacity as u64 * 16)?;
+            // At most half full: every ray of a frame could be a distinct free end.
+            let slots = self.unique_capacity.next_power_of_two() as u64;
+            self.free_ends = kernel::storage_zeroed(ctx, "free ray ends", slots * 8)?;
         }
         Ok(())
     }

@@ -26,6 +26,59 @@ pub const COUNTERS: usize = shared::COUNTERS as usize;
 /// table grows (a memcpy on CPU adapters), smaller ones by the rehash kernel.
 const HOST_COPY_WORDS: u32 = 64;
 
+/// How far the keys of a table sit from their home slots (linear probing
+/// from `hash_key(key) & mask`), for diagnosing growth.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ProbeStats {
+    /// Occupied slots.
+    pub used: u32,
+    /// Probes the hardest present key needs to be found (1: at its home slot).
+    pub longest: u32,
+    /// Mean probes of the present keys.
+    pub mean: f32,
+    /// Longest cyclic run of occupied slots: an insert whose home slot lies
+    /// in it probes up to the run's end, so this bounds the next insert.
+    pub longest_run: u32,
+}
+
+/// Probe statistics of a key array (2 words per slot, `EMPTY_KEY` in the
+/// first word of an empty slot; the slot count a power of two).
+pub fn probe_stats(keys: &[u32]) -> ProbeStats {
+    let slots = keys.len() / 2;
+    debug_assert!(slots.is_power_of_two());
+    let mask = slots as u32 - 1;
+    let occupied = |s: usize| keys[2 * s] != shared::EMPTY_KEY;
+    let mut stats = ProbeStats::default();
+    let mut total = 0u64;
+    for s in (0..slots).filter(|&s| occupied(s)) {
+        let home = crate::map::voxel::hash_key([keys[2 * s], keys[2 * s + 1]]) & mask;
+        let probes = (s as u32).wrapping_sub(home) & mask;
+        stats.used += 1;
+        stats.longest = stats.longest.max(probes + 1);
+        total += probes as u64 + 1;
+    }
+    stats.mean = if stats.used == 0 {
+        0.0
+    } else {
+        (total as f64 / stats.used as f64) as f32
+    };
+    // Runs, starting after an empty slot so none is split by the wrap.
+    if let Some(start) = (0..slots).find(|&s| !occupied(s)) {
+        let mut run = 0u32;
+        for i in 1..=slots {
+            if occupied((start + i) % slots) {
+                run += 1;
+                stats.longest_run = stats.longest_run.max(run);
+            } else {
+                run = 0;
+            }
+        }
+    } else {
+        stats.longest_run = slots as u32;
+    }
+    stats
+}
+
 /// One hash table on the GPU.
 pub struct GpuTable {
     pub label: &'static str,
@@ -36,7 +89,7 @@ pub struct GpuTable {
     pub stamps: wgpu::Buffer,
     pub touched: wgpu::Buffer,
     pub counters: wgpu::Buffer,
-    /// Two frame stamps per slot (hit end, free end) for per-frame ray dedup.
+    /// One frame stamp per slot (the last frame it was listed as a hit end) for per-frame ray dedup.
     pub end_stamps: wgpu::Buffer,
     /// Output of [`GpuTable::gather_touched`], reused between frames.
     gathered: kernel::Readback,
@@ -47,7 +100,7 @@ pub struct GpuTable {
 impl GpuTable {
     /// GPU bytes a table of `capacity` slots needs.
     pub fn bytes_for(capacity: u32, words_per_slot: u32) -> u64 {
-        capacity as u64 * (words_per_slot as u64 + 6) * 4 + 16
+        capacity as u64 * (words_per_slot as u64 + 5) * 4 + 16
     }
 
     /// An empty table.
@@ -87,7 +140,7 @@ impl GpuTable {
             stamps: kernel::storage_zeroed(ctx, label, capacity as u64 * 4)?,
             touched: kernel::storage_zeroed(ctx, label, capacity as u64 * 4)?,
             counters: kernel::storage_zeroed(ctx, label, COUNTERS as u64 * 4)?,
-            end_stamps: kernel::storage_zeroed(ctx, label, capacity as u64 * 8)?,
+            end_stamps: kernel::storage_zeroed(ctx, label, capacity as u64 * 4)?,
             gathered: kernel::Readback::default(),
             slot_copies: kernel::Readback::default(),
         })
@@ -101,6 +154,16 @@ impl GpuTable {
             range.start as u64 * 4,
             bytemuck::cast_slice(&[0u32; COUNTERS][range]),
         );
+    }
+
+    /// Reads the key array (2 words per slot; waits for the GPU).
+    pub fn read_keys(&self, ctx: &GpuContext) -> Result<Vec<u32>> {
+        kernel::submit_and_read(
+            ctx,
+            kernel::encoder(ctx, "read keys"),
+            &self.keys,
+            self.capacity as usize * 2,
+        )
     }
 
     /// Reads the counters (waits for the GPU).

@@ -19,8 +19,8 @@
 use glam::{IVec3, Vec3, Vec4};
 
 use super::config::MapConfig;
-use super::gpu_integrate::{FrameBuffers, FrameRays};
-use super::hash_table::GpuTable;
+use super::gpu_integrate::{FrameBuffers, FrameRays, TableKind};
+use super::hash_table::{GpuTable, ProbeStats, probe_stats};
 use super::voxel::VOXELS_PER_BLOCK;
 use super::voxel_map_cpu::CpuVoxelMap;
 use crate::error::{Error, Result};
@@ -36,8 +36,9 @@ pub use crate::gpu::constants::POINT_WORDS;
 /// (`WINDOW_BLOCKS`³ slot words, occupancy_raycast.wgsl).
 const WINDOW_BYTES: u64 = (crate::gpu::constants::WINDOW_BLOCKS as u64).pow(3) * 4;
 
-/// Memory and work counters of the GPU map.
-#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+/// Memory and work counters of the GPU map. Tables never shrink, so the
+/// slot counts are also the episode's peaks.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MapStats {
     pub frames: u32,
     pub block_slots: u32,
@@ -49,6 +50,35 @@ pub struct MapStats {
     pub reruns: u32,
     /// Distinct (end voxel, kind) rays cast in the last frame (discretize mode).
     pub last_unique_ends: u32,
+}
+
+/// Why a table grew.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GrowthCause {
+    /// Its load passed `max_load` at the end of the last frame.
+    Load,
+    /// A pass of the current frame found no free slot within `max_probes`.
+    Overflow,
+}
+
+/// One table growth, recorded for diagnosis ([`GpuVoxelMap::growth_log`],
+/// `map_growth.csv` of `scage explore`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct TableGrowth {
+    /// Frames integrated before it (1-based frame during which it happened for `Overflow`).
+    pub frame: u32,
+    /// `blocks` or `points`.
+    pub table: &'static str,
+    pub cause: GrowthCause,
+    /// Slots before the growth (it doubles them).
+    pub slots: u32,
+    /// Used slots counted by the GPU at that moment.
+    pub used: u32,
+    /// Entries the CPU mirror holds (blocks; P̃ points with a return) as of its last sync.
+    pub mirrored: u32,
+    /// Probe statistics of the keys at that moment.
+    pub probes: ProbeStats,
 }
 
 pub(super) struct MapKernels {
@@ -77,6 +107,9 @@ pub struct GpuVoxelMap {
     /// Distinct ray ends of the current frame (discretize mode), 2 u32 each.
     pub(super) unique_ends: wgpu::Buffer,
     pub(super) unique_capacity: usize,
+    /// The current frame's set of free-space ray ends (discretize mode;
+    /// `point_insert.wgsl`), 2 key words per slot, at least `unique_capacity` slots.
+    pub(super) free_ends: wgpu::Buffer,
     /// Block slots of the current traversal pass near the sensor (occupancy_raycast.wgsl).
     pub(super) window_slots: wgpu::Buffer,
     /// Exact copy of the GPU map as of the last mirror sync (after every
@@ -97,6 +130,8 @@ pub struct GpuVoxelMap {
     pub(super) frame_readback: kernel::Readback,
     /// Back-projected ray ends of the frames being integrated.
     pub(super) ray_ends: kernel::Readback,
+    /// Every growth since the last reset.
+    pub(super) growth_log: Vec<TableGrowth>,
 }
 
 /// The block and point tables at their initial capacities.
@@ -148,6 +183,7 @@ impl GpuVoxelMap {
             stats: MapStats::default(),
             unique_ends: kernel::storage_zeroed(ctx, "unique ray ends", 16)?,
             unique_capacity: 0,
+            free_ends: kernel::storage_zeroed(ctx, "free ray ends", 16)?,
             window_slots: kernel::storage_zeroed(ctx, "block window", WINDOW_BYTES)?,
             last_touched: Vec::new(),
             sync_each_frame: true,
@@ -156,6 +192,7 @@ impl GpuVoxelMap {
             sync_frame: 1,
             frame_readback: kernel::Readback::default(),
             ray_ends: kernel::Readback::default(),
+            growth_log: Vec::new(),
             mirror: CpuVoxelMap::new(config)?,
         };
         map.check_memory(map.blocks.capacity, map.points.capacity)?;
@@ -173,6 +210,7 @@ impl GpuVoxelMap {
         self.dirty_blocks.clear();
         self.dirty_points = 0;
         self.sync_frame = 1;
+        self.growth_log.clear();
         Ok(())
     }
 
@@ -181,8 +219,8 @@ impl GpuVoxelMap {
     /// otherwise land in the first timed frame and the first table growth.
     pub fn warm_up(&mut self, ctx: &GpuContext, frame: &DepthImage) -> Result<()> {
         self.integrate_frames(ctx, std::slice::from_ref(frame), true)?;
-        self.grow_blocks(ctx)?;
-        self.grow_points(ctx)?;
+        self.grow_blocks(ctx, GrowthCause::Load, 0)?;
+        self.grow_points(ctx, GrowthCause::Load, 0)?;
         self.reset(ctx)
     }
 
@@ -215,9 +253,53 @@ impl GpuVoxelMap {
         Ok(())
     }
 
+    /// Every table growth since the last reset, oldest first.
+    pub fn growth_log(&self) -> &[TableGrowth] {
+        &self.growth_log
+    }
+
+    /// Probe statistics of the block and point tables now (reads their keys back; for diagnosis and tests).
+    pub fn probe_stats(&self, ctx: &GpuContext) -> Result<[ProbeStats; 2]> {
+        Ok([
+            probe_stats(&self.blocks.read_keys(ctx)?),
+            probe_stats(&self.points.read_keys(ctx)?),
+        ])
+    }
+
+    /// Records a growth of `table` (`used` slots as the GPU counted them).
+    fn log_growth(
+        &mut self,
+        ctx: &GpuContext,
+        table: TableKind,
+        cause: GrowthCause,
+        used: u32,
+    ) -> Result<()> {
+        let (t, mirrored) = match table {
+            TableKind::Blocks => (&self.blocks, self.mirror.block_count()),
+            TableKind::Points => (&self.points, self.mirror.point_count()),
+        };
+        let probes: ProbeStats = probe_stats(&t.read_keys(ctx)?);
+        self.growth_log.push(TableGrowth {
+            frame: self.frame_id,
+            table: t.label,
+            cause,
+            slots: t.capacity,
+            used,
+            mirrored: mirrored as u32,
+            probes,
+        });
+        Ok(())
+    }
+
     /// Growth moves slots: block slots waiting for the mirror sync are
     /// renumbered to their new slots.
-    pub(super) fn grow_blocks(&mut self, ctx: &GpuContext) -> Result<()> {
+    pub(super) fn grow_blocks(
+        &mut self,
+        ctx: &GpuContext,
+        cause: GrowthCause,
+        used: u32,
+    ) -> Result<()> {
+        self.log_growth(ctx, TableKind::Blocks, cause, used)?;
         let cap = self.blocks.capacity * 2;
         self.check_memory(cap, self.points.capacity)?;
         let (table, moved) =
@@ -234,7 +316,13 @@ impl GpuVoxelMap {
 
     /// The point entries waiting for the mirror sync (listed on the GPU by
     /// old slot) are copied into the mirror first.
-    pub(super) fn grow_points(&mut self, ctx: &GpuContext) -> Result<()> {
+    pub(super) fn grow_points(
+        &mut self,
+        ctx: &GpuContext,
+        cause: GrowthCause,
+        used: u32,
+    ) -> Result<()> {
+        self.log_growth(ctx, TableKind::Points, cause, used)?;
         let cap = self.points.capacity * 2;
         self.check_memory(self.blocks.capacity, cap)?;
         self.sync_points(ctx)?;

@@ -39,6 +39,15 @@ pub struct ApartmentSpec {
     pub furniture: f32,
     /// Clutter density in [0, 1].
     pub clutter: f32,
+    /// No ceiling slab (and no ceiling fans): rays that pass over the walls
+    /// see nothing, like a house mesh scanned without its roof. Large maps
+    /// of free space and no-return rays (issue 11's test case).
+    #[serde(default)]
+    pub open_ceiling: bool,
+    /// Footprint centred on the world origin (x and y from -size/2 to
+    /// +size/2) instead of starting at it, so map keys cross zero.
+    #[serde(default)]
+    pub centred: bool,
 }
 
 impl ApartmentSpec {
@@ -57,6 +66,8 @@ impl ApartmentSpec {
             ceiling_m: rng.random_range(2.4..3.0),
             furniture: rng.random_range(0.4..1.0),
             clutter: rng.random_range(0.2..1.0),
+            open_ceiling: false,
+            centred: false,
         }
     }
 
@@ -185,7 +196,9 @@ pub fn generate(spec: &ApartmentSpec) -> Result<Apartment> {
     // Floor, ceiling and outer walls.
     let o = OUTER_WALL_M;
     solids.push(Solid::aabb(vec3(-o, -o, -0.1), vec3(w + o, l + o, 0.0)));
-    solids.push(Solid::aabb(vec3(-o, -o, h), vec3(w + o, l + o, h + 0.1)));
+    if !spec.open_ceiling {
+        solids.push(Solid::aabb(vec3(-o, -o, h), vec3(w + o, l + o, h + 0.1)));
+    }
     solids.push(Solid::aabb(vec3(-o, -o, 0.0), vec3(0.0, l + o, h)));
     solids.push(Solid::aabb(vec3(w, -o, 0.0), vec3(w + o, l + o, h)));
     solids.push(Solid::aabb(vec3(0.0, -o, 0.0), vec3(w, 0.0, h)));
@@ -201,13 +214,25 @@ pub fn generate(spec: &ApartmentSpec) -> Result<Apartment> {
         furnish(&mut rng, room, &doors, spec, &mut solids);
     }
 
+    let mut interior = Aabb::new(Vec3::ZERO, vec3(w, l, h));
+    if spec.centred {
+        let shift = vec3(-0.5 * w, -0.5 * l, 0.0);
+        for s in &mut solids {
+            *s = s.placed(0.0, shift);
+        }
+        for r in &mut rooms {
+            r.min += shift.truncate();
+            r.max += shift.truncate();
+        }
+        interior = Aabb::new(interior.min + shift, interior.max + shift);
+    }
     let mesh = mesh_solids(&solids);
     Ok(Apartment {
         spec: *spec,
         mesh,
         solids,
         rooms,
-        interior: Aabb::new(Vec3::ZERO, vec3(w, l, h)),
+        interior,
     })
 }
 
@@ -592,7 +617,7 @@ fn furnish(
                 place_in_open(rng, &mut plan, &lamp, c, 0.1, out);
             }
             if extra(rng, 0.6) {
-                out.extend(ceiling_fan_at(rng, room, spec.ceiling_m));
+                out.extend(ceiling_fan_at(rng, room, spec));
             }
         }
         RoomKind::Kitchen => {
@@ -621,7 +646,7 @@ fn furnish(
                 desk_set(rng, &mut plan, c, out);
             }
             if extra(rng, 0.5) {
-                out.extend(ceiling_fan_at(rng, room, spec.ceiling_m));
+                out.extend(ceiling_fan_at(rng, room, spec));
             }
         }
         RoomKind::Office => {
@@ -679,10 +704,15 @@ fn furnish(
     }
 }
 
-fn ceiling_fan_at(rng: &mut ChaCha8Rng, room: &Room, ceiling_m: f32) -> Vec<Solid> {
+/// A fan hanging from the ceiling at the room's centre; none under an open
+/// ceiling (still drawn, so the seeded draws that follow stay the same).
+fn ceiling_fan_at(rng: &mut ChaCha8Rng, room: &Room, spec: &ApartmentSpec) -> Vec<Solid> {
     let c = 0.5 * (room.min + room.max);
-    furniture::ceiling_fan(rng, ceiling_m)
-        .into_iter()
+    let fan = furniture::ceiling_fan(rng, spec.ceiling_m);
+    if spec.open_ceiling {
+        return Vec::new();
+    }
+    fan.into_iter()
         .map(|s| s.placed(0.0, c.extend(0.0)))
         .collect()
 }

@@ -1,6 +1,6 @@
 //! Named procedural scenes: the embedded default, a tiny test scene, and the
 //! fixed `proc-10` evaluation suite (stand-in for the 10 HM3D validation
-//! scenes of the FrontierNet protocol). Their seeds (10_000..10_009, 42, 7)
+//! scenes of the FrontierNet protocol). Their seeds (10_000..10_009, 10_100, 42, 7)
 //! are reserved: training data uses seeds from [`TRAINING_SEED_BASE`] upward.
 
 use super::procedural::ApartmentSpec;
@@ -34,6 +34,8 @@ const fn apt(
         ceiling_m,
         furniture,
         clutter,
+        open_ceiling: false,
+        centred: false,
     }
 }
 
@@ -51,6 +53,20 @@ pub const TINY: NamedScene = NamedScene {
     spec: apt(7, 5.0, 4.0, 2, 2.5, 0.5, 0.3),
     step_budget: 60,
     description: "2 rooms, 5 x 4 m (tests)",
+};
+
+/// A 20 x 20 m house without a ceiling, centred on the origin: a map larger
+/// than one storage binding on llvmpipe, half of whose rays return nothing
+/// (issue 11; `scripts/large_map.sh`). Not part of any suite.
+pub const HOUSE: NamedScene = NamedScene {
+    name: "house",
+    spec: ApartmentSpec {
+        open_ceiling: true,
+        centred: true,
+        ..apt(10_100, 20.0, 20.0, 12, 2.8, 0.7, 0.5)
+    },
+    step_budget: 500,
+    description: "20 x 20 m open-ceiling house centred on the origin (large-map tests)",
 };
 
 /// The `proc-10` evaluation suite, ordered by size.
@@ -119,13 +135,10 @@ pub const PROC_10: [NamedScene; 10] = [
 
 /// Looks up a named scene (`default`, `tiny` or a `proc-10` name).
 pub fn named_scene(name: &str) -> Option<NamedScene> {
-    [DEFAULT, TINY]
-        .into_iter()
-        .chain(PROC_10)
-        .find(|s| s.name == name)
+    all_named().into_iter().find(|s| s.name == name)
 }
 
 /// Every named scene.
 pub fn all_named() -> Vec<NamedScene> {
-    [DEFAULT, TINY].into_iter().chain(PROC_10).collect()
+    [DEFAULT, TINY, HOUSE].into_iter().chain(PROC_10).collect()
 }

@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 
 use scage::gpu::GpuContext;
+use scage::map::CpuVoxelMap;
 
 /// The GPU context for tests. Panics (fails the test) when no adapter exists:
 /// tests never skip for lack of a GPU; install `mesa-vulkan-drivers`.
@@ -37,4 +38,30 @@ pub fn shared_real(rel: &str) -> Option<PathBuf> {
 /// A temporary folder removed on drop.
 pub fn tempdir() -> tempfile::TempDir {
     tempfile::tempdir().expect("temp dir")
+}
+
+/// Asserts two maps are equal: observed voxel states, P̃ sums, raw block words.
+pub fn assert_same_map(gpu: &CpuVoxelMap, cpu: &CpuVoxelMap) {
+    let (g, c) = (gpu.observed_voxels(), cpu.observed_voxels());
+    assert_eq!(g.len(), c.len(), "observed voxel counts differ");
+    assert!(g == c, "voxel states differ");
+    let mut gk: Vec<_> = gpu
+        .point_entries()
+        .map(|(k, v)| (k.to_array(), *v))
+        .collect();
+    let mut ck: Vec<_> = cpu
+        .point_entries()
+        .map(|(k, v)| (k.to_array(), *v))
+        .collect();
+    gk.sort_by_key(|(k, _)| *k);
+    ck.sort_by_key(|(k, _)| *k);
+    assert_eq!(gk.len(), ck.len(), "point store sizes differ");
+    if let Some((g, c)) = gk.iter().zip(&ck).find(|(g, c)| g != c) {
+        panic!("point stores differ: gpu {g:?} cpu {c:?}");
+    }
+    // Raw words too (log-odds values, not just states).
+    for (b, words) in cpu.block_words() {
+        let gw = gpu.words_of_block(b).expect("block missing on GPU");
+        assert_eq!(&gw[..], &words[..], "block {b} words differ");
+    }
 }
