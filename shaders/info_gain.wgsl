@@ -17,6 +17,10 @@
 @group(0) @binding(4) var<storage, read_write> voxels: array<atomic<u32>>;
 // Per ray: [count, bitcast weight], [pose][v][u].
 @group(0) @binding(5) var<storage, read_write> per_ray: array<vec2<u32>>;
+// Shards 1-3 of the voxel words, when the table is split (shared/block_shards.wgsl).
+@group(0) @binding(6) var<storage, read_write> voxels1: array<atomic<u32>>;
+@group(0) @binding(7) var<storage, read_write> voxels2: array<atomic<u32>>;
+@group(0) @binding(8) var<storage, read_write> voxels3: array<atomic<u32>>;
 
 // State of voxel v (unknown when its block does not exist).
 fn state_at(v: vec3<i32>) -> u32 {
@@ -28,7 +32,7 @@ fn state_at(v: vec3<i32>) -> u32 {
     if slot == NOT_FOUND {
         return STATE_UNKNOWN;
     }
-    return voxel_state(atomicLoad(&voxels[slot * VOXELS_PER_BLOCK + local_index(v)]), map);
+    return voxel_state(voxel_load(slot, local_index(v)), map);
 }
 
 // The pose index is workgroup_id.z (= gid.z): uniform, so loaded once per SIMD group.
@@ -76,7 +80,7 @@ fn info_gain(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_i
         }
         var state = STATE_UNKNOWN;
         if slot != NOT_FOUND {
-            state = voxel_state(atomicLoad(&voxels[slot * VOXELS_PER_BLOCK + local_index(dda.v)]), map);
+            state = voxel_state(voxel_load(slot, local_index(dda.v)), map);
         }
         if state == STATE_OCCUPIED {
             break;

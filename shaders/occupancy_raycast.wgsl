@@ -33,6 +33,10 @@
 // WINDOW_BLOCKS³ blocks around the sensor's block, zeroed before each traversal pass:
 // a ray's blocks cost one load each instead of a hash probe and a stamp check.
 @group(0) @binding(9) var<storage, read_write> window_slots: array<atomic<u32>>;
+// Shards 1-3 of the voxel words, when the table is split (shared/block_shards.wgsl).
+@group(0) @binding(10) var<storage, read_write> voxels1: array<atomic<u32>>;
+@group(0) @binding(11) var<storage, read_write> voxels2: array<atomic<u32>>;
+@group(0) @binding(12) var<storage, read_write> voxels3: array<atomic<u32>>;
 
 
 fn touch(slot: u32) {
@@ -127,10 +131,7 @@ fn walk(qa: vec3<i32>, qb: vec3<i32>, kind: u32) {
             }
             let last = dda_done(dda);
             let bit = select(VOXEL_FRAME_MISS, VOXEL_FRAME_HIT, last && kind == RAY_KIND_HIT);
-            let index = slot * VOXELS_PER_BLOCK + local_index(dda.v);
-            if (atomicLoad(&voxels[index]) & bit) == 0u {
-                atomicOr(&voxels[index], bit);
-            }
+            voxel_set_bit(slot, local_index(dda.v), bit);
             if last {
                 finished = true;
                 break;

@@ -15,6 +15,30 @@
 @group(0) @binding(6) var<storage, read_write> touched: array<u32>;
 // COUNTER_TOUCHED: touched slots
 @group(0) @binding(7) var<storage, read_write> counters: array<u32>;
+// Shards 1-3 of the voxel words when the table is split (the layout of
+// shared/block_shards.wgsl, as plain words).
+@group(0) @binding(10) var<storage, read_write> voxels1: array<u32>;
+@group(0) @binding(11) var<storage, read_write> voxels2: array<u32>;
+@group(0) @binding(12) var<storage, read_write> voxels3: array<u32>;
+
+// Word `index` of shard `shard` (uniform per workgroup: one block each).
+fn shard_get(shard: u32, index: u32) -> u32 {
+    switch shard {
+        case 0u: { return voxels[index]; }
+        case 1u: { return voxels1[index]; }
+        case 2u: { return voxels2[index]; }
+        default: { return voxels3[index]; }
+    }
+}
+
+fn shard_put(shard: u32, index: u32, word: u32) {
+    switch shard {
+        case 0u: { voxels[index] = word; }
+        case 1u: { voxels1[index] = word; }
+        case 2u: { voxels2[index] = word; }
+        default: { voxels3[index] = word; }
+    }
+}
 
 @compute @workgroup_size(64, 1, 1)
 fn apply_frame(
@@ -29,15 +53,18 @@ fn apply_frame(
     if t >= counters[COUNTER_TOUCHED] {
         return;
     }
-    let base = touched[t] * VOXELS_PER_BLOCK;
+    let slot = touched[t];
+    let shift = countTrailingZeros(arrayLength(&voxels) / VOXELS_PER_BLOCK);
+    let shard = slot >> shift;
+    let base = (slot & ((1u << shift) - 1u)) * VOXELS_PER_BLOCK;
     for (var k = lane; k < VOXELS_PER_BLOCK; k += 64u) {
-        let word = voxels[base + k];
+        let word = shard_get(shard, base + k);
         if (word & (VOXEL_FRAME_MISS | VOXEL_FRAME_HIT)) == 0u {
             continue;
         }
         var l = select(0, voxel_logodds(word), (word & VOXEL_OBSERVED) != 0u);
         l += select(map.l_miss, map.l_hit, (word & VOXEL_FRAME_HIT) != 0u);
         l = clamp(l, map.l_min, map.l_max);
-        voxels[base + k] = (bitcast<u32>(l) & 0xffffu) | VOXEL_OBSERVED;
+        shard_put(shard, base + k, (bitcast<u32>(l) & 0xffffu) | VOXEL_OBSERVED);
     }
 }

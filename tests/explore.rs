@@ -218,8 +218,10 @@ fn a_failed_episode_is_recorded_the_others_run_and_a_rerun_retries_only_it() {
     let episodes = bench::plan_episodes(&suite, &policies, 1, 1);
     let out = common::tempdir();
     let template = EpisodeConfig::default();
-    let first =
-        bench::run_bench(&ctx, &suite, &episodes, None, &template, out.path(), (0, 1)).unwrap();
+    let bench_in = |episodes: &[bench::EpisodeId], out: &std::path::Path, shard| {
+        bench::run_bench(&ctx, &suite, episodes, None, &template, out, shard)
+    };
+    let first = bench_in(&episodes, out.path(), (0, 1)).unwrap();
     assert_eq!((first.ran, first.skipped, first.failed.len()), (1, 0, 1));
     let failure = &first.failed[0];
     assert_eq!(
@@ -238,18 +240,7 @@ fn a_failed_episode_is_recorded_the_others_run_and_a_rerun_retries_only_it() {
 
     // The mesh appears; the rerun runs only the failed episode.
     scage::scene::write_ply::write_mesh_ply(&dir.path().join("later.ply"), &tiny.mesh).unwrap();
-    assert_eq!(
-        counts(bench::run_bench(
-            &ctx,
-            &suite,
-            &episodes,
-            None,
-            &template,
-            out.path(),
-            (0, 1)
-        )),
-        (1, 1)
-    );
+    assert_eq!(counts(bench_in(&episodes, out.path(), (0, 1))), (1, 1));
     assert!(bench::read_failures(out.path()).unwrap().is_empty());
     let report = std::fs::read_to_string(out.path().join("report.md")).unwrap();
     assert!(!report.contains("Failed episodes"), "{report}");
@@ -267,20 +258,12 @@ fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
     let episodes = bench::plan_episodes(&suite, &policies, 1, 2);
     assert_eq!(episodes.len(), 4);
     let template = EpisodeConfig::default();
+    let bench_in = |episodes: &[bench::EpisodeId], out: &std::path::Path, shard| {
+        bench::run_bench(&ctx, &suite, episodes, None, &template, out, shard)
+    };
 
     let whole = common::tempdir();
-    assert_eq!(
-        counts(bench::run_bench(
-            &ctx,
-            &suite,
-            &episodes,
-            None,
-            &template,
-            whole.path(),
-            (0, 1)
-        )),
-        (4, 0)
-    );
+    assert_eq!(counts(bench_in(&episodes, whole.path(), (0, 1))), (4, 0));
     let expected = std::fs::read_to_string({
         bench::write_report(whole.path()).unwrap();
         whole.path().join("report.md")
@@ -293,33 +276,13 @@ fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
 
     // Interrupted after one episode, with a half-written temporary file left behind.
     let resumed = common::tempdir();
-    bench::run_bench(
-        &ctx,
-        &suite,
-        &episodes[..1],
-        None,
-        &template,
-        resumed.path(),
-        (0, 1),
-    )
-    .unwrap();
+    bench_in(&episodes[..1], resumed.path(), (0, 1)).unwrap();
     std::fs::write(
         resumed.path().join("episodes").join(".partial.json.tmp"),
         b"{\"trunc",
     )
     .unwrap();
-    assert_eq!(
-        counts(bench::run_bench(
-            &ctx,
-            &suite,
-            &episodes,
-            None,
-            &template,
-            resumed.path(),
-            (0, 1)
-        )),
-        (3, 1)
-    );
+    assert_eq!(counts(bench_in(&episodes, resumed.path(), (0, 1))), (3, 1));
     bench::write_report(resumed.path()).unwrap();
     assert_eq!(
         std::fs::read_to_string(resumed.path().join("report.md")).unwrap(),
@@ -329,30 +292,8 @@ fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
 
     // Two shards, merged.
     let (s0, s1, merged) = (common::tempdir(), common::tempdir(), common::tempdir());
-    assert_eq!(
-        counts(bench::run_bench(
-            &ctx,
-            &suite,
-            &episodes,
-            None,
-            &template,
-            s0.path(),
-            (0, 2)
-        )),
-        (2, 0)
-    );
-    assert_eq!(
-        counts(bench::run_bench(
-            &ctx,
-            &suite,
-            &episodes,
-            None,
-            &template,
-            s1.path(),
-            (1, 2)
-        )),
-        (2, 0)
-    );
+    assert_eq!(counts(bench_in(&episodes, s0.path(), (0, 2))), (2, 0));
+    assert_eq!(counts(bench_in(&episodes, s1.path(), (1, 2))), (2, 0));
     assert_eq!(
         bench::merge(
             &[s0.path().into(), s1.path().into(), s0.path().into()],

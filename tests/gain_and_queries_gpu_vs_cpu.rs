@@ -14,7 +14,7 @@ use scage::sensor::back_project::back_project_cpu;
 use scage::sensor::camera::{Intrinsics, Pose};
 use scage::sim::render_cpu::render_depth_cpu;
 
-fn built_map(ctx: &scage::gpu::GpuContext) -> (Scene, GpuVoxelMap) {
+fn built_map_with(ctx: &scage::gpu::GpuContext, config: MapConfig) -> (Scene, GpuVoxelMap) {
     let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
     let bvh = FlatBvh::build(&scene.mesh).unwrap();
     let k = Intrinsics::from_fov(64, 64, 77.32f32.to_radians(), 5.0);
@@ -24,10 +24,14 @@ fn built_map(ctx: &scage::gpu::GpuContext) -> (Scene, GpuVoxelMap) {
         .collect();
     let frames = render_depth_cpu(&bvh, &k, &poses).unwrap();
     let ends = back_project_cpu(&frames, true).unwrap();
-    let mut map = GpuVoxelMap::new(ctx, MapConfig::default()).unwrap();
+    let mut map = GpuVoxelMap::new(ctx, config).unwrap();
     let origins: Vec<Vec3> = poses.iter().map(|m| m.w_axis.truncate()).collect();
     map.integrate_ray_ends(ctx, &ends, &origins).unwrap();
     (scene, map)
+}
+
+fn built_map(ctx: &scage::gpu::GpuContext) -> (Scene, GpuVoxelMap) {
+    built_map_with(ctx, MapConfig::default())
 }
 
 fn candidate_poses(scene: &Scene, n: usize) -> Vec<Mat4> {
@@ -49,12 +53,29 @@ fn candidate_poses(scene: &Scene, n: usize) -> Vec<Mat4> {
 #[test]
 fn gpu_info_gain_matches_cpu_twin() {
     let ctx = common::gpu();
-    let (scene, map) = built_map(&ctx);
+    check_gain_against_cpu(&ctx, built_map(&ctx));
+}
+
+#[test]
+fn gpu_info_gain_on_a_block_table_split_over_bindings_matches_cpu_twin() {
+    let ctx = common::gpu();
+    let split = MapConfig {
+        initial_blocks: 16,
+        initial_points: 16,
+        binding_limit_bytes: Some(1 << 20),
+        ..Default::default()
+    };
+    let (scene, map) = built_map_with(&ctx, split);
+    assert!(map.block_shards() >= 2, "{:?}", map.stats());
+    check_gain_against_cpu(&ctx, (scene, map));
+}
+
+fn check_gain_against_cpu(ctx: &scage::gpu::GpuContext, (scene, map): (Scene, GpuVoxelMap)) {
     let grid = Intrinsics::from_fov(24, 24, 77.32f32.to_radians(), 5.0);
     let poses = candidate_poses(&scene, 20);
-    let gpu = InfoGain::new(&ctx)
+    let gpu = InfoGain::new(ctx)
         .unwrap()
-        .compute(&ctx, &map, &poses, &grid)
+        .compute(ctx, &map, &poses, &grid)
         .unwrap();
     let cpu = info_gain_cpu(&map.mirror, &poses, &grid).unwrap();
     assert_eq!(gpu.len(), 20);

@@ -7,6 +7,7 @@ mod common;
 use common::assert_same_map;
 
 use glam::{Vec3, Vec4};
+use scage::map::hash_table::{TableLimits, shard_slots};
 use scage::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, VoxelState};
 use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
@@ -69,17 +70,23 @@ fn cpu_map(config: MapConfig, ends: &[Vec4], origins: &[Vec3]) -> CpuVoxelMap {
 }
 
 #[test]
-fn gpu_map_equals_cpu_twin_exactly_including_growth() {
+fn gpu_map_equals_cpu_twin_exactly_including_growth_and_split_tables() {
     let ctx = common::gpu();
     let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
     let k = Intrinsics::from_fov(64, 48, 77.32f32.to_radians(), 5.0);
     let (ends, origins) = frames_of(&scene, 4, &k);
-    for discretize in [true, false] {
-        let config = growing_config(discretize);
+    // The block table in one binding, and split over four: 1 MiB bindings
+    // hold 512 blocks, this map grows to 2048 block slots.
+    for (discretize, split) in [(true, false), (false, false), (true, true), (false, true)] {
+        let config = MapConfig {
+            binding_limit_bytes: split.then_some(1 << 20),
+            ..growing_config(discretize)
+        };
         let mut gpu = GpuVoxelMap::new(&ctx, config).unwrap();
         gpu.integrate_ray_ends(&ctx, &ends, &origins).unwrap();
         let stats = gpu.stats();
         assert!(stats.grows >= 4, "expected growth, got {stats:?}");
+        assert_eq!(stats.block_shards, if split { 4 } else { 1 }, "{stats:?}");
         let cpu = cpu_map(config, &ends, &origins);
         assert_same_map(&gpu.mirror, &cpu);
         // The whole GPU table, read back, equals the mirror built from per-frame updates.
@@ -95,6 +102,29 @@ fn gpu_map_equals_cpu_twin_exactly_including_growth() {
             );
         }
     }
+}
+
+#[test]
+fn shards_are_the_largest_power_of_two_of_slots_a_binding_holds() {
+    let limits = TableLimits {
+        max_binding: 1 << 20,
+        max_shards: 4,
+    };
+    assert_eq!(shard_slots("blocks", 256, 512, limits).unwrap(), 256);
+    assert_eq!(shard_slots("blocks", 2048, 512, limits).unwrap(), 512);
+    let odd = TableLimits {
+        max_binding: 3 << 19,
+        ..limits
+    };
+    assert_eq!(shard_slots("blocks", 2048, 512, odd).unwrap(), 512);
+    // A table that needs more shards than the kernels bind is a clear error.
+    let e = shard_slots("blocks", 4096, 512, limits)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("blocks table") && e.contains("at most 4 buffers"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -147,7 +147,10 @@ fn the_house_is_open_to_the_sky_centred_on_the_origin_and_otherwise_the_same_apa
     let spec = house.procedural.as_ref().unwrap().spec;
     assert!(spec.open_ceiling && spec.centred);
     let b = house.stats.bounds;
-    assert!((b.min.x + b.max.x).abs() < 1e-3 && (b.min.y + b.max.y).abs() < 1e-3, "{b:?}");
+    assert!(
+        (b.min.x + b.max.x).abs() < 1e-3 && (b.min.y + b.max.y).abs() < 1e-3,
+        "{b:?}"
+    );
     assert!(house.explore_bounds.min.x < -9.9 && house.explore_bounds.max.y > 9.9);
     // Nothing above the walls: no ceiling slab, no ceiling fans.
     assert!(b.max.z <= spec.ceiling_m + 1e-4, "{b:?}");

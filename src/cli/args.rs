@@ -178,6 +178,10 @@ pub struct ExploreArgs {
     /// floor height and their grid's extent from it.
     #[arg(long, allow_hyphen_values = true)]
     pub explore_box: Option<String>,
+    /// Chamfer distance every N steps in `steps.csv` (and always at the
+    /// end); it costs most of a step on large scenes, so raise N there.
+    #[arg(long, default_value_t = 25, value_parser = clap::value_parser!(u32).range(1..))]
+    pub chamfer_every: u32,
     /// Write the scored P̃ of every SCAGE iteration to anomalies/.
     #[arg(long)]
     pub dump_anomalies: bool,
@@ -564,6 +568,7 @@ impl ExploreArgs {
             intrinsics: self.camera.intrinsics()?,
             dump_dir: self.dump_anomalies.then(|| self.out.join("anomalies")),
             explore_box: self.explore_box.as_deref().map(parse_box).transpose()?,
+            chamfer_every: self.chamfer_every,
             ..Default::default()
         })
     }

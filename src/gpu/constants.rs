@@ -83,6 +83,9 @@ shared_constants! {
     /// Ray-end kinds (the `w` of a ray end: 1.0 hit, 2.0 free to range).
     RAY_KIND_HIT: u32 = 1;
     RAY_KIND_FREE: u32 = 2;
+    /// Storage bindings the block table's voxel words may be split over
+    /// (shared/block_shards.wgsl) when it exceeds the adapter's largest binding.
+    BLOCK_SHARDS: u32 = 4;
     /// Words per P̃ entry in the point table.
     POINT_WORDS: u32 = 8;
     /// Set in a distinct end's second key word when the end is free to range.

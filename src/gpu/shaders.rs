@@ -32,11 +32,14 @@ pub static DDA: SharedSnippet = snippet!("dda.wgsl");
 pub static HASH: SharedSnippet = snippet!("hash.wgsl");
 pub static RAY_END: SharedSnippet = snippet!("ray_end.wgsl");
 pub static POINT_INSERT: SharedSnippet = snippet!("point_insert.wgsl");
+pub static BLOCK_SHARDS: SharedSnippet = snippet!("block_shards.wgsl");
 
 pub static DEPTH_RENDER: KernelSource = kernel!("depth_render.wgsl", [&TYPES, &CAMERA, &BVH]);
 pub static BACK_PROJECT: KernelSource = kernel!("back_project.wgsl", [&TYPES, &CAMERA, &RAY_END]);
-pub static OCCUPANCY_RAYCAST: KernelSource =
-    kernel!("occupancy_raycast.wgsl", [&TYPES, &VOXEL, &DDA, &HASH]);
+pub static OCCUPANCY_RAYCAST: KernelSource = kernel!(
+    "occupancy_raycast.wgsl",
+    [&TYPES, &VOXEL, &DDA, &HASH, &BLOCK_SHARDS]
+);
 pub static OCCUPANCY_UPDATE: KernelSource = kernel!("occupancy_update.wgsl", [&TYPES, &VOXEL]);
 pub static VOXEL_HASH: KernelSource =
     kernel!("voxel_hash.wgsl", [&TYPES, &VOXEL, &HASH, &POINT_INSERT]);
@@ -46,7 +49,10 @@ pub static MAP_FROM_DEPTH: KernelSource = kernel!(
 );
 pub static MAP_REHASH: KernelSource = kernel!("map_rehash.wgsl", [&TYPES, &VOXEL, &HASH]);
 pub static MAP_GATHER: KernelSource = kernel!("map_gather.wgsl", []);
-pub static INFO_GAIN: KernelSource = kernel!("info_gain.wgsl", [&TYPES, &VOXEL, &DDA, &HASH]);
+pub static INFO_GAIN: KernelSource = kernel!(
+    "info_gain.wgsl",
+    [&TYPES, &VOXEL, &DDA, &HASH, &BLOCK_SHARDS]
+);
 
 /// All shared snippets, for the coverage check in tests.
 pub static ALL_SHARED: &[&SharedSnippet] = &[
@@ -58,6 +64,7 @@ pub static ALL_SHARED: &[&SharedSnippet] = &[
     &HASH,
     &RAY_END,
     &POINT_INSERT,
+    &BLOCK_SHARDS,
 ];
 
 /// All kernels, in data-flow order.
@@ -85,9 +92,11 @@ macro_rules! layout {
     };
 }
 
-/// Bindings of the block-table kernels (occupancy_raycast.wgsl, occupancy_update.wgsl).
-const BLOCK_TABLE: [Access; 10] = [
+/// Bindings of the block-table kernels (occupancy_raycast.wgsl, occupancy_update.wgsl);
+/// the last three are voxel shards 1-3 (shared/block_shards.wgsl).
+const BLOCK_TABLE: [Access; 13] = [
     Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite, Read, ReadWrite,
+    ReadWrite, ReadWrite, ReadWrite,
 ];
 /// Bindings of the point-store kernels (voxel_hash.wgsl).
 const POINT_TABLE: [Access; 11] = [
@@ -137,7 +146,9 @@ pub static GATHER: KernelLayout =
 pub static INFO_GAIN_RAYS: KernelLayout = layout!(
     INFO_GAIN,
     "info_gain",
-    [Uniform, Uniform, Read, ReadWrite, ReadWrite, ReadWrite]
+    [
+        Uniform, Uniform, Read, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite, ReadWrite
+    ]
 );
 
 /// Every kernel entry point's layout.

@@ -35,6 +35,11 @@ pub struct MapConfig {
     /// centre (OctoMap's `insertPointCloud(..., discretize = true)`), instead
     /// of one per pixel. Much faster at 480×480; P̃ still gets every return.
     pub discretize: bool,
+    /// Largest storage binding to use, bytes (`None`: the adapter's). A
+    /// block table larger than this is split over up to `BLOCK_SHARDS`
+    /// bindings; tests set it small to force the split.
+    #[serde(default)]
+    pub binding_limit_bytes: Option<u64>,
 }
 
 impl Default for MapConfig {
@@ -52,6 +57,7 @@ impl Default for MapConfig {
             max_gpu_bytes: 2 << 30,
             max_probes: 256,
             discretize: true,
+            binding_limit_bytes: None,
         }
     }
 }
@@ -116,6 +122,14 @@ impl MapConfig {
         }
         if self.max_probes < 8 {
             return Err(Error::invalid("map.max_probes", "expected at least 8"));
+        }
+        if let Some(b) = self.binding_limit_bytes
+            && b < 1 << 16
+        {
+            return Err(Error::invalid(
+                "map.binding_limit_bytes",
+                format!("{b}; expected at least 65536 bytes"),
+            ));
         }
         Ok(())
     }

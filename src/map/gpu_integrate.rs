@@ -107,12 +107,15 @@ impl GpuVoxelMap {
             bufs.ends,
             bufs.origins,
             &t.keys,
-            &t.data,
+            &t.data[0],
             &t.stamps,
             &t.touched,
             &t.counters,
             &self.unique_ends,
             &self.window_slots,
+            &t.data[1],
+            &t.data[2],
+            &t.data[3],
         ];
         kernel.record(ctx, &mut enc, &buffers, groups);
         ctx.queue.submit([enc.finish()]);
@@ -150,7 +153,7 @@ impl GpuVoxelMap {
             bufs.depth.map_or(bufs.ends, |b| &b.ends),
             bufs.origins,
             &t.keys,
-            &t.data,
+            &t.data[0],
             &t.stamps,
             &t.touched,
             &t.counters,

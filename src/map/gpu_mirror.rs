@@ -68,12 +68,7 @@ impl GpuVoxelMap {
             &self.blocks.keys,
             self.blocks.capacity as usize * 2,
         )?;
-        let data: Vec<u32> = kernel::submit_and_read(
-            ctx,
-            kernel::encoder(ctx, "read voxels"),
-            &self.blocks.data,
-            self.blocks.capacity as usize * VOXELS_PER_BLOCK,
-        )?;
+        let data = self.blocks.read_data(ctx)?;
         for s in 0..self.blocks.capacity as usize {
             if keys[2 * s] == u32::MAX {
                 continue;
@@ -90,21 +85,13 @@ impl GpuVoxelMap {
             &self.points.keys,
             self.points.capacity as usize * 2,
         )?;
-        let data: Vec<u32> = kernel::submit_and_read(
-            ctx,
-            kernel::encoder(ctx, "read points"),
-            &self.points.data,
-            self.points.capacity as usize * pw,
-        )?;
+        let data = self.points.read_data(ctx)?;
         for s in 0..self.points.capacity as usize {
             if keys[2 * s] == u32::MAX {
                 continue;
             }
             let entry = point_entry(&data[s * pw..(s + 1) * pw]);
-            // Free-ray end voxels (discretize mode) hold no returns.
-            if entry.count > 0 {
-                out.set_point(unpack_key([keys[2 * s], keys[2 * s + 1]]), entry);
-            }
+            out.set_point(unpack_key([keys[2 * s], keys[2 * s + 1]]), entry);
         }
         out.frames = self.stats.frames;
         Ok(out)

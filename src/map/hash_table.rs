@@ -5,6 +5,9 @@
 //! mirror sync), and counters
 //! `[used slots, touched slots, overflows, rays out of range, distinct ray ends, ...]`.
 //! Capacities are powers of two; growth doubles them via `map_rehash.wgsl`.
+//! The data words may be split over several buffers ("shards", bound as
+//! separate bindings; `shaders/shared/block_shards.wgsl`) when a table
+//! outgrows the adapter's largest storage binding.
 
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
@@ -79,13 +82,84 @@ pub fn probe_stats(keys: &[u32]) -> ProbeStats {
     stats
 }
 
+/// How large a table's data buffers may be.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TableLimits {
+    /// Largest buffer the kernels may bind, bytes.
+    pub max_binding: u64,
+    /// Buffers the data may be split over (the kernels' shard bindings).
+    pub max_shards: u32,
+}
+
+/// Slots per shard for a table of `capacity` slots of `words_per_slot`
+/// words: the whole table when it fits one binding, else the largest power
+/// of two of slots that does; an error when more than `max_shards` are needed.
+pub fn shard_slots(
+    label: &str,
+    capacity: u32,
+    words_per_slot: u32,
+    limits: TableLimits,
+) -> Result<u32> {
+    let slot_bytes = words_per_slot as u64 * 4;
+    let data_bytes = capacity as u64 * slot_bytes;
+    if data_bytes <= limits.max_binding {
+        return Ok(capacity);
+    }
+    let per_binding = limits.max_binding / slot_bytes;
+    let per_shard = if per_binding == 0 {
+        0
+    } else {
+        1u32 << per_binding.ilog2().min(31)
+    };
+    if per_shard == 0 || capacity / per_shard > limits.max_shards {
+        return Err(Error::gpu(
+            format!("growing the map's {label} table"),
+            format!(
+                "{capacity} slots need {data_bytes} bytes; this adapter binds at most {} bytes per buffer \
+                 and the table splits over at most {} buffers (use a coarser voxel size or a smaller scene)",
+                limits.max_binding, limits.max_shards
+            ),
+        ));
+    }
+    Ok(per_shard)
+}
+
+/// Slot-indexed data spread over buffers of `slots_per_shard` slots each,
+/// starting `base` bytes into each: a table's data, or a staging buffer.
+#[derive(Clone, Copy)]
+struct SlotSpace<'b> {
+    buffers: &'b [wgpu::Buffer],
+    slots_per_shard: u64,
+    base: u64,
+}
+
+impl SlotSpace<'_> {
+    fn shard(&self, slot: u64) -> u64 {
+        slot / self.slots_per_shard
+    }
+
+    /// The buffer and byte offset of `slot`.
+    fn locate(&self, slot: u64, slot_bytes: u64) -> (&wgpu::Buffer, u64) {
+        let shard = self.shard(slot);
+        (
+            &self.buffers[shard as usize],
+            self.base + (slot - shard * self.slots_per_shard) * slot_bytes,
+        )
+    }
+}
+
 /// One hash table on the GPU.
 pub struct GpuTable {
     pub label: &'static str,
     pub capacity: u32,
     pub words_per_slot: u32,
     pub keys: wgpu::Buffer,
-    pub data: wgpu::Buffer,
+    /// The data words: `limits.max_shards` buffers of `slots_per_shard`
+    /// slots each; those past `capacity / slots_per_shard` are 16-byte
+    /// placeholders that fill the kernels' unused shard bindings.
+    pub data: Vec<wgpu::Buffer>,
+    pub slots_per_shard: u32,
+    pub limits: TableLimits,
     pub stamps: wgpu::Buffer,
     pub touched: wgpu::Buffer,
     pub counters: wgpu::Buffer,
@@ -109,22 +183,18 @@ impl GpuTable {
         label: &'static str,
         capacity: u32,
         words_per_slot: u32,
+        limits: TableLimits,
     ) -> Result<Self> {
         assert!(
             capacity.is_power_of_two() && words_per_slot.is_power_of_two(),
             "table capacity and words per slot must be powers of two (map_rehash.wgsl, map_gather.wgsl)"
         );
-        let data_bytes = capacity as u64 * words_per_slot as u64 * 4;
-        if data_bytes > ctx.max_storage_binding() {
-            return Err(Error::gpu(
-                format!("growing the map's {label} table"),
-                format!(
-                    "{capacity} slots need a {data_bytes}-byte buffer; this adapter binds at most {} bytes \
-                     (the map would exceed GPU memory limits: use a coarser voxel size)",
-                    ctx.max_storage_binding()
-                ),
-            ));
-        }
+        let slots_per_shard = shard_slots(label, capacity, words_per_slot, limits)?;
+        let shard_bytes = slots_per_shard as u64 * words_per_slot as u64 * 4;
+        let used = capacity / slots_per_shard;
+        let data = (0..limits.max_shards.max(1))
+            .map(|k| kernel::storage_zeroed(ctx, label, if k < used { shard_bytes } else { 16 }))
+            .collect::<Result<Vec<_>>>()?;
         let keys = kernel::storage_zeroed(ctx, label, capacity as u64 * 8)?;
         ctx.queue.write_buffer(
             &keys,
@@ -136,7 +206,9 @@ impl GpuTable {
             capacity,
             words_per_slot,
             keys,
-            data: kernel::storage_zeroed(ctx, label, data_bytes)?,
+            data,
+            slots_per_shard,
+            limits,
             stamps: kernel::storage_zeroed(ctx, label, capacity as u64 * 4)?,
             touched: kernel::storage_zeroed(ctx, label, capacity as u64 * 4)?,
             counters: kernel::storage_zeroed(ctx, label, COUNTERS as u64 * 4)?,
@@ -187,7 +259,13 @@ impl GpuTable {
         new_capacity: u32,
         max_probes: u32,
     ) -> Result<(Self, Option<Vec<u32>>)> {
-        let new = GpuTable::new(ctx, self.label, new_capacity, self.words_per_slot)?;
+        let new = GpuTable::new(
+            ctx,
+            self.label,
+            new_capacity,
+            self.words_per_slot,
+            self.limits,
+        )?;
         // Big slots (voxel blocks) move buffer to buffer, small ones in the kernel.
         let host_copies = self.words_per_slot >= HOST_COPY_WORDS;
         let params = kernel::uniform_from(
@@ -209,9 +287,10 @@ impl GpuTable {
             &[
                 &params,
                 &self.keys,
-                &self.data,
+                // Only tables of one shard copy their data in the kernel (points).
+                &self.data[0],
                 &new.keys,
-                &new.data,
+                &new.data[0],
                 &new.counters,
                 // scratch until the next frame: new slot per old slot
                 &new.touched,
@@ -219,6 +298,12 @@ impl GpuTable {
             grid_2d(self.capacity.div_ceil(64)),
         );
         let mut moved_slots = None;
+        assert!(
+            host_copies
+                || self.slots_per_shard == self.capacity && new.slots_per_shard == new_capacity,
+            "tables of small slots ({}) are never split",
+            self.label
+        );
         if host_copies {
             let moved: Vec<u32> =
                 kernel::submit_and_read(ctx, enc, &new.touched, self.capacity as usize)?;
@@ -229,7 +314,7 @@ impl GpuTable {
                 .filter(|(_, to)| **to != u32::MAX)
                 .map(|(old, to)| (old as u64, *to as u64));
             let bytes = self.words_per_slot as u64 * 4;
-            copy_slot_runs(&mut enc, (&self.data, 0), (&new.data, 0), bytes, pairs);
+            copy_slot_runs(&mut enc, self.space(), new.space(), bytes, pairs);
             ctx.queue.submit([enc.finish()]);
             moved_slots = Some(moved);
         } else {
@@ -267,18 +352,42 @@ impl GpuTable {
         let mut enc = kernel::encoder(ctx, "read slots");
         enc.copy_buffer_to_buffer(&self.keys, 0, &staging, 0, key_bytes);
         let pairs = slots.iter().enumerate().map(|(i, s)| (*s as u64, i as u64));
-        copy_slot_runs(
-            &mut enc,
-            (&self.data, 0),
-            (&staging, key_bytes),
-            slot_bytes,
-            pairs,
-        );
+        let to = SlotSpace {
+            buffers: std::slice::from_ref(&staging),
+            slots_per_shard: u64::MAX,
+            base: key_bytes,
+        };
+        copy_slot_runs(&mut enc, self.space(), to, slot_bytes, pairs);
         let key_words = (key_bytes / 4) as usize;
         self.slot_copies
             .submit_and_map_with(ctx, enc, (total / 4) as usize, |w: &[u32]| {
                 f(&w[..key_words], &w[key_words..])
             })
+    }
+
+    /// Where the data of each slot lies.
+    fn space(&self) -> SlotSpace<'_> {
+        SlotSpace {
+            buffers: &self.data,
+            slots_per_shard: self.slots_per_shard as u64,
+            base: 0,
+        }
+    }
+
+    /// Reads the data words of every slot, in slot order (waits for the GPU).
+    pub fn read_data(&self, ctx: &GpuContext) -> Result<Vec<u32>> {
+        let shard_words = self.slots_per_shard as usize * self.words_per_slot as usize;
+        let mut out = Vec::with_capacity(self.capacity as usize * self.words_per_slot as usize);
+        for shard in &self.data[..(self.capacity / self.slots_per_shard) as usize] {
+            let words: Vec<u32> = kernel::submit_and_read(
+                ctx,
+                kernel::encoder(ctx, "read data"),
+                shard,
+                shard_words,
+            )?;
+            out.extend_from_slice(&words);
+        }
+        Ok(out)
     }
 
     /// Calls `f` on the slots touched this frame as `[key0, key1, data...]`
@@ -306,11 +415,15 @@ impl GpuTable {
                 _pad: [0; 2],
             },
         );
+        assert_eq!(
+            self.slots_per_shard, self.capacity,
+            "gathered tables are never split"
+        );
         let mut enc = kernel::encoder(ctx, "gather");
         gather.record(
             ctx,
             &mut enc,
-            &[&params, &self.keys, &self.data, &self.touched, out],
+            &[&params, &self.keys, &self.data[0], &self.touched, out],
             grid_2d(count.div_ceil(64)),
         );
         self.gathered
@@ -318,29 +431,32 @@ impl GpuTable {
     }
 }
 
-/// Records copies of slots `src` → `dst` (slot indices, `slot_bytes` each,
-/// buffers given with a byte offset), one copy command per run in which both
-/// indices advance by one.
+/// Records copies of slots `src` → `dst` (slot indices, `slot_bytes` each),
+/// one copy command per run in which both indices advance by one within
+/// one shard on each side.
 fn copy_slot_runs(
     enc: &mut wgpu::CommandEncoder,
-    (src, src_base): (&wgpu::Buffer, u64),
-    (dst, dst_base): (&wgpu::Buffer, u64),
+    src: SlotSpace,
+    dst: SlotSpace,
     slot_bytes: u64,
     pairs: impl Iterator<Item = (u64, u64)>,
 ) {
     let mut run: Option<(u64, u64, u64)> = None;
-    let mut flush = |run: (u64, u64, u64)| {
-        enc.copy_buffer_to_buffer(
-            src,
-            src_base + run.0 * slot_bytes,
-            dst,
-            dst_base + run.1 * slot_bytes,
-            run.2 * slot_bytes,
-        );
+    let mut flush = |(s, d, n): (u64, u64, u64)| {
+        let (from, from_offset) = src.locate(s, slot_bytes);
+        let (to, to_offset) = dst.locate(d, slot_bytes);
+        enc.copy_buffer_to_buffer(from, from_offset, to, to_offset, n * slot_bytes);
     };
     for (s, d) in pairs {
         run = match run {
-            Some((s0, d0, n)) if s == s0 + n && d == d0 + n => Some((s0, d0, n + 1)),
+            Some((s0, d0, n))
+                if s == s0 + n
+                    && d == d0 + n
+                    && src.shard(s) == src.shard(s0)
+                    && dst.shard(d) == dst.shard(d0) =>
+            {
+                Some((s0, d0, n + 1))
+            }
             Some(r) => {
                 flush(r);
                 Some((s, d, 1))

@@ -164,7 +164,17 @@ impl InfoGain {
         self.kernel.record(
             ctx,
             &mut enc,
-            &[&map_params, &params, &pose_buf, keys, voxels, &out],
+            &[
+                &map_params,
+                &params,
+                &pose_buf,
+                keys,
+                &voxels[0],
+                &out,
+                &voxels[1],
+                &voxels[2],
+                &voxels[3],
+            ],
             [
                 kernel::groups(grid.width, 8),
                 kernel::groups(grid.height, 8),

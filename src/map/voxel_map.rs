@@ -20,7 +20,7 @@ use glam::{IVec3, Vec3, Vec4};
 
 use super::config::MapConfig;
 use super::gpu_integrate::{FrameBuffers, FrameRays, TableKind};
-use super::hash_table::{GpuTable, ProbeStats, probe_stats};
+use super::hash_table::{GpuTable, ProbeStats, TableLimits, probe_stats};
 use super::voxel::VOXELS_PER_BLOCK;
 use super::voxel_map_cpu::CpuVoxelMap;
 use crate::error::{Error, Result};
@@ -50,6 +50,9 @@ pub struct MapStats {
     pub reruns: u32,
     /// Distinct (end voxel, kind) rays cast in the last frame (discretize mode).
     pub last_unique_ends: u32,
+    /// Storage bindings the block table's voxels are split over.
+    #[serde(default)]
+    pub block_shards: u32,
 }
 
 /// Why a table grew.
@@ -136,17 +139,29 @@ pub struct GpuVoxelMap {
 
 /// The block and point tables at their initial capacities.
 fn empty_tables(ctx: &GpuContext, config: &MapConfig) -> Result<(GpuTable, GpuTable)> {
+    let max_binding = ctx
+        .max_storage_binding()
+        .min(config.binding_limit_bytes.unwrap_or(u64::MAX));
     let blocks = GpuTable::new(
         ctx,
         "blocks",
         config.initial_blocks.next_power_of_two(),
         VOXELS_PER_BLOCK as u32,
+        TableLimits {
+            max_binding,
+            max_shards: crate::gpu::constants::BLOCK_SHARDS,
+        },
     )?;
+    // P̃ entries are small (32 bytes): one binding holds millions.
     let points = GpuTable::new(
         ctx,
         "points",
         config.initial_points.next_power_of_two(),
         POINT_WORDS,
+        TableLimits {
+            max_binding,
+            max_shards: 1,
+        },
     )?;
     Ok((blocks, points))
 }
@@ -224,11 +239,18 @@ impl GpuVoxelMap {
         self.reset(ctx)
     }
 
+    /// Buffers the block table's voxel words are split over now (1 unless
+    /// the table exceeds the storage binding limit).
+    pub fn block_shards(&self) -> u32 {
+        self.blocks.capacity / self.blocks.slots_per_shard
+    }
+
     /// Current counters (slots, use, bytes).
     pub fn stats(&self) -> MapStats {
         MapStats {
             block_slots: self.blocks.capacity,
             point_slots: self.points.capacity,
+            block_shards: self.block_shards(),
             gpu_bytes: GpuTable::bytes_for(self.blocks.capacity, self.blocks.words_per_slot)
                 + GpuTable::bytes_for(self.points.capacity, self.points.words_per_slot)
                 + WINDOW_BYTES,
@@ -434,8 +456,9 @@ impl GpuVoxelMap {
         Ok(())
     }
 
-    /// The GPU buffers info-gain and query kernels read: (params, block keys, voxels).
-    pub(crate) fn block_buffers(&self) -> (&wgpu::Buffer, &wgpu::Buffer, &wgpu::Buffer) {
+    /// The GPU buffers info-gain and query kernels read: (params, block
+    /// keys, voxel shards; see shared/block_shards.wgsl).
+    pub(crate) fn block_buffers(&self) -> (&wgpu::Buffer, &wgpu::Buffer, &[wgpu::Buffer]) {
         (&self.params, &self.blocks.keys, &self.blocks.data)
     }
 
