@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # A long episode on a map larger than one GPU binding (issue 11): proc:house,
 # a 20 x 20 m house without a ceiling centred on the origin, explored for
-# STEPS frames by each policy in POLICIES; prints the peak table sizes, the
+# STEPS frames by each policy in POLICIES, then mapped from a grid of poses
+# that sees all of it; prints the peak table sizes, the
 # growths and the time. Each episode's outputs (metrics.json with `map`,
 # map_growth.csv, topdown.png, ...) stay in OUT/<policy>.
 #   SCAGE=target/release/scage STEPS=400 POLICIES="frontier scage" bash scripts/large_map.sh
@@ -36,3 +37,19 @@ print(f"{m['policy']}: {m['steps']} steps ({m['stop_reason']}), coverage {100 * 
       f"{causes['Overflow']} on overflow, longest probe at a growth {longest}")
 PY
 done
+
+# The whole house seen: 784 frames from a 14 x 14 grid of positions 1.5 m
+# apart at 1.2 m, four yaws each, pitched alternately up 20° and down 10°
+# (`scage map`). Its block table outgrows one 128 MiB binding on llvmpipe.
+read -r -a POSES <<<"$(python3 -c "
+print(' '.join(f'--pose={-9.75 + 1.5 * i:.2f},{-9.75 + 1.5 * j:.2f},1.2,{yaw},{20 if (i + j) % 2 else -10}'
+               for i in range(14) for j in range(14) for yaw in (0, 90, 180, 270)))")"
+"$SCAGE" map --scene proc:house "${POSES[@]}" --out "$OUT/whole_house" 2>"$OUT.whole_house.log"
+python3 - "$OUT/whole_house" <<'PY'
+import json, sys
+m = json.load(open(f"{sys.argv[1]}/metrics.json"))
+s = m["map"]
+print(f"whole house: {m['frames']} frames, coverage {100 * m['coverage']:.1f} % | block slots {s['block_slots']} "
+      f"({s['blocks_used']} used, {s['block_shards']} binding(s)), point slots {s['point_slots']} "
+      f"({s['points_used']} used = P̃), {s['gpu_bytes'] / 2**20:.0f} MiB")
+PY
