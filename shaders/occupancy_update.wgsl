@@ -16,7 +16,7 @@
 // COUNTER_TOUCHED: touched slots
 @group(0) @binding(7) var<storage, read_write> counters: array<u32>;
 // Shards 1-3 of the voxel words when the table is split (the layout of
-// shared/block_shards.wgsl, as plain words).
+// shared/block_shards.wgsl, as plain words: nothing else writes them here).
 @group(0) @binding(10) var<storage, read_write> voxels1: array<u32>;
 @group(0) @binding(11) var<storage, read_write> voxels2: array<u32>;
 @group(0) @binding(12) var<storage, read_write> voxels3: array<u32>;
@@ -54,9 +54,9 @@ fn apply_frame(
         return;
     }
     let slot = touched[t];
-    let shift = countTrailingZeros(arrayLength(&voxels) / VOXELS_PER_BLOCK);
+    let shift = shard_shift();
     let shard = slot >> shift;
-    let base = (slot & ((1u << shift) - 1u)) * VOXELS_PER_BLOCK;
+    let base = shard_index(slot, 0u, shift);
     for (var k = lane; k < VOXELS_PER_BLOCK; k += 64u) {
         let word = shard_get(shard, base + k);
         if (word & (VOXEL_FRAME_MISS | VOXEL_FRAME_HIT)) == 0u {

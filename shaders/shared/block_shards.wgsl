@@ -5,8 +5,8 @@
 // (shard 0 is always a full shard; unused shards are 16-byte placeholders
 // that no slot maps to). A table of one shard takes the first branch only.
 // The CPU side of the layout is GpuTable (src/map/hash_table.rs).
-// Needs: the kernel's bindings `voxels`, `voxels1`, `voxels2`, `voxels3`
-// (array<atomic<u32>>).
+// Needs: the kernel's binding `voxels` (shard 0, atomic or plain words);
+// block_voxels.wgsl reads and writes through this layout.
 
 // log2 of the slots per shard.
 fn shard_shift() -> u32 {
@@ -16,44 +16,4 @@ fn shard_shift() -> u32 {
 // Index of voxel word i of block slot `slot` inside its shard.
 fn shard_index(slot: u32, i: u32, shift: u32) -> u32 {
     return (slot & ((1u << shift) - 1u)) * VOXELS_PER_BLOCK + i;
-}
-
-// Voxel word i of block slot `slot`.
-fn voxel_load(slot: u32, i: u32) -> u32 {
-    let shift = shard_shift();
-    let index = shard_index(slot, i, shift);
-    switch slot >> shift {
-        case 0u: { return atomicLoad(&voxels[index]); }
-        case 1u: { return atomicLoad(&voxels1[index]); }
-        case 2u: { return atomicLoad(&voxels2[index]); }
-        default: { return atomicLoad(&voxels3[index]); }
-    }
-}
-
-// Sets `bit` in voxel word i of block slot `slot` (loads first: most bits are set already).
-fn voxel_set_bit(slot: u32, i: u32, bit: u32) {
-    let shift = shard_shift();
-    let index = shard_index(slot, i, shift);
-    switch slot >> shift {
-        case 0u: {
-            if (atomicLoad(&voxels[index]) & bit) == 0u {
-                atomicOr(&voxels[index], bit);
-            }
-        }
-        case 1u: {
-            if (atomicLoad(&voxels1[index]) & bit) == 0u {
-                atomicOr(&voxels1[index], bit);
-            }
-        }
-        case 2u: {
-            if (atomicLoad(&voxels2[index]) & bit) == 0u {
-                atomicOr(&voxels2[index], bit);
-            }
-        }
-        default: {
-            if (atomicLoad(&voxels3[index]) & bit) == 0u {
-                atomicOr(&voxels3[index], bit);
-            }
-        }
-    }
 }

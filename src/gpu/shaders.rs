@@ -33,14 +33,16 @@ pub static HASH: SharedSnippet = snippet!("hash.wgsl");
 pub static RAY_END: SharedSnippet = snippet!("ray_end.wgsl");
 pub static POINT_INSERT: SharedSnippet = snippet!("point_insert.wgsl");
 pub static BLOCK_SHARDS: SharedSnippet = snippet!("block_shards.wgsl");
+pub static BLOCK_VOXELS: SharedSnippet = snippet!("block_voxels.wgsl");
 
 pub static DEPTH_RENDER: KernelSource = kernel!("depth_render.wgsl", [&TYPES, &CAMERA, &BVH]);
 pub static BACK_PROJECT: KernelSource = kernel!("back_project.wgsl", [&TYPES, &CAMERA, &RAY_END]);
 pub static OCCUPANCY_RAYCAST: KernelSource = kernel!(
     "occupancy_raycast.wgsl",
-    [&TYPES, &VOXEL, &DDA, &HASH, &BLOCK_SHARDS]
+    [&TYPES, &VOXEL, &DDA, &HASH, &BLOCK_SHARDS, &BLOCK_VOXELS]
 );
-pub static OCCUPANCY_UPDATE: KernelSource = kernel!("occupancy_update.wgsl", [&TYPES, &VOXEL]);
+pub static OCCUPANCY_UPDATE: KernelSource =
+    kernel!("occupancy_update.wgsl", [&TYPES, &VOXEL, &BLOCK_SHARDS]);
 pub static VOXEL_HASH: KernelSource =
     kernel!("voxel_hash.wgsl", [&TYPES, &VOXEL, &HASH, &POINT_INSERT]);
 pub static MAP_FROM_DEPTH: KernelSource = kernel!(
@@ -51,7 +53,7 @@ pub static MAP_REHASH: KernelSource = kernel!("map_rehash.wgsl", [&TYPES, &VOXEL
 pub static MAP_GATHER: KernelSource = kernel!("map_gather.wgsl", []);
 pub static INFO_GAIN: KernelSource = kernel!(
     "info_gain.wgsl",
-    [&TYPES, &VOXEL, &DDA, &HASH, &BLOCK_SHARDS]
+    [&TYPES, &VOXEL, &DDA, &HASH, &BLOCK_SHARDS, &BLOCK_VOXELS]
 );
 
 /// All shared snippets, for the coverage check in tests.
@@ -65,6 +67,7 @@ pub static ALL_SHARED: &[&SharedSnippet] = &[
     &RAY_END,
     &POINT_INSERT,
     &BLOCK_SHARDS,
+    &BLOCK_VOXELS,
 ];
 
 /// All kernels, in data-flow order.

@@ -10,7 +10,6 @@ use super::voxel_map::{GpuVoxelMap, POINT_WORDS};
 use super::voxel_map_cpu::{CpuVoxelMap, PointEntry};
 use crate::error::Result;
 use crate::gpu::GpuContext;
-use crate::gpu::kernel;
 
 impl GpuVoxelMap {
     /// Brings [`GpuVoxelMap::mirror`] up to date: copies the blocks and
@@ -62,12 +61,7 @@ impl GpuVoxelMap {
     /// Reads every block slot back and rebuilds a map from it (slow; for tests and checks).
     pub fn read_all(&self, ctx: &GpuContext) -> Result<CpuVoxelMap> {
         let mut out = CpuVoxelMap::new(self.config)?;
-        let keys: Vec<u32> = kernel::submit_and_read(
-            ctx,
-            kernel::encoder(ctx, "read keys"),
-            &self.blocks.keys,
-            self.blocks.capacity as usize * 2,
-        )?;
+        let keys = self.blocks.read_keys(ctx)?;
         let data = self.blocks.read_data(ctx)?;
         for s in 0..self.blocks.capacity as usize {
             if keys[2 * s] == u32::MAX {
@@ -79,12 +73,7 @@ impl GpuVoxelMap {
             );
         }
         let pw = POINT_WORDS as usize;
-        let keys: Vec<u32> = kernel::submit_and_read(
-            ctx,
-            kernel::encoder(ctx, "read keys"),
-            &self.points.keys,
-            self.points.capacity as usize * 2,
-        )?;
+        let keys = self.points.read_keys(ctx)?;
         let data = self.points.read_data(ctx)?;
         for s in 0..self.points.capacity as usize {
             if keys[2 * s] == u32::MAX {
