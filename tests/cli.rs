@@ -146,6 +146,15 @@ fn bad_input_is_a_one_line_error() {
             "--explore-box",
             "0,0,0,-1,1,1",
         ],
+        vec!["explore", "--scene", "proc:tiny", "--start-pose", "1,2"],
+        vec![
+            "explore",
+            "--scene",
+            "proc:tiny",
+            "--start-pose",
+            "-50,0,1.2,0",
+        ],
+        vec!["scene", "starts", "--scene", "proc:tiny", "-n", "0"],
         vec![
             "--adapter",
             "no-such-gpu-xyz",
@@ -216,4 +225,84 @@ fn a_bench_with_a_failed_episode_reports_it_and_exits_non_zero() {
         out.join("episodes/gone_obj__frontier__s0__r0.failed.json")
             .exists()
     );
+}
+
+#[test]
+fn scene_starts_on_a_mesh_writes_a_suite_and_explore_takes_a_start_pose() {
+    let dir = common::tempdir();
+    let ply = dir.path().join("tiny.ply");
+    let p = ply.to_str().unwrap();
+    assert!(
+        scage(&["scene", "export", "--scene", "proc:tiny", "--out", p])
+            .status
+            .success()
+    );
+    let suite = dir.path().join("suite.json");
+    let o = scage(&[
+        "scene",
+        "starts",
+        "--scene",
+        p,
+        "-n",
+        "2",
+        "--seed",
+        "3",
+        "--out",
+        suite.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let starts: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let starts = starts.as_array().unwrap();
+    assert_eq!(starts.len(), 2);
+    let loaded = scage::bench::Suite::load(suite.to_str().unwrap()).unwrap();
+    let scene = loaded.scene(&loaded.scenes[0]).unwrap();
+    assert_eq!(scene.start_poses.len(), 2);
+    for (pose, printed) in scene.start_poses.iter().zip(starts) {
+        let xyz = printed["position_m"].as_array().unwrap();
+        assert!((pose.position.x as f64 - xyz[0].as_f64().unwrap()).abs() < 1e-5);
+    }
+    // One of them, given directly.
+    let arg = starts[1]["start_pose_arg"].as_str().unwrap();
+    let out = dir.path().join("ep");
+    let o = scage(&[
+        "explore",
+        "--scene",
+        p,
+        "--policy",
+        "frontier",
+        "--start-pose",
+        arg,
+        "--steps",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("steps.csv")).unwrap();
+    let first: Vec<f32> = csv
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .skip(3)
+        .take(3)
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let want = &scene.start_poses[1].position;
+    assert!(
+        (first[0] - want.x).abs() < 2e-3 && (first[1] - want.y).abs() < 2e-3,
+        "{first:?} vs {want}"
+    );
+    assert!(out.join("coverage.png").exists());
+    // One GIF frame per step over 3 steps, each the size of the top-down view.
+    use image::AnimationDecoder;
+    let gif = std::io::BufReader::new(std::fs::File::open(out.join("episode.gif")).unwrap());
+    let frames = image::codecs::gif::GifDecoder::new(gif)
+        .unwrap()
+        .into_frames()
+        .collect_frames()
+        .unwrap();
+    assert_eq!(frames.len(), 3);
+    assert!(frames[0].buffer().width() > 100);
+    assert!(!out.join("episode.gif.tmp").exists());
 }

@@ -264,11 +264,14 @@ fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
 
     let whole = common::tempdir();
     assert_eq!(counts(bench_in(&episodes, whole.path(), (0, 1))), (4, 0));
-    let expected = std::fs::read_to_string({
-        bench::write_report(whole.path()).unwrap();
-        whole.path().join("report.md")
-    })
-    .unwrap();
+    // Compute seconds are wall-clock; everything before them must match exactly.
+    let results = |dir: &std::path::Path| {
+        bench::write_report(dir).unwrap();
+        let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+        assert!(md.contains(bench::COMPUTE_HEADING), "{md}");
+        bench::results_part(&md).to_string()
+    };
+    let expected = results(whole.path());
     assert!(
         expected.contains("frontier") && expected.contains("nbvp"),
         "{expected}"
@@ -283,11 +286,7 @@ fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
     )
     .unwrap();
     assert_eq!(counts(bench_in(&episodes, resumed.path(), (0, 1))), (3, 1));
-    bench::write_report(resumed.path()).unwrap();
-    assert_eq!(
-        std::fs::read_to_string(resumed.path().join("report.md")).unwrap(),
-        expected
-    );
+    assert_eq!(results(resumed.path()), expected);
     assert_eq!(bench::read_episodes(resumed.path()).unwrap().len(), 4);
 
     // Two shards, merged.
@@ -302,11 +301,7 @@ fn an_interrupted_bench_resumes_to_the_same_table_and_shards_merge_to_it() {
         .unwrap(),
         4
     );
-    bench::write_report(merged.path()).unwrap();
-    assert_eq!(
-        std::fs::read_to_string(merged.path().join("report.md")).unwrap(),
-        expected
-    );
+    assert_eq!(results(merged.path()), expected);
 }
 
 #[test]

@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 use glam::{Vec2, Vec3};
 use scage::scene::Scene;
 use scage::scene::procedural::{ApartmentSpec, generate};
-use scage::scene::suite::{PROC_10, TRAINING_SEED_BASE, all_named};
+use scage::scene::suite::{PROC_10, PROC_DEV, TRAINING_SEED_BASE, all_named};
 
 #[test]
 fn same_seed_same_mesh_different_seed_different_mesh() {
@@ -19,7 +19,7 @@ fn same_seed_same_mesh_different_seed_different_mesh() {
 }
 
 #[test]
-fn proc_10_has_ten_distinct_scenes_with_three_free_start_poses() {
+fn proc_10_and_proc_dev_have_ten_distinct_scenes_with_three_free_start_poses() {
     assert_eq!(PROC_10.len(), 10);
     let mut seeds: Vec<u64> = all_named().iter().map(|s| s.spec.seed).collect();
     seeds.sort();
@@ -29,7 +29,20 @@ fn proc_10_has_ten_distinct_scenes_with_three_free_start_poses() {
         seeds.iter().all(|&s| s < TRAINING_SEED_BASE),
         "a named seed collides with training seeds"
     );
-    for named in PROC_10 {
+    let mut names: Vec<&str> = all_named().iter().map(|s| s.name).collect();
+    names.sort();
+    names.dedup();
+    assert_eq!(names.len(), all_named().len(), "named scenes share a name");
+    // proc-dev: the test suite's sizes and budgets from other seeds.
+    assert_eq!(PROC_DEV.len(), PROC_10.len());
+    for (d, t) in PROC_DEV.iter().zip(&PROC_10) {
+        assert_ne!(d.spec.seed, t.spec.seed);
+        assert_eq!(
+            (d.spec.size_m, d.spec.rooms, d.step_budget),
+            (t.spec.size_m, t.spec.rooms, t.step_budget)
+        );
+    }
+    for named in PROC_10.into_iter().chain(PROC_DEV) {
         let scene = Scene::load(&format!("proc:{}", named.name), &Default::default()).unwrap();
         let apt = scene.procedural.as_ref().unwrap();
         assert_eq!(scene.start_poses.len(), 3, "{}", named.name);
@@ -170,4 +183,97 @@ fn the_house_is_open_to_the_sky_centred_on_the_origin_and_otherwise_the_same_apa
     }
     assert!(open.solids.len() < closed.solids.len());
     assert!(closed.mesh.bounds().max.z > spec.ceiling_m);
+}
+
+/// `proc:tiny` as if it were a mesh file: no start poses, no generator
+/// knowledge, the mesh's bounds as explorable bounds.
+fn tiny_as_mesh() -> (Scene, scage::scene::procedural::Apartment) {
+    let mut scene = Scene::load("proc:tiny", &Default::default()).unwrap();
+    let apt = scene.procedural.take().unwrap();
+    scene.start_poses.clear();
+    scene.explore_bounds = scene.stats.bounds;
+    (scene, apt)
+}
+
+#[test]
+fn starts_sampled_from_a_mesh_are_free_inside_and_spread() {
+    use scage::scene::starts::{StartConfig, sample_starts};
+    let (scene, apt) = tiny_as_mesh();
+    let bvh = scage::scene::bvh::FlatBvh::build(&scene.mesh).unwrap();
+    let cfg = StartConfig::default();
+    let starts = sample_starts(&scene, &bvh, 3, 5, &cfg).unwrap();
+    assert_eq!(starts.len(), 3);
+    let robot = scage::episode::RobotConfig::default();
+    for p in &starts {
+        // The generator's exact clearance (the sampler only saw rays).
+        assert!(apt.interior.contains(p.position), "{p:?} outside");
+        assert!(
+            apt.clearance(p.position) >= cfg.clearance_m - 0.05,
+            "{p:?}: {}",
+            apt.clearance(p.position)
+        );
+        assert!((p.position.z - (scene.explore_bounds.min.z + 1.2)).abs() < 1e-4);
+        scage::episode::check_start(&scene, &bvh, p, &robot).unwrap();
+    }
+    for (i, a) in starts.iter().enumerate() {
+        for b in &starts[i + 1..] {
+            assert!(
+                a.position.distance(b.position) > 1.0,
+                "starts not spread: {a:?} {b:?}"
+            );
+        }
+    }
+    assert_eq!(
+        starts,
+        sample_starts(&scene, &bvh, 3, 5, &cfg).unwrap(),
+        "same seed"
+    );
+    assert_ne!(
+        starts,
+        sample_starts(&scene, &bvh, 3, 6, &cfg).unwrap(),
+        "other seed"
+    );
+}
+
+#[test]
+fn impossible_starts_are_a_clear_error() {
+    use scage::scene::mesh::TriangleMesh;
+    use scage::scene::starts::{StartConfig, sample_starts};
+    let (tiny, _) = tiny_as_mesh();
+    // A bare floor: free everywhere, but nothing encloses it.
+    let floor = TriangleMesh {
+        positions: vec![
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(6.0, 0.0, 0.0),
+            Vec3::new(6.0, 6.0, 0.0),
+            Vec3::new(0.0, 6.0, 0.0),
+            Vec3::new(0.0, 0.0, 3.0),
+        ],
+        triangles: vec![[0, 1, 2], [0, 2, 3]],
+    };
+    let mut scene = tiny.clone();
+    scene.mesh = floor;
+    scene.explore_bounds = scage::geom::Aabb::new(Vec3::ZERO, Vec3::new(6.0, 6.0, 3.0));
+    let bvh = scage::scene::bvh::FlatBvh::build(&scene.mesh).unwrap();
+    let cfg = StartConfig {
+        candidates: 50,
+        ..Default::default()
+    };
+    let e = sample_starts(&scene, &bvh, 3, 0, &cfg)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("found 0 valid start pose(s) of 3") && e.contains("50 outside"),
+        "{e}"
+    );
+    // Too low to stand in.
+    scene.explore_bounds = scage::geom::Aabb::new(Vec3::ZERO, Vec3::new(6.0, 6.0, 1.0));
+    let e = sample_starts(&scene, &bvh, 3, 0, &cfg)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("Z-up"), "{e}");
+    let e = sample_starts(&tiny, &bvh, 0, 0, &cfg)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("at least 1"), "{e}");
 }

@@ -19,6 +19,9 @@
 //! `core_fraction` of members is unchanged) and its largest |Δ| was below
 //! `reuse_below` × the previous call's largest |Δ|, the previous values are
 //! reused for the members that still exist instead of running the network.
+//! If its member voxels are the same and no member moved farther than
+//! `reuse_tolerance_m` from the positions the cached result was computed on
+//! (re-observation drift), the result is reused too.
 
 use std::collections::HashMap;
 use std::hash::{Hash, Hasher};
@@ -46,6 +49,15 @@ pub struct ScoreConfig {
     pub batch: usize,
     /// Reuse a chunk's previous result when unchanged and below this fraction of the max.
     pub reuse_below: f32,
+    /// Reuse a chunk's previous result when it has the same member voxels
+    /// and no member moved farther than this from the positions that result
+    /// was computed on, metres (`None`: only identical positions). A
+    /// re-observed voxel's mean return drifts by a few millimetres per frame
+    /// as observations accumulate; rerunning Δ-Net for that drift is most of
+    /// an episode's scoring. The drift is measured against the positions
+    /// the cached result was computed from, so the error cannot accumulate
+    /// past this bound.
+    pub reuse_tolerance_m: Option<f32>,
 }
 
 impl Default for ScoreConfig {
@@ -56,9 +68,15 @@ impl Default for ScoreConfig {
             cell_m: 2.0,
             batch: 4,
             reuse_below: 0.3,
+            reuse_tolerance_m: Some(REUSE_TOLERANCE_M),
         }
     }
 }
+
+/// Default [`ScoreConfig::reuse_tolerance_m`]: a tenth of a 5 cm voxel (set
+/// by hand from the drift of re-observed voxels; its effect on episodes is
+/// measured in docs/performance.md, not tuned on proc-10).
+pub const REUSE_TOLERANCE_M: f32 = 0.005;
 
 /// Scores of one call, aligned with the input points.
 #[derive(Clone, Debug, Default)]
@@ -78,6 +96,10 @@ struct CachedChunk {
     signature: u64,
     /// Hash of the core members' positions.
     core_signature: u64,
+    /// Hash of the member voxels (in member order).
+    voxel_signature: u64,
+    /// Member positions the values were computed from.
+    positions: Vec<Vec3>,
     /// Member voxels and their |Δ|, metres.
     values: Vec<(IVec3, f32)>,
     max_raw: f32,
@@ -215,6 +237,14 @@ pub fn make_chunks(positions: &[Vec3], chunk_points: usize, cell_m: f32) -> Vec<
     chunks
 }
 
+fn voxel_hash<'a>(voxels: impl Iterator<Item = &'a IVec3>) -> u64 {
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for v in voxels {
+        v.to_array().hash(&mut h);
+    }
+    h.finish()
+}
+
 fn position_hash<'a>(points: impl Iterator<Item = &'a Vec3>) -> u64 {
     let mut h = std::collections::hash_map::DefaultHasher::new();
     for p in points {
@@ -299,7 +329,7 @@ impl AnomalyScorer {
             .collect();
         let mut raw = vec![0.0f32; points.len()];
         let mut fresh: HashMap<IVec3, CachedChunk> = HashMap::new();
-        let mut to_run: Vec<(IVec3, &Chunk, u64, u64)> = Vec::new();
+        let mut to_run: Vec<(IVec3, &Chunk, [u64; 3])> = Vec::new();
         let mut reused = 0;
         for ch in &chunks {
             let key = points[ch.center].voxel;
@@ -307,8 +337,21 @@ impl AnomalyScorer {
                 .clamp(1, ch.members.len());
             let signature = position_hash(ch.members.iter().map(|&m| &positions[m]));
             let core_signature = position_hash(ch.members[..core].iter().map(|&m| &positions[m]));
+            let voxel_signature = voxel_hash(ch.members.iter().map(|&m| &points[m].voxel));
+            let within_tolerance = |c: &CachedChunk| {
+                self.config.reuse_tolerance_m.is_some_and(|tol| {
+                    c.voxel_signature == voxel_signature
+                        && c.positions.len() == ch.members.len()
+                        && ch
+                            .members
+                            .iter()
+                            .zip(&c.positions)
+                            .all(|(&m, q)| positions[m].distance_squared(*q) <= tol * tol)
+                })
+            };
             let reuse = self.cache.get(&key).filter(|c| {
                 c.signature == signature
+                    || within_tolerance(c)
                     || (c.core_signature == core_signature
                         && c.max_raw < self.config.reuse_below * self.last_max)
             });
@@ -322,19 +365,20 @@ impl AnomalyScorer {
                     fresh.insert(key, c.clone());
                     reused += 1;
                 }
-                None => to_run.push((key, ch, signature, core_signature)),
+                None => to_run.push((key, ch, [signature, core_signature, voxel_signature])),
             }
         }
         let bar = crate::progress::progress(to_run.len() as u64, "Δ-Net chunks");
         for batch in to_run.chunks(self.config.batch.max(1)) {
             let inputs: Vec<Vec<Vec3>> = batch
                 .iter()
-                .map(|(_, ch, _, _)| {
+                .map(|(_, ch, _)| {
                     let world: Vec<Vec3> = ch.members.iter().map(|&m| positions[m]).collect();
                     to_chunk_frame(&world, positions[ch.center], voxel, 0, false)
                 })
                 .collect();
-            for ((key, ch, signature, core_signature), d) in batch.iter().zip(self.deltas(&inputs))
+            for ((key, ch, [signature, core_signature, voxel_signature]), d) in
+                batch.iter().zip(self.deltas(&inputs))
             {
                 let r: Vec<f32> = d.iter().map(|v| v.length()).collect();
                 for (&m, &v) in ch.members.iter().zip(&r) {
@@ -352,6 +396,8 @@ impl AnomalyScorer {
                     CachedChunk {
                         signature: *signature,
                         core_signature: *core_signature,
+                        voxel_signature: *voxel_signature,
+                        positions: ch.members.iter().map(|&m| positions[m]).collect(),
                         values,
                         max_raw,
                     },

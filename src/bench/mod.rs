@@ -11,7 +11,12 @@
 //! on; `report.md` lists the failures and the command exits non-zero. A
 //! rerun retries only the failed episodes (finished ids are skipped).
 
-use std::collections::BTreeMap;
+pub mod plots;
+pub mod report;
+pub mod stats;
+
+pub use report::{COMPUTE_HEADING, Cell, Report, markdown, report, results_part, write_report};
+
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -20,7 +25,6 @@ use crate::episode::{EpisodeConfig, EpisodeResult, run_spec};
 use crate::error::{Error, Result};
 use crate::export::write_atomic;
 use crate::gpu::GpuContext;
-use crate::policy::PolicyKind;
 use crate::policy::registry::{LoadedModel, PolicySpec};
 use crate::scene::Scene;
 use crate::scene::load::{LoadOptions, UpAxis};
@@ -76,13 +80,17 @@ impl Suite {
         }
     }
 
-    /// `proc-10`, a suite `.json` file, or a folder of meshes.
+    /// `proc-10` (test), `proc-dev` (development), a suite `.json` file,
+    /// or a folder of meshes.
     pub fn load(spec: &str) -> Result<Suite> {
-        if spec == "proc-10" {
-            let scenes = crate::scene::suite::PROC_10
-                .iter()
-                .map(|s| format!("proc:{}", s.name));
-            return Ok(Suite::of_scenes("proc-10".into(), scenes));
+        let named = match spec {
+            "proc-10" => Some(&crate::scene::suite::PROC_10),
+            "proc-dev" => Some(&crate::scene::suite::PROC_DEV),
+            _ => None,
+        };
+        if let Some(scenes) = named {
+            let scenes = scenes.iter().map(|s| format!("proc:{}", s.name));
+            return Ok(Suite::of_scenes(spec.into(), scenes));
         }
         let path = Path::new(spec);
         if path.is_dir() {
@@ -139,9 +147,8 @@ impl Suite {
                 .map(|s| Pose::new(glam::Vec3::new(s[0], s[1], s[2]), s[3].to_radians(), 0.0))
                 .collect();
         }
-        if scene.start_poses.is_empty() {
-            scene.start_poses = vec![scene.default_pose()];
-        }
+        // A mesh without listed starts gets sampled ones (`scage scene starts`).
+        scene.ensure_start_poses(crate::scene::SAMPLED_STARTS)?;
         Ok(scene)
     }
 }
@@ -414,57 +421,6 @@ pub fn merge(shard_dirs: &[PathBuf], out_dir: &Path) -> Result<usize> {
     Ok(n)
 }
 
-/// Mean and (sample) standard deviation.
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let m = v.iter().sum::<f64>() / n;
-    let var = if v.len() > 1 {
-        v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)
-    } else {
-        0.0
-    };
-    (m, var.sqrt())
-}
-
-/// One cell of the report.
-#[derive(Clone, Debug, Serialize)]
-pub struct Cell {
-    pub episodes: usize,
-    pub coverage_pct_mean: f64,
-    pub coverage_pct_std: f64,
-    pub chamfer_e3_mean: f64,
-    pub chamfer_e3_std: f64,
-    pub steps_mean: f64,
-    pub steps_per_s_mean: f64,
-}
-
-/// The aggregated table: scene → policy → cell, plus "overall".
-#[derive(Clone, Debug, Serialize)]
-pub struct Report {
-    pub policies: Vec<String>,
-    pub scenes: Vec<String>,
-    pub cells: BTreeMap<String, BTreeMap<String, Cell>>,
-}
-
-fn cell(results: &[&EpisodeResult]) -> Cell {
-    let cov: Vec<f64> = results.iter().map(|r| 100.0 * r.coverage).collect();
-    let ch: Vec<f64> = results.iter().map(|r| r.surface.chamfer_e3).collect();
-    let (cm, cs) = mean_std(&cov);
-    let (hm, hs) = mean_std(&ch);
-    Cell {
-        episodes: results.len(),
-        coverage_pct_mean: cm,
-        coverage_pct_std: cs,
-        chamfer_e3_mean: hm,
-        chamfer_e3_std: hs,
-        steps_mean: mean_std(&results.iter().map(|r| r.steps as f64).collect::<Vec<_>>()).0,
-        steps_per_s_mean: mean_std(&results.iter().map(|r| r.steps_per_s).collect::<Vec<_>>()).0,
-    }
-}
-
 /// The `.json` files of `out_dir/episodes`, sorted; `failed` picks the
 /// failure records, else the finished episodes.
 fn episode_files(out_dir: &Path, failed: bool) -> Result<Vec<PathBuf>> {
@@ -497,166 +453,4 @@ pub fn read_episodes(out_dir: &Path) -> Result<Vec<EpisodeResult>> {
 /// Reads every failed episode of `out_dir` not retried successfully since.
 pub fn read_failures(out_dir: &Path) -> Result<Vec<EpisodeFailure>> {
     read_json_files(&episode_files(out_dir, true)?)
-}
-
-/// The `report.md` section listing failed episodes (empty when none).
-fn failures_markdown(failures: &[EpisodeFailure]) -> String {
-    if failures.is_empty() {
-        return String::new();
-    }
-    let mut s = format!(
-        "\n### Failed episodes ({}; not in the tables above; rerun the bench to retry them)\n\n\
-         | scene | policy | start | run | error |\n|---|---|---|---|---|\n",
-        failures.len()
-    );
-    for f in failures {
-        s.push_str(&format!(
-            "| {} | {} | {} | {} | {} |\n",
-            f.scene,
-            f.policy,
-            f.start,
-            f.run,
-            f.error.replace('|', "\\|")
-        ));
-    }
-    s
-}
-
-/// Aggregates episodes per scene and policy (and overall).
-pub fn report(episodes: &[EpisodeResult]) -> Report {
-    let mut policies: Vec<String> = Vec::new();
-    let mut scenes: Vec<String> = Vec::new();
-    for e in episodes {
-        if !policies.contains(&e.policy) {
-            policies.push(e.policy.clone());
-        }
-        if !scenes.contains(&e.scene) {
-            scenes.push(e.scene.clone());
-        }
-    }
-    let mut cells: BTreeMap<String, BTreeMap<String, Cell>> = BTreeMap::new();
-    for s in scenes.iter().map(String::as_str).chain(["overall"]) {
-        let row = cells.entry(s.to_string()).or_default();
-        for p in &policies {
-            let rs: Vec<&EpisodeResult> = episodes
-                .iter()
-                .filter(|e| &e.policy == p && (s == "overall" || e.scene == s))
-                .collect();
-            if !rs.is_empty() {
-                row.insert(p.clone(), cell(&rs));
-            }
-        }
-    }
-    Report {
-        policies,
-        scenes,
-        cells,
-    }
-}
-
-/// Markdown table: coverage % and Chamfer ×10⁻³ (mean ± std) per scene; best in bold.
-pub fn markdown(report: &Report, policies: &[String], title: &str) -> String {
-    let mut s = format!("### {title}\n\n| scene |");
-    for p in policies {
-        s.push_str(&format!(" {p} coverage % | {p} Chamfer ×10⁻³ |"));
-    }
-    s.push_str("\n|---|");
-    s.push_str(&"---|---|".repeat(policies.len()));
-    s.push('\n');
-    for scene in report.scenes.iter().map(String::as_str).chain(["overall"]) {
-        let Some(row) = report.cells.get(scene) else {
-            continue;
-        };
-        let best_cov = policies
-            .iter()
-            .filter_map(|p| row.get(p))
-            .map(|c| c.coverage_pct_mean)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let best_ch = policies
-            .iter()
-            .filter_map(|p| row.get(p))
-            .map(|c| c.chamfer_e3_mean)
-            .fold(f64::INFINITY, f64::min);
-        let name = if scene == "overall" {
-            "**overall**".to_string()
-        } else {
-            scene.to_string()
-        };
-        s.push_str(&format!("| {name} |"));
-        for p in policies {
-            match row.get(p) {
-                Some(c) => {
-                    let cov = format!("{:.1} ± {:.1}", c.coverage_pct_mean, c.coverage_pct_std);
-                    let ch = format!("{:.2} ± {:.2}", c.chamfer_e3_mean, c.chamfer_e3_std);
-                    let b = |v: String, best: bool| if best { format!("**{v}**") } else { v };
-                    s.push_str(&format!(
-                        " {} | {} |",
-                        b(cov, c.coverage_pct_mean == best_cov),
-                        b(ch, c.chamfer_e3_mean == best_ch)
-                    ));
-                }
-                None => s.push_str(" – | – |"),
-            }
-        }
-        s.push('\n');
-    }
-    s
-}
-
-/// Writes `report.md`, `report.csv` and `report.json` into `out_dir`.
-pub fn write_report(out_dir: &Path) -> Result<Report> {
-    let eps = read_episodes(out_dir)?;
-    let rep = report(&eps);
-    // Tables by what each label means (the registry parses it), not by its spelling.
-    let spec = |p: &String| PolicySpec::parse(p).ok();
-    let main: Vec<String> = rep
-        .policies
-        .iter()
-        .filter(|p| spec(p).is_none_or(|s| !s.is_utility_ablation()))
-        .cloned()
-        .collect();
-    let ablation: Vec<String> = rep
-        .policies
-        .iter()
-        .filter(|p| spec(p).is_some_and(|s| s.kind == PolicyKind::Scage && !s.noisy))
-        .cloned()
-        .collect();
-    let mut md = markdown(
-        &rep,
-        &main,
-        "Coverage and Chamfer (mean ± std over starts × runs)",
-    );
-    if ablation.len() > 1 {
-        md.push('\n');
-        md.push_str(&markdown(
-            &rep,
-            &ablation,
-            "Utility ablation (SCAGE variants)",
-        ));
-    }
-    md.push_str(&failures_markdown(&read_failures(out_dir)?));
-    write_atomic(&out_dir.join("report.md"), md.as_bytes())?;
-    let mut csv = String::from(
-        "scene,policy,episodes,coverage_pct_mean,coverage_pct_std,chamfer_e3_mean,chamfer_e3_std,steps_mean,steps_per_s_mean\n",
-    );
-    for (scene, row) in &rep.cells {
-        for (p, c) in row {
-            csv.push_str(&format!(
-                "{scene},{p},{},{:.3},{:.3},{:.4},{:.4},{:.1},{:.3}\n",
-                c.episodes,
-                c.coverage_pct_mean,
-                c.coverage_pct_std,
-                c.chamfer_e3_mean,
-                c.chamfer_e3_std,
-                c.steps_mean,
-                c.steps_per_s_mean
-            ));
-        }
-    }
-    write_atomic(&out_dir.join("report.csv"), csv.as_bytes())?;
-    write_atomic(
-        &out_dir.join("report.json"),
-        &serde_json::to_vec_pretty(&rep).expect("serialisable"),
-    )?;
-    Ok(rep)
 }

@@ -161,9 +161,13 @@ pub struct ExploreArgs {
     /// SCAGE two-step lookahead with discount γ.
     #[arg(long)]
     pub lookahead: Option<f64>,
-    /// Index of the scene's start pose.
+    /// Index of the scene's start pose (a mesh without listed starts gets
+    /// 3 sampled ones, as `scage scene starts` prints them).
     #[arg(long, default_value_t = 0)]
     pub start: usize,
+    /// Start here instead: x,y,z[,yaw_deg] in metres/degrees (world frame).
+    #[arg(long, allow_hyphen_values = true, conflicts_with = "start")]
+    pub start_pose: Option<String>,
     /// Seed of the episode (planning, noise).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -178,10 +182,11 @@ pub struct ExploreArgs {
     /// floor height and their grid's extent from it.
     #[arg(long, allow_hyphen_values = true)]
     pub explore_box: Option<String>,
-    /// Chamfer distance every N steps in `steps.csv` (and always at the
-    /// end); it costs most of a step on large scenes, so raise N there.
-    #[arg(long, default_value_t = 25, value_parser = clap::value_parser!(u32).range(1..))]
-    pub chamfer_every: u32,
+    /// Chamfer distance every N steps in `steps.csv` and `coverage.png`
+    /// (and always at the end); default: at 1/4, 1/2, 3/4 of the budget and
+    /// at the end (each costs a nearest-neighbour pass over the whole map).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub chamfer_every: Option<u32>,
     /// Write the scored P̃ of every SCAGE iteration to anomalies/.
     #[arg(long)]
     pub dump_anomalies: bool,
@@ -329,6 +334,22 @@ pub enum SceneCommand {
         /// Output file (.ply or .glb).
         #[arg(long)]
         out: PathBuf,
+    },
+    /// Sample valid start poses for a mesh (free at 1.2 m, 0.6 m from every
+    /// surface, inside the building, in a free region of at least 4 m²) and
+    /// print them as JSON, or write a suite file with --out.
+    Starts {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Number of start poses.
+        #[arg(short = 'n', long, default_value_t = 3)]
+        n: usize,
+        /// Seed of the sampler.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Write a one-scene suite file (.json) with these starts.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Write a scene's mesh as .ply or .glb.
     Export {
@@ -550,6 +571,28 @@ pub fn parse_box(s: &str) -> Result<crate::geom::Aabb> {
     Ok(b)
 }
 
+/// Parses `x,y,z[,yaw_deg]` (metres, degrees) into a level pose.
+pub fn parse_start_pose(s: &str) -> Result<crate::sensor::camera::Pose> {
+    let bad = || {
+        Error::invalid(
+            "--start-pose",
+            format!("{s:?}; expected x,y,z[,yaw_deg] in metres/degrees, e.g. 1.5,2,1.2,90"),
+        )
+    };
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>().map_err(|_| bad()))
+        .collect::<Result<_>>()?;
+    if !(3..=4).contains(&v.len()) || v.iter().any(|x| !x.is_finite()) {
+        return Err(bad());
+    }
+    Ok(crate::sensor::camera::Pose::new(
+        glam::Vec3::new(v[0], v[1], v[2]),
+        v.get(3).copied().unwrap_or(0.0).to_radians(),
+        0.0,
+    ))
+}
+
 impl ExploreArgs {
     pub fn spec(&self) -> crate::policy::PolicySpec {
         crate::policy::PolicySpec {
@@ -558,6 +601,11 @@ impl ExploreArgs {
             lookahead: self.lookahead,
             noisy: self.noise,
         }
+    }
+
+    /// `--start-pose`, parsed.
+    pub fn start_pose(&self) -> Result<Option<crate::sensor::camera::Pose>> {
+        self.start_pose.as_deref().map(parse_start_pose).transpose()
     }
 
     pub fn episode_config(&self) -> Result<crate::episode::EpisodeConfig> {

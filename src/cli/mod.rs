@@ -101,7 +101,21 @@ pub fn run(cli: &Cli) -> Result<()> {
             )?);
         }
         Command::Explore(args) => {
-            let scene = args.scene.load()?;
+            let mut scene = args.scene.load()?;
+            let start_pose = args.start_pose()?;
+            match start_pose {
+                // The episode checks it (free, in bounds and height band).
+                Some(p) => scene.start_poses = vec![p],
+                None if scene.start_poses.is_empty() => {
+                    scene.ensure_start_poses(crate::scene::SAMPLED_STARTS)?;
+                    eprintln!(
+                        "scage: {} lists no start poses; sampled {} (see `scage scene starts`)",
+                        scene.name,
+                        scene.start_poses.len()
+                    );
+                }
+                None => {}
+            }
             let cfg = args.episode_config()?;
             let ctx = gpu(cli)?;
             let spec = args.spec();
@@ -170,6 +184,24 @@ fn scene(command: &SceneCommand) -> Result<()> {
             size.as_deref(),
             out,
         )?),
+        SceneCommand::Starts {
+            scene,
+            n,
+            seed,
+            out,
+        } => {
+            let loaded = scene.load()?;
+            let starts = jobs::scene::scene_starts(&loaded, *n, *seed)?;
+            if let Some(out) = out {
+                jobs::scene::write_starts_suite(out, &scene.scene, scene.up, scene.scale, &starts)?;
+                eprintln!(
+                    "scage: wrote {} with {} start pose(s)",
+                    out.display(),
+                    starts.len()
+                );
+            }
+            print_json(&starts);
+        }
         SceneCommand::Export { scene, out } => {
             jobs::scene_export(&scene.load()?, out)?;
             eprintln!("scage: wrote {}", out.display());

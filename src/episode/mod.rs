@@ -62,8 +62,11 @@ pub struct EpisodeConfig {
     pub robot: RobotConfig,
     /// Stop after this many consecutive iterations without a target.
     pub max_idle: u32,
-    /// Compute Chamfer every this many steps (and at the end).
-    pub chamfer_every: u32,
+    /// Compute Chamfer every this many steps (and at the end); `None`: at
+    /// [`CHAMFER_CURVE_POINTS`] evenly spaced steps of the budget, the last
+    /// one at the end. Chamfer is a nearest-neighbour pass over all of P̃
+    /// and the GT samples, the costliest metric, so it is not a per-step curve.
+    pub chamfer_every: Option<u32>,
     /// Optional folder for per-iteration dumps (anomaly maps).
     pub dump_dir: Option<PathBuf>,
     /// Margin of the planners' clearance grid around the observed blocks, metres.
@@ -90,7 +93,7 @@ impl Default for EpisodeConfig {
             map: MapConfig::default(),
             robot: RobotConfig::default(),
             max_idle: 3,
-            chamfer_every: 25,
+            chamfer_every: None,
             dump_dir: None,
             clearance_margin_m: 0.3,
             idle_turn_rad: 1.5,
@@ -130,17 +133,50 @@ pub struct EpisodeResult {
     /// The policy's settings in this episode.
     #[serde(default)]
     pub policy_config: serde_json::Value,
+    /// The policy's counters ([`Policy::stats_json`]).
+    #[serde(default)]
+    pub policy_stats: serde_json::Value,
     pub seconds: f64,
     pub steps_per_s: f64,
     pub timing: StageTimes,
     /// The GPU map's table sizes and counters at the end (its peaks).
     #[serde(default)]
     pub map: Option<MapStats>,
+    /// Coverage (fraction) after each step: the report's curves, AUC and milestones.
+    #[serde(default)]
+    pub coverage_curve: Vec<f32>,
+    /// `(step, Chamfer ×10⁻³)` at the steps where Chamfer was computed.
+    #[serde(default)]
+    pub chamfer_curve: Vec<(u32, f64)>,
     #[serde(skip)]
     pub records: Vec<StepRecord>,
     /// Every table growth of the episode (`map_growth.csv`).
     #[serde(skip)]
     pub growth_log: Vec<TableGrowth>,
+}
+
+/// What an [`EpisodeObserver`] sees after each captured frame.
+pub struct FrameView<'e> {
+    /// Frames captured so far (1-based index of this one).
+    pub step: u32,
+    pub budget: u32,
+    /// The robot's map after integrating this frame.
+    pub map: &'e dyn MapView,
+    /// Where the frame was taken.
+    pub robot: Pose,
+    pub intrinsics: &'e Intrinsics,
+    /// The target being followed (`None` during the start turn and idle turns).
+    pub target: Option<&'e Target>,
+    /// Every step so far, this one last.
+    pub records: &'e [StepRecord],
+    /// The box the robot was told to explore.
+    pub explore_box: crate::geom::Aabb,
+}
+
+/// Watches an episode frame by frame (`episode.gif`); it sees what the robot
+/// knows and cannot change the episode.
+pub trait EpisodeObserver {
+    fn frame(&mut self, view: &FrameView) -> Result<()>;
 }
 
 /// An episode in progress: the simulator (camera and judge) on one side,
@@ -162,6 +198,11 @@ struct Episode<'a> {
     band: (f32, f32),
     /// The box the robot is told to explore ([`EpisodeConfig::explore_box`]).
     explore_box: crate::geom::Aabb,
+    /// The surface metrics last computed, and after which step.
+    last_surface: Option<(u32, SurfaceMetrics)>,
+    /// The target being followed.
+    target: Option<Target>,
+    observer: Option<&'a mut dyn EpisodeObserver>,
 }
 
 /// Checks a start pose: finite, within bounds and height band, not inside an obstacle.
@@ -253,6 +294,9 @@ impl<'a> Episode<'a> {
                 floor + cfg.robot.height_band_m.1,
             ),
             explore_box,
+            last_surface: None,
+            target: None,
+            observer: None,
         })
     }
 
@@ -279,8 +323,11 @@ impl<'a> Episode<'a> {
         self.clock.lap(Stage::Integrate);
         self.judge.observe(&self.map.mirror, &self.map.last_touched);
         let step = self.steps() + 1;
-        let chamfer_e3 = (step.is_multiple_of(self.cfg.chamfer_every) || step == self.budget)
-            .then(|| self.judge.surface_metrics(&self.map.mirror).chamfer_e3);
+        let chamfer_e3 = chamfer_due(step, self.budget, self.cfg.chamfer_every).then(|| {
+            let m = self.judge.surface_metrics(&self.map.mirror);
+            self.last_surface = Some((step, m));
+            m.chamfer_e3
+        });
         self.records.push(StepRecord {
             step,
             position: self.robot.position,
@@ -291,6 +338,18 @@ impl<'a> Episode<'a> {
             path_length_m: self.path_length_m,
         });
         self.clock.lap(Stage::Metrics);
+        if let Some(observer) = self.observer.as_deref_mut() {
+            observer.frame(&FrameView {
+                step,
+                budget: self.budget,
+                map: &self.map.mirror,
+                robot: self.robot,
+                intrinsics: &self.cfg.intrinsics,
+                target: self.target.as_ref(),
+                records: &self.records,
+                explore_box: self.explore_box,
+            })?;
+        }
         Ok(())
     }
 
@@ -455,6 +514,23 @@ impl GainOracle for GpuGain<'_> {
     }
 }
 
+/// Chamfer curve points when no interval is set: a quarter, half,
+/// three quarters of the budget and its end.
+pub const CHAMFER_CURVE_POINTS: u32 = 4;
+
+/// Whether Chamfer is computed after `step` (1-based) of `budget`.
+pub fn chamfer_due(step: u32, budget: u32, every: Option<u32>) -> bool {
+    if step == budget {
+        return true;
+    }
+    match every {
+        Some(n) => step.is_multiple_of(n.max(1)),
+        None => {
+            (1..CHAMFER_CURVE_POINTS).any(|k| step == (budget * k).div_ceil(CHAMFER_CURVE_POINTS))
+        }
+    }
+}
+
 /// Angle in (-π, π].
 pub fn wrap_angle(a: f32) -> f32 {
     let t = std::f32::consts::TAU;
@@ -484,9 +560,29 @@ pub fn run_episode_with_map(
     cfg: &EpisodeConfig,
     policy: &mut dyn Policy,
 ) -> Result<(EpisodeResult, CpuVoxelMap)> {
+    run_start_observed(ctx, scene, start, cfg, policy, None)
+}
+
+/// [`run_episode_with_map`] with an observer called after every frame.
+fn run_start_observed(
+    ctx: &GpuContext,
+    scene: &Scene,
+    start: usize,
+    cfg: &EpisodeConfig,
+    policy: &mut dyn Policy,
+    observer: Option<&mut dyn EpisodeObserver>,
+) -> Result<(EpisodeResult, CpuVoxelMap)> {
     // A mesh file without listed start poses starts at its default pose.
     if scene.start_poses.is_empty() && start == 0 {
-        return run_episode_from(ctx, scene, scene.default_pose(), start, cfg, policy);
+        return run_episode_observed(
+            ctx,
+            scene,
+            scene.default_pose(),
+            start,
+            cfg,
+            policy,
+            observer,
+        );
     }
     let pose = *scene.start_poses.get(start).ok_or_else(|| {
         Error::invalid(
@@ -498,7 +594,7 @@ pub fn run_episode_with_map(
             ),
         )
     })?;
-    run_episode_from(ctx, scene, pose, start, cfg, policy)
+    run_episode_observed(ctx, scene, pose, start, cfg, policy, observer)
 }
 
 /// Runs one episode from an explicit start pose; returns the result and the final map.
@@ -510,8 +606,24 @@ pub fn run_episode_from(
     cfg: &EpisodeConfig,
     policy: &mut dyn Policy,
 ) -> Result<(EpisodeResult, CpuVoxelMap)> {
+    run_episode_observed(ctx, scene, pose, start, cfg, policy, None)
+}
+
+/// [`run_episode_from`] with an observer called after every frame.
+pub fn run_episode_observed(
+    ctx: &GpuContext,
+    scene: &Scene,
+    pose: Pose,
+    start: usize,
+    cfg: &EpisodeConfig,
+    policy: &mut dyn Policy,
+    observer: Option<&mut dyn EpisodeObserver>,
+) -> Result<(EpisodeResult, CpuVoxelMap)> {
     let t0 = std::time::Instant::now();
     let mut ep = Episode::new(ctx, scene, cfg, pose)?;
+    // Shorten the trait object's lifetime to the episode's (a coercion
+    // that does not happen inside an Option by itself).
+    ep.observer = observer.map(|o| o as &mut dyn EpisodeObserver);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xe9_1502);
     ep.start_sequence()?;
     let bar = crate::progress::progress(ep.budget as u64, policy.name());
@@ -530,7 +642,9 @@ pub fn run_episode_from(
         match ep.plan(policy, seed, iterations)? {
             Some(t) => {
                 idle = 0;
+                ep.target = Some(t.clone());
                 ep.follow(&t)?;
+                ep.target = None;
             }
             None => {
                 idle += 1;
@@ -546,7 +660,11 @@ pub fn run_episode_from(
     }
     bar.finish_and_clear();
     ep.clock.restart();
-    let surface = ep.judge.surface_metrics(&ep.map.mirror);
+    // The map has not changed since a Chamfer at the last step.
+    let surface = match ep.last_surface {
+        Some((step, m)) if step == ep.steps() => m,
+        _ => ep.judge.surface_metrics(&ep.map.mirror),
+    };
     ep.clock.lap(Stage::Metrics);
     if let Some(last) = ep.records.last_mut() {
         last.chamfer_e3 = Some(surface.chamfer_e3);
@@ -565,10 +683,17 @@ pub fn run_episode_from(
         path_length_m: ep.path_length_m,
         stop_reason,
         policy_config: policy.config_json(),
+        policy_stats: policy.stats_json(),
         seconds,
         steps_per_s: ep.steps() as f64 / seconds,
         timing: ep.clock.times(),
         map: Some(ep.map.stats()),
+        coverage_curve: ep.records.iter().map(|r| r.coverage as f32).collect(),
+        chamfer_curve: ep
+            .records
+            .iter()
+            .filter_map(|r| r.chamfer_e3.map(|c| (r.step, c)))
+            .collect(),
         records: ep.records,
         growth_log: ep.map.growth_log().to_vec(),
     };
@@ -597,12 +722,39 @@ pub fn run_spec_with_map(
     model: Option<&LoadedModel>,
     cfg: &EpisodeConfig,
 ) -> Result<(EpisodeResult, CpuVoxelMap)> {
+    run_spec_observed(ctx, scene, start, spec, model, cfg, None)
+}
+
+/// [`run_spec_with_map`] with an observer called after every frame.
+pub fn run_spec_observed(
+    ctx: &GpuContext,
+    scene: &Scene,
+    start: usize,
+    spec: &PolicySpec,
+    model: Option<&LoadedModel>,
+    cfg: &EpisodeConfig,
+    observer: Option<&mut dyn EpisodeObserver>,
+) -> Result<(EpisodeResult, CpuVoxelMap)> {
     let mut cfg = cfg.clone();
     if spec.noisy && cfg.noise.is_none() {
         cfg.noise = Some(DepthNoise::default());
     }
     let mut policy = make_policy(spec, model, &cfg.policies)?;
-    let (mut result, map) = run_episode_with_map(ctx, scene, start, &cfg, policy.as_mut())?;
+    let (mut result, map) = run_start_observed(ctx, scene, start, &cfg, policy.as_mut(), observer)?;
     result.policy = spec.label();
     Ok((result, map))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chamfer_is_due_at_quarters_and_the_end_or_every_n() {
+        let due: Vec<u32> = (1..=150).filter(|&s| chamfer_due(s, 150, None)).collect();
+        assert_eq!(due, vec![38, 75, 113, 150]);
+        let due: Vec<u32> = (1..=60).filter(|&s| chamfer_due(s, 60, Some(25))).collect();
+        assert_eq!(due, vec![25, 50, 60]);
+        assert_eq!((1..=2).filter(|&s| chamfer_due(s, 2, None)).count(), 2);
+    }
 }

@@ -213,7 +213,7 @@ pub fn anomalies(
             &colors,
             &p.world_from_camera(),
             &job.intrinsics,
-            2,
+            job.map.voxel_size_m,
         )?;
     }
     if let Some(level) = job.pca_level {

@@ -1,24 +1,24 @@
 //! `scage explore`: one episode of a policy, with its outputs:
-//! `metrics.json`, `steps.csv`, `topdown.png` (map + trajectory coloured by
-//! time), `reconstruction.ply` (P̃), `map.bt`, `map_growth.csv` (each GPU
+//! `metrics.json`, `steps.csv`, `coverage.png` (coverage and Chamfer vs
+//! step), `topdown.png` (map + trajectory coloured by time, legend, scale
+//! bar), `episode.gif` (the map growing, with the frustum and the plan),
+//! `reconstruction.ply` (P̃), `map.bt`, `map_growth.csv` (each GPU
 //! table growth with its load and probe lengths), and with `--dump-anomalies`
 //! the scored P̃ of every SCAGE iteration.
 
 use std::path::Path;
 
-use glam::Vec3;
-
-use crate::episode::{EpisodeConfig, EpisodeResult, StepRecord, run_spec_with_map};
+use super::topdown::{EpisodeGif, write_topdown_png};
+use crate::episode::{EpisodeConfig, EpisodeResult, StepRecord, run_spec_observed};
 use crate::error::Result;
-use crate::export::depth_png::turbo;
 use crate::export::write_atomic;
-use crate::geom::Aabb;
 use crate::gpu::GpuContext;
-use crate::map::MapView;
-use crate::map::export::{indoor_band, top_down_rgb, upscale_rgb};
 use crate::map::voxel_map::TableGrowth;
 use crate::policy::registry::{LoadedModel, PolicySpec};
 use crate::scene::Scene;
+
+/// Frames of `episode.gif` over the step budget (about).
+const GIF_FRAMES: u32 = 100;
 
 /// Writes `steps.csv`: step, coverage, Chamfer (when computed), position, yaw, pitch, path length.
 pub fn write_steps_csv(path: &Path, records: &[StepRecord]) -> Result<()> {
@@ -41,54 +41,65 @@ pub fn write_steps_csv(path: &Path, records: &[StepRecord]) -> Result<()> {
     write_atomic(path, s.as_bytes())
 }
 
-/// Top-down map with the trajectory drawn over it, coloured by time (blue early, red late).
-pub fn write_trajectory_png(
-    path: &Path,
-    map: &dyn MapView,
-    bounds: &Aabb,
-    records: &[StepRecord],
-) -> Result<()> {
-    let scale = 4u32;
-    let (w, h, rgb) = top_down_rgb(map, bounds, indoor_band(bounds));
-    let (w, h, mut rgb) = upscale_rgb(w, h, &rgb, scale);
-    let s = map.voxel_size();
-    let lo = (bounds.min / s).floor();
-    let hi_y = (bounds.max.y / s).ceil();
-    let to_px = |p: Vec3| -> (i64, i64) {
-        let x = ((p.x / s - lo.x) * scale as f32) as i64;
-        let y = ((hi_y - p.y / s) * scale as f32) as i64;
-        (x, y)
+/// Writes `coverage.png`: coverage % vs step above, Chamfer ×10⁻³ (log
+/// scale, at the steps where it was computed) below.
+pub fn write_coverage_png(path: &Path, result: &EpisodeResult) -> Result<()> {
+    use crate::export::plot::{PALETTE, Panel, Series, write_panels_png};
+    let steps = result.step_budget.max(result.steps).max(1) as f64;
+    let title = format!(
+        "{} on {} (start {}, seed {})",
+        result.policy, result.scene, result.start, result.seed
+    );
+    let coverage = Panel {
+        title: title.clone(),
+        x_label: "step".into(),
+        y_label: "coverage %".into(),
+        x_range: (1.0, steps),
+        y_range: (0.0, 100.0),
+        y_log: false,
+        series: vec![Series {
+            label: format!("coverage (final {:.1} %)", 100.0 * result.coverage),
+            color: PALETTE[0],
+            line: result
+                .coverage_curve
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (i as f64 + 1.0, 100.0 * *c as f64))
+                .collect(),
+            ..Default::default()
+        }],
     };
-    let mut dot = |x: i64, y: i64, c: [u8; 3], r: i64| {
-        for dy in -r..=r {
-            for dx in -r..=r {
-                let (px, py) = (x + dx, y + dy);
-                if px >= 0 && py >= 0 && px < w as i64 && py < h as i64 {
-                    let i = ((py * w as i64 + px) * 3) as usize;
-                    rgb[i..i + 3].copy_from_slice(&c);
-                }
-            }
-        }
+    let chamfer: Vec<(f64, f64)> = result
+        .chamfer_curve
+        .iter()
+        .filter(|(_, c)| c.is_finite() && *c > 0.0)
+        .map(|(s, c)| (*s as f64, *c))
+        .collect();
+    let (lo, hi) = chamfer
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), (_, c)| {
+            (a.min(*c), b.max(*c))
+        });
+    let chamfer_panel = Panel {
+        title: "Chamfer distance of P̃ to the ground-truth surface".into(),
+        x_label: "step".into(),
+        y_label: "Chamfer ×10⁻³ m² (log)".into(),
+        x_range: (1.0, steps),
+        y_range: if chamfer.is_empty() {
+            (1.0, 10.0)
+        } else {
+            (lo / 1.5, hi * 1.5)
+        },
+        y_log: true,
+        series: vec![Series {
+            label: format!("Chamfer (final {:.2})", result.surface.chamfer_e3),
+            color: PALETTE[1],
+            line: chamfer,
+            markers: true,
+            ..Default::default()
+        }],
     };
-    let n = records.len().max(2) as f32;
-    for (k, pair) in records.windows(2).enumerate() {
-        let c = turbo(k as f32 / (n - 1.0));
-        let (a, b) = (to_px(pair[0].position), to_px(pair[1].position));
-        let steps = (b.0 - a.0).abs().max((b.1 - a.1).abs()).max(1);
-        for t in 0..=steps {
-            dot(
-                a.0 + (b.0 - a.0) * t / steps,
-                a.1 + (b.1 - a.1) * t / steps,
-                c,
-                1,
-            );
-        }
-    }
-    if let Some(first) = records.first() {
-        let (x, y) = to_px(first.position);
-        dot(x, y, [0, 160, 0], 4);
-    }
-    crate::export::write_rgb_png(path, w, h, &rgb)
+    write_panels_png(path, &[coverage, chamfer_panel], 1, (720, 320))
 }
 
 /// Writes one row per table growth: when, which table, why, its slots and
@@ -129,10 +140,14 @@ pub fn explore(
     if ep_cfg.dump_dir.is_some() {
         ep_cfg.dump_dir = Some(out_dir.join("anomalies"));
     }
-    let (result, map) = run_spec_with_map(ctx, scene, start, spec, model, &ep_cfg)?;
+    let budget = cfg.step_budget.unwrap_or(scene.step_budget).max(1);
+    let mut gif = EpisodeGif::new(&out_dir.join("episode.gif"), budget, GIF_FRAMES)?;
+    let (result, map) = run_spec_observed(ctx, scene, start, spec, model, &ep_cfg, Some(&mut gif))?;
+    gif.finish()?;
     write_steps_csv(&out_dir.join("steps.csv"), &result.records)?;
     write_growth_csv(&out_dir.join("map_growth.csv"), &result.growth_log)?;
-    write_trajectory_png(
+    write_coverage_png(&out_dir.join("coverage.png"), &result)?;
+    write_topdown_png(
         &out_dir.join("topdown.png"),
         &map,
         &scene.explore_bounds,

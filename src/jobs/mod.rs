@@ -9,6 +9,7 @@ pub mod profile;
 pub mod profile_net;
 pub mod render;
 pub mod scene;
+pub mod topdown;
 
 pub use map::{MapJob, MapSummary, map};
 pub use profile::{MapProfile, RenderProfile, profile_map, profile_poses, profile_render};

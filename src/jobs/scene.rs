@@ -59,6 +59,75 @@ pub fn scene_export(scene: &Scene, out: &Path) -> Result<()> {
     }
 }
 
+/// A start pose as `scage scene starts` prints it.
+#[derive(Debug, Serialize)]
+pub struct StartPose {
+    pub position_m: [f32; 3],
+    pub yaw_deg: f32,
+    /// The same, as `--start-pose` takes it.
+    pub start_pose_arg: String,
+}
+
+/// `n` valid start poses of `scene` ([`crate::scene::starts::sample_starts`]).
+pub fn scene_starts(scene: &Scene, n: usize, seed: u64) -> Result<Vec<StartPose>> {
+    let bvh = crate::scene::bvh::FlatBvh::build(&scene.mesh)?;
+    let poses = crate::scene::starts::sample_starts(scene, &bvh, n, seed, &Default::default())?;
+    Ok(poses
+        .iter()
+        .map(|p| {
+            let yaw = p.yaw_rad.to_degrees();
+            let [x, y, z] = p.position.to_array();
+            StartPose {
+                position_m: [x, y, z],
+                yaw_deg: yaw,
+                start_pose_arg: format!("{x:.3},{y:.3},{z:.3},{yaw:.1}"),
+            }
+        })
+        .collect())
+}
+
+/// Writes a one-scene suite file with `starts` for `scene` (a mesh path,
+/// stored absolute so the suite file can live anywhere, or `proc:NAME`).
+pub fn write_starts_suite(
+    out: &Path,
+    scene: &str,
+    up: Option<crate::scene::load::UpAxis>,
+    scale: f32,
+    starts: &[StartPose],
+) -> Result<()> {
+    let scene_ref = if scene.starts_with("proc:") {
+        scene.to_string()
+    } else {
+        std::fs::canonicalize(scene)
+            .map_err(|e| Error::io(scene, e))?
+            .display()
+            .to_string()
+    };
+    let name = Path::new(scene)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| scene.to_string());
+    let suite = crate::bench::Suite {
+        name,
+        scenes: vec![crate::bench::SuiteEntry {
+            scene: scene_ref,
+            step_budget: None,
+            starts: starts
+                .iter()
+                .map(|s| [s.position_m[0], s.position_m[1], s.position_m[2], s.yaw_deg])
+                .collect(),
+            up,
+            scale: (scale != 1.0).then_some(scale),
+        }],
+        policy_config: Default::default(),
+        base: Default::default(),
+    };
+    crate::export::write_atomic(
+        out,
+        &serde_json::to_vec_pretty(&suite).expect("serialisable"),
+    )
+}
+
 /// One line per named procedural scene, as `scage scene list` prints them.
 pub fn scene_list() -> Vec<String> {
     crate::scene::suite::all_named()

@@ -134,6 +134,7 @@ impl Policy for FrontierPolicy {
             .collect();
         let robot = ctx.robot.position;
         clusters.sort_by(|a, b| a.0.distance(robot).total_cmp(&b.0.distance(robot)));
+        let frontier_centroids: Vec<Vec3> = clusters.iter().map(|c| c.0).collect();
         ctx.clock.lap(Stage::Views);
 
         let r = ctx.limits.radius_m;
@@ -185,6 +186,11 @@ impl Policy for FrontierPolicy {
                     pose: Pose::new(goal, look.yaw_rad, pitch),
                     path,
                     look_around: true,
+                    overlay: super::PlanOverlay {
+                        candidates: frontier_centroids.clone(),
+                        branch: vec![*centroid],
+                        ..Default::default()
+                    },
                 });
                 break;
             }

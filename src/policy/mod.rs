@@ -36,6 +36,22 @@ pub struct Target {
     pub path: Vec<Vec3>,
     /// Turn a full circle on arrival (frontier exploration).
     pub look_around: bool,
+    /// What the policy weighed to choose it (for `episode.gif`).
+    pub overlay: PlanOverlay,
+}
+
+/// What a policy looked at when it chose a target, drawn in `episode.gif`;
+/// world frame, metres. Nothing here feeds back into planning.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PlanOverlay {
+    /// SCAGE: the anomaly clusters (anchor, radius) at the threshold used.
+    pub clusters: Vec<(Vec3, f32)>,
+    /// SCAGE: validated candidate view positions; frontier: frontier
+    /// cluster centroids.
+    pub candidates: Vec<Vec3>,
+    /// NBVP: the best branch of the tree (positions from the robot on);
+    /// frontier: the chosen frontier's centroid.
+    pub branch: Vec<Vec3>,
 }
 
 /// Information gain of candidate camera poses over the robot's current map
@@ -110,4 +126,9 @@ pub trait Policy {
     fn config_json(&self) -> serde_json::Value;
     /// The next target, or `None` when there is nothing worth going to.
     fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>>;
+    /// Counters of the episode so far (written into `metrics.json` as
+    /// `policy_stats`; SCAGE: Δ-Net chunks run and reused).
+    fn stats_json(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
 }

@@ -180,6 +180,12 @@ impl Policy for NbvpPolicy {
             pose: first,
             path: vec![ctx.robot.position, first.position],
             look_around: false,
+            overlay: super::PlanOverlay {
+                branch: std::iter::once(ctx.robot.position)
+                    .chain(branch.iter().map(|&i| nodes[i].pose.position))
+                    .collect(),
+                ..Default::default()
+            },
         }))
     }
 }

@@ -7,7 +7,7 @@
 
 use glam::Vec3;
 
-use super::{PlanContext, Policy, Stage, Target};
+use super::{PlanContext, PlanOverlay, Policy, Stage, Target};
 use crate::anomaly::chunks::PointScorer;
 use crate::error::Result;
 use crate::export::depth_png::turbo;
@@ -64,9 +64,21 @@ impl Default for ScageConfig {
     }
 }
 
+/// What SCAGE's scoring did over an episode.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct ScoringStats {
+    /// Scoring calls (one per planning iteration with a non-empty P̃).
+    pub calls: usize,
+    /// Chunks over all calls, those Δ-Net ran on, and those whose cached result was reused.
+    pub chunks: usize,
+    pub chunks_run: usize,
+    pub chunks_reused: usize,
+}
+
 pub struct ScagePolicy {
     pub scorer: Box<dyn PointScorer>,
     pub cfg: ScageConfig,
+    pub stats: ScoringStats,
     name: String,
     visited: Vec<Vec3>,
     /// Anchors of the clusters looked at so far.
@@ -85,6 +97,7 @@ impl ScagePolicy {
         Self {
             scorer,
             cfg,
+            stats: ScoringStats::default(),
             name,
             visited: Vec::new(),
             inspected: Vec::new(),
@@ -101,6 +114,10 @@ impl Policy for ScagePolicy {
         serde_json::to_value(&self.cfg).expect("policy configs serialise")
     }
 
+    fn stats_json(&self) -> serde_json::Value {
+        serde_json::to_value(self.stats).expect("stats serialise")
+    }
+
     fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {
         ctx.clock.restart();
         let points = ctx.map.surface_points();
@@ -109,6 +126,10 @@ impl Policy for ScagePolicy {
         }
         let scores = self.scorer.score_points(&points)?;
         ctx.clock.lap(Stage::Anomaly);
+        self.stats.calls += 1;
+        self.stats.chunks += scores.chunks;
+        self.stats.chunks_run += scores.chunks_run;
+        self.stats.chunks_reused += scores.chunks_reused;
         if let Some(dir) = ctx.dump_dir {
             let pos: Vec<Vec3> = points.iter().map(|p| p.position).collect();
             let colors: Vec<[u8; 3]> = scores.score.iter().map(|s| turbo(*s)).collect();
@@ -123,6 +144,7 @@ impl Policy for ScagePolicy {
         let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
         let floor = ctx.floor_z();
         let mut views = Vec::new();
+        let mut clusters_seen = Vec::new();
         // τ first; only when every view of A = {s > τ} is visited, unreachable
         // or invalid, the relaxed thresholds (lower anomaly, still ranked by s̄).
         for tau in
@@ -133,6 +155,7 @@ impl Policy for ScagePolicy {
                 ..self.cfg.cluster
             };
             let clusters = cluster_anomalies(&positions, &scores.score, &cluster_cfg);
+            clusters_seen = clusters.iter().map(|c| (c.anchor, c.radius_m)).collect();
             let candidates = views_for_clusters(&clusters, &points, &self.cfg.views, floor);
             let candidates = merge_views(candidates, &self.cfg.views);
             views = validate_views(candidates, ctx.clearance, ctx.map, &self.cfg.views);
@@ -202,6 +225,11 @@ impl Policy for ScagePolicy {
             self.visited.push(v.pose.position);
         }
         ctx.clock.lap(Stage::Planning);
+        let overlay = PlanOverlay {
+            clusters: clusters_seen,
+            candidates: views.iter().map(|v| v.pose.position).collect(),
+            branch: Vec::new(),
+        };
         Ok(chosen.map(|(v, path)| {
             self.visited.push(v.pose.position);
             self.inspected.push(v.anchor);
@@ -209,6 +237,7 @@ impl Policy for ScagePolicy {
                 pose: v.pose,
                 path,
                 look_around: false,
+                overlay,
             }
         }))
     }

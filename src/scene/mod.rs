@@ -16,6 +16,7 @@ pub mod load_ply;
 pub mod mesh;
 pub mod procedural;
 pub mod solid;
+pub mod starts;
 pub mod suite;
 pub mod write_glb;
 pub mod write_ply;
@@ -34,6 +35,8 @@ use procedural::ApartmentSpec;
 pub const START_HEIGHT_M: f32 = 1.2;
 /// Clearance of generated start poses from any surface, metres.
 pub const START_CLEARANCE_M: f32 = 0.6;
+/// Start poses sampled for a mesh that lists none ([`Scene::ensure_start_poses`]).
+pub const SAMPLED_STARTS: usize = 3;
 /// Step budget for scenes that do not declare one.
 pub const DEFAULT_STEP_BUDGET: u32 = 300;
 
@@ -133,6 +136,16 @@ impl Scene {
                 0.0,
             )
         })
+    }
+
+    /// Gives a scene without start poses `n` sampled from its mesh
+    /// ([`starts::sample_starts`], seed 0); errors when the mesh has no room for them.
+    pub fn ensure_start_poses(&mut self, n: usize) -> Result<()> {
+        if self.start_poses.is_empty() {
+            let bvh = bvh::FlatBvh::build(&self.mesh)?;
+            self.start_poses = starts::sample_starts(self, &bvh, n, 0, &Default::default())?;
+        }
+        Ok(())
     }
 
     /// The listed start poses, or [`Scene::default_pose`] when there are none.

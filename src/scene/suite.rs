@@ -1,7 +1,9 @@
 //! Named procedural scenes: the embedded default, a tiny test scene, and the
 //! fixed `proc-10` evaluation suite (stand-in for the 10 HM3D validation
-//! scenes of the FrontierNet protocol). Their seeds (10_000..10_009, 10_100, 42, 7)
-//! are reserved: training data uses seeds from [`TRAINING_SEED_BASE`] upward.
+//! scenes of the FrontierNet protocol) and the `proc-dev` development suite
+//! (the same sizes from other seeds). Their seeds (10_000..10_009,
+//! 20_000..20_009, 10_100, 42, 7) are reserved: training data uses seeds from
+//! [`TRAINING_SEED_BASE`] upward.
 
 use super::procedural::ApartmentSpec;
 
@@ -133,12 +135,50 @@ pub const PROC_10: [NamedScene; 10] = [
     },
 ];
 
-/// Looks up a named scene (`default`, `tiny` or a `proc-10` name).
+/// The `proc-dev` development suite: the same sizes, room counts, budgets
+/// and furnishing as `proc-10`, from seeds 20_000..20_009 used nowhere else.
+/// Tune thresholds and rules on this suite (and on training scenes); `proc-10`
+/// is the test suite, run only to report.
+pub const PROC_DEV: [NamedScene; 10] = [
+    dev(0, "dev-studio", "studio flat with a bathroom (dev)"),
+    dev(1, "dev-compact", "compact 3-room flat (dev)"),
+    dev(2, "dev-one-bed", "one-bedroom flat (dev)"),
+    dev(3, "dev-two-bed", "two-bedroom flat (dev)"),
+    dev(4, "dev-office", "office floor with shelves (dev)"),
+    dev(5, "dev-cluttered", "densely furnished and cluttered (dev)"),
+    dev(6, "dev-long", "long flat, rooms in a row (dev)"),
+    dev(7, "dev-family", "family flat, 6 rooms (dev)"),
+    dev(8, "dev-large", "large flat, 7 rooms (dev)"),
+    dev(9, "dev-warren", "many small rooms (dev)"),
+];
+
+/// First seed of `proc-dev`.
+pub const DEV_SEED_BASE: u64 = 20_000;
+
+/// `proc-dev` scene `i`: `proc-10` scene `i` with seed 20_000 + i.
+const fn dev(i: usize, name: &'static str, description: &'static str) -> NamedScene {
+    let test = PROC_10[i];
+    NamedScene {
+        name,
+        spec: ApartmentSpec {
+            seed: DEV_SEED_BASE + i as u64,
+            ..test.spec
+        },
+        step_budget: test.step_budget,
+        description,
+    }
+}
+
+/// Looks up a named scene (`default`, `tiny`, `house`, a `proc-10` or a `proc-dev` name).
 pub fn named_scene(name: &str) -> Option<NamedScene> {
     all_named().into_iter().find(|s| s.name == name)
 }
 
 /// Every named scene.
 pub fn all_named() -> Vec<NamedScene> {
-    [DEFAULT, TINY, HOUSE].into_iter().chain(PROC_10).collect()
+    [DEFAULT, TINY, HOUSE]
+        .into_iter()
+        .chain(PROC_10)
+        .chain(PROC_DEV)
+        .collect()
 }

@@ -43,16 +43,25 @@ pub struct SurfaceMetrics {
     pub gt_points: usize,
 }
 
+/// Mean squared distance from `from` to its nearest point in `to`, and the
+/// fraction within `within`. The queries run in parallel; the sum runs in
+/// input order, so the result does not depend on the thread count.
 fn mean_sq_nearest(from: &[Vec3], to: &ImmutableKdTree<f32, 3>, within: f32) -> (f64, f64) {
+    use rayon::prelude::*;
     let within2 = within * within;
+    let d2: Vec<f32> = from
+        .par_iter()
+        .with_min_len(4096)
+        .map(|p| {
+            to.query(&p.to_array())
+                .nearest_one::<SquaredEuclidean<f32>>()
+                .execute()
+                .distance
+        })
+        .collect();
     let mut sum = 0.0f64;
     let mut close = 0usize;
-    for p in from {
-        let d2 = to
-            .query(&p.to_array())
-            .nearest_one::<SquaredEuclidean<f32>>()
-            .execute()
-            .distance;
+    for d2 in d2 {
         sum += d2 as f64;
         close += (d2 <= within2) as usize;
     }

@@ -1,0 +1,364 @@
+//! Top-down pictures of an episode: the map between floor and ceiling
+//! (black occupied, white free, grey unknown), with the trajectory, the
+//! camera frustum, and what the policy weighed, plus a legend and a 1 m
+//! scale bar. `topdown.png` is the last frame of `episode.gif` without the
+//! plan overlay.
+//!
+//! Pixel frame: x to the right = world +X, y down = world −Y; `px_per_m`
+//! pixels per metre, the image's top-left corner at (bounds.min.x, bounds.max.y).
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+use plotters::prelude::*;
+
+use crate::episode::{EpisodeObserver, FrameView, StepRecord};
+use crate::error::{Error, Result};
+use crate::export::depth_png::turbo;
+use crate::export::plot::{FONT_FAMILY, register_font};
+use crate::geom::Aabb;
+use crate::map::MapView;
+use crate::map::export::{indoor_band, top_down_rgb, upscale_rgb};
+use crate::policy::Target;
+use crate::sensor::camera::{Intrinsics, Pose};
+
+/// Colours of the overlay.
+const CLUSTER: RGBColor = RGBColor(220, 0, 160);
+const CANDIDATE: RGBColor = RGBColor(255, 140, 0);
+const CHOSEN: RGBColor = RGBColor(0, 170, 60);
+const PATH: RGBColor = RGBColor(0, 150, 230);
+const FRUSTUM: RGBColor = RGBColor(230, 40, 40);
+const START: RGBColor = RGBColor(0, 140, 0);
+
+/// A top-down RGB image of a map and the transform into it.
+pub struct TopDown {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<u8>,
+    scale: u32,
+    voxel_m: f32,
+    lo: Vec3,
+    hi_y: f32,
+}
+
+impl TopDown {
+    /// The map inside `bounds`, `scale` pixels per voxel.
+    pub fn of_map(map: &dyn MapView, bounds: &Aabb, scale: u32) -> Self {
+        let (w, h, rgb) = top_down_rgb(map, bounds, indoor_band(bounds));
+        let (width, height, rgb) = upscale_rgb(w, h, &rgb, scale);
+        let s = map.voxel_size();
+        Self {
+            width,
+            height,
+            rgb,
+            scale,
+            voxel_m: s,
+            lo: (bounds.min / s).floor(),
+            hi_y: (bounds.max.y / s).ceil(),
+        }
+    }
+
+    /// Pixels per metre.
+    pub fn px_per_m(&self) -> f32 {
+        self.scale as f32 / self.voxel_m
+    }
+
+    /// Pixel of a world point.
+    pub fn px(&self, p: Vec3) -> (i32, i32) {
+        let x = (p.x / self.voxel_m - self.lo.x) * self.scale as f32;
+        let y = (self.hi_y - p.y / self.voxel_m) * self.scale as f32;
+        (x.round() as i32, y.round() as i32)
+    }
+
+    /// Draws with plotters onto the image (pixel coordinates).
+    fn draw(
+        &mut self,
+        f: impl FnOnce(
+            &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+            &dyn Fn(Vec3) -> (i32, i32),
+        ),
+    ) {
+        register_font();
+        let (w, h) = (self.width, self.height);
+        let px = {
+            let t = TopDown {
+                width: w,
+                height: h,
+                rgb: Vec::new(),
+                scale: self.scale,
+                voxel_m: self.voxel_m,
+                lo: self.lo,
+                hi_y: self.hi_y,
+            };
+            move |p: Vec3| t.px(p)
+        };
+        let area = BitMapBackend::with_buffer(&mut self.rgb, (w, h)).into_drawing_area();
+        f(&area, &px);
+        let _ = area.present();
+    }
+
+    /// The trajectory so far, coloured by time (blue early, red late), and the start.
+    pub fn draw_trajectory(&mut self, records: &[StepRecord], total_steps: usize) {
+        self.draw(|area, px| {
+            let n = total_steps.max(2) as f32;
+            for (k, pair) in records.windows(2).enumerate() {
+                let c = turbo(k as f32 / (n - 1.0));
+                let c = RGBColor(c[0], c[1], c[2]);
+                let _ = area.draw(&PathElement::new(
+                    vec![px(pair[0].position), px(pair[1].position)],
+                    c.stroke_width(2),
+                ));
+            }
+            if let Some(first) = records.first() {
+                let _ = area.draw(&Circle::new(px(first.position), 5, START.filled()));
+            }
+        });
+    }
+
+    /// The camera's horizontal field of view at `pose`, drawn to 1.5 m.
+    pub fn draw_frustum(&mut self, pose: &Pose, k: &Intrinsics) {
+        self.draw(|area, px| {
+            let half = 0.5 * k.hfov_rad();
+            let o = pose.position;
+            let ray = |a: f32| {
+                let yaw = pose.yaw_rad + a;
+                o + Vec3::new(yaw.cos(), yaw.sin(), 0.0) * 1.5
+            };
+            let poly = vec![px(o), px(ray(half)), px(ray(-half))];
+            let _ = area.draw(&Polygon::new(poly.clone(), FRUSTUM.mix(0.25).filled()));
+            let _ = area.draw(&PathElement::new(
+                vec![poly[1], poly[0], poly[2]],
+                FRUSTUM.stroke_width(2),
+            ));
+            let _ = area.draw(&Circle::new(px(o), 4, FRUSTUM.filled()));
+        });
+    }
+
+    /// What the policy weighed: clusters, candidates, the branch or chosen
+    /// frontier, the path and the chosen view.
+    pub fn draw_plan(&mut self, target: &Target) {
+        let ppm = self.px_per_m();
+        self.draw(|area, px| {
+            let o = &target.overlay;
+            for (anchor, r) in &o.clusters {
+                let radius = ((r.max(0.1)) * ppm).round() as i32;
+                let _ = area.draw(&Circle::new(px(*anchor), radius, CLUSTER.stroke_width(2)));
+            }
+            for c in &o.candidates {
+                let (x, y) = px(*c);
+                let _ = area.draw(&Rectangle::new(
+                    [(x - 3, y - 3), (x + 3, y + 3)],
+                    CANDIDATE.filled(),
+                ));
+            }
+            if o.branch.len() > 1 {
+                let pts: Vec<(i32, i32)> = o.branch.iter().map(|p| px(*p)).collect();
+                let _ = area.draw(&PathElement::new(pts, CLUSTER.stroke_width(2)));
+            } else if let Some(f) = o.branch.first() {
+                let _ = area.draw(&Cross::new(px(*f), 7, CLUSTER.stroke_width(3)));
+            }
+            let path: Vec<(i32, i32)> = target.path.iter().map(|p| px(*p)).collect();
+            let _ = area.draw(&PathElement::new(path, PATH.stroke_width(2)));
+            let _ = area.draw(&Circle::new(
+                px(target.pose.position),
+                7,
+                CHOSEN.stroke_width(3),
+            ));
+        });
+    }
+
+    /// The legend (`items`: colour and label) in the top-left corner and a
+    /// 1 m scale bar in the bottom-left one.
+    pub fn draw_legend(&mut self, items: &[([u8; 3], &str)], caption: Option<&str>) {
+        let ppm = self.px_per_m();
+        let h = self.height as i32;
+        self.draw(|area, _| {
+            let font = (FONT_FAMILY, 13).into_font();
+            let line = 16;
+            let rows = items.len() as i32 + caption.is_some() as i32;
+            let width = 12
+                + items
+                    .iter()
+                    .map(|(_, l)| l.len() as i32 * 7)
+                    .max()
+                    .unwrap_or(40)
+                    .max(60)
+                + 20;
+            let _ = area.draw(&Rectangle::new(
+                [(4, 4), (4 + width, 8 + rows * line)],
+                WHITE.mix(0.85).filled(),
+            ));
+            let mut y = 8;
+            if let Some(c) = caption {
+                let _ = area.draw(&Text::new(
+                    c.to_string(),
+                    (10, y),
+                    font.clone().color(&BLACK),
+                ));
+                y += line;
+            }
+            for (c, label) in items {
+                let color = RGBColor(c[0], c[1], c[2]);
+                let _ = area.draw(&Rectangle::new([(10, y + 2), (20, y + 12)], color.filled()));
+                let _ = area.draw(&Rectangle::new(
+                    [(10, y + 2), (20, y + 12)],
+                    BLACK.stroke_width(1),
+                ));
+                let _ = area.draw(&Text::new(
+                    label.to_string(),
+                    (26, y),
+                    font.clone().color(&BLACK),
+                ));
+                y += line;
+            }
+            // Scale bar: 1 m.
+            let bar = ppm.round() as i32;
+            let (x0, y0) = (10, h - 14);
+            let _ = area.draw(&Rectangle::new(
+                [(x0 - 4, y0 - 18), (x0 + bar + 40, y0 + 8)],
+                WHITE.mix(0.85).filled(),
+            ));
+            let _ = area.draw(&Rectangle::new(
+                [(x0, y0), (x0 + bar, y0 + 4)],
+                BLACK.filled(),
+            ));
+            let _ = area.draw(&Text::new(
+                "1 m".to_string(),
+                (x0 + bar + 6, y0 - 6),
+                font.color(&BLACK),
+            ));
+        });
+    }
+}
+
+/// The legend of the map's colours and the trajectory.
+pub const MAP_LEGEND: [([u8; 3], &str); 5] = [
+    ([20, 20, 20], "occupied"),
+    ([245, 245, 245], "free"),
+    ([150, 150, 150], "unknown"),
+    ([40, 120, 255], "trajectory (blue early, red late)"),
+    ([0, 140, 0], "start"),
+];
+
+/// The overlay's legend (`episode.gif`).
+pub const PLAN_LEGEND: [([u8; 3], &str); 5] = [
+    ([230, 40, 40], "camera and field of view"),
+    ([220, 0, 160], "anomaly clusters / tree branch / frontier"),
+    ([255, 140, 0], "candidate views / frontiers"),
+    ([0, 170, 60], "chosen view"),
+    ([0, 150, 230], "planned path"),
+];
+
+/// Pixels per voxel so the picture's longer side is about `target_px`.
+pub fn scale_for(bounds: &Aabb, voxel_m: f32, target_px: u32) -> u32 {
+    let side = (bounds.max - bounds.min).truncate().max_element() / voxel_m;
+    ((target_px as f32 / side.max(1.0)).floor() as u32).clamp(1, 6)
+}
+
+/// Writes `topdown.png`: the final map, the trajectory, a legend and a scale bar.
+pub fn write_topdown_png(
+    path: &Path,
+    map: &dyn MapView,
+    bounds: &Aabb,
+    records: &[StepRecord],
+) -> Result<()> {
+    let mut img = TopDown::of_map(map, bounds, scale_for(bounds, map.voxel_size(), 900));
+    img.draw_trajectory(records, records.len());
+    img.draw_legend(&MAP_LEGEND, None);
+    crate::export::write_rgb_png(path, img.width, img.height, &img.rgb)
+}
+
+/// Writes `episode.gif` while the episode runs: one frame every `every`
+/// steps (and the last), the map as it was then, the trajectory so far, the
+/// camera's frustum, and the plan being followed.
+pub struct EpisodeGif {
+    path: PathBuf,
+    tmp: PathBuf,
+    encoder: Option<image::codecs::gif::GifEncoder<BufWriter<File>>>,
+    every: u32,
+    frames: usize,
+    /// Frame delay, milliseconds.
+    delay_ms: u32,
+}
+
+impl EpisodeGif {
+    /// About `max_frames` frames over a budget of `budget` steps.
+    pub fn new(path: &Path, budget: u32, max_frames: u32) -> Result<Self> {
+        let tmp = path.with_extension("gif.tmp");
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        }
+        let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        let mut encoder = image::codecs::gif::GifEncoder::new_with_speed(BufWriter::new(file), 20);
+        encoder
+            .set_repeat(image::codecs::gif::Repeat::Infinite)
+            .map_err(|e| Error::decode(path.display().to_string(), "writing GIF", e))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            tmp,
+            encoder: Some(encoder),
+            every: budget.div_ceil(max_frames.max(1)).max(1),
+            frames: 0,
+            delay_ms: 120,
+        })
+    }
+
+    /// Finishes the file (renames it into place).
+    pub fn finish(mut self) -> Result<usize> {
+        drop(self.encoder.take());
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
+        Ok(self.frames)
+    }
+}
+
+impl EpisodeObserver for EpisodeGif {
+    fn frame(&mut self, v: &FrameView) -> Result<()> {
+        if !(v.step.is_multiple_of(self.every) || v.step == v.budget || v.step == 1) {
+            return Ok(());
+        }
+        let b = v.explore_box;
+        let mut img = TopDown::of_map(v.map, &b, scale_for(&b, v.map.voxel_size(), 480));
+        img.draw_trajectory(v.records, v.budget as usize);
+        if let Some(t) = v.target {
+            img.draw_plan(t);
+        }
+        img.draw_frustum(&v.robot, v.intrinsics);
+        let coverage = v.records.last().map(|r| r.coverage).unwrap_or(0.0);
+        let caption = format!(
+            "step {}/{}  coverage {:.1} %",
+            v.step,
+            v.budget,
+            100.0 * coverage
+        );
+        img.draw_legend(&PLAN_LEGEND, Some(&caption));
+        let rgba: Vec<u8> = img
+            .rgb
+            .chunks(3)
+            .flat_map(|p| [p[0], p[1], p[2], 255])
+            .collect();
+        let buffer = image::RgbaImage::from_raw(img.width, img.height, rgba).expect("w*h*4 bytes");
+        let frame = image::Frame::from_parts(
+            buffer,
+            0,
+            0,
+            image::Delay::from_numer_denom_ms(self.delay_ms, 1),
+        );
+        if let Some(enc) = self.encoder.as_mut() {
+            enc.encode_frame(frame)
+                .map_err(|e| Error::decode(self.path.display().to_string(), "writing GIF", e))?;
+        }
+        self.frames += 1;
+        Ok(())
+    }
+}
+
+impl Drop for EpisodeGif {
+    fn drop(&mut self) {
+        // An episode that failed leaves no half-written GIF behind.
+        if self.encoder.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
