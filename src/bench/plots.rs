@@ -16,12 +16,17 @@ fn at_step(curve: &[f32], k: usize) -> f64 {
     100.0 * curve[i] as f64
 }
 
+/// Points `(x, y)` of a mean curve.
+type Line = Vec<(f64, f64)>;
+/// Points `(x, low, high)` of a band around it.
+type Band = Vec<(f64, f64, f64)>;
+
 /// Mean and min–max over `curves` sampled at `xs` by `sample`.
 fn band(
     episodes: &[&EpisodeResult],
     xs: &[f64],
     sample: impl Fn(&EpisodeResult, f64) -> f64,
-) -> (Vec<(f64, f64)>, Vec<(f64, f64, f64)>) {
+) -> (Line, Band) {
     let mut line = Vec::with_capacity(xs.len());
     let mut band = Vec::with_capacity(xs.len());
     for &x in xs {
