@@ -34,6 +34,7 @@ for ep in "${EPISODES[@]}"; do
     args=(explore --scene "$rest" --policy "$policy" --out "$dir")
     [ -n "$steps" ] && args+=(--steps "$steps")
     echo "side_by_side: $which $policy on $rest" >&2
+    mkdir -p "$OUT/$label"
     "$bin" "${args[@]}" >/dev/null 2>"$dir.log" || { echo "side_by_side: $which failed, see $dir.log" >&2; exit 1; }
     m="$dir/metrics.json"
     t() { printf '%.1f' "$(field "$m" timing "$1")"; }

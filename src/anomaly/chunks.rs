@@ -40,6 +40,7 @@ use crate::map::SurfacePoint;
 
 /// Inference settings.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ScoreConfig {
     pub chunk_points: usize,
     pub core_fraction: f32,

@@ -169,67 +169,79 @@ impl TopDown {
         });
     }
 
-    /// The legend (`items`: colour and label) in the top-left corner and a
-    /// 1 m scale bar in the bottom-left one.
+    /// The legend (`items`: colour and label, under an optional caption) and
+    /// a 1 m scale bar, in a white strip added below the map so that they
+    /// hide none of it.
     pub fn draw_legend(&mut self, items: &[([u8; 3], &str)], caption: Option<&str>) {
+        const LINE: i32 = 16;
+        const CHAR_PX: i32 = 7;
         let ppm = self.px_per_m();
-        let h = self.height as i32;
+        // Entries in as many columns as fit the width, under an optional caption.
+        let entry_w = 26
+            + items
+                .iter()
+                .map(|(_, l)| l.chars().count() as i32 * CHAR_PX)
+                .max()
+                .unwrap_or(40)
+            + 12;
+        let columns = ((self.width as i32 - 8) / entry_w).clamp(1, items.len().max(1) as i32);
+        let item_rows = (items.len() as u32).div_ceil(columns as u32) as i32;
+        let rows = item_rows + caption.is_some() as i32 + 1;
+        let (map_w, map_h) = (self.width as i32, self.height as i32);
+        self.extend_below((rows * LINE + 8) as u32);
         self.draw(|area, _| {
             let font = (FONT_FAMILY, 13).into_font();
-            let line = 16;
-            let rows = items.len() as i32 + caption.is_some() as i32;
-            let width = 12
-                + items
-                    .iter()
-                    .map(|(_, l)| l.len() as i32 * 7)
-                    .max()
-                    .unwrap_or(40)
-                    .max(60)
-                + 20;
-            let _ = area.draw(&Rectangle::new(
-                [(4, 4), (4 + width, 8 + rows * line)],
-                WHITE.mix(0.85).filled(),
+            let _ = area.draw(&plotters::element::PathElement::new(
+                vec![(0, map_h), (map_w, map_h)],
+                BLACK.stroke_width(1),
             ));
-            let mut y = 8;
+            let mut y = map_h + 4;
             if let Some(c) = caption {
                 let _ = area.draw(&Text::new(
                     c.to_string(),
                     (10, y),
                     font.clone().color(&BLACK),
                 ));
-                y += line;
+                y += LINE;
             }
-            for (c, label) in items {
+            for (i, (c, label)) in items.iter().enumerate() {
+                let (col, row) = (i as i32 % columns, i as i32 / columns);
+                let (x, y) = (10 + col * entry_w, y + row * LINE);
                 let color = RGBColor(c[0], c[1], c[2]);
-                let _ = area.draw(&Rectangle::new([(10, y + 2), (20, y + 12)], color.filled()));
                 let _ = area.draw(&Rectangle::new(
-                    [(10, y + 2), (20, y + 12)],
+                    [(x, y + 2), (x + 10, y + 12)],
+                    color.filled(),
+                ));
+                let _ = area.draw(&Rectangle::new(
+                    [(x, y + 2), (x + 10, y + 12)],
                     BLACK.stroke_width(1),
                 ));
                 let _ = area.draw(&Text::new(
                     label.to_string(),
-                    (26, y),
+                    (x + 16, y),
                     font.clone().color(&BLACK),
                 ));
-                y += line;
             }
-            // Scale bar: 1 m.
+            // Scale bar, 1 m, on the last row.
             let bar = ppm.round() as i32;
-            let (x0, y0) = (10, h - 14);
+            let y0 = y + item_rows * LINE + 6;
             let _ = area.draw(&Rectangle::new(
-                [(x0 - 4, y0 - 18), (x0 + bar + 40, y0 + 8)],
-                WHITE.mix(0.85).filled(),
-            ));
-            let _ = area.draw(&Rectangle::new(
-                [(x0, y0), (x0 + bar, y0 + 4)],
+                [(10, y0), (10 + bar, y0 + 4)],
                 BLACK.filled(),
             ));
             let _ = area.draw(&Text::new(
                 "1 m".to_string(),
-                (x0 + bar + 6, y0 - 6),
+                (16 + bar, y0 - 5),
                 font.color(&BLACK),
             ));
         });
+    }
+
+    /// Adds `rows` white pixel rows below the map (the map's pixel frame is unchanged).
+    fn extend_below(&mut self, rows: u32) {
+        self.rgb
+            .resize(self.rgb.len() + (self.width * rows * 3) as usize, 255);
+        self.height += rows;
     }
 }
 
@@ -319,7 +331,7 @@ impl EpisodeObserver for EpisodeGif {
             return Ok(());
         }
         let b = v.explore_box;
-        let mut img = TopDown::of_map(v.map, &b, scale_for(&b, v.map.voxel_size(), 480));
+        let mut img = TopDown::of_map(v.map, &b, scale_for(&b, v.map.voxel_size(), 600));
         img.draw_trajectory(v.records, v.budget as usize);
         if let Some(t) = v.target {
             img.draw_plan(t);

@@ -8,7 +8,7 @@ use super::frontier::{FrontierConfig, FrontierPolicy};
 use super::nbvp::{NbvpConfig, NbvpPolicy};
 use super::scage::{ScageConfig, ScagePolicy};
 use crate::anomaly::backend::{ModelDevice, NnBackend, choose_device};
-use crate::anomaly::chunks::{AnomalyScorer, ScoreConfig};
+use crate::anomaly::chunks::AnomalyScorer;
 use crate::anomaly::delta_net::DeltaNet;
 use crate::anomaly::weights::ModelMeta;
 use crate::error::{Error, Result};
@@ -195,7 +195,7 @@ pub fn make_policy(
                 m.model.clone(),
                 m.meta.clone(),
                 m.device.clone(),
-                ScoreConfig::default(),
+                configs.scage.score,
             );
             let cfg = ScageConfig {
                 utility: spec.utility,
@@ -212,6 +212,19 @@ pub fn make_policy(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_suite_can_set_scoring_and_unknown_fields_are_refused() {
+        let c: PolicyConfigs =
+            serde_json::from_str(r#"{"scage": {"score": {"reuse_tolerance_m": null}}}"#).unwrap();
+        let default = crate::anomaly::chunks::ScoreConfig::default();
+        assert!(default.reuse_tolerance_m.is_some());
+        assert_eq!(c.scage.score.reuse_tolerance_m, None);
+        assert_eq!(c.scage.score.chunk_points, default.chunk_points);
+        assert!(
+            serde_json::from_str::<PolicyConfigs>(r#"{"scage": {"score": {"reuse": 1}}}"#).is_err()
+        );
+    }
 
     #[test]
     // Label parsing and round trips are tested in tests/explore.rs.

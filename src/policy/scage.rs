@@ -8,7 +8,7 @@
 use glam::Vec3;
 
 use super::{PlanContext, PlanOverlay, Policy, Stage, Target};
-use crate::anomaly::chunks::PointScorer;
+use crate::anomaly::chunks::{PointScorer, ScoreConfig};
 use crate::error::Result;
 use crate::export::depth_png::turbo;
 use crate::export::ply::write_points_ply;
@@ -45,6 +45,9 @@ pub struct ScageConfig {
     /// Best-ranked views for which a path is tried per iteration (set by
     /// hand, not tuned).
     pub paths_tried: usize,
+    /// Δ-Net scoring: chunking, batching and when a chunk's cached result is
+    /// reused (a suite file's `policy_config.scage.score`).
+    pub score: ScoreConfig,
 }
 
 impl Default for ScageConfig {
@@ -60,6 +63,7 @@ impl Default for ScageConfig {
             visited_radius_m: 0.5,
             inspected_radius_m: 0.5,
             paths_tried: 8,
+            score: ScoreConfig::default(),
         }
     }
 }
