@@ -140,8 +140,7 @@ pub fn explore(
     if ep_cfg.dump_dir.is_some() {
         ep_cfg.dump_dir = Some(out_dir.join("anomalies"));
     }
-    let budget = cfg.step_budget.unwrap_or(scene.step_budget).max(1);
-    let mut gif = EpisodeGif::new(&out_dir.join("episode.gif"), budget, GIF_FRAMES)?;
+    let mut gif = EpisodeGif::new(&out_dir.join("episode.gif"), GIF_FRAMES)?;
     let (result, map) = run_spec_observed(ctx, scene, start, spec, model, &ep_cfg, Some(&mut gif))?;
     gif.finish()?;
     write_steps_csv(&out_dir.join("steps.csv"), &result.records)?;

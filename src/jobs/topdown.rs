@@ -282,22 +282,22 @@ pub fn write_topdown_png(
     crate::export::write_rgb_png(path, img.width, img.height, &img.rgb)
 }
 
-/// Writes `episode.gif` while the episode runs: one frame every `every`
-/// steps (and the last), the map as it was then, the trajectory so far, the
+/// Writes `episode.gif` while the episode runs: about `max_frames` frames
+/// over the episode's step budget (the first, every few steps, the last), the map as it was then, the trajectory so far, the
 /// camera's frustum, and the plan being followed.
 pub struct EpisodeGif {
     path: PathBuf,
     tmp: PathBuf,
     encoder: Option<image::codecs::gif::GifEncoder<BufWriter<File>>>,
-    every: u32,
+    max_frames: u32,
     frames: usize,
     /// Frame delay, milliseconds.
     delay_ms: u32,
 }
 
 impl EpisodeGif {
-    /// About `max_frames` frames over a budget of `budget` steps.
-    pub fn new(path: &Path, budget: u32, max_frames: u32) -> Result<Self> {
+    /// About `max_frames` frames over the episode's budget (the frames say it).
+    pub fn new(path: &Path, max_frames: u32) -> Result<Self> {
         let tmp = path.with_extension("gif.tmp");
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
@@ -311,7 +311,7 @@ impl EpisodeGif {
             path: path.to_path_buf(),
             tmp,
             encoder: Some(encoder),
-            every: budget.div_ceil(max_frames.max(1)).max(1),
+            max_frames: max_frames.max(1),
             frames: 0,
             delay_ms: 120,
         })
@@ -327,7 +327,8 @@ impl EpisodeGif {
 
 impl EpisodeObserver for EpisodeGif {
     fn frame(&mut self, v: &FrameView) -> Result<()> {
-        if !(v.step.is_multiple_of(self.every) || v.step == v.budget || v.step == 1) {
+        let every = v.budget.div_ceil(self.max_frames).max(1);
+        if !(v.step.is_multiple_of(every) || v.step == v.budget || v.step == 1) {
             return Ok(());
         }
         let b = v.explore_box;
