@@ -202,3 +202,29 @@ fn scores_are_normalised_and_unchanged_chunks_are_reused_exactly() {
     assert_eq!(fresh.chunks_run, fresh.chunks);
     assert_same(&fresh.raw, &first.raw, "without the cache");
 }
+
+#[test]
+fn parallel_network_calls_give_the_same_scores_as_one_at_a_time() {
+    let md = choose_device(None, NnBackend::Flex).unwrap();
+    let (model, meta) = scage::anomaly::default_weights::load(&Device::flex()).unwrap();
+    let voxel = meta.data.voxel_m;
+    // Small chunks, one per call: several calls, so two threads share them.
+    let config = |parallel_calls| ScoreConfig {
+        chunk_points: 512,
+        batch: 1,
+        parallel_calls,
+        ..Default::default()
+    };
+    let pts = surface_points(
+        &open_box(Vec3::ZERO, Vec3::new(2.0, 1.5, 1.0), voxel),
+        voxel,
+    );
+    let mut serial = AnomalyScorer::new(model.clone(), meta.clone(), md, config(1));
+    let one = serial.score(&pts).unwrap();
+    let md = choose_device(None, NnBackend::Flex).unwrap();
+    let mut parallel = AnomalyScorer::new(model, meta, md, config(3));
+    let three = parallel.score(&pts).unwrap();
+    assert!(one.chunks_run >= 4, "{} chunks", one.chunks_run);
+    assert_eq!(three.chunks_run, one.chunks_run);
+    assert_same(&three.raw, &one.raw, "three calls at once");
+}

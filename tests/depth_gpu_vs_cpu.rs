@@ -242,3 +242,23 @@ fn space_ship_hallway_glb_is_converted_to_z_up_and_renders() {
         0.95,
     );
 }
+
+#[test]
+fn sim_camera_renders_with_the_chosen_implementation() {
+    use scage::sim::{RendererChoice, SimCamera};
+    let ctx = common::gpu();
+    let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
+    let k = small_camera();
+    let pose = seeded_poses(&scene, 1, 3)[0];
+    let gpu = SimCamera::with_renderer(&ctx, &scene, None, RendererChoice::Gpu).unwrap();
+    let cpu = SimCamera::with_renderer(&ctx, &scene, None, RendererChoice::Cpu).unwrap();
+    let auto = SimCamera::new(&ctx, &scene, None).unwrap();
+    assert!(gpu.renders_on_gpu() && !cpu.renders_on_gpu());
+    // Auto: the twin on a CPU rasteriser, the kernel on a hardware GPU.
+    assert_eq!(auto.renders_on_gpu(), !ctx.is_software());
+    let (g, c) = (
+        gpu.capture(&ctx, &k, pose, 0).unwrap(),
+        cpu.capture(&ctx, &k, pose, 0).unwrap(),
+    );
+    assert_depth_matches(&[g], &[c], 0.002);
+}

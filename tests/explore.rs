@@ -9,9 +9,7 @@ mod common;
 use glam::Vec3;
 use scage::anomaly::backend::{NnBackend, choose_device};
 use scage::bench::{self, Suite};
-use scage::episode::{
-    EpisodeConfig, EpisodeResult, RobotConfig, run_episode, run_episode_from, run_spec,
-};
+use scage::episode::{EpisodeConfig, EpisodeResult, RobotConfig, Start, run_episode, run_spec};
 use scage::policy::PolicyKind;
 use scage::policy::registry::{LoadedModel, PolicySpec, make_policy};
 use scage::scene::Scene;
@@ -38,7 +36,9 @@ fn run(kind: PolicyKind, steps: u32, seed: u64, model: Option<&LoadedModel>) -> 
         seed,
         ..Default::default()
     };
-    run_spec(&ctx, &tiny(), 0, &PolicySpec::new(kind), model, &cfg).unwrap()
+    run_spec(&ctx, &tiny(), 0, &PolicySpec::new(kind), model, &cfg, None)
+        .unwrap()
+        .0
 }
 
 /// Frames of the initial full turn (every policy starts with it): the
@@ -319,9 +319,16 @@ fn bad_start_poses_are_clear_errors() {
     )
     .unwrap();
     let mut err = |pose: Pose| {
-        run_episode_from(&ctx, &scene, pose, 0, &cfg, policy.as_mut())
-            .expect_err("an error")
-            .to_string()
+        run_episode(
+            &ctx,
+            &scene,
+            Start::Pose { pose, label: 0 },
+            &cfg,
+            policy.as_mut(),
+            None,
+        )
+        .expect_err("an error")
+        .to_string()
     };
     let p0 = scene.start_poses[0].position;
 
@@ -336,7 +343,7 @@ fn bad_start_poses_are_clear_errors() {
     let e = err(Pose::new(wall, 0.0, 0.0));
     assert!(e.contains("start pose") && e.contains("obstacle"), "{e}");
     // A start index the scene does not have.
-    let e = run_episode(&ctx, &scene, 99, &cfg, policy.as_mut())
+    let e = run_episode(&ctx, &scene, Start::Listed(99), &cfg, policy.as_mut(), None)
         .expect_err("an error")
         .to_string();
     assert!(e.contains("--start") && e.contains("start poses"), "{e}");
@@ -364,7 +371,9 @@ fn a_scene_with_nothing_to_explore_is_a_clear_error() {
         &Default::default(),
     )
     .unwrap();
-    let e = run_episode_from(&ctx, &scene, scene.default_pose(), 0, &cfg, policy.as_mut())
+    let pose = scene.default_pose();
+    let start = Start::Pose { pose, label: 0 };
+    let e = run_episode(&ctx, &scene, start, &cfg, policy.as_mut(), None)
         .expect_err("an error")
         .to_string();
     assert!(e.contains("start pose"), "{e}");
@@ -453,7 +462,9 @@ fn the_declared_explore_box_is_what_planners_see() {
             explore_box,
             ..Default::default()
         };
-        run_spec(&ctx, &scene, 0, &spec, None, &cfg).unwrap()
+        run_spec(&ctx, &scene, 0, &spec, None, &cfg, None)
+            .unwrap()
+            .0
     };
     // Declaring the scene's own bounds is the default.
     let default = run_with(None);

@@ -69,16 +69,34 @@ fn chamfer_matches_brute_force() {
             .collect::<Vec<Vec3>>()
     };
     let (a, b) = (pts(300), pts(200));
+    // Far and ordered along a line, as GT samples of an unseen room are
+    // from a small map: each query's bound comes from its neighbour's nearest.
+    let far: Vec<Vec3> = (0..2500)
+        .map(|i| {
+            Vec3::new(
+                4.0 + 0.002 * i as f32,
+                3.0 + 0.3 * (i as f32 * 0.1).sin(),
+                0.5,
+            )
+        })
+        .collect();
     let nearest = |p: &Vec3, set: &[Vec3]| {
         set.iter()
             .map(|q| p.distance_squared(*q))
             .fold(f32::INFINITY, f32::min) as f64
     };
-    let acc = a.iter().map(|p| nearest(p, &b)).sum::<f64>() / a.len() as f64;
-    let comp = b.iter().map(|p| nearest(p, &a)).sum::<f64>() / b.len() as f64;
-    let m = surface_metrics(&a, &b);
-    assert!((m.accuracy_m2 - acc).abs() < 1e-9 && (m.completeness_m2 - comp).abs() < 1e-9);
-    assert!((m.chamfer_e3 - 1e3 * (acc + comp)).abs() < 1e-6);
+    for (a, b) in [(&a, &b), (&a, &far), (&far, &a)] {
+        let acc = a.iter().map(|p| nearest(p, b)).sum::<f64>() / a.len() as f64;
+        let comp = b.iter().map(|p| nearest(p, a)).sum::<f64>() / b.len() as f64;
+        let m = surface_metrics(a, b);
+        // The tree and glam may round the f32 squared distance differently.
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-9f64.max(1e-6 * y);
+        assert!(
+            close(m.accuracy_m2, acc) && close(m.completeness_m2, comp),
+            "{m:?} vs brute force {acc} {comp}"
+        );
+        assert!(close(m.chamfer_e3, 1e3 * (acc + comp)));
+    }
     assert!(surface_metrics(&[], &b).chamfer_m2.is_infinite());
 }
 
@@ -217,4 +235,35 @@ fn octomap_bt_round_trips_and_top_down_shows_states() {
     let px: std::collections::HashSet<[u8; 3]> =
         rgb.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
     assert_eq!(px.len(), 3, "unknown, free and occupied all appear");
+}
+
+#[test]
+fn unsorted_visit_of_observed_voxels_equals_the_sorted_list_in_a_height_band() {
+    let mut map = scage::map::CpuVoxelMap::new(MapConfig::default()).unwrap();
+    let o = Vec3::new(0.02, 0.02, 1.02);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let ends: Vec<_> = (0..400)
+        .map(|_| {
+            let d = Vec3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-0.6..0.6),
+            );
+            (o + d.normalize() * rng.random_range(0.5..2.5)).extend(1.0)
+        })
+        .collect();
+    map.integrate_frame(&ends, o).unwrap();
+    // A band that cuts through blocks (blocks are 8 voxels tall).
+    let (z0, z1) = (13, 27);
+    let mut want: Vec<(IVec3, VoxelState)> = map
+        .observed_voxels()
+        .into_iter()
+        .filter(|(v, _)| (z0..z1).contains(&v.z))
+        .collect();
+    let mut got = Vec::new();
+    map.visit_observed((z0, z1), &mut |v, s| got.push((v, s)));
+    assert!(want.len() > 100 && want.len() < map.observed_voxels().len());
+    want.sort_by_key(|(v, _)| v.to_array());
+    got.sort_by_key(|(v, _)| v.to_array());
+    assert_eq!(got, want);
 }

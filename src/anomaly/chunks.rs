@@ -48,6 +48,13 @@ pub struct ScoreConfig {
     pub cell_m: f32,
     /// Chunks per network call.
     pub batch: usize,
+    /// Network calls run at once, each on its own thread with its own handle
+    /// on the (shared) weights. Burn flex spreads one call over both cores
+    /// of the CI machine at 77 % efficiency (`scage profile delta-net` with
+    /// RAYON_NUM_THREADS=1 vs 2); two calls at once keep the cores busy
+    /// through a call's serial parts. The results do not depend on it
+    /// (tested).
+    pub parallel_calls: usize,
     /// Reuse a chunk's previous result when unchanged and below this fraction of the max.
     pub reuse_below: f32,
     /// Reuse a chunk's previous result when it has the same member voxels
@@ -68,6 +75,7 @@ impl Default for ScoreConfig {
             core_fraction: 0.5,
             cell_m: 2.0,
             batch: 4,
+            parallel_calls: 2,
             reuse_below: 0.3,
             reuse_tolerance_m: Some(REUSE_TOLERANCE_M),
         }
@@ -89,6 +97,9 @@ pub struct AnomalyScores {
     pub chunks: usize,
     pub chunks_run: usize,
     pub chunks_reused: usize,
+    /// Chunks run because no chunk had that centre in the last call (the
+    /// others that ran had a cached result whose members changed).
+    pub chunks_new_centre: usize,
 }
 
 #[derive(Clone, Debug)]
@@ -284,37 +295,56 @@ impl AnomalyScorer {
 
     /// Δ for each chunk (chunk-frame input) in one batched call.
     pub fn deltas(&self, inputs: &[Vec<Vec3>]) -> Vec<Vec<Vec3>> {
-        let cfg = &self.meta.model;
-        let device = &self.device.device;
-        let grids: Vec<_> = inputs
-            .iter()
-            .map(|p| grid_coords(p, cfg.grid_size_m))
-            .collect();
-        let geo = build_geometry(&grids, cfg.levels(), cfg.patch_size, &Order::ALL);
-        let tensors = GeometryTensors::new(&geo, device);
-        let flat: Vec<f32> = inputs
-            .iter()
-            .flat_map(|c| c.iter().flat_map(|p| p.to_array()))
-            .collect();
-        let n = flat.len() / 3;
-        let x = Tensor::<2>::from_data(TensorData::new(flat, [n, 3]), device);
-        let d: Vec<f32> = self
-            .model
-            .forward(x, &tensors)
-            .to_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .expect("f32");
-        let mut out = Vec::with_capacity(inputs.len());
-        let mut k = 0;
-        for c in inputs {
-            out.push(
-                (0..c.len())
-                    .map(|i| Vec3::new(d[3 * (k + i)], d[3 * (k + i) + 1], d[3 * (k + i) + 2]))
-                    .collect(),
-            );
-            k += c.len();
+        chunk_deltas(&self.model, &self.meta, &self.device.device, inputs)
+    }
+
+    /// [`Self::deltas`] of every batch, in order, with up to
+    /// `config.parallel_calls` calls at once.
+    fn deltas_of_batches(
+        &self,
+        batches: &[Vec<Vec<Vec3>>],
+        bar: &indicatif::ProgressBar,
+    ) -> Vec<Vec<Vec<Vec3>>> {
+        let workers = self.config.parallel_calls.clamp(1, batches.len().max(1));
+        if workers == 1 {
+            return batches
+                .iter()
+                .map(|b| {
+                    let d = self.deltas(b);
+                    bar.inc(b.len() as u64);
+                    d
+                })
+                .collect();
         }
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let mut out: Vec<Vec<Vec<Vec3>>> = vec![Vec::new(); batches.len()];
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..workers)
+                .map(|_| {
+                    // A module clone shares the weight tensors; each thread needs its own handle.
+                    let (model, device) = (self.model.clone(), self.device.device.clone());
+                    let (next, meta) = (&next, &self.meta);
+                    scope.spawn(move || {
+                        let mut done = Vec::new();
+                        loop {
+                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            let Some(b) = batches.get(i) else { break };
+                            done.push((i, chunk_deltas(&model, meta, &device, b)));
+                            bar.inc(b.len() as u64);
+                        }
+                        done
+                    })
+                })
+                .collect();
+            for h in handles {
+                let done = h
+                    .join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+                for (i, d) in done {
+                    out[i] = d;
+                }
+            }
+        });
         out
     }
 
@@ -332,6 +362,7 @@ impl AnomalyScorer {
         let mut fresh: HashMap<IVec3, CachedChunk> = HashMap::new();
         let mut to_run: Vec<(IVec3, &Chunk, [u64; 3])> = Vec::new();
         let mut reused = 0;
+        let mut new_centre = 0;
         for ch in &chunks {
             let key = points[ch.center].voxel;
             let core = ((ch.members.len() as f32 * self.config.core_fraction).ceil() as usize)
@@ -366,20 +397,31 @@ impl AnomalyScorer {
                     fresh.insert(key, c.clone());
                     reused += 1;
                 }
-                None => to_run.push((key, ch, [signature, core_signature, voxel_signature])),
+                None => {
+                    new_centre += usize::from(!self.cache.contains_key(&key));
+                    to_run.push((key, ch, [signature, core_signature, voxel_signature]))
+                }
             }
         }
         let bar = crate::progress::progress(to_run.len() as u64, "Δ-Net chunks");
-        for batch in to_run.chunks(self.config.batch.max(1)) {
-            let inputs: Vec<Vec<Vec3>> = batch
-                .iter()
-                .map(|(_, ch, _)| {
-                    let world: Vec<Vec3> = ch.members.iter().map(|&m| positions[m]).collect();
-                    to_chunk_frame(&world, positions[ch.center], voxel, 0, false)
-                })
-                .collect();
+        let batches: Vec<&[(IVec3, &Chunk, [u64; 3])]> =
+            to_run.chunks(self.config.batch.max(1)).collect();
+        let inputs: Vec<Vec<Vec<Vec3>>> = batches
+            .iter()
+            .map(|batch| {
+                batch
+                    .iter()
+                    .map(|(_, ch, _)| {
+                        let world: Vec<Vec3> = ch.members.iter().map(|&m| positions[m]).collect();
+                        to_chunk_frame(&world, positions[ch.center], voxel, 0, false)
+                    })
+                    .collect()
+            })
+            .collect();
+        let deltas = self.deltas_of_batches(&inputs, &bar);
+        for (batch, batch_deltas) in batches.iter().zip(deltas) {
             for ((key, ch, [signature, core_signature, voxel_signature]), d) in
-                batch.iter().zip(self.deltas(&inputs))
+                batch.iter().zip(batch_deltas)
             {
                 let r: Vec<f32> = d.iter().map(|v| v.length()).collect();
                 for (&m, &v) in ch.members.iter().zip(&r) {
@@ -404,7 +446,6 @@ impl AnomalyScorer {
                     },
                 );
             }
-            bar.inc(batch.len() as u64);
         }
         bar.finish_and_clear();
         let (lo, hi) = raw
@@ -425,8 +466,48 @@ impl AnomalyScorer {
             chunks: chunks.len(),
             chunks_run: to_run.len(),
             chunks_reused: reused,
+            chunks_new_centre: new_centre,
         })
     }
+}
+
+/// Δ for each chunk (chunk-frame input) in one batched call of `model`.
+fn chunk_deltas(
+    model: &DeltaNet,
+    meta: &ModelMeta,
+    device: &burn::prelude::Device,
+    inputs: &[Vec<Vec3>],
+) -> Vec<Vec<Vec3>> {
+    let cfg = &meta.model;
+    let grids: Vec<_> = inputs
+        .iter()
+        .map(|p| grid_coords(p, cfg.grid_size_m))
+        .collect();
+    let geo = build_geometry(&grids, cfg.levels(), cfg.patch_size, &Order::ALL);
+    let tensors = GeometryTensors::new(&geo, device);
+    let flat: Vec<f32> = inputs
+        .iter()
+        .flat_map(|c| c.iter().flat_map(|p| p.to_array()))
+        .collect();
+    let n = flat.len() / 3;
+    let x = Tensor::<2>::from_data(TensorData::new(flat, [n, 3]), device);
+    let d: Vec<f32> = model
+        .forward(x, &tensors)
+        .to_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("f32");
+    let mut out = Vec::with_capacity(inputs.len());
+    let mut k = 0;
+    for c in inputs {
+        out.push(
+            (0..c.len())
+                .map(|i| Vec3::new(d[3 * (k + i)], d[3 * (k + i) + 1], d[3 * (k + i) + 2]))
+                .collect(),
+        );
+        k += c.len();
+    }
+    out
 }
 
 /// Anomaly scores of P̃: what SCAGE asks of the prior. [`AnomalyScorer`]

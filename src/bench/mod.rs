@@ -351,7 +351,9 @@ pub fn run_bench(
             ..template.clone()
         };
         let outcome = match loaded {
-            Ok(scene) => run_guarded(|| run_spec(ctx, scene, id.start, &id.policy, model, &cfg)),
+            Ok(scene) => run_guarded(|| {
+                run_spec(ctx, scene, id.start, &id.policy, model, &cfg, None).map(|(r, _)| r)
+            }),
             Err(e) => Err(e.clone()),
         };
         match outcome {

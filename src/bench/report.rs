@@ -507,6 +507,30 @@ fn milestones_markdown(report: &Report, policies: &[String]) -> String {
     s
 }
 
+/// Which adapters and CPUs the episodes ran on, with episode counts: an
+/// episode is reproducible on the same adapter and CPU (see
+/// [`EpisodeResult::ran_on`]), so a bench run in sittings on different
+/// machines says so here.
+fn ran_on_markdown(eps: &[EpisodeResult]) -> String {
+    let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
+    for e in eps {
+        let key = if e.ran_on.is_empty() {
+            "not recorded"
+        } else {
+            &e.ran_on
+        };
+        *counts.entry(key).or_default() += 1;
+    }
+    let mut s = String::from("\nEpisodes ran on: ");
+    let parts: Vec<String> = counts
+        .iter()
+        .map(|(k, n)| format!("{k} ({n} episodes)"))
+        .collect();
+    s.push_str(&parts.join("; "));
+    s.push_str(".\n");
+    s
+}
+
 /// Compute seconds per step per stage, per scene and policy.
 fn compute_markdown(report: &Report, policies: &[String]) -> String {
     let mut s = format!(
@@ -644,6 +668,7 @@ pub fn write_report(out_dir: &Path) -> Result<Report> {
         ));
     }
     md.push_str(&failures_markdown(&read_failures(out_dir)?));
+    md.push_str(&ran_on_markdown(&eps));
     md.push('\n');
     md.push_str(&compute_markdown(&rep, &main));
     write_atomic(&out_dir.join("report.md"), md.as_bytes())?;

@@ -190,6 +190,10 @@ pub struct ExploreArgs {
     /// Write the scored P̃ of every SCAGE iteration to anomalies/.
     #[arg(long)]
     pub dump_anomalies: bool,
+    /// Depth renderer: auto (the CPU twin on a CPU rasteriser such as
+    /// llvmpipe, where it is faster; the GPU kernel on a hardware GPU), gpu or cpu.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub renderer: crate::sim::RendererChoice,
     #[command(flatten)]
     pub camera: CameraArgs,
     #[command(flatten)]
@@ -617,6 +621,7 @@ impl ExploreArgs {
             dump_dir: self.dump_anomalies.then(|| self.out.join("anomalies")),
             explore_box: self.explore_box.as_deref().map(parse_box).transpose()?,
             chamfer_every: self.chamfer_every,
+            renderer: self.renderer,
             ..Default::default()
         })
     }

@@ -118,6 +118,16 @@ pub fn run(cli: &Cli) -> Result<()> {
             }
             let cfg = args.episode_config()?;
             let ctx = gpu(cli)?;
+            eprintln!(
+                "scage: depth rendered by {}",
+                match (cfg.renderer.uses_gpu(&ctx), cfg.renderer) {
+                    (true, _) => "the GPU kernel",
+                    (false, crate::sim::RendererChoice::Auto) => {
+                        "the CPU twin: on a CPU rasteriser it is faster than the kernel"
+                    }
+                    (false, _) => "the CPU twin",
+                }
+            );
             let spec = args.spec();
             let model = match spec.kind {
                 crate::policy::PolicyKind::Scage => Some(args.model.load(Some(&ctx))?),

@@ -26,7 +26,7 @@ use crate::scene::bvh::FlatBvh;
 use crate::sensor::camera::{Intrinsics, Pose};
 use crate::sim::metrics::SurfaceMetrics;
 use crate::sim::noise::DepthNoise;
-use crate::sim::{Judge, SimCamera};
+use crate::sim::{Judge, RendererChoice, SimCamera};
 
 /// The free-flying camera robot.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -81,6 +81,8 @@ pub struct EpisodeConfig {
     /// Yaw turned after an iteration without a target, radians (about 86°; set by
     /// hand, not tuned).
     pub idle_turn_rad: f32,
+    /// Which implementation renders the simulated depth.
+    pub renderer: RendererChoice,
 }
 
 impl Default for EpisodeConfig {
@@ -99,6 +101,7 @@ impl Default for EpisodeConfig {
             idle_turn_rad: 1.5,
             policies: PolicyConfigs::default(),
             explore_box: None,
+            renderer: RendererChoice::Auto,
         }
     }
 }
@@ -136,6 +139,12 @@ pub struct EpisodeResult {
     /// The policy's counters ([`Policy::stats_json`]).
     #[serde(default)]
     pub policy_stats: serde_json::Value,
+    /// The GPU adapter and host CPU the episode ran on. An episode is
+    /// reproducible on the same adapter and CPU; llvmpipe compiles its
+    /// kernels for the host CPU, and on another CPU model the same seed may
+    /// give a slightly different episode.
+    #[serde(default)]
+    pub ran_on: String,
     pub seconds: f64,
     pub steps_per_s: f64,
     pub timing: StageTimes,
@@ -270,7 +279,8 @@ impl<'a> Episode<'a> {
         cfg: &'a EpisodeConfig,
         start: Pose,
     ) -> Result<Self> {
-        let camera = SimCamera::new(ctx, scene, cfg.noise.map(|n| (n, cfg.seed)))?;
+        let camera =
+            SimCamera::with_renderer(ctx, scene, cfg.noise.map(|n| (n, cfg.seed)), cfg.renderer)?;
         check_start(scene, &camera.bvh, &start, &cfg.robot)?;
         cfg.map.check_range(cfg.intrinsics.max_depth_m)?;
         let judge = Judge::new(scene, cfg.map.voxel_size_m, cfg.seed)?;
@@ -531,6 +541,19 @@ pub fn chamfer_due(step: u32, budget: u32, every: Option<u32>) -> bool {
     }
 }
 
+/// The host CPU's model name (Linux: /proc/cpuinfo), or "unknown CPU".
+pub fn host_cpu() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|info| {
+            info.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, name)| name.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".to_string())
+}
+
 /// Angle in (-π, π].
 pub fn wrap_angle(a: f32) -> f32 {
     let t = std::f32::consts::TAU;
@@ -541,84 +564,50 @@ pub fn wrap_angle(a: f32) -> f32 {
     x
 }
 
-/// Runs one episode of `policy` from `start` (an index into the scene's start poses).
+/// Where an episode starts.
+#[derive(Clone, Copy, Debug)]
+pub enum Start {
+    /// The scene's start pose number `n`; a mesh without listed start poses
+    /// starts at its default pose for `n = 0`.
+    Listed(usize),
+    /// An explicit pose, reported as start `label`.
+    Pose { pose: Pose, label: usize },
+}
+
+impl Start {
+    /// The pose and the start number the result reports.
+    fn resolve(self, scene: &Scene) -> Result<(Pose, usize)> {
+        match self {
+            Start::Pose { pose, label } => Ok((pose, label)),
+            Start::Listed(0) if scene.start_poses.is_empty() => Ok((scene.default_pose(), 0)),
+            Start::Listed(n) => {
+                let pose = *scene.start_poses.get(n).ok_or_else(|| {
+                    Error::invalid(
+                        "--start",
+                        format!(
+                            "{n}; {} has {} start poses",
+                            scene.name,
+                            scene.start_poses.len()
+                        ),
+                    )
+                })?;
+                Ok((pose, n))
+            }
+        }
+    }
+}
+
+/// Runs one episode of `policy` from `start`, calling `observer` (if any)
+/// after every frame; returns the result and the final map.
 pub fn run_episode(
     ctx: &GpuContext,
     scene: &Scene,
-    start: usize,
-    cfg: &EpisodeConfig,
-    policy: &mut dyn Policy,
-) -> Result<EpisodeResult> {
-    Ok(run_episode_with_map(ctx, scene, start, cfg, policy)?.0)
-}
-
-/// Like [`run_episode`], also returning the final map.
-pub fn run_episode_with_map(
-    ctx: &GpuContext,
-    scene: &Scene,
-    start: usize,
-    cfg: &EpisodeConfig,
-    policy: &mut dyn Policy,
-) -> Result<(EpisodeResult, CpuVoxelMap)> {
-    run_start_observed(ctx, scene, start, cfg, policy, None)
-}
-
-/// [`run_episode_with_map`] with an observer called after every frame.
-fn run_start_observed(
-    ctx: &GpuContext,
-    scene: &Scene,
-    start: usize,
+    start: Start,
     cfg: &EpisodeConfig,
     policy: &mut dyn Policy,
     observer: Option<&mut dyn EpisodeObserver>,
 ) -> Result<(EpisodeResult, CpuVoxelMap)> {
-    // A mesh file without listed start poses starts at its default pose.
-    if scene.start_poses.is_empty() && start == 0 {
-        return run_episode_observed(
-            ctx,
-            scene,
-            scene.default_pose(),
-            start,
-            cfg,
-            policy,
-            observer,
-        );
-    }
-    let pose = *scene.start_poses.get(start).ok_or_else(|| {
-        Error::invalid(
-            "--start",
-            format!(
-                "{start}; {} has {} start poses",
-                scene.name,
-                scene.start_poses.len()
-            ),
-        )
-    })?;
-    run_episode_observed(ctx, scene, pose, start, cfg, policy, observer)
-}
-
-/// Runs one episode from an explicit start pose; returns the result and the final map.
-pub fn run_episode_from(
-    ctx: &GpuContext,
-    scene: &Scene,
-    pose: Pose,
-    start: usize,
-    cfg: &EpisodeConfig,
-    policy: &mut dyn Policy,
-) -> Result<(EpisodeResult, CpuVoxelMap)> {
-    run_episode_observed(ctx, scene, pose, start, cfg, policy, None)
-}
-
-/// [`run_episode_from`] with an observer called after every frame.
-pub fn run_episode_observed(
-    ctx: &GpuContext,
-    scene: &Scene,
-    pose: Pose,
-    start: usize,
-    cfg: &EpisodeConfig,
-    policy: &mut dyn Policy,
-    observer: Option<&mut dyn EpisodeObserver>,
-) -> Result<(EpisodeResult, CpuVoxelMap)> {
+    let (pose, start) = start.resolve(scene)?;
     let t0 = std::time::Instant::now();
     let mut ep = Episode::new(ctx, scene, cfg, pose)?;
     // Shorten the trait object's lifetime to the episode's (a coercion
@@ -684,6 +673,7 @@ pub fn run_episode_observed(
         stop_reason,
         policy_config: policy.config_json(),
         policy_stats: policy.stats_json(),
+        ran_on: format!("{} on {}", ctx.describe(), host_cpu()),
         seconds,
         steps_per_s: ep.steps() as f64 / seconds,
         timing: ep.clock.times(),
@@ -700,33 +690,10 @@ pub fn run_episode_observed(
     Ok((result, ep.map.mirror))
 }
 
-/// One episode of the policy `spec` names (noisy depth for `*` labels),
-/// labelled with the spec's label.
+/// One episode of the policy `spec` names from the scene's start pose
+/// `start` (noisy depth for `*` labels), labelled with the spec's label;
+/// `observer` (if any) sees every frame. Returns the result and the final map.
 pub fn run_spec(
-    ctx: &GpuContext,
-    scene: &Scene,
-    start: usize,
-    spec: &PolicySpec,
-    model: Option<&LoadedModel>,
-    cfg: &EpisodeConfig,
-) -> Result<EpisodeResult> {
-    run_spec_with_map(ctx, scene, start, spec, model, cfg).map(|(result, _)| result)
-}
-
-/// One episode of `spec` (noisy depth for `*` labels), with its final map.
-pub fn run_spec_with_map(
-    ctx: &GpuContext,
-    scene: &Scene,
-    start: usize,
-    spec: &PolicySpec,
-    model: Option<&LoadedModel>,
-    cfg: &EpisodeConfig,
-) -> Result<(EpisodeResult, CpuVoxelMap)> {
-    run_spec_observed(ctx, scene, start, spec, model, cfg, None)
-}
-
-/// [`run_spec_with_map`] with an observer called after every frame.
-pub fn run_spec_observed(
     ctx: &GpuContext,
     scene: &Scene,
     start: usize,
@@ -740,7 +707,14 @@ pub fn run_spec_observed(
         cfg.noise = Some(DepthNoise::default());
     }
     let mut policy = make_policy(spec, model, &cfg.policies)?;
-    let (mut result, map) = run_start_observed(ctx, scene, start, &cfg, policy.as_mut(), observer)?;
+    let (mut result, map) = run_episode(
+        ctx,
+        scene,
+        Start::Listed(start),
+        &cfg,
+        policy.as_mut(),
+        observer,
+    )?;
     result.policy = spec.label();
     Ok((result, map))
 }

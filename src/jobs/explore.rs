@@ -9,7 +9,7 @@
 use std::path::Path;
 
 use super::topdown::{EpisodeGif, write_topdown_png};
-use crate::episode::{EpisodeConfig, EpisodeResult, StepRecord, run_spec_observed};
+use crate::episode::{EpisodeConfig, EpisodeResult, StepRecord, run_spec};
 use crate::error::Result;
 use crate::export::write_atomic;
 use crate::gpu::GpuContext;
@@ -141,7 +141,7 @@ pub fn explore(
         ep_cfg.dump_dir = Some(out_dir.join("anomalies"));
     }
     let mut gif = EpisodeGif::new(&out_dir.join("episode.gif"), GIF_FRAMES)?;
-    let (result, map) = run_spec_observed(ctx, scene, start, spec, model, &ep_cfg, Some(&mut gif))?;
+    let (result, map) = run_spec(ctx, scene, start, spec, model, &ep_cfg, Some(&mut gif))?;
     gif.finish()?;
     write_steps_csv(&out_dir.join("steps.csv"), &result.records)?;
     write_growth_csv(&out_dir.join("map_growth.csv"), &result.growth_log)?;

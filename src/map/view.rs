@@ -44,6 +44,10 @@ pub trait MapView {
     fn observed_voxels(&self) -> Vec<(IVec3, VoxelState)>;
     /// Calls `visit` for each observed voxel of block `block` (8³ voxels).
     fn visit_observed_in_block(&self, block: IVec3, visit: &mut dyn FnMut(IVec3));
+    /// Calls `visit` for every observed voxel and its state, in no particular
+    /// order, for voxel heights `z_range` (voxel units, half-open): what an
+    /// order-independent pass (a top-down image) needs without sorting the map.
+    fn visit_observed(&self, z_range: (i32, i32), visit: &mut dyn FnMut(IVec3, VoxelState));
     /// The smallest voxel range (inclusive) that holds every allocated block,
     /// `None` for an empty map.
     fn allocated_voxel_range(&self) -> Option<(IVec3, IVec3)>;
@@ -92,6 +96,10 @@ impl MapView for CpuVoxelMap {
 
     fn observed_voxels(&self) -> Vec<(IVec3, VoxelState)> {
         CpuVoxelMap::observed_voxels(self)
+    }
+
+    fn visit_observed(&self, z_range: (i32, i32), visit: &mut dyn FnMut(IVec3, VoxelState)) {
+        CpuVoxelMap::visit_observed(self, z_range, visit)
     }
 
     fn visit_observed_in_block(&self, block: IVec3, visit: &mut dyn FnMut(IVec3)) {

@@ -204,6 +204,30 @@ impl CpuVoxelMap {
         self.points.len()
     }
 
+    /// Calls `visit` for every observed voxel with `z_range.0 <= z < z_range.1`
+    /// and its state, block by block in hash order (unsorted; see
+    /// [`Self::observed_voxels`] for the sorted list). Blocks wholly outside
+    /// the height range are skipped.
+    pub fn visit_observed(&self, z_range: (i32, i32), visit: &mut dyn FnMut(IVec3, VoxelState)) {
+        let l_occ = self.config.l_occ();
+        let (z0, z1) = z_range;
+        for (b, words) in &self.blocks {
+            let (bz0, bz1) = (b.z * 8, b.z * 8 + 8);
+            if bz1 <= z0 || bz0 >= z1 {
+                continue;
+            }
+            for (i, &w) in words.iter().enumerate() {
+                if w & VOXEL_OBSERVED == 0 {
+                    continue;
+                }
+                let v = voxel_of_local(*b, i);
+                if (z0..z1).contains(&v.z) {
+                    visit(v, voxel_state(w, l_occ));
+                }
+            }
+        }
+    }
+
     /// Calls `visit` for each observed voxel of block `block`.
     pub fn visit_observed_in_block(&self, block: IVec3, visit: &mut dyn FnMut(IVec3)) {
         let Some(words) = self.blocks.get(&block) else {

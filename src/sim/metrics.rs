@@ -43,20 +43,56 @@ pub struct SurfaceMetrics {
     pub gt_points: usize,
 }
 
-/// Mean squared distance from `from` to its nearest point in `to`, and the
-/// fraction within `within`. The queries run in parallel; the sum runs in
-/// input order, so the result does not depend on the thread count.
-fn mean_sq_nearest(from: &[Vec3], to: &ImmutableKdTree<f32, 3>, within: f32) -> (f64, f64) {
+/// Mean squared distance from `from` to its nearest point in `to` (the
+/// tree of `to_points`), and the fraction within `within`. The queries run
+/// in parallel over runs of consecutive points; the sum runs in input
+/// order, so the result does not depend on the thread count.
+///
+/// Each query starts from a bound: the distance to the nearest point of the
+/// previous query (its neighbour in the input, which is spatially ordered:
+/// P̃ by voxel, GT samples triangle by triangle). The exact nearest lies
+/// within that bound, so a bounded search returns the same distance as an
+/// unbounded one; it only visits fewer nodes, which matters for samples far
+/// from a sparse map (completeness early in an episode), where an unbounded
+/// search starts from a poor first candidate and visits many leaves.
+fn mean_sq_nearest(
+    from: &[Vec3],
+    to: &ImmutableKdTree<f32, 3>,
+    to_points: &[[f32; 3]],
+    within: f32,
+) -> (f64, f64) {
     use rayon::prelude::*;
     let within2 = within * within;
+    let one = std::num::NonZeroUsize::MIN;
     let d2: Vec<f32> = from
-        .par_iter()
-        .with_min_len(4096)
-        .map(|p| {
-            to.query(&p.to_array())
-                .nearest_one::<SquaredEuclidean<f32>>()
-                .execute()
-                .distance
+        .par_chunks(1024)
+        .flat_map_iter(|run| {
+            let mut prev: Option<usize> = None;
+            run.iter()
+                .map(move |p| {
+                    let q = p.to_array();
+                    let bounded = prev.and_then(|i| {
+                        let b = Vec3::from_array(to_points[i]).distance_squared(*p);
+                        // Slack for rounding: the bound is this point's own distance.
+                        let r = b * (1.0 + 1e-5) + 1e-12;
+                        to.query(&q)
+                            .nearest_n::<SquaredEuclidean<f32>>(one)
+                            .within(r)
+                            .execute()
+                            .first()
+                            .map(|n| (n.distance, n.item as usize))
+                    });
+                    let (d, item) = bounded.unwrap_or_else(|| {
+                        let n = to
+                            .query(&q)
+                            .nearest_one::<SquaredEuclidean<f32>>()
+                            .execute();
+                        (n.distance, n.item as usize)
+                    });
+                    prev = Some(item);
+                    d
+                })
+                .collect::<Vec<f32>>()
         })
         .collect();
     let mut sum = 0.0f64;
@@ -85,11 +121,11 @@ pub fn surface_metrics(reconstruction: &[Vec3], gt: &[Vec3]) -> SurfaceMetrics {
             ..Default::default()
         };
     }
-    let gt_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arrays(gt)).expect("non-empty");
-    let rec_tree =
-        ImmutableKdTree::<f32, 3>::new_from_slice(&arrays(reconstruction)).expect("non-empty");
-    let (accuracy, precision) = mean_sq_nearest(reconstruction, &gt_tree, 0.05);
-    let (completeness, recall) = mean_sq_nearest(gt, &rec_tree, 0.05);
+    let (gt_points, rec_points) = (arrays(gt), arrays(reconstruction));
+    let gt_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&gt_points).expect("non-empty");
+    let rec_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&rec_points).expect("non-empty");
+    let (accuracy, precision) = mean_sq_nearest(reconstruction, &gt_tree, &gt_points, 0.05);
+    let (completeness, recall) = mean_sq_nearest(gt, &rec_tree, &rec_points, 0.05);
     SurfaceMetrics {
         accuracy_m2: accuracy,
         completeness_m2: completeness,

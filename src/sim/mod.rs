@@ -23,25 +23,86 @@ use ground_truth::GroundTruth;
 use metrics::{CoverageTracker, SurfaceMetrics, surface_metrics};
 use noise::{DepthNoise, apply_depth_noise};
 use render::DepthRenderer;
+use render_cpu::render_depth_cpu;
+
+/// Which implementation renders the simulated depth. Both give the same
+/// depth within the twin test's tolerance (2 mm; `tests/depth_gpu_vs_cpu.rs`),
+/// not bit for bit, so an episode is reproducible for a given choice and
+/// adapter.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+pub enum RendererChoice {
+    /// The CPU twin on a CPU rasteriser (llvmpipe), the GPU kernel on a
+    /// hardware GPU. On llvmpipe the twin renders the 480×480 frame in
+    /// 35 ms against the kernel's 42 ms (`scage profile render`, 2 cores;
+    /// docs/performance.md), as Δ-Net picks flex there.
+    #[default]
+    Auto,
+    Gpu,
+    Cpu,
+}
+
+impl RendererChoice {
+    /// True when frames on `ctx` are rendered by the GPU kernel.
+    pub fn uses_gpu(self, ctx: &GpuContext) -> bool {
+        match self {
+            RendererChoice::Auto => !ctx.is_software(),
+            RendererChoice::Gpu => true,
+            RendererChoice::Cpu => false,
+        }
+    }
+}
 
 /// The simulated depth camera: renders a scene and, when set, corrupts each
 /// frame with the noise model (seeded by `seed` and the frame's index, so a
 /// frame is the same whatever was rendered before it).
 pub struct SimCamera {
     pub bvh: FlatBvh,
-    renderer: DepthRenderer,
+    /// The GPU kernel; `None`: the CPU twin renders.
+    renderer: Option<DepthRenderer>,
     noise: Option<(DepthNoise, u64)>,
 }
 
 impl SimCamera {
+    /// A camera rendering with the GPU kernel on a hardware GPU and with the
+    /// CPU twin on a CPU rasteriser ([`RendererChoice::Auto`]).
     pub fn new(ctx: &GpuContext, scene: &Scene, noise: Option<(DepthNoise, u64)>) -> Result<Self> {
+        Self::with_renderer(ctx, scene, noise, RendererChoice::Auto)
+    }
+
+    pub fn with_renderer(
+        ctx: &GpuContext,
+        scene: &Scene,
+        noise: Option<(DepthNoise, u64)>,
+        choice: RendererChoice,
+    ) -> Result<Self> {
         let bvh = FlatBvh::build(&scene.mesh)?;
-        let renderer = DepthRenderer::new(ctx, &bvh)?;
+        let renderer = if choice.uses_gpu(ctx) {
+            Some(DepthRenderer::new(ctx, &bvh)?)
+        } else {
+            None
+        };
         Ok(Self {
             bvh,
             renderer,
             noise,
         })
+    }
+
+    /// True when the GPU kernel renders (false: the CPU twin).
+    pub fn renders_on_gpu(&self) -> bool {
+        self.renderer.is_some()
+    }
+
+    fn render(
+        &self,
+        ctx: &GpuContext,
+        intrinsics: &Intrinsics,
+        world_from_camera: &[Mat4],
+    ) -> Result<Vec<DepthImage>> {
+        match &self.renderer {
+            Some(r) => r.render(ctx, intrinsics, world_from_camera),
+            None => render_depth_cpu(&self.bvh, intrinsics, world_from_camera),
+        }
     }
 
     /// Frame number `index` seen from `world_from_camera`.
@@ -52,9 +113,7 @@ impl SimCamera {
         world_from_camera: Mat4,
         index: u64,
     ) -> Result<DepthImage> {
-        let mut frames = self
-            .renderer
-            .render(ctx, intrinsics, &[world_from_camera])?;
+        let mut frames = self.render(ctx, intrinsics, &[world_from_camera])?;
         let frame = frames.pop().expect("one pose, one frame");
         match &self.noise {
             Some((n, seed)) => apply_depth_noise(&frame, n, *seed, index),
@@ -69,7 +128,7 @@ impl SimCamera {
         intrinsics: &Intrinsics,
         world_from_camera: &[Mat4],
     ) -> Result<Vec<DepthImage>> {
-        let frames = self.renderer.render(ctx, intrinsics, world_from_camera)?;
+        let frames = self.render(ctx, intrinsics, world_from_camera)?;
         match &self.noise {
             Some((n, seed)) => frames
                 .iter()
