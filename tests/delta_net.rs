@@ -81,12 +81,11 @@ fn sparse_conv_matches_a_naive_neighbour_loop() {
         .map(|_| rng.random_range(-1.0..1.0))
         .collect();
     let x = Tensor::<2>::from_data(TensorData::new(feats.clone(), [pts.len(), c]), &device);
-    // What SparseConv::forward computes from the neighbour table.
-    let out: Vec<f32> = conv
-        .forward(x, &tensors.levels[0])
-        .to_data()
-        .try_into_vec::<f32>()
-        .unwrap();
+    // What SparseConv::forward computes from the rulebook, and the dense
+    // reference from the neighbour table.
+    let rows = |t: Tensor<2>| t.to_data().try_into_vec::<f32>().unwrap();
+    let out = rows(conv.forward(x.clone(), &tensors.levels[0]));
+    let dense = rows(conv.forward_dense(x, &tensors.levels[0]));
     let w: Vec<f32> = conv
         .weight
         .weight
@@ -131,14 +130,28 @@ fn sparse_conv_matches_a_naive_neighbour_loop() {
         .to_data()
         .try_into_vec::<f32>()
         .unwrap();
-    for (i, (a, e)) in out.iter().zip(&expect).enumerate() {
-        assert!(
-            (a - e).abs() < 1e-3,
-            "point {} channel {}: {a} vs naive {e}",
-            i / c,
-            i % c
-        );
+    for (name, got) in [("rulebook", &out), ("dense", &dense)] {
+        for (i, (a, e)) in got.iter().zip(&expect).enumerate() {
+            assert!(
+                (a - e).abs() < 1e-3,
+                "{name}: point {} channel {}: {a} vs naive {e}",
+                i / c,
+                i % c
+            );
+        }
     }
+    // A corner of three faces: most of the 27 cells around a point are empty.
+    let occupied: usize = tensors.levels[0]
+        .rulebook
+        .iter()
+        .flatten()
+        .map(|(out, _)| out.dims()[0])
+        .sum();
+    assert!(
+        occupied < pts.len() * 27 / 2,
+        "{occupied} of {}",
+        pts.len() * 27
+    );
 }
 
 #[test]

@@ -12,6 +12,7 @@
 
 use burn::nn::{LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
+use burn::tensor::IndexingUpdateOp;
 use burn::tensor::activation::{gelu, softmax};
 
 use super::geometry::BatchGeometry;
@@ -187,6 +188,10 @@ pub struct LevelTensors {
     pub len: usize,
     /// `[len × 27]` neighbour rows; `len` indexes an appended zero row.
     pub neighbors: Tensor<1, Int>,
+    /// The same neighbourhood as a rulebook: for each of the 27 offsets, the
+    /// (output row, input row) pairs whose neighbour cell is occupied
+    /// (`None` when no point has a neighbour at that offset).
+    pub rulebook: Vec<Option<(Tensor<1, Int>, Tensor<1, Int>)>>,
     /// Per order: padded patch sequence, inverse positions, patch count.
     pub orders: Vec<(Tensor<1, Int>, Tensor<1, Int>, usize)>,
 }
@@ -211,6 +216,13 @@ impl GeometryTensors {
                 .map(|l| LevelTensors {
                     len: l.len,
                     neighbors: index_tensor(&l.neighbors, device),
+                    rulebook: rulebook(&l.neighbors, l.len)
+                        .iter()
+                        .map(|(out, inp)| {
+                            (!out.is_empty())
+                                .then(|| (index_tensor(out, device), index_tensor(inp, device)))
+                        })
+                        .collect(),
                     orders: l
                         .orders
                         .iter()
@@ -238,7 +250,29 @@ impl GeometryTensors {
     }
 }
 
-/// The sparse 3×3×3 convolution positional encoding (xCPE): gather, one matmul, norm.
+/// Per offset of the 3×3×3 neighbourhood, the (output row, input row) pairs
+/// of `neighbors` (`[len × 27]`, `len` = empty cell) whose cell is occupied.
+pub fn rulebook(neighbors: &[u32], len: usize) -> Vec<(Vec<u32>, Vec<u32>)> {
+    let mut book = vec![(Vec::new(), Vec::new()); 27];
+    for (i, row) in neighbors.chunks_exact(27).enumerate() {
+        for (k, &j) in row.iter().enumerate() {
+            if (j as usize) < len {
+                book[k].0.push(i as u32);
+                book[k].1.push(j);
+            }
+        }
+    }
+    book
+}
+
+/// The sparse 3×3×3 convolution positional encoding (xCPE), then a norm.
+/// Computed from the rulebook: per offset, the occupied neighbours' rows
+/// times that offset's `[C, C]` block of the weight, added into their output
+/// rows. On a surface about a third of the 27 neighbour cells are occupied,
+/// so this does a third of the multiply-adds of gathering all 27 rows
+/// (zeros for empty cells) into one `[M, 27C]` matmul, which
+/// [`SparseConv::forward_dense`] keeps as the reference (the two differ only
+/// in the order of the sums; tested).
 #[derive(Module, Debug)]
 pub struct SparseConv {
     pub weight: Linear,
@@ -255,6 +289,25 @@ impl SparseConv {
 
     /// `x: [M, C]` → `[M, C]`.
     pub fn forward(&self, x: Tensor<2>, level: &LevelTensors) -> Tensor<2> {
+        let [m, c] = x.dims();
+        let w = self.weight.weight.val(); // [27C, C]: offset k's rows k·C..(k+1)·C
+        let mut acc = Tensor::<2>::zeros([m, c], &x.device());
+        for (k, pairs) in level.rulebook.iter().enumerate() {
+            if let Some((out, inp)) = pairs {
+                let wk = w.clone().narrow(0, k * c, c); // [C, C]
+                let y = x.clone().select(0, inp.clone()).matmul(wk); // [n_k, C]
+                acc = acc.select_assign(0, out.clone(), y, IndexingUpdateOp::Add);
+            }
+        }
+        if let Some(b) = &self.weight.bias {
+            acc = acc + b.val().unsqueeze_dim(0);
+        }
+        self.norm.forward(acc)
+    }
+
+    /// The reference formulation: gather all 27 neighbour rows (a zero row
+    /// for an empty cell) into `[M, 27C]` and apply the weight in one matmul.
+    pub fn forward_dense(&self, x: Tensor<2>, level: &LevelTensors) -> Tensor<2> {
         let [m, c] = x.dims();
         let device = x.device();
         // Row M is the zero feature of an empty neighbour cell.

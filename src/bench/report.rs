@@ -453,9 +453,9 @@ pub fn pairs_markdown(report: &Report, keep: impl Fn(&Comparison) -> bool, title
     s.push_str(
         "\nPaired over the episodes both policies ran (same scene, start, seed); interval: \
          95 % percentile bootstrap of the mean difference (10 000 resamples); **bold** with \
-         the better side when the interval excludes 0. W/T/L: episodes where A is better / \
-         within 0.1 (pp or ×10⁻³) / worse. With 3 pairs per scene an interval says little; \
-         the overall rows are the ones to quote.\n",
+         the better side when the interval excludes 0 and n ≥ 6 (with fewer pairs the bootstrap \
+         excludes 0 whenever A wins every pair, which a sign test would not call significant). \
+         W/T/L: episodes where A is better / within 0.1 (pp or ×10⁻³) / worse.\n",
     );
     s
 }

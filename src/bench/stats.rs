@@ -5,15 +5,23 @@
 //!
 //! The interval is a percentile bootstrap of the mean paired difference
 //! (resampling episodes with replacement; fixed seed, so a report is
-//! reproducible). With few pairs (a per-scene cell of 3) the interval is
-//! narrow by construction and says little; the suite-level comparison is the
-//! one to quote. No maintained Rust crate offers a paired bootstrap (statrs
+//! reproducible). With few pairs the percentile bootstrap is far too
+//! confident: when all n pairs favour A, every resample mean does too, so
+//! the interval excludes 0 for any n, while a two-sided sign test gives
+//! p = 2·0.5ⁿ (0.25 for 3 of 3). A difference is therefore called
+//! significant only with at least [`MIN_PAIRS_FOR_SIGNIFICANCE`] pairs,
+//! the fewest for which n of n wins pass a sign test at 5 %; smaller cells
+//! show their interval unmarked. No maintained Rust crate offers a paired bootstrap (statrs
 //! has distributions, not resampling), so it is these few lines.
 
 use rand::{Rng, SeedableRng};
 
 /// Resamples of the bootstrap.
 pub const BOOTSTRAP_RESAMPLES: usize = 10_000;
+
+/// Fewest pairs for which a difference can be significant: 6 of 6 wins give
+/// a two-sided sign-test p of 0.031, 5 of 5 only 0.0625 (see the module docs).
+pub const MIN_PAIRS_FOR_SIGNIFICANCE: usize = 6;
 
 /// Whether larger values of a metric are better.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -39,9 +47,9 @@ pub struct PairedDiff {
 }
 
 impl PairedDiff {
-    /// The interval excludes 0 (needs at least 2 pairs).
+    /// The interval excludes 0, with at least [`MIN_PAIRS_FOR_SIGNIFICANCE`] pairs.
     pub fn significant(&self) -> bool {
-        self.n >= 2 && (self.ci_low > 0.0 || self.ci_high < 0.0)
+        self.n >= MIN_PAIRS_FOR_SIGNIFICANCE && (self.ci_low > 0.0 || self.ci_high < 0.0)
     }
 
     /// A is significantly better than B.
@@ -164,6 +172,11 @@ mod tests {
         assert_eq!((d.n, d.wins, d.ties, d.losses), (2, 0, 1, 1));
         let one = paired_bootstrap(&[2.0], &[1.0], Better::Higher, 0.0, 0).unwrap();
         assert!(!one.significant(), "one pair is never significant");
+        // Five of five wins: the interval excludes 0, but too few pairs to say so.
+        let a = [0.9, 0.8, 0.85, 0.95, 0.7];
+        let b: Vec<f64> = a.iter().map(|x| x - 0.1).collect();
+        let five = paired_bootstrap(&a, &b, Better::Higher, 0.0, 0).unwrap();
+        assert!(five.ci_low > 0.0 && !five.significant(), "{five:?}");
         assert!(paired_bootstrap(&[f64::NAN], &[1.0], Better::Higher, 0.0, 0).is_none());
     }
 
