@@ -23,7 +23,7 @@
 //! `reuse_tolerance_m` from the positions the cached result was computed on
 //! (re-observation drift), the result is reused too.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 use std::hash::{Hash, Hasher};
 
 use burn::prelude::*;
@@ -282,7 +282,7 @@ impl AnomalyScorer {
             meta,
             device,
             config,
-            cache: HashMap::new(),
+            cache: HashMap::default(),
             last_max: 0.0,
         }
     }
@@ -359,7 +359,7 @@ impl AnomalyScorer {
             .map(|(i, p)| (p.voxel, i))
             .collect();
         let mut raw = vec![0.0f32; points.len()];
-        let mut fresh: HashMap<IVec3, CachedChunk> = HashMap::new();
+        let mut fresh: HashMap<IVec3, CachedChunk> = HashMap::default();
         let mut to_run: Vec<(IVec3, &Chunk, [u64; 3])> = Vec::new();
         let mut reused = 0;
         let mut new_centre = 0;

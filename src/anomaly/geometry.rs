@@ -9,7 +9,7 @@
 //! per input point; level ℓ+1 has one per occupied cell of the level-ℓ grid
 //! coarsened by 2.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use glam::{IVec3, UVec3, Vec3};
 
@@ -118,7 +118,8 @@ fn level(
 ) -> LevelGeometry {
     let n = grid.len();
     // Cell → first point with that cell, per chunk.
-    let mut cells: HashMap<(u32, UVec3), u32> = HashMap::with_capacity(n);
+    let mut cells: HashMap<(u32, UVec3), u32> =
+        HashMap::with_capacity_and_hasher(n, Default::default());
     for i in 0..n {
         cells.entry((chunk[i], grid[i])).or_insert(i as u32);
     }

@@ -76,6 +76,13 @@ impl GroundTruth {
             .into_iter()
             .filter(|p| gt.is_observable(*p))
             .collect();
+        // Spatial order (by voxel, z then y then x; stable, so deterministic):
+        // the Chamfer queries take each point's bound from its predecessor's
+        // answer (`metrics::mean_sq_nearest`), which needs neighbours in turn.
+        gt.surface_points.sort_by_key(|p| {
+            let v = (*p / voxel_size_m).floor().as_ivec3();
+            (v.z, v.y, v.x)
+        });
         Ok(gt)
     }
 

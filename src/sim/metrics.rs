@@ -50,7 +50,7 @@ pub struct SurfaceMetrics {
 ///
 /// Each query starts from a bound: the distance to the nearest point of the
 /// previous query (its neighbour in the input, which is spatially ordered:
-/// P̃ by voxel, GT samples triangle by triangle). The exact nearest lies
+/// P̃ and the GT samples both by voxel, see `GroundTruth::build`). The exact nearest lies
 /// within that bound, so a bounded search returns the same distance as an
 /// unbounded one; it only visits fewer nodes, which matters for samples far
 /// from a sparse map (completeness early in an episode), where an unbounded
