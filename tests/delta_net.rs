@@ -85,7 +85,7 @@ fn sparse_conv_matches_a_naive_neighbour_loop() {
     // reference from the neighbour table.
     let rows = |t: Tensor<2>| t.to_data().try_into_vec::<f32>().unwrap();
     let out = rows(conv.forward(x.clone(), &tensors.levels[0]));
-    let dense = rows(conv.forward_dense(x, &tensors.levels[0]));
+    let dense = rows(conv.forward_dense(x, &geo.levels[0].neighbors));
     let w: Vec<f32> = conv
         .weight
         .weight

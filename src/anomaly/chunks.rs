@@ -293,29 +293,14 @@ impl AnomalyScorer {
         self.last_max = 0.0;
     }
 
-    /// Δ for each chunk (chunk-frame input) in one batched call.
-    pub fn deltas(&self, inputs: &[Vec<Vec3>]) -> Vec<Vec<Vec3>> {
-        chunk_deltas(&self.model, &self.meta, &self.device.device, inputs)
-    }
-
-    /// [`Self::deltas`] of every batch, in order, with up to
-    /// `config.parallel_calls` calls at once.
+    /// Δ for each chunk of every batch (chunk-frame inputs), in order, with
+    /// up to `config.parallel_calls` network calls at once.
     fn deltas_of_batches(
         &self,
         batches: &[Vec<Vec<Vec3>>],
         bar: &indicatif::ProgressBar,
     ) -> Vec<Vec<Vec<Vec3>>> {
         let workers = self.config.parallel_calls.clamp(1, batches.len().max(1));
-        if workers == 1 {
-            return batches
-                .iter()
-                .map(|b| {
-                    let d = self.deltas(b);
-                    bar.inc(b.len() as u64);
-                    d
-                })
-                .collect();
-        }
         let next = std::sync::atomic::AtomicUsize::new(0);
         let mut out: Vec<Vec<Vec<Vec3>>> = vec![Vec::new(); batches.len()];
         std::thread::scope(|scope| {

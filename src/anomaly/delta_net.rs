@@ -186,8 +186,6 @@ pub struct GeometryTensors {
 
 pub struct LevelTensors {
     pub len: usize,
-    /// `[len × 27]` neighbour rows; `len` indexes an appended zero row.
-    pub neighbors: Tensor<1, Int>,
     /// The same neighbourhood as a rulebook: for each of the 27 offsets, the
     /// (output row, input row) pairs whose neighbour cell is occupied
     /// (`None` when no point has a neighbour at that offset).
@@ -215,7 +213,6 @@ impl GeometryTensors {
                 .iter()
                 .map(|l| LevelTensors {
                     len: l.len,
-                    neighbors: index_tensor(&l.neighbors, device),
                     rulebook: rulebook(&l.neighbors, l.len)
                         .iter()
                         .map(|(out, inp)| {
@@ -306,14 +303,16 @@ impl SparseConv {
     }
 
     /// The reference formulation: gather all 27 neighbour rows (a zero row
-    /// for an empty cell) into `[M, 27C]` and apply the weight in one matmul.
-    pub fn forward_dense(&self, x: Tensor<2>, level: &LevelTensors) -> Tensor<2> {
+    /// for an empty cell) into `[M, 27C]` and apply the weight in one matmul;
+    /// `neighbors` is the level's `[M × 27]` table
+    /// ([`super::geometry::LevelGeometry::neighbors`], `M` = empty cell).
+    pub fn forward_dense(&self, x: Tensor<2>, neighbors: &[u32]) -> Tensor<2> {
         let [m, c] = x.dims();
         let device = x.device();
         // Row M is the zero feature of an empty neighbour cell.
         let padded = Tensor::cat(vec![x, Tensor::zeros([1, c], &device)], 0); // [M+1, C]
         let gathered = padded
-            .select(0, level.neighbors.clone())
+            .select(0, index_tensor(neighbors, &device))
             .reshape([m, 27 * c]); // [M, 27C]
         self.norm.forward(self.weight.forward(gathered))
     }
