@@ -447,6 +447,42 @@ fn read_json_files<T: serde::de::DeserializeOwned>(files: &[PathBuf]) -> Result<
         .collect()
 }
 
+/// Finished episodes of `episodes` (this shard's share) in `out_dir` that
+/// another version of the code produced, as `(file, its version)`; an
+/// episode written before versions were recorded reads as "not recorded".
+/// A resumed bench must not silently mix them with new episodes: a change to
+/// a policy changes its episodes, and the report would compare old and new.
+pub fn episodes_of_other_versions(
+    episodes: &[EpisodeId],
+    out_dir: &Path,
+    shard: (usize, usize),
+) -> Result<Vec<(PathBuf, String)>> {
+    #[derive(Deserialize)]
+    struct Version {
+        #[serde(default)]
+        code_version: String,
+    }
+    let mut other = Vec::new();
+    for (i, id) in episodes.iter().enumerate() {
+        let path = out_dir.join("episodes").join(format!("{}.json", id.key()));
+        if i % shard.1 != shard.0 || !path.exists() {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        let v: Version = serde_json::from_str(&text)
+            .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
+        if v.code_version != crate::episode::CODE_VERSION {
+            let version = if v.code_version.is_empty() {
+                "not recorded".to_string()
+            } else {
+                v.code_version
+            };
+            other.push((path, version));
+        }
+    }
+    Ok(other)
+}
+
 /// Reads every finished episode of `out_dir`.
 pub fn read_episodes(out_dir: &Path) -> Result<Vec<EpisodeResult>> {
     read_json_files(&episode_files(out_dir, false)?)
@@ -455,4 +491,56 @@ pub fn read_episodes(out_dir: &Path) -> Result<Vec<EpisodeResult>> {
 /// Reads every failed episode of `out_dir` not retried successfully since.
 pub fn read_failures(out_dir: &Path) -> Result<Vec<EpisodeFailure>> {
     read_json_files(&episode_files(out_dir, true)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn finished_episodes_of_other_code_versions_are_found() {
+        let suite = Suite::of_scenes("t".into(), ["proc:tiny".to_string()].into_iter());
+        let policies = vec![PolicySpec::parse("frontier").unwrap()];
+        let episodes = plan_episodes(&suite, &policies, 1, 3);
+        let out = std::env::temp_dir().join(format!("scage-versions-{}", std::process::id()));
+        let dir = out.join("episodes");
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |id: &EpisodeId, body: &str| {
+            std::fs::write(dir.join(format!("{}.json", id.key())), body).unwrap()
+        };
+        let this = crate::episode::CODE_VERSION;
+        write(&episodes[0], &format!(r#"{{"code_version": "{this}"}}"#));
+        write(&episodes[1], r#"{"code_version": "0123abcd"}"#);
+        write(
+            &episodes[2],
+            r#"{"scene": "written before versions were recorded"}"#,
+        );
+        let other = episodes_of_other_versions(&episodes, &out, (0, 1)).unwrap();
+        let names: Vec<(String, String)> = other
+            .iter()
+            .map(|(p, v)| {
+                (
+                    p.file_name().unwrap().to_string_lossy().into_owned(),
+                    v.clone(),
+                )
+            })
+            .collect();
+        assert_eq!(
+            names,
+            vec![
+                (
+                    format!("{}.json", episodes[1].key()),
+                    "0123abcd".to_string()
+                ),
+                (
+                    format!("{}.json", episodes[2].key()),
+                    "not recorded".to_string()
+                ),
+            ]
+        );
+        // Another shard's episodes are not this process's concern.
+        let shard_1 = episodes_of_other_versions(&episodes, &out, (0, 2)).unwrap();
+        assert_eq!(shard_1.len(), 1, "{shard_1:?}");
+        std::fs::remove_dir_all(&out).unwrap();
+    }
 }

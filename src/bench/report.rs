@@ -507,28 +507,26 @@ fn milestones_markdown(report: &Report, policies: &[String]) -> String {
     s
 }
 
-/// Which adapters and CPUs the episodes ran on, with episode counts: an
-/// episode is reproducible on the same adapter and CPU (see
-/// [`EpisodeResult::ran_on`]), so a bench run in sittings on different
-/// machines says so here.
+/// Which adapters and CPUs the episodes ran on and which code versions
+/// ran them, with episode counts: an episode is reproducible on the same
+/// adapter and CPU with the same code (see [`EpisodeResult::ran_on`]), so a
+/// bench run in sittings on different machines or versions says so here.
 fn ran_on_markdown(eps: &[EpisodeResult]) -> String {
-    let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
-    for e in eps {
-        let key = if e.ran_on.is_empty() {
-            "not recorded"
-        } else {
-            &e.ran_on
-        };
-        *counts.entry(key).or_default() += 1;
-    }
-    let mut s = String::from("\nEpisodes ran on: ");
-    let parts: Vec<String> = counts
-        .iter()
-        .map(|(k, n)| format!("{k} ({n} episodes)"))
-        .collect();
-    s.push_str(&parts.join("; "));
-    s.push_str(".\n");
-    s
+    let line = |label: &str, key: &dyn Fn(&EpisodeResult) -> &str| {
+        let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
+        for e in eps {
+            let k = key(e);
+            *counts
+                .entry(if k.is_empty() { "not recorded" } else { k })
+                .or_default() += 1;
+        }
+        let parts: Vec<String> = counts
+            .iter()
+            .map(|(k, n)| format!("{k} ({n} episodes)"))
+            .collect();
+        format!("\n{label}: {}.\n", parts.join("; "))
+    };
+    line("Episodes ran on", &|e| &e.ran_on) + &line("Code versions", &|e| &e.code_version)
 }
 
 /// Compute seconds per step per stage, per scene and policy.

@@ -110,6 +110,11 @@ pub struct BenchRunArgs {
     pub model: ModelArgs,
     #[arg(long, default_value = "out/bench")]
     pub out: PathBuf,
+    /// Resume into --out even where its finished episodes were written by
+    /// another version of scage (by default that is an error: the report
+    /// would compare episodes of different code).
+    #[arg(long)]
+    pub mixed_versions: bool,
 }
 
 #[derive(Args, Clone)]
@@ -660,6 +665,7 @@ impl BenchRunArgs {
             steps: self.steps,
             shard: self.shard.clone(),
             out: self.out.clone(),
+            mixed_versions: self.mixed_versions,
         }
     }
 }

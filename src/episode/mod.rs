@@ -145,6 +145,10 @@ pub struct EpisodeResult {
     /// give a slightly different episode.
     #[serde(default)]
     pub ran_on: String,
+    /// The code that ran it ([`CODE_VERSION`]; empty in episodes written
+    /// before it was recorded).
+    #[serde(default)]
+    pub code_version: String,
     pub seconds: f64,
     pub steps_per_s: f64,
     pub timing: StageTimes,
@@ -541,6 +545,10 @@ pub fn chamfer_due(step: u32, budget: u32, every: Option<u32>) -> bool {
     }
 }
 
+/// The commit this binary was built from (`git describe --always --dirty`,
+/// stamped by build.rs; `unknown` when built outside a git checkout).
+pub const CODE_VERSION: &str = env!("SCAGE_CODE_VERSION");
+
 /// The host CPU's model name (Linux: /proc/cpuinfo), or "unknown CPU".
 pub fn host_cpu() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
@@ -674,6 +682,7 @@ pub fn run_episode(
         policy_config: policy.config_json(),
         policy_stats: policy.stats_json(),
         ran_on: format!("{} on {}", ctx.describe(), host_cpu()),
+        code_version: CODE_VERSION.to_string(),
         seconds,
         steps_per_s: ep.steps() as f64 / seconds,
         timing: ep.clock.times(),

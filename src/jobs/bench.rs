@@ -27,6 +27,8 @@ pub struct BenchRequest {
     /// `i/N`; `None`: from Slurm's array variables, else the whole bench.
     pub shard: Option<String>,
     pub out: PathBuf,
+    /// Resume even where finished episodes came from another code version.
+    pub mixed_versions: bool,
 }
 
 impl BenchRequest {
@@ -97,6 +99,22 @@ pub fn run(
         None
     };
     let episodes = bench::plan_episodes(&suite, &policies, req.starts, req.runs);
+    let other = bench::episodes_of_other_versions(&episodes, &req.out, shard)?;
+    if let Some((first, version)) = other.first()
+        && !req.mixed_versions
+    {
+        return Err(Error::invalid(
+            first.display().to_string(),
+            format!(
+                "was written by scage {version}, this is {} ({} finished episode(s) of this \
+                 bench are from other versions); a resumed bench would mix them: use a new \
+                 --out, delete those episodes, or pass --mixed-versions if the change cannot \
+                 affect them",
+                crate::episode::CODE_VERSION,
+                other.len()
+            ),
+        ));
+    }
     let template = EpisodeConfig {
         step_budget: req.steps,
         ..Default::default()
