@@ -1,12 +1,14 @@
-//! Anomaly scoring on P̃: chunks are training-shaped neighbourhoods that cover
-//! every point and stay put where the map does not change; scores are
+//! Anomaly scoring on P̃: chunks are training-shaped neighbourhoods whose
+//! cores tile the points and that stay put where the map does not change; scores are
 //! min-max normalised; the reuse rule skips exactly the unchanged chunks and
 //! never changes their values.
 
 use burn::prelude::Device;
 use glam::Vec3;
 use scage::anomaly::backend::{NnBackend, choose_device};
-use scage::anomaly::chunks::{AnomalyScorer, ScoreConfig, make_chunks};
+use scage::anomaly::chunks::{
+    AnomalyScorer, Chunking, ScoreConfig, make_chunks, overlapping_chunks, tiled_chunks,
+};
 use scage::map::SurfacePoint;
 
 /// Surface samples of an axis-aligned box (floor, walls, no ceiling) on a `step` grid.
@@ -44,9 +46,95 @@ fn surface_points(positions: &[Vec3], voxel: f32) -> Vec<SurfacePoint> {
 }
 
 #[test]
+fn chunk_cores_tile_the_points_and_context_is_the_nearest_other_points() {
+    let pts = open_box(Vec3::ZERO, Vec3::new(3.0, 2.0, 1.5), 0.05);
+    let chunks = tiled_chunks(&pts, 1024, 1.0);
+    assert!(!chunks.is_empty());
+    let mut cores = vec![0usize; pts.len()];
+    for ch in &chunks {
+        assert_eq!(ch.members.len(), 1024);
+        assert!(
+            ch.core >= 1 && ch.core <= 512,
+            "a core holds at most half a chunk: {}",
+            ch.core
+        );
+        assert!(ch.core_members().contains(&ch.center));
+        let mut sorted = ch.members.clone();
+        sorted.sort();
+        sorted.dedup();
+        assert_eq!(sorted.len(), ch.members.len(), "members are distinct");
+        // The context is a true nearest-neighbour set of the centre among
+        // the points outside the core.
+        let c = pts[ch.center];
+        let far = ch.members[ch.core..]
+            .iter()
+            .map(|&m| pts[m].distance(c))
+            .fold(0.0, f32::max);
+        let inside: std::collections::HashSet<usize> = ch.members.iter().copied().collect();
+        let nearest_outside = (0..pts.len())
+            .filter(|i| !inside.contains(i))
+            .map(|i| pts[i].distance(c))
+            .fold(f32::INFINITY, f32::min);
+        assert!(
+            nearest_outside >= far - 1e-6,
+            "outside {nearest_outside} < farthest context member {far}"
+        );
+        for &m in ch.core_members() {
+            cores[m] += 1;
+        }
+    }
+    assert!(
+        cores.iter().all(|&k| k == 1),
+        "every point is in exactly one core"
+    );
+    // Sibling octants are merged: far fewer chunks than leaves of 64 points.
+    assert!(
+        chunks.len() <= 4 * pts.len().div_ceil(1024),
+        "{} chunks for {} points",
+        chunks.len(),
+        pts.len()
+    );
+    let again = tiled_chunks(&pts, 1024, 1.0);
+    assert_eq!(
+        chunks
+            .iter()
+            .map(|c| (c.tile, c.center, c.core, c.members.clone()))
+            .collect::<Vec<_>>(),
+        again
+            .iter()
+            .map(|c| (c.tile, c.center, c.core, c.members.clone()))
+            .collect::<Vec<_>>()
+    );
+    // Fewer points than a chunk: each chunk holds every point within reach
+    // (2 cells of its centre).
+    let few = &pts[..300];
+    for ch in tiled_chunks(few, 1024, 1.0) {
+        let reach = (0..few.len())
+            .filter(|&i| few[i].distance_squared(few[ch.center]) <= 4.0)
+            .count();
+        assert_eq!(ch.members.len(), reach);
+    }
+    // A small region 15 m away gets chunks of its own: none bridges the gap.
+    let far_box = open_box(Vec3::new(15.0, 0.0, 0.0), Vec3::splat(0.5), 0.05);
+    let both = [pts.clone(), far_box].concat();
+    for ch in tiled_chunks(&both, 1024, 1.0) {
+        let c = both[ch.center];
+        let far = ch
+            .members
+            .iter()
+            .map(|&m| both[m].distance(c))
+            .fold(0.0, f32::max);
+        assert!(
+            far <= 2.0 + 1e-5,
+            "a chunk reaches {far} m from its centre (cap 2 cells)"
+        );
+    }
+}
+
+#[test]
 fn chunks_cover_every_point_with_nearest_neighbour_sets() {
     let pts = open_box(Vec3::ZERO, Vec3::new(3.0, 2.0, 1.5), 0.05);
-    let chunks = make_chunks(&pts, 1024, 1.0);
+    let chunks = overlapping_chunks(&pts, 1024, 1.0, 0.5);
     assert!(!chunks.is_empty());
     let mut member = vec![false; pts.len()];
     for ch in &chunks {
@@ -87,7 +175,7 @@ fn chunks_cover_every_point_with_nearest_neighbour_sets() {
         chunks.len(),
         pts.len()
     );
-    let again = make_chunks(&pts, 1024, 1.0);
+    let again = overlapping_chunks(&pts, 1024, 1.0, 0.5);
     assert_eq!(
         chunks
             .iter()
@@ -100,13 +188,13 @@ fn chunks_cover_every_point_with_nearest_neighbour_sets() {
     );
     // Fewer points than a chunk: one chunk of everything.
     let few = &pts[..300];
-    let one = make_chunks(few, 1024, 1.0);
+    let one = overlapping_chunks(few, 1024, 1.0, 0.5);
     assert_eq!(one.len(), 1);
     assert_eq!(one[0].members.len(), 300);
     // A small region 15 m away gets chunks of its own: none bridges the gap.
     let far_box = open_box(Vec3::new(15.0, 0.0, 0.0), Vec3::splat(0.5), 0.05);
     let both = [pts.clone(), far_box].concat();
-    for ch in make_chunks(&both, 1024, 1.0) {
+    for ch in overlapping_chunks(&both, 1024, 1.0, 0.5) {
         let c = both[ch.center];
         let far = ch
             .members
@@ -129,13 +217,21 @@ fn chunks_of_an_unchanged_region_survive_growth_elsewhere() {
         chunks
             .iter()
             .filter(|c| c.center < a.len())
-            .map(|c| (c.center, c.members.clone()))
+            .map(|c| (c.tile, c.center, c.members.clone()))
             .collect::<Vec<_>>()
     };
-    let before = make_chunks(&[a.clone(), b_small].concat(), 1024, 1.0);
-    let after = make_chunks(&[a.clone(), b_large].concat(), 1024, 1.0);
-    assert!(!in_a(&before).is_empty());
-    assert_eq!(in_a(&before), in_a(&after));
+    for chunking in [Chunking::Overlapping, Chunking::Tiled] {
+        let config = ScoreConfig {
+            chunk_points: 1024,
+            cell_m: 1.0,
+            chunking,
+            ..Default::default()
+        };
+        let before = make_chunks(&[a.clone(), b_small.clone()].concat(), &config);
+        let after = make_chunks(&[a.clone(), b_large.clone()].concat(), &config);
+        assert!(!in_a(&before).is_empty());
+        assert_eq!(in_a(&before), in_a(&after), "{chunking:?}");
+    }
 }
 
 /// Bitwise-equal value lists; on failure says how many differ, not all values.
@@ -157,11 +253,18 @@ fn assert_same(got: &[f32], want: &[f32], what: &str) {
 
 #[test]
 fn scores_are_normalised_and_unchanged_chunks_are_reused_exactly() {
+    for chunking in [Chunking::Overlapping, Chunking::Tiled] {
+        normalised_and_reused_exactly(chunking);
+    }
+}
+
+fn normalised_and_reused_exactly(chunking: Chunking) {
     let md = choose_device(None, NnBackend::Flex).unwrap();
     let (model, meta) = scage::anomaly::default_weights::load(&Device::flex()).unwrap();
     let voxel = meta.data.voxel_m;
     let config = ScoreConfig {
         chunk_points: 2048,
+        chunking,
         ..Default::default()
     };
     let mut scorer = AnomalyScorer::new(model, meta, md, config);

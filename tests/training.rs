@@ -9,7 +9,8 @@ use scage::anomaly::backend::{NnBackend, choose_device};
 use scage::anomaly::delta_net::DeltaNetConfig;
 use scage::anomaly::weights;
 use scage::train::data::DataConfig;
-use scage::train::{TrainConfig, TrainState, train};
+use scage::train::observed::ObservationRecipe;
+use scage::train::{TrainConfig, TrainState, TrainingSource, train};
 
 /// The two tests train concurrently otherwise; determinism is promised for
 /// one training at a time in a process (concurrent trainings share Burn's
@@ -34,6 +35,9 @@ fn config(steps: u64) -> TrainConfig {
         seed: 5,
         checkpoint_every: 2,
         recipe: "test".into(),
+        source: TrainingSource::Corrupted,
+        observation: ObservationRecipe::default(),
+        observation_cache: None,
     }
 }
 
@@ -139,4 +143,29 @@ fn weights_round_trip_and_bad_files_are_clear_errors() {
     .unwrap();
     let e = weights::load(&wrong, &md.device).unwrap_err().to_string();
     assert!(e.contains("do not match"), "{e}");
+}
+
+#[test]
+fn training_on_partial_maps_from_the_pipeline_is_deterministic() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let md = choose_device(None, NnBackend::Flex).unwrap();
+    let cfg = TrainConfig {
+        source: TrainingSource::Mixed,
+        observation: ObservationRecipe {
+            maps_per_scene: 2,
+            frames: [1, 3],
+            min_chunk_points: 64,
+            ..Default::default()
+        },
+        ..config(4)
+    };
+    let dirs = [common::tempdir(), common::tempdir()];
+    let reports: Vec<_> = dirs
+        .iter()
+        .map(|d| train(&cfg, d.path(), false, &md).unwrap())
+        .collect();
+    assert!(reports[0].final_loss.is_finite());
+    let first = losses(dirs[0].path());
+    assert_eq!(first, losses(dirs[1].path()), "same seed, same losses");
+    assert_eq!(first.len(), 4);
 }

@@ -1,27 +1,37 @@
-//! P̃ → anomaly scores: cut the point store into overlapping chunks, run
-//! Δ-Net on them in batches, take each point's largest |Δ| over the chunks it
-//! belongs to, and min-max normalise over P̃ to s ∈ [0, 1].
+//! P̃ → anomaly scores: cut the point store into chunks, run Δ-Net on them
+//! in batches, give each point a |Δ|, and min-max normalise over P̃ to
+//! s ∈ [0, 1]. Two chunkings ([`Chunking`]), both deterministic and shaped
+//! like the training chunks (about `chunk_points` points around a centre
+//! point, members within 2 × `cell_m` of it, so a chunk never bridges
+//! separate parts of the map). Both start from a fixed world grid of
+//! `cell_m` cubes split octree-wise until a leaf holds at most half a chunk;
+//! because the grid is fixed, an unchanged region keeps its chunks as the
+//! map grows elsewhere, which is what makes the reuse rule below effective.
 //!
-//! **Chunks** (deterministic, shaped like the training chunks: the
-//! `chunk_points` nearest neighbours of a centre point). Centres come from a
-//! fixed world grid of `cell_m` cubes, split octree-wise until a leaf holds at
-//! most half a chunk; each leaf not yet covered by an earlier chunk gets a
-//! chunk around its point nearest its centroid; members lie within
-//! 2 × `cell_m` of the centre. Points still uncovered (rare:
-//! elongated leaves) start chunks of their own. Because the grid is fixed,
-//! an unchanged region keeps its chunks as the map grows elsewhere, which is
-//! what makes the reuse rule below effective.
+//! **Overlapping** (the default, the paper's rule): each leaf not yet
+//! covered by an earlier chunk gets the chunk of the `chunk_points` nearest
+//! neighbours of its point nearest its centroid (points still uncovered,
+//! rare, start chunks of their own); a point's |Δ| is its largest over the
+//! chunks it belongs to. At a chunk's outer edge points have lost their
+//! neighbours and Δ-Net moves them, and the largest-over-chunks rule lets
+//! those edge values win: straight lines of high score where chunks are cut.
+//!
+//! **Tiled**: sibling octants are merged back while they fit in half a
+//! chunk, and each leaf is the *core* of one chunk, which adds the nearest
+//! other points of its centre (the core point nearest the leaf's middle) as
+//! context. A point is scored only by the chunk whose core holds it: no
+//! seams, and every point is scored once.
 //!
 //! **Reuse rule** (the paper's "skip re-processing low-anomaly
-//! neighbourhoods"): a chunk is identified by its centre voxel. If its member
-//! positions are identical to the last call, its |Δ| is reused (lossless: same
-//! input, same output). If only its outer part changed (the nearest
-//! `core_fraction` of members is unchanged) and its largest |Δ| was below
-//! `reuse_below` × the previous call's largest |Δ|, the previous values are
-//! reused for the members that still exist instead of running the network.
-//! If its member voxels are the same and no member moved farther than
-//! `reuse_tolerance_m` from the positions the cached result was computed on
-//! (re-observation drift), the result is reused too.
+//! neighbourhoods"): a chunk is identified by its centre voxel
+//! (overlapping) or its tile. Its previous result is reused if its member
+//! positions are identical to the last call (lossless: same input, same
+//! output); or if its member voxels are the same and no member moved
+//! farther than `reuse_tolerance_m` from the positions that result was
+//! computed on (re-observation drift); or if only its outer part changed
+//! (same core: identical positions for an overlapping chunk's nearest
+//! `core_fraction`, within the tolerance for a tile) and its largest |Δ| was
+//! below `reuse_below` × the previous call's largest |Δ|.
 
 use rustc_hash::FxHashMap as HashMap;
 use std::hash::{Hash, Hasher};
@@ -42,7 +52,11 @@ use crate::map::SurfacePoint;
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ScoreConfig {
+    /// How P̃ is cut into chunks and which chunk scores a point.
+    pub chunking: Chunking,
     pub chunk_points: usize,
+    /// Overlapping chunks: the nearest fraction of a chunk's members that
+    /// the reuse rule treats as its core.
     pub core_fraction: f32,
     /// Edge of the world grid that places chunk centres, metres.
     pub cell_m: f32,
@@ -55,7 +69,8 @@ pub struct ScoreConfig {
     /// through a call's serial parts. The results do not depend on it
     /// (tested).
     pub parallel_calls: usize,
-    /// Reuse a chunk's previous result when unchanged and below this fraction of the max.
+    /// Reuse a chunk's previous result when only its context changed and
+    /// its largest |Δ| was below this fraction of the last call's largest.
     pub reuse_below: f32,
     /// Reuse a chunk's previous result when it has the same member voxels
     /// and no member moved farther than this from the positions that result
@@ -71,6 +86,7 @@ pub struct ScoreConfig {
 impl Default for ScoreConfig {
     fn default() -> Self {
         Self {
+            chunking: Chunking::Overlapping,
             chunk_points: 4096,
             core_fraction: 0.5,
             cell_m: 2.0,
@@ -82,6 +98,32 @@ impl Default for ScoreConfig {
     }
 }
 
+/// How P̃ is cut into chunks (module docs).
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Chunking {
+    /// Nearest-neighbour chunks around grid-leaf centres, overlapping; a
+    /// point's |Δ| is its largest over the chunks it is in (the paper's
+    /// rule). The default: with the shipped weights it explores proc-dev
+    /// better than `tiled` (docs/benchmarks.md), though its chunk edges
+    /// draw seams.
+    #[default]
+    Overlapping,
+    /// Chunks whose cores tile P̃; a point's |Δ| comes from the chunk whose
+    /// core holds it. No seams.
+    Tiled,
+}
+
 /// Default [`ScoreConfig::reuse_tolerance_m`]: a tenth of a 5 cm voxel (set
 /// by hand from the drift of re-observed voxels; its effect on episodes is
 /// measured in docs/performance.md, not tuned on proc-10).
@@ -90,43 +132,112 @@ pub const REUSE_TOLERANCE_M: f32 = 0.005;
 /// Scores of one call, aligned with the input points.
 #[derive(Clone, Debug, Default)]
 pub struct AnomalyScores {
-    /// Largest |Δ| over the chunks containing the point, metres.
+    /// |Δ| from the chunk whose core holds the point, metres.
     pub raw: Vec<f32>,
     /// `raw` min-max normalised over the point set, in [0, 1].
     pub score: Vec<f32>,
     pub chunks: usize,
     pub chunks_run: usize,
     pub chunks_reused: usize,
-    /// Chunks run because no chunk had that centre in the last call (the
-    /// others that ran had a cached result whose members changed).
-    pub chunks_new_centre: usize,
+    /// Chunks run because no chunk had that identity (centre voxel, or
+    /// tile) in the last call; the others that ran had a cached result whose
+    /// members changed.
+    pub chunks_new_key: usize,
+}
+
+/// A chunk's identity from one call to the next.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+enum ChunkKey {
+    /// Overlapping chunks: the centre's voxel.
+    Centre(IVec3),
+    Tile(TileId),
 }
 
 #[derive(Clone, Debug)]
 struct CachedChunk {
     /// Hash of all member positions.
     signature: u64,
-    /// Hash of the core members' positions.
-    core_signature: u64,
     /// Hash of the member voxels (in member order).
     voxel_signature: u64,
+    /// Hash of the core members' voxels, and the core's size.
+    core_voxel_signature: u64,
+    core_len: usize,
     /// Member positions the values were computed from.
     positions: Vec<Vec3>,
-    /// Member voxels and their |Δ|, metres.
+    /// Scored members' voxels and their |Δ|, metres.
     values: Vec<(IVec3, f32)>,
     max_raw: f32,
 }
 
-/// A chunk of the point store: its centre point and member indices (nearest first).
+/// A cell of the chunking grid: a `cell_m` cube of the fixed world grid,
+/// or one of its octants (recursively) where the cube holds too many points.
+/// Its identity survives as the map grows elsewhere, so a chunk can be
+/// recognised from one call to the next.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct TileId {
+    /// Grid cube, in `cell_m` units.
+    pub cell: IVec3,
+    /// Octant path inside the cube: 1, then one octal digit per split.
+    pub path: u32,
+}
+
+/// A chunk of the point store: the points of one tile (its *core*, which the
+/// chunk scores) and, around them, the nearest other points (the context
+/// that makes the core look as it would inside a training chunk).
+///
+/// An overlapping chunk ([`Chunking::Overlapping`]) has no tile; its members
+/// are the nearest neighbours of its centre, nearest first, and its core is
+/// the nearest `core_fraction` of them (used only by the reuse rule).
 #[derive(Clone, Debug)]
 pub struct Chunk {
+    pub tile: Option<TileId>,
+    /// The chunk frame's origin and the point members are gathered around
+    /// (tiled: the core point nearest the leaf's middle).
     pub center: usize,
+    /// Core first, then context, each nearest the centre first.
     pub members: Vec<usize>,
+    /// Number of leading `members` that are the core.
+    pub core: usize,
+}
+
+impl Chunk {
+    /// The points this chunk scores.
+    pub fn core_members(&self) -> &[usize] {
+        &self.members[..self.core]
+    }
+}
+
+/// A grid leaf: its identity, box and points. A leaf is a cube of the
+/// grid, one of its octants, or a run of consecutive sibling octants that
+/// together hold at most `max_points` (an octree split of a cube that holds
+/// a little too many points would otherwise leave eight small leaves, and
+/// every leaf costs a whole chunk).
+struct Leaf {
+    id: TileId,
+    lo: Vec3,
+    size: f32,
+    /// Sum of the centres of the octants in the leaf, and their number: the
+    /// chunk's centre is the point nearest their mean.
+    anchor_sum: Vec3,
+    parts: u32,
+    members: Vec<usize>,
+}
+
+impl Leaf {
+    fn anchor(&self) -> Vec3 {
+        self.anchor_sum / self.parts as f32
+    }
 }
 
 /// Grid leaves: points bucketed into `cell_m` cubes, split octree-wise
-/// until at most `max_points` each; sorted by cell and octant path.
-fn grid_leaves(positions: &[Vec3], cell_m: f32, max_points: usize) -> Vec<Vec<usize>> {
+/// until at most `max_points` each (sibling octants merged, see [`Leaf`]);
+/// sorted by cell and octant path.
+fn grid_leaves(
+    positions: &[Vec3],
+    cell_m: f32,
+    max_points: usize,
+    merge_siblings: bool,
+) -> Vec<Leaf> {
     let mut cells: std::collections::BTreeMap<[i32; 3], Vec<usize>> =
         std::collections::BTreeMap::new();
     for (i, p) in positions.iter().enumerate() {
@@ -137,13 +248,21 @@ fn grid_leaves(positions: &[Vec3], cell_m: f32, max_points: usize) -> Vec<Vec<us
     }
     let mut leaves = Vec::new();
     for (key, members) in cells {
-        let lo = IVec3::from_array(key).as_vec3() * cell_m;
+        let cell = IVec3::from_array(key);
+        let lo = cell.as_vec3() * cell_m;
+        let root = Leaf {
+            id: TileId { cell, path: 1 },
+            lo,
+            size: cell_m,
+            anchor_sum: lo + Vec3::splat(cell_m / 2.0),
+            parts: 1,
+            members,
+        };
         split_leaf(
             positions,
-            members,
-            lo,
-            cell_m,
+            root,
             max_points.max(1),
+            merge_siblings,
             0,
             &mut leaves,
         );
@@ -153,40 +272,152 @@ fn grid_leaves(positions: &[Vec3], cell_m: f32, max_points: usize) -> Vec<Vec<us
 
 fn split_leaf(
     positions: &[Vec3],
-    members: Vec<usize>,
-    lo: Vec3,
-    size: f32,
+    leaf: Leaf,
     max_points: usize,
+    merge_siblings: bool,
     depth: u32,
-    out: &mut Vec<Vec<usize>>,
+    out: &mut Vec<Leaf>,
 ) {
-    if members.len() <= max_points || depth >= 8 {
-        out.push(members);
+    // Depth 8 of a 2 m cube is 8 mm, below any voxel size: never reached
+    // with one point per voxel; the bound only guards degenerate input.
+    if leaf.members.len() <= max_points || depth >= 8 {
+        out.push(leaf);
         return;
     }
-    let half = size / 2.0;
-    let mid = lo + Vec3::splat(half);
+    let half = leaf.size / 2.0;
+    let mid = leaf.lo + Vec3::splat(half);
     let mut octants: [Vec<usize>; 8] = Default::default();
-    for m in members {
+    for m in leaf.members {
         let p = positions[m];
         let o = (p.x >= mid.x) as usize
             | ((p.y >= mid.y) as usize) << 1
             | ((p.z >= mid.z) as usize) << 2;
         octants[o].push(m);
     }
+    let mut group: Option<Leaf> = None;
     for (o, part) in octants.into_iter().enumerate() {
-        if !part.is_empty() {
-            let off =
-                Vec3::new((o & 1) as f32, ((o >> 1) & 1) as f32, ((o >> 2) & 1) as f32) * half;
-            split_leaf(positions, part, lo + off, half, max_points, depth + 1, out);
+        if part.is_empty() {
+            continue;
+        }
+        let lo = leaf.lo
+            + Vec3::new((o & 1) as f32, ((o >> 1) & 1) as f32, ((o >> 2) & 1) as f32) * half;
+        let child = Leaf {
+            id: TileId {
+                cell: leaf.id.cell,
+                path: leaf.id.path * 8 + o as u32,
+            },
+            lo,
+            size: half,
+            anchor_sum: lo + Vec3::splat(half / 2.0),
+            parts: 1,
+            members: part,
+        };
+        if child.members.len() > max_points {
+            out.extend(group.take());
+            split_leaf(positions, child, max_points, merge_siblings, depth + 1, out);
+        } else if !merge_siblings {
+            out.push(child);
+        } else {
+            match &mut group {
+                Some(g) if g.members.len() + child.members.len() <= max_points => {
+                    g.members.extend(child.members);
+                    g.anchor_sum += child.anchor_sum;
+                    g.parts += 1;
+                }
+                _ => {
+                    out.extend(group.take());
+                    group = Some(child);
+                }
+            }
         }
     }
+    out.extend(group);
+}
+
+/// Splits `positions` into chunks whose cores tile them: every point is in
+/// the core of exactly one chunk (see the module docs). A chunk has
+/// `chunk_points` members where the map has that many within reach, or its
+/// whole core if that is larger (degenerate input only).
+pub fn tiled_chunks(positions: &[Vec3], chunk_points: usize, cell_m: f32) -> Vec<Chunk> {
+    if positions.is_empty() {
+        return Vec::new();
+    }
+    let arr: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
+    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arr).expect("non-empty");
+    let n = chunk_points.min(positions.len()).max(1);
+    // Ask for a few more than needed: the core's own points are skipped, and
+    // distance ties are broken by position so that a chunk's members do not
+    // depend on how the tree split far-away points.
+    let query_n = std::num::NonZero::new((n + 64).min(positions.len())).expect("n >= 1");
+    // Context stays within 2 cells of the centre, so a chunk never bridges
+    // separate parts of the map (a small far region gets a small chunk).
+    let max_d2 = (2.0 * cell_m).powi(2);
+    let nearest_first = |a: &(f32, usize), b: &(f32, usize)| {
+        a.0.total_cmp(&b.0)
+            .then_with(|| arr[a.1].map(f32::to_bits).cmp(&arr[b.1].map(f32::to_bits)))
+    };
+    let mut chunks = Vec::new();
+    let mut in_core = vec![false; positions.len()];
+    for leaf in grid_leaves(positions, cell_m, (n / 2).max(1), true) {
+        let mid = leaf.anchor();
+        let center = *leaf
+            .members
+            .iter()
+            .min_by(|&&a, &&b| {
+                positions[a]
+                    .distance_squared(mid)
+                    .total_cmp(&positions[b].distance_squared(mid))
+                    .then(a.cmp(&b))
+            })
+            .expect("leaves are non-empty");
+        let c = positions[center];
+        let mut core: Vec<(f32, usize)> = leaf
+            .members
+            .iter()
+            .map(|&m| (positions[m].distance_squared(c), m))
+            .collect();
+        core.sort_by(nearest_first);
+        for &(_, m) in &core {
+            in_core[m] = true;
+        }
+        let mut context: Vec<(f32, usize)> = tree
+            .query(&arr[center])
+            .nearest_n::<SquaredEuclidean<f32>>(query_n)
+            .execute()
+            .into_iter()
+            .map(|r| (r.distance, r.item as usize))
+            .filter(|&(d2, i)| d2 <= max_d2 && !in_core[i])
+            .collect();
+        context.sort_by(nearest_first);
+        let core_len = core.len();
+        let members: Vec<usize> = core
+            .into_iter()
+            .chain(context.into_iter().take(n.saturating_sub(core_len)))
+            .map(|(_, i)| i)
+            .collect();
+        for &m in &members[..core_len] {
+            in_core[m] = false;
+        }
+        chunks.push(Chunk {
+            tile: Some(leaf.id),
+            center,
+            members,
+            core: core_len,
+        });
+    }
+    chunks
 }
 
 /// Splits `positions` (in voxel order) into overlapping chunks of the
 /// `chunk_points` nearest neighbours of their centres (see the module docs);
-/// every point is a member of at least one chunk.
-pub fn make_chunks(positions: &[Vec3], chunk_points: usize, cell_m: f32) -> Vec<Chunk> {
+/// every point is a member of at least one chunk; the nearest
+/// `core_fraction` of a chunk's members are its core (for the reuse rule).
+pub fn overlapping_chunks(
+    positions: &[Vec3],
+    chunk_points: usize,
+    cell_m: f32,
+    core_fraction: f32,
+) -> Vec<Chunk> {
     if positions.is_empty() {
         return Vec::new();
     }
@@ -223,9 +454,16 @@ pub fn make_chunks(positions: &[Vec3], chunk_points: usize, cell_m: f32) -> Vec<
             covered[m] = true;
         }
         covered[center] = true;
-        chunks.push(Chunk { center, members });
+        let core = ((members.len() as f32 * core_fraction).ceil() as usize).clamp(1, members.len());
+        chunks.push(Chunk {
+            tile: None,
+            center,
+            members,
+            core,
+        });
     };
-    for leaf in grid_leaves(positions, cell_m, n / 2) {
+    for leaf in grid_leaves(positions, cell_m, n / 2, false) {
+        let leaf = leaf.members;
         if leaf.iter().all(|&i| covered[i]) {
             continue;
         }
@@ -247,6 +485,19 @@ pub fn make_chunks(positions: &[Vec3], chunk_points: usize, cell_m: f32) -> Vec<
         }
     }
     chunks
+}
+
+/// The chunks of `positions` under `config`'s chunking.
+pub fn make_chunks(positions: &[Vec3], config: &ScoreConfig) -> Vec<Chunk> {
+    match config.chunking {
+        Chunking::Overlapping => overlapping_chunks(
+            positions,
+            config.chunk_points,
+            config.cell_m,
+            config.core_fraction,
+        ),
+        Chunking::Tiled => tiled_chunks(positions, config.chunk_points, config.cell_m),
+    }
 }
 
 fn voxel_hash<'a>(voxels: impl Iterator<Item = &'a IVec3>) -> u64 {
@@ -271,7 +522,7 @@ pub struct AnomalyScorer {
     pub meta: ModelMeta,
     pub device: ModelDevice,
     pub config: ScoreConfig,
-    cache: HashMap<IVec3, CachedChunk>,
+    cache: HashMap<ChunkKey, CachedChunk>,
     last_max: f32,
 }
 
@@ -336,7 +587,22 @@ impl AnomalyScorer {
     /// Anomaly scores of `points` (P̃ in voxel order, as the map returns it).
     pub fn score(&mut self, points: &[SurfacePoint]) -> Result<AnomalyScores> {
         let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
-        let chunks = make_chunks(&positions, self.config.chunk_points, self.config.cell_m);
+        let chunks = make_chunks(&positions, &self.config);
+        let tiled = self.config.chunking == Chunking::Tiled;
+        // The members a chunk scores: a tiled chunk only its core (its
+        // context's outer points lack neighbours and would read as
+        // anomalous: chunk seams), an overlapping chunk all of them.
+        let scored = |ch: &Chunk| -> std::ops::Range<usize> {
+            if tiled {
+                0..ch.core
+            } else {
+                0..ch.members.len()
+            }
+        };
+        let key = |ch: &Chunk| match ch.tile {
+            Some(t) => ChunkKey::Tile(t),
+            None => ChunkKey::Centre(points[ch.center].voxel),
+        };
         let voxel = self.meta.data.voxel_m;
         let index: HashMap<IVec3, usize> = points
             .iter()
@@ -344,32 +610,37 @@ impl AnomalyScorer {
             .map(|(i, p)| (p.voxel, i))
             .collect();
         let mut raw = vec![0.0f32; points.len()];
-        let mut fresh: HashMap<IVec3, CachedChunk> = HashMap::default();
-        let mut to_run: Vec<(IVec3, &Chunk, [u64; 3])> = Vec::new();
+        let mut fresh: HashMap<ChunkKey, CachedChunk> = HashMap::default();
+        let mut to_run: Vec<(&Chunk, [u64; 3])> = Vec::new();
         let mut reused = 0;
-        let mut new_centre = 0;
+        let mut new_key = 0;
         for ch in &chunks {
-            let key = points[ch.center].voxel;
-            let core = ((ch.members.len() as f32 * self.config.core_fraction).ceil() as usize)
-                .clamp(1, ch.members.len());
             let signature = position_hash(ch.members.iter().map(|&m| &positions[m]));
-            let core_signature = position_hash(ch.members[..core].iter().map(|&m| &positions[m]));
             let voxel_signature = voxel_hash(ch.members.iter().map(|&m| &points[m].voxel));
-            let within_tolerance = |c: &CachedChunk| {
-                self.config.reuse_tolerance_m.is_some_and(|tol| {
-                    c.voxel_signature == voxel_signature
-                        && c.positions.len() == ch.members.len()
-                        && ch
-                            .members
-                            .iter()
-                            .zip(&c.positions)
-                            .all(|(&m, q)| positions[m].distance_squared(*q) <= tol * tol)
-                })
+            let core_voxel_signature =
+                voxel_hash(ch.core_members().iter().map(|&m| &points[m].voxel));
+            // Members (a prefix of them) within the tolerance of the
+            // positions the cached result was computed from.
+            let tol2 = self.config.reuse_tolerance_m.unwrap_or(0.0).powi(2);
+            // Overlapping chunks keep the exact-core rule they were measured
+            // with (docs/performance.md); tiled cores allow the drift.
+            let core_tol2 = if tiled { tol2 } else { 0.0 };
+            let near_cached = |c: &CachedChunk, members: &[usize], tol2: f32| {
+                c.positions.len() >= members.len()
+                    && members
+                        .iter()
+                        .zip(&c.positions)
+                        .all(|(&m, q)| positions[m].distance_squared(*q) <= tol2)
             };
-            let reuse = self.cache.get(&key).filter(|c| {
+            let k = key(ch);
+            let reuse = self.cache.get(&k).filter(|c| {
                 c.signature == signature
-                    || within_tolerance(c)
-                    || (c.core_signature == core_signature
+                    || (c.voxel_signature == voxel_signature
+                        && c.positions.len() == ch.members.len()
+                        && near_cached(c, &ch.members, tol2))
+                    || (c.core_voxel_signature == core_voxel_signature
+                        && c.core_len == ch.core
+                        && near_cached(c, ch.core_members(), core_tol2)
                         && c.max_raw < self.config.reuse_below * self.last_max)
             });
             match reuse {
@@ -379,24 +650,23 @@ impl AnomalyScorer {
                             raw[m] = raw[m].max(*r);
                         }
                     }
-                    fresh.insert(key, c.clone());
+                    fresh.insert(k, c.clone());
                     reused += 1;
                 }
                 None => {
-                    new_centre += usize::from(!self.cache.contains_key(&key));
-                    to_run.push((key, ch, [signature, core_signature, voxel_signature]))
+                    new_key += usize::from(!self.cache.contains_key(&k));
+                    to_run.push((ch, [signature, voxel_signature, core_voxel_signature]))
                 }
             }
         }
         let bar = crate::progress::progress(to_run.len() as u64, "Δ-Net chunks");
-        let batches: Vec<&[(IVec3, &Chunk, [u64; 3])]> =
-            to_run.chunks(self.config.batch.max(1)).collect();
+        let batches: Vec<&[(&Chunk, [u64; 3])]> = to_run.chunks(self.config.batch.max(1)).collect();
         let inputs: Vec<Vec<Vec<Vec3>>> = batches
             .iter()
             .map(|batch| {
                 batch
                     .iter()
-                    .map(|(_, ch, _)| {
+                    .map(|(ch, _)| {
                         let world: Vec<Vec3> = ch.members.iter().map(|&m| positions[m]).collect();
                         to_chunk_frame(&world, positions[ch.center], voxel, 0, false)
                     })
@@ -405,26 +675,26 @@ impl AnomalyScorer {
             .collect();
         let deltas = self.deltas_of_batches(&inputs, &bar);
         for (batch, batch_deltas) in batches.iter().zip(deltas) {
-            for ((key, ch, [signature, core_signature, voxel_signature]), d) in
+            for ((ch, [signature, voxel_signature, core_voxel_signature]), d) in
                 batch.iter().zip(batch_deltas)
             {
-                let r: Vec<f32> = d.iter().map(|v| v.length()).collect();
-                for (&m, &v) in ch.members.iter().zip(&r) {
-                    raw[m] = raw[m].max(v);
-                }
-                let max_raw = r.iter().copied().fold(0.0, f32::max);
-                let values = ch
-                    .members
+                let range = scored(ch);
+                let values: Vec<(IVec3, f32)> = ch.members[range.clone()]
                     .iter()
-                    .zip(&r)
-                    .map(|(&m, &v)| (points[m].voxel, v))
+                    .zip(&d[range.clone()])
+                    .map(|(&m, v)| (points[m].voxel, v.length()))
                     .collect();
+                for (&m, &(_, r)) in ch.members[range].iter().zip(&values) {
+                    raw[m] = raw[m].max(r);
+                }
+                let max_raw = values.iter().map(|v| v.1).fold(0.0, f32::max);
                 fresh.insert(
-                    *key,
+                    key(ch),
                     CachedChunk {
                         signature: *signature,
-                        core_signature: *core_signature,
                         voxel_signature: *voxel_signature,
+                        core_voxel_signature: *core_voxel_signature,
+                        core_len: ch.core,
                         positions: ch.members.iter().map(|&m| positions[m]).collect(),
                         values,
                         max_raw,
@@ -451,7 +721,7 @@ impl AnomalyScorer {
             chunks: chunks.len(),
             chunks_run: to_run.len(),
             chunks_reused: reused,
-            chunks_new_centre: new_centre,
+            chunks_new_key: new_key,
         })
     }
 }

@@ -1,13 +1,13 @@
 //! Encoder features → PCA → RGB (the paper's "emergent structure" figure):
 //! each P̃ point gets the encoder features of its level-`level` cell (reached
-//! through the pooling maps) from the first chunk whose core contains it; the
+//! through the pooling maps) from the chunk whose core contains it; the
 //! three principal components, each stretched between its 2nd and 98th
 //! percentile, become red, green and blue.
 
 use burn::prelude::*;
 use glam::Vec3;
 
-use super::chunks::{AnomalyScorer, make_chunks};
+use super::chunks::{AnomalyScorer, tiled_chunks};
 use super::delta_net::GeometryTensors;
 use super::geometry::{build_geometry, grid_coords, to_chunk_frame};
 use super::serialize::Order;
@@ -27,10 +27,10 @@ pub fn encoder_features(
         ));
     }
     let device = &scorer.device.device;
-    let chunks = make_chunks(positions, scorer.config.chunk_points, scorer.config.cell_m);
-    // Each point takes its features from the chunk it is most central in
-    // (smallest neighbour rank), where its context is most complete.
-    let mut out: Vec<Option<(usize, Vec<f32>)>> = vec![None; positions.len()];
+    let chunks = tiled_chunks(positions, scorer.config.chunk_points, scorer.config.cell_m);
+    // Each point takes its features from the chunk whose core holds it, as
+    // its anomaly score does.
+    let mut out: Vec<Option<Vec<f32>>> = vec![None; positions.len()];
     for ch in &chunks {
         let world: Vec<Vec3> = ch.members.iter().map(|&m| positions[m]).collect();
         let local = to_chunk_frame(
@@ -57,21 +57,18 @@ pub fn encoder_features(
             .convert::<f32>()
             .try_into_vec::<f32>()
             .expect("f32");
-        for (j, &m) in ch.members.iter().enumerate() {
-            if out[m].as_ref().is_some_and(|(rank, _)| *rank <= j) {
-                continue;
-            }
+        for (j, &m) in ch.core_members().iter().enumerate() {
             // Follow the pooling maps from the point (level 0) to its cell at `level`.
             let mut idx = j;
             for pool in &geo.pools[..level] {
                 idx = pool.parent[idx] as usize;
             }
-            out[m] = Some((j, feats[idx * c..(idx + 1) * c].to_vec()));
+            out[m] = Some(feats[idx * c..(idx + 1) * c].to_vec());
         }
     }
     Ok(out
         .into_iter()
-        .map(|f| f.expect("every point is a member of a chunk").1)
+        .map(|f| f.expect("every point is in the core of a chunk"))
         .collect())
 }
 

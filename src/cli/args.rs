@@ -147,6 +147,11 @@ pub struct AnomalyArgs {
     /// Encoder level for the PCA feature dump (0 = finest); omit to skip.
     #[arg(long)]
     pub pca_level: Option<usize>,
+    /// How SCAGE cuts P̃ into Δ-Net chunks: overlapping (a point's |Δ| is
+    /// its largest over the chunks it is in; the default) or tiled (from
+    /// the one chunk whose core holds it: no chunk seams).
+    #[arg(long, value_enum, default_value = "overlapping")]
+    pub chunking: crate::anomaly::chunks::Chunking,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     #[arg(long, default_value = "out/anomalies")]
@@ -199,6 +204,11 @@ pub struct ExploreArgs {
     /// llvmpipe, where it is faster; the GPU kernel on a hardware GPU), gpu or cpu.
     #[arg(long, value_enum, default_value = "auto")]
     pub renderer: crate::sim::RendererChoice,
+    /// How SCAGE cuts P̃ into Δ-Net chunks: overlapping (a point's |Δ| is
+    /// its largest over the chunks it is in; the default) or tiled (from
+    /// the one chunk whose core holds it: no chunk seams).
+    #[arg(long, value_enum, default_value = "overlapping")]
+    pub chunking: crate::anomaly::chunks::Chunking,
     #[command(flatten)]
     pub camera: CameraArgs,
     #[command(flatten)]
@@ -239,6 +249,19 @@ pub struct TrainArgs {
     /// Points per chunk.
     #[arg(long, default_value_t = 4096)]
     pub chunk_points: usize,
+    /// Training pairs: corrupted (complete surface chunks with synthetic
+    /// corruptions: the shipped weights), observed (chunks of partial maps
+    /// made by the sensor and map pipeline, against the complete surface),
+    /// or mixed (half each).
+    #[arg(long, value_enum, default_value = "corrupted")]
+    pub data: crate::train::TrainingSource,
+    /// Partial maps per training scene (observed and mixed data).
+    #[arg(long, default_value_t = 6)]
+    pub maps_per_scene: usize,
+    /// Folder caching the partial maps under a hash of their recipe, so a
+    /// rerun or --resume does not regenerate them.
+    #[arg(long, default_value = "out/train_cache")]
+    pub data_cache: PathBuf,
     /// Write a checkpoint every K steps.
     #[arg(long, default_value_t = 100)]
     pub checkpoint_every: u64,
@@ -546,7 +569,10 @@ impl AnomalyArgs {
             spin: self.spin,
             intrinsics: self.camera.intrinsics()?,
             map: crate::map::MapConfig::default(),
-            score: Default::default(),
+            score: crate::anomaly::chunks::ScoreConfig {
+                chunking: self.chunking,
+                ..Default::default()
+            },
             out_dir: self.out.clone(),
             evaluate: self.evaluate,
             pca_level: self.pca_level,
@@ -627,6 +653,16 @@ impl ExploreArgs {
             explore_box: self.explore_box.as_deref().map(parse_box).transpose()?,
             chamfer_every: self.chamfer_every,
             renderer: self.renderer,
+            policies: crate::policy::registry::PolicyConfigs {
+                scage: crate::policy::scage::ScageConfig {
+                    score: crate::anomaly::chunks::ScoreConfig {
+                        chunking: self.chunking,
+                        ..Default::default()
+                    },
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
             ..Default::default()
         })
     }
@@ -650,6 +686,12 @@ impl TrainArgs {
             seed: self.seed,
             checkpoint_every: self.checkpoint_every,
             recipe: std::env::args().collect::<Vec<_>>().join(" "),
+            source: self.data,
+            observation: crate::train::observed::ObservationRecipe {
+                maps_per_scene: self.maps_per_scene,
+                ..Default::default()
+            },
+            observation_cache: Some(self.data_cache.clone()),
         }
     }
 }

@@ -92,7 +92,7 @@ pub fn run(cli: &Cli) -> Result<()> {
             let job = args.job()?;
             let ctx = gpu(cli)?;
             let m = args.model.load(Some(&ctx))?;
-            let mut scorer = AnomalyScorer::new(m.model, m.meta, m.device, Default::default());
+            let mut scorer = AnomalyScorer::new(m.model, m.meta, m.device, job.score);
             print_json(&jobs::anomalies::anomalies(
                 &ctx,
                 &scene,

@@ -77,7 +77,8 @@ pub struct ScoringStats {
     pub chunks: usize,
     pub chunks_run: usize,
     pub chunks_reused: usize,
-    /// Chunks that ran because their centre was new (not in the last call).
+    /// Chunks that ran because their identity (centre voxel or tile) was
+    /// new, not in the last call.
     pub chunks_new_centre: usize,
 }
 
@@ -136,7 +137,7 @@ impl Policy for ScagePolicy {
         self.stats.chunks += scores.chunks;
         self.stats.chunks_run += scores.chunks_run;
         self.stats.chunks_reused += scores.chunks_reused;
-        self.stats.chunks_new_centre += scores.chunks_new_centre;
+        self.stats.chunks_new_centre += scores.chunks_new_key;
         if let Some(dir) = ctx.dump_dir {
             let pos: Vec<Vec3> = points.iter().map(|p| p.position).collect();
             let colors: Vec<[u8; 3]> = scores.score.iter().map(|s| turbo(*s)).collect();

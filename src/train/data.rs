@@ -78,6 +78,17 @@ impl SurfaceCloud {
         Self::new(scene.name.clone(), voxel_downsample(&samples, voxel_m))
     }
 
+    /// The points within `radius` of `center` (sorted by distance).
+    pub fn within(&self, center: Vec3, radius: f32) -> Vec<Vec3> {
+        self.tree
+            .query(&center.to_array())
+            .within::<SquaredEuclidean<f32>>(radius * radius)
+            .execute()
+            .into_iter()
+            .map(|r| self.points[r.item as usize])
+            .collect()
+    }
+
     /// The `n` points nearest to `center` (sorted by distance).
     pub fn nearest(&self, center: Vec3, n: usize) -> Vec<Vec3> {
         let n = std::num::NonZero::new(n.min(self.points.len()).max(1)).expect("n >= 1");

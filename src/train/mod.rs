@@ -14,6 +14,7 @@ use burn::prelude::*;
 use glam::Vec3;
 
 pub mod data;
+pub mod observed;
 
 use crate::anomaly::backend::ModelDevice;
 use crate::anomaly::chamfer::chamfer_loss;
@@ -22,6 +23,7 @@ use crate::anomaly::geometry::{build_geometry, grid_coords};
 use crate::anomaly::weights::{self, ModelMeta};
 use crate::error::{Error, Result};
 use data::{DataConfig, Sample, TrainingData};
+use observed::{ObservationRecipe, ObservedData};
 
 /// Training settings.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -42,6 +44,40 @@ pub struct TrainConfig {
     pub checkpoint_every: u64,
     /// The command line, recorded in the weights' sidecar.
     pub recipe: String,
+    /// Where training pairs come from.
+    #[serde(default)]
+    pub source: TrainingSource,
+    /// Partial maps for [`TrainingSource::Observed`] and `Mixed`.
+    #[serde(default)]
+    pub observation: ObservationRecipe,
+    /// Folder caching the partial maps (`None`: not cached).
+    #[serde(default)]
+    pub observation_cache: Option<PathBuf>,
+}
+
+/// Where training pairs come from.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum TrainingSource {
+    /// Complete surface chunks with synthetic corruptions (noise, scaling,
+    /// shear, masking: [`DataConfig::corruption`]); the shipped weights.
+    #[default]
+    Corrupted,
+    /// Chunks of partial maps made by the sensor and map pipeline, against
+    /// the complete surface of the same region ([`observed`]).
+    Observed,
+    /// Even sample indices corrupted, odd ones observed.
+    Mixed,
 }
 
 /// Progress written to `state.json` with every checkpoint.
@@ -161,6 +197,26 @@ pub fn train(
             "no training scenes (use --scenes or --meshes)",
         ));
     }
+    let observed = match cfg.source {
+        TrainingSource::Corrupted => None,
+        TrainingSource::Observed | TrainingSource::Mixed => Some(ObservedData::procedural(
+            cfg.scenes,
+            cfg.observation,
+            crate::anomaly::chunks::ScoreConfig {
+                chunk_points: cfg.data.chunk_points,
+                ..Default::default()
+            },
+            cfg.data.voxel_m,
+            cfg.observation_cache.as_deref(),
+        )?),
+    };
+    let sample = |index: u64| -> Result<Sample> {
+        match (&observed, cfg.source) {
+            (Some(o), TrainingSource::Observed) => o.sample(cfg.seed, index),
+            (Some(o), TrainingSource::Mixed) if index % 2 == 1 => o.sample(cfg.seed, index),
+            _ => Ok(data.sample(cfg.seed, index)),
+        }
+    };
 
     let mut model = cfg.model.init_seeded(cfg.seed, &device);
     let mut optim = AdamWConfig::new()
@@ -191,8 +247,8 @@ pub fn train(
     while state.step < cfg.steps {
         let step = state.step;
         let samples: Vec<Sample> = (0..cfg.batch as u64)
-            .map(|b| data.sample(cfg.seed, step * cfg.batch as u64 + b))
-            .collect();
+            .map(|b| sample(step * cfg.batch as u64 + b))
+            .collect::<Result<_>>()?;
         let loss = batch_loss(&model, &cfg.model, &samples, cfg.seed ^ step, &device);
         let value: f32 = loss.clone().into_scalar::<f32>();
         if !value.is_finite() {

@@ -1,0 +1,412 @@
+//! Training pairs from what exploration sees (issue 13). A training scene is
+//! observed along short random trajectories with the real sensor and map
+//! code (the CPU twins of depth rendering, back-projection and map
+//! integration, optionally with the depth-noise model), and the input
+//! chunks are cut from the resulting P̃ by the chunking scoring uses
+//! ([`make_chunks`]), so their extents and densities are the ones Δ-Net
+//! meets at inference. A chunk's target is the complete observable surface
+//! of the same region: the scene's ground-truth surface, voxel-downsampled
+//! like P̃ ([`SurfaceCloud`]), within the chunk's radius of its centre. What
+//! the partial map lacks there (occlusion shadows, surfaces outside the
+//! views so far, floor beyond a doorway) is what the model learns to move
+//! points towards.
+//!
+//! Partial maps are cached on disk under a hash of everything that makes
+//! them ([`ObservationRecipe`], voxel size, scene seed), so a rerun or a
+//! resumed training does not regenerate them.
+
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::data::{Sample, SurfaceCloud};
+use crate::anomaly::chunks::{Chunk, ScoreConfig, make_chunks};
+use crate::anomaly::geometry::to_chunk_frame;
+use crate::error::{Error, Result};
+use crate::map::{CpuVoxelMap, MapConfig};
+use crate::scene::Scene;
+use crate::scene::bvh::FlatBvh;
+use crate::scene::procedural::ApartmentSpec;
+use crate::scene::starts::sample_starts;
+use crate::scene::suite::TRAINING_SEED_BASE;
+use crate::sensor::back_project::back_project_cpu;
+use crate::sensor::camera::{Intrinsics, Pose};
+use crate::sim::noise::{DepthNoise, apply_depth_noise};
+use crate::sim::render_cpu::render_depth_cpu;
+
+/// How partial maps of a training scene are made. Magnitudes are in the
+/// units named; the defaults are a first choice, to be set by validation
+/// AUROC on proc-dev (issue 13), not tuned on proc-10.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObservationRecipe {
+    /// Partial maps per training scene, each from its own start pose.
+    pub maps_per_scene: usize,
+    /// Frames per map, uniform in `[min, max]`.
+    pub frames: [usize; 2],
+    /// Fraction of maps that are spins in place; the others are random walks.
+    pub spin_fraction: f32,
+    /// Walk: metres moved between frames, and the largest yaw change per
+    /// frame, degrees (uniform in ±).
+    pub step_m: f32,
+    pub turn_deg: f32,
+    /// Camera pitch, uniform in ± this, degrees (SCAGE's views are 6-DoF).
+    pub pitch_deg: f32,
+    /// Fraction of maps observed with the depth-noise model (`--noise`).
+    pub noise_fraction: f32,
+    /// Chunks with fewer points are not used (a stray speck is not a scene).
+    pub min_chunk_points: usize,
+}
+
+impl Default for ObservationRecipe {
+    fn default() -> Self {
+        Self {
+            maps_per_scene: 6,
+            frames: [1, 24],
+            spin_fraction: 0.3,
+            step_m: 0.25,
+            turn_deg: 25.0,
+            pitch_deg: 15.0,
+            noise_fraction: 0.5,
+            min_chunk_points: 256,
+        }
+    }
+}
+
+/// Clearance the walk keeps from surfaces ahead, metres.
+const WALK_CLEARANCE_M: f32 = 0.4;
+
+impl ObservationRecipe {
+    /// Checks the recipe, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &str, why: String| Err(Error::invalid(field, why));
+        if self.maps_per_scene == 0 {
+            return bad("maps_per_scene", "expected at least 1".into());
+        }
+        if self.frames[0] == 0 || self.frames[0] > self.frames[1] {
+            return bad(
+                "frames",
+                format!("{:?}: expected 1 <= min <= max", self.frames),
+            );
+        }
+        for (field, v) in [
+            ("spin_fraction", self.spin_fraction),
+            ("noise_fraction", self.noise_fraction),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(field, format!("{v}: expected a fraction in [0, 1]"));
+            }
+        }
+        for (field, v) in [
+            ("step_m", self.step_m),
+            ("turn_deg", self.turn_deg),
+            ("pitch_deg", self.pitch_deg),
+        ] {
+            if !v.is_finite() || v < 0.0 {
+                return bad(field, format!("{v}: expected a finite value >= 0"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The poses of one partial map: a spin at `start` or a random walk from it
+/// that turns away from surfaces closer than [`WALK_CLEARANCE_M`] ahead.
+fn trajectory(
+    bvh: &FlatBvh,
+    start: Pose,
+    frames: usize,
+    spin: bool,
+    r: &ObservationRecipe,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Pose> {
+    let pitch = |rng: &mut ChaCha8Rng| (r.pitch_deg * rng.random_range(-1.0f32..=1.0)).to_radians();
+    if spin {
+        let span = std::f32::consts::TAU * rng.random_range(0.25f32..=1.0);
+        return (0..frames)
+            .map(|i| start.yaw_step(i, frames, span, pitch(rng)))
+            .collect();
+    }
+    let mut pose = start;
+    let mut out = Vec::with_capacity(frames);
+    for _ in 0..frames {
+        out.push(Pose::new(pose.position, pose.yaw_rad, pitch(rng)));
+        let mut yaw = pose.yaw_rad + (r.turn_deg * rng.random_range(-1.0f32..=1.0)).to_radians();
+        // Try up to 8 headings; stay (and only turn) if all are blocked.
+        let mut moved = pose.position;
+        for _ in 0..8 {
+            let dir = Vec3::new(yaw.cos(), yaw.sin(), 0.0);
+            let blocked = bvh
+                .cast_ray(pose.position, dir, r.step_m + WALK_CLEARANCE_M)
+                .is_some();
+            if !blocked {
+                moved = pose.position + dir * r.step_m;
+                break;
+            }
+            yaw += rng.random_range(0.5f32..=2.5);
+        }
+        pose = Pose::new(moved, yaw, 0.0);
+    }
+    out
+}
+
+/// The P̃ positions (voxel order) of one partial map of `scene` seen along
+/// `poses`: rendered, optionally noised, back-projected and integrated by
+/// the CPU twins of the episode's kernels.
+pub fn observe(
+    bvh: &FlatBvh,
+    poses: &[Pose],
+    map_config: MapConfig,
+    noise: Option<(DepthNoise, u64)>,
+) -> Result<Vec<Vec3>> {
+    let intrinsics = Intrinsics::default();
+    let mut map = CpuVoxelMap::new(map_config)?;
+    for (i, pose) in poses.iter().enumerate() {
+        let frame = render_depth_cpu(bvh, &intrinsics, &[pose.world_from_camera()])?
+            .pop()
+            .expect("one pose, one frame");
+        let frame = match &noise {
+            Some((n, seed)) => apply_depth_noise(&frame, n, *seed, i as u64)?,
+            None => frame,
+        };
+        let ends = back_project_cpu(std::slice::from_ref(&frame), true)?;
+        map.integrate_frame(&ends, pose.position)?;
+    }
+    Ok(map
+        .surface_points()
+        .into_iter()
+        .map(|p| p.position)
+        .collect())
+}
+
+/// FNV-1a: a hash that stays the same across Rust versions (cache keys).
+fn stable_hash(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ *b as u64).wrapping_mul(0x100_0000_01b3)
+    })
+}
+
+/// One partial map and its chunks.
+pub struct PartialMap {
+    /// Index of the scene's [`SurfaceCloud`] in [`ObservedData::clouds`].
+    pub scene: usize,
+    pub noisy: bool,
+    pub points: Vec<Vec3>,
+    /// Chunks with at least `min_chunk_points` members.
+    pub chunks: Vec<Chunk>,
+}
+
+/// Partial maps of training scenes and the deterministic sample stream over them.
+pub struct ObservedData {
+    pub clouds: Vec<SurfaceCloud>,
+    pub maps: Vec<PartialMap>,
+    pub recipe: ObservationRecipe,
+    /// The chunking of scoring (chunk size, grid, overlapping or tiled),
+    /// so training chunks are cut as inference cuts P̃.
+    pub score: ScoreConfig,
+    pub voxel_m: f32,
+}
+
+/// The cache file of map `k` of a scene, under `dir/<hash of recipe,
+/// voxel, chunk size and scene>/`.
+fn cache_path(
+    dir: &Path,
+    recipe: &ObservationRecipe,
+    voxel_m: f32,
+    scene_key: &str,
+    k: usize,
+) -> PathBuf {
+    let key = serde_json::json!({
+        "recipe": recipe,
+        "voxel_m": voxel_m,
+        "scene": scene_key,
+        "format": 1,
+    });
+    let h = stable_hash(key.to_string().as_bytes());
+    dir.join(format!("{h:016x}"))
+        .join(format!("map_{k:03}.f32"))
+}
+
+fn read_points(path: &Path) -> Result<Option<Vec<Vec3>>> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(Error::io(path, e)),
+    };
+    if bytes.len() % 12 != 0 {
+        return Err(Error::invalid(
+            path.display().to_string(),
+            format!(
+                "{} bytes: expected x, y, z little-endian f32 triples (delete the file to regenerate it)",
+                bytes.len()
+            ),
+        ));
+    }
+    Ok(Some(
+        bytes
+            .chunks_exact(12)
+            .map(|c| {
+                let f = |i: usize| f32::from_le_bytes(c[i..i + 4].try_into().expect("4 bytes"));
+                Vec3::new(f(0), f(4), f(8))
+            })
+            .collect(),
+    ))
+}
+
+fn write_points(path: &Path, points: &[Vec3]) -> Result<()> {
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+    }
+    let bytes: Vec<u8> = points
+        .iter()
+        .flat_map(|p| p.to_array())
+        .flat_map(f32::to_le_bytes)
+        .collect();
+    crate::export::write_atomic(path, &bytes)
+}
+
+impl ObservedData {
+    /// An empty set for chunks cut as `score` cuts them, maps at `voxel_m`.
+    pub fn new(recipe: ObservationRecipe, score: ScoreConfig, voxel_m: f32) -> Result<Self> {
+        recipe.validate()?;
+        Ok(Self {
+            clouds: Vec::new(),
+            maps: Vec::new(),
+            recipe,
+            score,
+            voxel_m,
+        })
+    }
+
+    /// Observes `scene` `maps_per_scene` times (seeded by `seed`), reading
+    /// and writing the partial maps in `cache` when given.
+    pub fn add_scene(&mut self, scene: &Scene, seed: u64, cache: Option<&Path>) -> Result<()> {
+        let cloud = SurfaceCloud::from_scene(scene, self.voxel_m, seed)?;
+        let bvh = FlatBvh::build(&scene.mesh)?;
+        let r = self.recipe;
+        let map_config = MapConfig {
+            voxel_size_m: self.voxel_m,
+            ..Default::default()
+        };
+        let mut starts: Option<Vec<Pose>> = None;
+        let scene_index = self.clouds.len();
+        for k in 0..r.maps_per_scene {
+            let mut rng = ChaCha8Rng::seed_from_u64(
+                seed ^ (k as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            );
+            let noisy = rng.random_bool(r.noise_fraction as f64);
+            let path = cache
+                .map(|d| cache_path(d, &r, self.voxel_m, &format!("{}#{seed}", scene.name), k));
+            let cached = match &path {
+                Some(p) => read_points(p)?,
+                None => None,
+            };
+            let points = match cached {
+                Some(points) => points,
+                None => {
+                    let starts = match &mut starts {
+                        Some(s) => s,
+                        None => starts.insert(sample_starts(
+                            scene,
+                            &bvh,
+                            r.maps_per_scene,
+                            seed,
+                            &Default::default(),
+                        )?),
+                    };
+                    let frames = rng.random_range(r.frames[0]..=r.frames[1]);
+                    let spin = rng.random_bool(r.spin_fraction as f64);
+                    let poses = trajectory(&bvh, starts[k], frames, spin, &r, &mut rng);
+                    let noise = noisy.then(|| (DepthNoise::default(), rng.random::<u64>()));
+                    let points = observe(&bvh, &poses, map_config, noise)?;
+                    if let Some(p) = &path {
+                        write_points(p, &points)?;
+                    }
+                    points
+                }
+            };
+            let chunks = make_chunks(&points, &self.score)
+                .into_iter()
+                .filter(|c| c.members.len() >= r.min_chunk_points)
+                .collect();
+            self.maps.push(PartialMap {
+                scene: scene_index,
+                noisy,
+                points,
+                chunks,
+            });
+        }
+        self.clouds.push(cloud);
+        Ok(())
+    }
+
+    /// `n` procedural training apartments (seeds from
+    /// [`TRAINING_SEED_BASE`], as the corrupted stream uses), observed.
+    pub fn procedural(
+        n: usize,
+        recipe: ObservationRecipe,
+        score: ScoreConfig,
+        voxel_m: f32,
+        cache: Option<&Path>,
+    ) -> Result<Self> {
+        let mut data = Self::new(recipe, score, voxel_m)?;
+        let bar = crate::progress::progress(n as u64, "observing training scenes");
+        for i in 0..n as u64 {
+            let seed = TRAINING_SEED_BASE + i;
+            let scene = Scene::from_spec(
+                &format!("proc:seed={seed}"),
+                &ApartmentSpec::random(seed),
+                0,
+            )?;
+            data.add_scene(&scene, seed, cache)?;
+            bar.inc(1);
+        }
+        bar.finish_and_clear();
+        Ok(data)
+    }
+
+    /// Chunks over all maps.
+    pub fn chunk_count(&self) -> usize {
+        self.maps.iter().map(|m| m.chunks.len()).sum()
+    }
+
+    /// Sample `index` of the stream: same index, same sample. The input is
+    /// a chunk of a partial map, the target the scene's complete surface
+    /// within the chunk's radius (one voxel more, so surface at the rim
+    /// counts); both in the chunk frame with the same random quarter turn
+    /// and mirror.
+    pub fn sample(&self, seed: u64, index: u64) -> Result<Sample> {
+        let total = self.chunk_count();
+        if total == 0 {
+            return Err(Error::invalid(
+                "observed training data",
+                "no partial map has a chunk of at least min_chunk_points points",
+            ));
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let mut pick = rng.random_range(0..total);
+        let (map, chunk) = self
+            .maps
+            .iter()
+            .find_map(|m| {
+                if pick < m.chunks.len() {
+                    Some((m, &m.chunks[pick]))
+                } else {
+                    pick -= m.chunks.len();
+                    None
+                }
+            })
+            .expect("pick < total");
+        let center = map.points[chunk.center];
+        let world: Vec<Vec3> = chunk.members.iter().map(|&m| map.points[m]).collect();
+        let radius = world.iter().map(|p| p.distance(center)).fold(0.0, f32::max) + self.voxel_m;
+        let target_world = self.clouds[map.scene].within(center, radius);
+        let (turns, mirror) = (rng.random_range(0..4), rng.random_bool(0.5));
+        Ok(Sample {
+            input: to_chunk_frame(&world, center, self.voxel_m, turns, mirror),
+            target: to_chunk_frame(&target_world, center, self.voxel_m, turns, mirror),
+        })
+    }
+}

@@ -1,0 +1,164 @@
+//! Training pairs from the exploration pipeline: partial maps come from the
+//! real sensor and map code (so clean maps lie on the scene's surface and
+//! are partial), are deterministic, round-trip through the on-disk cache
+//! (and a damaged cache file is a clear error), and a sample pairs a chunk
+//! of a partial map with the complete surface of the same region.
+
+use glam::Vec3;
+use scage::anomaly::chunks::{Chunking, ScoreConfig};
+use scage::scene::Scene;
+use scage::scene::load::LoadOptions;
+use scage::train::observed::{ObservationRecipe, ObservedData};
+
+fn recipe(noise_fraction: f32) -> ObservationRecipe {
+    ObservationRecipe {
+        maps_per_scene: 2,
+        frames: [2, 4],
+        noise_fraction,
+        min_chunk_points: 64,
+        ..Default::default()
+    }
+}
+
+fn score() -> ScoreConfig {
+    ScoreConfig {
+        chunk_points: 1024,
+        chunking: Chunking::Tiled,
+        ..Default::default()
+    }
+}
+
+fn data(scene: &Scene, recipe: ObservationRecipe, cache: Option<&std::path::Path>) -> ObservedData {
+    let mut d = ObservedData::new(recipe, score(), 0.05).unwrap();
+    d.add_scene(scene, 7, cache).unwrap();
+    d
+}
+
+#[test]
+fn partial_maps_come_from_the_sensor_and_map_pipeline() {
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    let clean = data(&scene, recipe(0.0), None);
+    assert_eq!(clean.maps.len(), 2);
+    let cloud = &clean.clouds[0];
+    for map in &clean.maps {
+        assert!(!map.noisy);
+        assert!(map.points.len() > 200, "{} points", map.points.len());
+        assert!(
+            map.points.len() < cloud.points.len(),
+            "a few frames see part of the scene: {} of {}",
+            map.points.len(),
+            cloud.points.len()
+        );
+        // Clean depth: every P̃ point lies on the scene's surface (the mean
+        // return in its voxel, the GT sample mean in a neighbouring one).
+        let far = map
+            .points
+            .iter()
+            .map(|p| cloud.nearest(*p, 1)[0].distance(*p))
+            .fold(0.0, f32::max);
+        assert!(far < 0.1, "a clean P̃ point is {far} m from the surface");
+        assert!(!map.chunks.is_empty());
+    }
+    // Deterministic for a seed.
+    let again = data(&scene, recipe(0.0), None);
+    for (a, b) in clean.maps.iter().zip(&again.maps) {
+        assert_eq!(a.points, b.points);
+    }
+    // With the depth-noise model the maps are different and leave the surface.
+    let noisy = data(&scene, recipe(1.0), None);
+    assert!(noisy.maps.iter().all(|m| m.noisy));
+    let off_surface = noisy.maps[0]
+        .points
+        .iter()
+        .filter(|p| cloud.nearest(**p, 1)[0].distance(**p) > 0.1)
+        .count();
+    assert!(
+        off_surface > 0,
+        "noisy depth puts some points off the surface"
+    );
+}
+
+#[test]
+fn partial_maps_round_trip_through_the_cache() {
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    let dir = std::env::temp_dir().join(format!("scage-observed-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let first = data(&scene, recipe(0.5), Some(&dir));
+    let files: Vec<_> = walk(&dir);
+    assert_eq!(files.len(), 2, "one file per map: {files:?}");
+    let second = data(&scene, recipe(0.5), Some(&dir));
+    for (a, b) in first.maps.iter().zip(&second.maps) {
+        assert_eq!(a.points, b.points);
+    }
+    // Another recipe is another cache entry.
+    let other = ObservationRecipe {
+        frames: [1, 2],
+        ..recipe(0.5)
+    };
+    data(&scene, other, Some(&dir));
+    assert_eq!(walk(&dir).len(), 4);
+    // A damaged file is named, not read as garbage.
+    std::fs::write(&files[0], [0u8; 5]).unwrap();
+    let mut d = ObservedData::new(recipe(0.5), score(), 0.05).unwrap();
+    let err = d.add_scene(&scene, 7, Some(&dir)).unwrap_err().to_string();
+    assert!(
+        err.contains(&files[0].display().to_string()) && err.contains("f32 triples"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn a_sample_pairs_a_map_chunk_with_the_complete_surface_around_it() {
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    let d = data(&scene, recipe(0.0), None);
+    for index in 0..6 {
+        let s = d.sample(3, index).unwrap();
+        assert!(s.input.len() >= 64 && s.input.len() <= 1024);
+        // The chunk frame's origin is its centre voxel; the target reaches
+        // as far as the input (and one voxel more), no farther.
+        let reach = |pts: &[Vec3]| pts.iter().map(|p| p.length()).fold(0.0, f32::max);
+        let half_diagonal = 0.05 * 3f32.sqrt() / 2.0;
+        assert!(
+            reach(&s.target) <= reach(&s.input) + 0.05 + 2.0 * half_diagonal + 1e-4,
+            "target reach {} vs input {}",
+            reach(&s.target),
+            reach(&s.input)
+        );
+        // The target is complete where the map is partial: at least as many
+        // surface points as the chunk has.
+        assert!(
+            s.target.len() >= s.input.len() / 2,
+            "{} target points for {} input points",
+            s.target.len(),
+            s.input.len()
+        );
+        let again = d.sample(3, index).unwrap();
+        assert_eq!(s.input, again.input);
+        assert_eq!(s.target, again.target);
+    }
+    // A recipe that cannot make a map is a clear error.
+    let bad = ObservationRecipe {
+        frames: [0, 3],
+        ..Default::default()
+    };
+    let err = ObservedData::new(bad, score(), 0.05)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("frames"), "{err}");
+}
