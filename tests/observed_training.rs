@@ -162,3 +162,18 @@ fn a_sample_pairs_a_map_chunk_with_the_complete_surface_around_it() {
         .to_string();
     assert!(err.contains("frames"), "{err}");
 }
+
+#[test]
+fn a_folder_of_meshes_is_observed_too() {
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    let dir = std::env::temp_dir().join(format!("scage-observed-meshes-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    scage::scene::write_ply::write_mesh_ply(&dir.join("tiny.ply"), &scene.mesh).unwrap();
+    std::fs::write(dir.join("notes.txt"), "not a mesh").unwrap();
+    let mut d = ObservedData::new(recipe(0.0), score(), 0.05).unwrap();
+    assert_eq!(d.add_folder(&dir, None).unwrap(), 1, "only the mesh file");
+    assert_eq!(d.clouds.len(), 1);
+    assert_eq!(d.maps.len(), 2);
+    assert!(d.chunk_count() > 0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

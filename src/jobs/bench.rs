@@ -106,10 +106,14 @@ pub fn run(
         return Err(Error::invalid(
             first.display().to_string(),
             format!(
-                "was written by scage {version}, this is {} ({} finished episode(s) of this \
-                 bench are from other versions); a resumed bench would mix them: use a new \
-                 --out, delete those episodes, or pass --mixed-versions if the change cannot \
-                 affect them",
+                "was written by {}, this is scage {} ({} finished episode(s) of this bench are \
+                 from other versions); a resumed bench would mix them: use a new --out, delete \
+                 those episodes, or pass --mixed-versions if the change cannot affect them",
+                if version == "not recorded" {
+                    "a scage build that did not record its version".to_string()
+                } else {
+                    format!("scage {version}")
+                },
                 crate::episode::CODE_VERSION,
                 other.len()
             ),

@@ -187,19 +187,19 @@ pub fn train(
     }
     let device = md.device.clone().autodiff();
     let (ck_model, ck_optim, ck_state) = checkpoint_paths(out_dir);
-    let mut data = TrainingData::procedural(cfg.scenes, cfg.data)?;
-    for dir in &cfg.mesh_dirs {
-        data.add_folder(dir, &Default::default())?;
-    }
-    if data.clouds.is_empty() {
-        return Err(Error::invalid(
-            "train",
-            "no training scenes (use --scenes or --meshes)",
-        ));
-    }
-    let observed = match cfg.source {
-        TrainingSource::Corrupted => None,
-        TrainingSource::Observed | TrainingSource::Mixed => Some(ObservedData::procedural(
+    let corrupted = if cfg.source == TrainingSource::Observed {
+        None
+    } else {
+        let mut data = TrainingData::procedural(cfg.scenes, cfg.data)?;
+        for dir in &cfg.mesh_dirs {
+            data.add_folder(dir, &Default::default())?;
+        }
+        Some(data)
+    };
+    let observed = if cfg.source == TrainingSource::Corrupted {
+        None
+    } else {
+        let mut data = ObservedData::procedural(
             cfg.scenes,
             cfg.observation,
             crate::anomaly::chunks::ScoreConfig {
@@ -208,13 +208,26 @@ pub fn train(
             },
             cfg.data.voxel_m,
             cfg.observation_cache.as_deref(),
-        )?),
+        )?;
+        for dir in &cfg.mesh_dirs {
+            data.add_folder(dir, cfg.observation_cache.as_deref())?;
+        }
+        Some(data)
     };
+    if corrupted.as_ref().is_some_and(|d| d.clouds.is_empty())
+        || observed.as_ref().is_some_and(|d| d.clouds.is_empty())
+    {
+        return Err(Error::invalid(
+            "train",
+            "no training scenes (use --scenes or --meshes)",
+        ));
+    }
     let sample = |index: u64| -> Result<Sample> {
-        match (&observed, cfg.source) {
-            (Some(o), TrainingSource::Observed) => o.sample(cfg.seed, index),
-            (Some(o), TrainingSource::Mixed) if index % 2 == 1 => o.sample(cfg.seed, index),
-            _ => Ok(data.sample(cfg.seed, index)),
+        match (&corrupted, &observed) {
+            (Some(c), Some(_)) if index.is_multiple_of(2) => Ok(c.sample(cfg.seed, index)),
+            (_, Some(o)) => o.sample(cfg.seed, index),
+            (Some(c), None) => Ok(c.sample(cfg.seed, index)),
+            (None, None) => unreachable!("one source is always built"),
         }
     };
 
@@ -343,49 +356,53 @@ fn write_checkpoint(
 
 /// A 640×320 loss curve (log scale, smoothed), white background.
 pub fn write_loss_png(path: &Path, losses: &[f32]) -> Result<()> {
-    let (w, h) = (640usize, 320usize);
-    let mut rgb = vec![255u8; w * h * 3];
-    let vals: Vec<f32> = losses
+    use crate::export::plot::{Panel, Series, write_panels_png};
+    let vals: Vec<(f64, f64)> = losses
         .iter()
-        .copied()
-        .filter(|v| v.is_finite() && *v > 0.0)
+        .enumerate()
+        .filter(|(_, v)| v.is_finite() && **v > 0.0)
+        .map(|(i, v)| ((i + 1) as f64, *v as f64))
         .collect();
-    if vals.len() >= 2 {
-        // Trailing mean over ~5 % of the run: per-step losses vary by chunk.
-        let window = (vals.len() / 20).max(10);
-        let smooth: Vec<f32> = (0..vals.len())
-            .map(|i| {
-                let a = i.saturating_sub(window - 1);
-                vals[a..=i].iter().sum::<f32>() / (i - a + 1) as f32
-            })
-            .collect();
-        let (lo, hi) = vals
-            .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
-                (a.min(v.ln()), b.max(v.ln()))
-            });
-        let span = (hi - lo).max(1e-6);
-        let row = |v: f32| ((hi - v.ln().clamp(lo, hi)) / span * (h - 1) as f32) as usize;
-        let col = |i: usize, n: usize| i * (w - 1) / (n - 1).max(1);
-        let mut put = |x: usize, y: usize, color: [u8; 3]| {
-            let o = (y.min(h - 1) * w + x.min(w - 1)) * 3;
-            rgb[o..o + 3].copy_from_slice(&color);
-        };
-        for (i, v) in vals.iter().enumerate() {
-            put(col(i, vals.len()), row(*v), [200, 200, 235]);
-        }
-        // The smoothed curve as a connected 3-px line.
-        for i in 1..smooth.len() {
-            let (x0, x1) = (col(i - 1, smooth.len()), col(i, smooth.len()));
-            let (y0, y1) = (row(smooth[i - 1]), row(smooth[i]));
-            for x in x0..=x1 {
-                for y in y0.min(y1)..=y0.max(y1) {
-                    for d in 0..3 {
-                        put(x, (y + d).saturating_sub(1), [20, 40, 160]);
-                    }
-                }
-            }
-        }
-    }
-    crate::export::write_rgb_png(path, w as u32, h as u32, &rgb)
+    // Trailing mean over ~5 % of the run: per-step losses vary by chunk.
+    let window = (vals.len() / 20).max(10);
+    let smooth: Vec<(f64, f64)> = (0..vals.len())
+        .map(|i| {
+            let a = i.saturating_sub(window - 1);
+            let mean = vals[a..=i].iter().map(|v| v.1).sum::<f64>() / (i - a + 1) as f64;
+            (vals[i].0, mean)
+        })
+        .collect();
+    let (lo, hi) = vals
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v.1), b.max(v.1))
+        });
+    let (lo, hi) = if lo.is_finite() {
+        (lo, hi.max(lo * 1.01))
+    } else {
+        (1e-3, 1.0)
+    };
+    let panel = Panel {
+        title: "training loss (bidirectional Chamfer, m²)".into(),
+        x_label: "step".into(),
+        y_label: "loss".into(),
+        x_range: (1.0, vals.len().max(2) as f64),
+        y_range: (lo, hi),
+        y_log: true,
+        series: vec![
+            Series {
+                label: "per step".into(),
+                color: [190, 190, 230],
+                line: vals,
+                ..Default::default()
+            },
+            Series {
+                label: format!("mean of the last {window} steps"),
+                color: [20, 40, 160],
+                line: smooth,
+                ..Default::default()
+            },
+        ],
+    };
+    write_panels_png(path, &[panel], 1, (760, 420))
 }
