@@ -177,3 +177,39 @@ fn a_folder_of_meshes_is_observed_too() {
     assert!(d.chunk_count() > 0);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_target_margin_keeps_only_surface_near_what_was_observed() {
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    let whole = data(&scene, recipe(0.0), None);
+    let near = data(
+        &scene,
+        ObservationRecipe {
+            target_margin_m: 0.2,
+            ..recipe(0.0)
+        },
+        None,
+    );
+    let mut fewer = 0;
+    for index in 0..6 {
+        let (a, b) = (
+            whole.sample(3, index).unwrap(),
+            near.sample(3, index).unwrap(),
+        );
+        assert_eq!(a.input, b.input, "the margin changes only the target");
+        assert!(b.target.len() <= a.target.len());
+        fewer += usize::from(b.target.len() < a.target.len());
+        for t in &b.target {
+            let d = b
+                .input
+                .iter()
+                .map(|p| p.distance(*t))
+                .fold(f32::INFINITY, f32::min);
+            assert!(d <= 0.2 + 1e-4, "a target point {d} m from the input");
+        }
+    }
+    assert!(
+        fewer > 0,
+        "partial maps leave surface farther than 0.2 m from what was seen"
+    );
+}

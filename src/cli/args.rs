@@ -258,6 +258,10 @@ pub struct TrainArgs {
     /// Partial maps per training scene (observed and mixed data).
     #[arg(long, default_value_t = 6)]
     pub maps_per_scene: usize,
+    /// Observed data: keep only target surface within this many metres of
+    /// an observed point (0: the whole complete surface in the chunk's radius).
+    #[arg(long, default_value_t = 0.0)]
+    pub target_margin: f32,
     /// Folder caching the partial maps under a hash of their recipe, so a
     /// rerun or --resume does not regenerate them.
     #[arg(long, default_value = "out/train_cache")]
@@ -689,6 +693,7 @@ impl TrainArgs {
             source: self.data,
             observation: crate::train::observed::ObservationRecipe {
                 maps_per_scene: self.maps_per_scene,
+                target_margin_m: self.target_margin,
                 ..Default::default()
             },
             observation_cache: Some(self.data_cache.clone()),

@@ -12,12 +12,13 @@
 //! points towards.
 //!
 //! Partial maps are cached on disk under a hash of everything that makes
-//! them ([`ObservationRecipe`], voxel size, scene seed), so a rerun or a
-//! resumed training does not regenerate them.
+//! them (the map-making fields of [`ObservationRecipe`], voxel size, scene
+//! and seed), so a rerun or a resumed training does not regenerate them.
 
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -58,6 +59,11 @@ pub struct ObservationRecipe {
     pub noise_fraction: f32,
     /// Chunks with fewer points are not used (a stray speck is not a scene).
     pub min_chunk_points: usize,
+    /// Target: the complete surface within the chunk's radius, and, when
+    /// this is above 0, only where it is within this many metres of an
+    /// observed point (holes in and next to what was seen, not whole unseen
+    /// sides of the chunk's sphere).
+    pub target_margin_m: f32,
 }
 
 impl Default for ObservationRecipe {
@@ -71,6 +77,7 @@ impl Default for ObservationRecipe {
             pitch_deg: 15.0,
             noise_fraction: 0.5,
             min_chunk_points: 256,
+            target_margin_m: 0.0,
         }
     }
 }
@@ -103,6 +110,7 @@ impl ObservationRecipe {
             ("step_m", self.step_m),
             ("turn_deg", self.turn_deg),
             ("pitch_deg", self.pitch_deg),
+            ("target_margin_m", self.target_margin_m),
         ] {
             if !v.is_finite() || v < 0.0 {
                 return bad(field, format!("{v}: expected a finite value >= 0"));
@@ -218,8 +226,15 @@ fn cache_path(
     scene_key: &str,
     k: usize,
 ) -> PathBuf {
+    // Only what makes the maps: sample-time settings share the cache.
     let key = serde_json::json!({
-        "recipe": recipe,
+        "maps_per_scene": recipe.maps_per_scene,
+        "frames": recipe.frames,
+        "spin_fraction": recipe.spin_fraction,
+        "step_m": recipe.step_m,
+        "turn_deg": recipe.turn_deg,
+        "pitch_deg": recipe.pitch_deg,
+        "noise_fraction": recipe.noise_fraction,
         "voxel_m": voxel_m,
         "scene": scene_key,
         "format": 1,
@@ -418,7 +433,19 @@ impl ObservedData {
         let center = map.points[chunk.center];
         let world: Vec<Vec3> = chunk.members.iter().map(|&m| map.points[m]).collect();
         let radius = world.iter().map(|p| p.distance(center)).fold(0.0, f32::max) + self.voxel_m;
-        let target_world = self.clouds[map.scene].within(center, radius);
+        let mut target_world = self.clouds[map.scene].within(center, radius);
+        if self.recipe.target_margin_m > 0.0 && !world.is_empty() {
+            let pts: Vec<[f32; 3]> = world.iter().map(|p| p.to_array()).collect();
+            let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&pts).expect("non-empty");
+            let m2 = self.recipe.target_margin_m.powi(2);
+            target_world.retain(|t| {
+                tree.query(&t.to_array())
+                    .nearest_one::<SquaredEuclidean<f32>>()
+                    .execute()
+                    .distance
+                    <= m2
+            });
+        }
         let (turns, mirror) = (rng.random_range(0..4), rng.random_bool(0.5));
         Ok(Sample {
             input: to_chunk_frame(&world, center, self.voxel_m, turns, mirror),
