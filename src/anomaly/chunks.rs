@@ -334,27 +334,69 @@ fn split_leaf(
     out.extend(group);
 }
 
+/// Nearest-neighbour queries both chunkings share: a point's neighbours
+/// within 2 cells (so a chunk never bridges separate parts of the map; a
+/// small far region gets a small chunk), nearest first, distance ties broken
+/// by position so a chunk's members do not depend on how the tree split
+/// far-away points.
+struct Neighbours {
+    arr: Vec<[f32; 3]>,
+    tree: ImmutableKdTree<f32, 3>,
+    /// A few more than a chunk (callers skip some, e.g. core points).
+    query_n: std::num::NonZero<usize>,
+    max_d2: f32,
+}
+
+impl Neighbours {
+    /// `None` for no points.
+    fn new(positions: &[Vec3], n: usize, cell_m: f32) -> Option<Self> {
+        if positions.is_empty() {
+            return None;
+        }
+        let arr: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
+        let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arr).expect("non-empty");
+        let query_n = std::num::NonZero::new((n + 64).min(positions.len())).expect("n >= 1");
+        Some(Self {
+            arr,
+            tree,
+            query_n,
+            max_d2: (2.0 * cell_m).powi(2),
+        })
+    }
+
+    /// Orders `(squared distance, index)` pairs nearest first, ties by position.
+    fn nearest_first(&self, a: &(f32, usize), b: &(f32, usize)) -> std::cmp::Ordering {
+        a.0.total_cmp(&b.0).then_with(|| {
+            self.arr[a.1]
+                .map(f32::to_bits)
+                .cmp(&self.arr[b.1].map(f32::to_bits))
+        })
+    }
+
+    /// The `query_n` nearest points of point `center` within reach, nearest first.
+    fn of(&self, center: usize) -> Vec<(f32, usize)> {
+        let mut near: Vec<(f32, usize)> = self
+            .tree
+            .query(&self.arr[center])
+            .nearest_n::<SquaredEuclidean<f32>>(self.query_n)
+            .execute()
+            .into_iter()
+            .map(|r| (r.distance, r.item as usize))
+            .filter(|&(d2, _)| d2 <= self.max_d2)
+            .collect();
+        near.sort_by(|a, b| self.nearest_first(a, b));
+        near
+    }
+}
+
 /// Splits `positions` into chunks whose cores tile them: every point is in
 /// the core of exactly one chunk (see the module docs). A chunk has
 /// `chunk_points` members where the map has that many within reach, or its
 /// whole core if that is larger (degenerate input only).
 pub fn tiled_chunks(positions: &[Vec3], chunk_points: usize, cell_m: f32) -> Vec<Chunk> {
-    if positions.is_empty() {
-        return Vec::new();
-    }
-    let arr: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
-    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arr).expect("non-empty");
     let n = chunk_points.min(positions.len()).max(1);
-    // Ask for a few more than needed: the core's own points are skipped, and
-    // distance ties are broken by position so that a chunk's members do not
-    // depend on how the tree split far-away points.
-    let query_n = std::num::NonZero::new((n + 64).min(positions.len())).expect("n >= 1");
-    // Context stays within 2 cells of the centre, so a chunk never bridges
-    // separate parts of the map (a small far region gets a small chunk).
-    let max_d2 = (2.0 * cell_m).powi(2);
-    let nearest_first = |a: &(f32, usize), b: &(f32, usize)| {
-        a.0.total_cmp(&b.0)
-            .then_with(|| arr[a.1].map(f32::to_bits).cmp(&arr[b.1].map(f32::to_bits)))
+    let Some(neighbours) = Neighbours::new(positions, n, cell_m) else {
+        return Vec::new();
     };
     let mut chunks = Vec::new();
     let mut in_core = vec![false; positions.len()];
@@ -376,23 +418,18 @@ pub fn tiled_chunks(positions: &[Vec3], chunk_points: usize, cell_m: f32) -> Vec
             .iter()
             .map(|&m| (positions[m].distance_squared(c), m))
             .collect();
-        core.sort_by(nearest_first);
+        core.sort_by(|a, b| neighbours.nearest_first(a, b));
         for &(_, m) in &core {
             in_core[m] = true;
         }
-        let mut context: Vec<(f32, usize)> = tree
-            .query(&arr[center])
-            .nearest_n::<SquaredEuclidean<f32>>(query_n)
-            .execute()
+        let context = neighbours
+            .of(center)
             .into_iter()
-            .map(|r| (r.distance, r.item as usize))
-            .filter(|&(d2, i)| d2 <= max_d2 && !in_core[i])
-            .collect();
-        context.sort_by(nearest_first);
+            .filter(|&(_, i)| !in_core[i]);
         let core_len = core.len();
         let members: Vec<usize> = core
             .into_iter()
-            .chain(context.into_iter().take(n.saturating_sub(core_len)))
+            .chain(context.take(n.saturating_sub(core_len)))
             .map(|(_, i)| i)
             .collect();
         for &m in &members[..core_len] {
@@ -418,36 +455,17 @@ pub fn overlapping_chunks(
     cell_m: f32,
     core_fraction: f32,
 ) -> Vec<Chunk> {
-    if positions.is_empty() {
-        return Vec::new();
-    }
-    let arr: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
-    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arr).expect("non-empty");
     let n = chunk_points.min(positions.len()).max(1);
-    // Ask for a few more than needed and break distance ties by position, so
-    // a chunk's members do not depend on how the tree split far-away points.
-    let query_n = std::num::NonZero::new((n + 64).min(positions.len())).expect("n >= 1");
-    // Members stay within 2 cells of the centre, so a chunk never bridges
-    // separate parts of the map (a small far region gets a small chunk).
-    let max_d2 = (2.0 * cell_m).powi(2);
+    let Some(neighbours) = Neighbours::new(positions, n, cell_m) else {
+        return Vec::new();
+    };
     let mut covered = vec![false; positions.len()];
     let mut chunks = Vec::new();
     let add = |center: usize, covered: &mut Vec<bool>, chunks: &mut Vec<Chunk>| {
-        let mut near: Vec<(f32, usize)> = tree
-            .query(&arr[center])
-            .nearest_n::<SquaredEuclidean<f32>>(query_n)
-            .execute()
-            .into_iter()
-            .map(|r| (r.distance, r.item as usize))
-            .collect();
-        near.sort_by(|a, b| {
-            a.0.total_cmp(&b.0)
-                .then_with(|| arr[a.1].map(f32::to_bits).cmp(&arr[b.1].map(f32::to_bits)))
-        });
-        let members: Vec<usize> = near
+        let members: Vec<usize> = neighbours
+            .of(center)
             .into_iter()
             .take(n)
-            .take_while(|(d2, _)| *d2 <= max_d2)
             .map(|(_, i)| i)
             .collect();
         for &m in &members {

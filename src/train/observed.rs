@@ -385,12 +385,7 @@ impl ObservedData {
     /// Observes every mesh file (.glb/.gltf/.ply/.obj) in `dir`; a mesh
     /// without start poses gets sampled ones (`scage scene starts`).
     pub fn add_folder(&mut self, dir: &Path, cache: Option<&Path>) -> Result<usize> {
-        let mut files: Vec<_> = std::fs::read_dir(dir)
-            .map_err(|e| Error::io(dir, e))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| crate::scene::load::MeshFormat::from_path(p).is_ok())
-            .collect();
-        files.sort();
+        let files = super::data::mesh_files(dir)?;
         for (i, f) in files.iter().enumerate() {
             let scene = Scene::from_file(f, &Default::default())?;
             self.add_scene(&scene, i as u64, cache)?;
