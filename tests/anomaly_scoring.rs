@@ -7,7 +7,8 @@ use burn::prelude::Device;
 use glam::Vec3;
 use scage::anomaly::backend::{NnBackend, choose_device};
 use scage::anomaly::chunks::{
-    AnomalyScorer, Chunking, ScoreConfig, make_chunks, overlapping_chunks, tiled_chunks,
+    AnomalyScorer, Chunking, ScoreConfig, make_chunks, overlapping_chunks, smooth_over_neighbours,
+    tiled_chunks,
 };
 use scage::map::SurfacePoint;
 
@@ -330,4 +331,42 @@ fn parallel_network_calls_give_the_same_scores_as_one_at_a_time() {
     assert!(one.chunks_run >= 4, "{} chunks", one.chunks_run);
     assert_eq!(three.chunks_run, one.chunks_run);
     assert_same(&three.raw, &one.raw, "three calls at once");
+}
+
+#[test]
+fn smoothing_lowers_a_lone_spike_below_a_coherent_patch() {
+    // A 1 m × 1 m wall at 5 cm spacing, |Δ| 0.01 m, with one point at
+    // 0.3 m (a noise speckle) and a 25 cm patch at 0.1 m (missing geometry).
+    let positions: Vec<Vec3> = (0..20)
+        .flat_map(|i| (0..20).map(move |j| Vec3::new(0.05 * i as f32, 0.05 * j as f32, 0.0)))
+        .collect();
+    let spike = 3 * 20 + 3;
+    let in_patch = |p: Vec3| p.x > 0.69 && p.y > 0.69;
+    let raw: Vec<f32> = positions
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            if i == spike {
+                0.3
+            } else if in_patch(*p) {
+                0.1
+            } else {
+                0.01
+            }
+        })
+        .collect();
+    let s = smooth_over_neighbours(&positions, &raw, 0.11);
+    assert_eq!(s.len(), raw.len());
+    // Unsmoothed the spike is the largest; smoothed the patch's interior is.
+    let interior = positions
+        .iter()
+        .position(|p| (p.x - 0.85).abs() < 0.01 && (p.y - 0.85).abs() < 0.01)
+        .unwrap();
+    assert!(raw[spike] > raw[interior]);
+    assert!(s[interior] > s[spike], "{} vs {}", s[interior], s[spike]);
+    // A constant field stays constant; the mean is over the ball (13 points here).
+    let flat = smooth_over_neighbours(&positions, &vec![0.2; positions.len()], 0.11);
+    assert!(flat.iter().all(|v| (v - 0.2).abs() < 1e-6));
+    let expected = (12.0 * 0.01 + 0.3) / 13.0;
+    assert!((s[spike] - expected).abs() < 1e-6, "{}", s[spike]);
 }

@@ -9,6 +9,9 @@ use scage::geom::Aabb;
 use scage::map::info_gain::{Gain, info_gain_cpu};
 use scage::map::{CpuVoxelMap, MapConfig, SurfacePoint};
 use scage::plan::clearance::ClearanceGrid;
+use scage::plan::views::{
+    CandidateView, Rejections, ViewConfig, fallback_positions, validate_views,
+};
 use scage::policy::frontier::{FrontierConfig, FrontierPolicy};
 use scage::policy::nbvp::{NbvpConfig, NbvpPolicy};
 use scage::policy::scage::{ScageConfig, ScagePolicy};
@@ -195,7 +198,91 @@ fn scage_goes_to_look_at_the_anomalous_patch() {
         (yaw + std::f32::consts::FRAC_PI_2).abs() < 0.4,
         "looks toward −Y, yaw {yaw}"
     );
-    // Looked at once, the patch is not chosen again.
+    // The funnel says how the iteration got there: one cluster at τ, its
+    // view valid and reachable at the first try.
+    let row = policy.funnel[0];
+    assert_eq!(policy.funnel.len(), 1, "{:?}", policy.funnel);
+    assert_eq!((row.iteration, row.tau), (1, 0.5));
+    assert_eq!((row.clusters, row.merged_views, row.candidates), (1, 1, 1));
+    assert_eq!((row.paths_tried, row.chosen), (1, true));
+    // Looked at once, the patch is not chosen again: at τ and at each
+    // relaxed threshold its view is dropped as inspected.
     let again = choose(&mut policy, &map, 6);
     assert!(again.is_none(), "{again:?}");
+    let later = &policy.funnel[1..];
+    assert_eq!(later.len(), 1 + ScageConfig::default().relaxed_taus.len());
+    assert!(later.iter().all(|r| !r.chosen && r.candidates == 0));
+    assert!(
+        later.iter().any(|r| r.visited_or_inspected == 1),
+        "{later:?}"
+    );
+    let json = policy.stats_json();
+    assert_eq!(
+        json["funnel"].as_array().map(Vec::len),
+        Some(policy.funnel.len())
+    );
+}
+
+/// A candidate view for an anchor on the +X wall at the given normal, with
+/// the sensor seen toward the robot (−X).
+fn wall_view(normal: Vec3, sensor_dir: Vec3) -> CandidateView {
+    let anchor = Vec3::new(1.98, 0.0, 1.0);
+    let standoff_m = 0.8;
+    CandidateView {
+        pose: Pose::looking_at(anchor + standoff_m * normal, anchor),
+        anchor,
+        normal,
+        sensor_dir,
+        mean_score: 0.9,
+        cluster_points: 40,
+        standoff_m,
+    }
+}
+
+#[test]
+fn views_that_fail_validation_move_along_the_sensor_rays() {
+    let map = room_map(false);
+    let clearance = ClearanceGrid::build(&map, 0.3, Some(&room()));
+    let strict = ViewConfig::default();
+    assert!(
+        !strict.relocate,
+        "the paper's rule (drop invalid views) is the default"
+    );
+    let cfg = ViewConfig {
+        relocate: true,
+        ..strict
+    };
+    let floor = room().min.z;
+    // In front of the wall, inside the observed room: kept as it is.
+    let good = wall_view(-Vec3::X, -Vec3::X);
+    let (kept, rejected) = validate_views(vec![good], &clearance, &map, &cfg, floor);
+    assert_eq!(kept, vec![good]);
+    assert_eq!(rejected, Rejections::default());
+    // A normal flipped through the wall puts the view in unknown space
+    // behind it; the rays that saw the wall came from −X, so the view moves
+    // there, still looking at the anchor.
+    let flipped = wall_view(Vec3::X, -Vec3::X);
+    assert!(!clearance.is_safe(flipped.pose.position, cfg.robot_radius_m));
+    let (kept, rejected) = validate_views(vec![flipped], &clearance, &map, &cfg, floor);
+    assert_eq!(rejected.relocated, 1, "{rejected:?}");
+    assert_eq!(
+        (rejected.unsafe_position, rejected.no_line_of_sight),
+        (0, 0)
+    );
+    let moved = kept[0];
+    assert!(moved.pose.position.x < 1.98, "{}", moved.pose.position);
+    assert!(clearance.is_safe(moved.pose.position, cfg.robot_radius_m));
+    assert!(moved.pose.forward().dot(moved.anchor - moved.pose.position) > 0.99 * moved.standoff_m);
+    assert!((moved.pose.position.distance(moved.anchor) - moved.standoff_m).abs() < 1e-4);
+    assert_eq!(moved.anchor, flipped.anchor);
+    // The fallback positions are those of `fallback_positions`, in order.
+    assert!(fallback_positions(&flipped, &cfg, floor).contains(&moved.pose.position));
+    // Without relocation, or with no known-free position anywhere, it is dropped and counted.
+    let (kept, rejected) = validate_views(vec![flipped], &clearance, &map, &strict, floor);
+    assert!(kept.is_empty());
+    assert_eq!(rejected.unsafe_position, 1);
+    let lost = wall_view(Vec3::X, Vec3::X);
+    let (kept, rejected) = validate_views(vec![lost], &clearance, &map, &cfg, floor);
+    assert!(kept.is_empty());
+    assert_eq!((rejected.unsafe_position, rejected.relocated), (1, 0));
 }

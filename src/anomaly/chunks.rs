@@ -81,6 +81,12 @@ pub struct ScoreConfig {
     /// the cached result was computed from, so the error cannot accumulate
     /// past this bound.
     pub reuse_tolerance_m: Option<f32>,
+    /// Before min-max normalisation, replace each point's |Δ| by the mean
+    /// over the P̃ points within this radius, metres ([`smooth_over_neighbours`];
+    /// `None`: the paper's score, the default). On noisy depth the largest
+    /// |Δ| sit on scattered points of the noise layer, so after min-max the
+    /// few points above τ form no cluster and SCAGE* stops (docs/benchmarks.md).
+    pub smooth_radius_m: Option<f32>,
 }
 
 impl Default for ScoreConfig {
@@ -94,8 +100,33 @@ impl Default for ScoreConfig {
             parallel_calls: 2,
             reuse_below: 0.3,
             reuse_tolerance_m: Some(REUSE_TOLERANCE_M),
+            smooth_radius_m: None,
         }
     }
+}
+
+/// Mean of `values` over the points of `positions` within `radius_m` of
+/// each point (itself included), in the order of `positions`.
+pub fn smooth_over_neighbours(positions: &[Vec3], values: &[f32], radius_m: f32) -> Vec<f32> {
+    if positions.is_empty() {
+        return Vec::new();
+    }
+    let arr: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
+    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arr).expect("non-empty");
+    arr.iter()
+        .map(|p| {
+            let near = tree
+                .query(p)
+                .within::<SquaredEuclidean<f32>>(radius_m * radius_m)
+                .unsorted()
+                .execute();
+            let sum: f64 = near
+                .iter()
+                .map(|n| f64::from(values[n.item as usize]))
+                .sum();
+            (sum / near.len().max(1) as f64) as f32
+        })
+        .collect()
 }
 
 /// How P̃ is cut into chunks (module docs).
@@ -721,17 +752,24 @@ impl AnomalyScorer {
             }
         }
         bar.finish_and_clear();
-        let (lo, hi) = raw
+        let smoothed = self
+            .config
+            .smooth_radius_m
+            .map(|r| smooth_over_neighbours(&positions, &raw, r));
+        let to_normalise = smoothed.as_deref().unwrap_or(&raw);
+        let (lo, hi) = to_normalise
             .iter()
             .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
                 (a.min(*v), b.max(*v))
             });
         let span = hi - lo;
-        let score = raw
+        let score = to_normalise
             .iter()
             .map(|v| if span > 0.0 { (v - lo) / span } else { 0.0 })
             .collect();
-        self.last_max = if hi.is_finite() { hi } else { 0.0 };
+        // The reuse rule compares chunks' raw |Δ| with the last call's largest.
+        let raw_max = raw.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        self.last_max = if raw_max.is_finite() { raw_max } else { 0.0 };
         self.cache = fresh;
         Ok(AnomalyScores {
             raw,

@@ -152,6 +152,12 @@ pub struct AnomalyArgs {
     /// the one chunk whose core holds it: no chunk seams).
     #[arg(long, value_enum, default_value = "overlapping")]
     pub chunking: crate::anomaly::chunks::Chunking,
+    /// Build the partial map from noisy depth (the model of `explore
+    /// --noise`, seeded by --seed); the labels still come from the clean
+    /// ground truth.
+    #[arg(long)]
+    pub noise: bool,
+    /// Seed of the GT surface samples and of the depth noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     #[arg(long, default_value = "out/anomalies")]
@@ -580,6 +586,9 @@ impl AnomalyArgs {
             out_dir: self.out.clone(),
             evaluate: self.evaluate,
             pca_level: self.pca_level,
+            noise: self
+                .noise
+                .then_some((crate::sim::noise::DepthNoise::default(), self.seed)),
             seed: self.seed,
         })
     }

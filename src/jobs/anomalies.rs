@@ -35,6 +35,8 @@ pub struct AnomalyJob {
     pub evaluate: bool,
     /// Encoder level for the PCA feature dump (`None`: skip it).
     pub pca_level: Option<usize>,
+    /// Depth noise model and its seed (`None`: clean depth).
+    pub noise: Option<(crate::sim::noise::DepthNoise, u64)>,
     pub seed: u64,
 }
 
@@ -49,12 +51,17 @@ pub struct AurocReport {
     pub unknown_neighbourhood: f64,
     /// Baseline: sparsity, 1 / (P̃ points within 0.15 m).
     pub sparsity: f64,
+    /// Mean distance from a P̃ point to the nearest GT surface sample,
+    /// metres: how far depth noise moved the map off the surface.
+    pub map_to_surface_mean_m: f64,
 }
 
 #[derive(Debug, Serialize)]
 pub struct AnomalySummary {
     pub scene: String,
     pub frames: usize,
+    /// The partial map was built from noisy depth.
+    pub noisy_depth: bool,
     pub points: usize,
     pub chunks: usize,
     pub raw_delta_max_m: f32,
@@ -148,10 +155,40 @@ pub fn sparsity(positions: &[Vec3], radius: f32) -> Vec<f32> {
         .collect()
 }
 
-/// Labels P̃ points within 0.15 m of GT surface samples that no P̃ point covers (within 5 cm).
-pub fn near_unobserved_labels(gt: &GroundTruth, positions: &[Vec3]) -> Vec<bool> {
+/// Mean distance from each of `points` to the nearest of `targets`, metres.
+pub fn mean_distance_to(targets: &[Vec3], points: &[Vec3]) -> f64 {
+    if targets.is_empty() || points.is_empty() {
+        return f64::NAN;
+    }
+    let arr: Vec<[f32; 3]> = targets.iter().map(|p| p.to_array()).collect();
+    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arr).expect("non-empty");
+    let sum: f64 = points
+        .iter()
+        .map(|p| {
+            let d2 = tree
+                .query(&p.to_array())
+                .nearest_one::<SquaredEuclidean<f32>>()
+                .execute()
+                .distance;
+            f64::from(d2).sqrt()
+        })
+        .sum();
+    sum / points.len() as f64
+}
+
+/// Labels `positions` (P̃) within 0.15 m of GT surface samples that no point
+/// of `observed` covers (within 5 cm). `observed` is P̃ itself on clean
+/// depth; on noisy depth it is the P̃ of clean frames from the same poses,
+/// so that "unseen" means no ray hit it, not that noise moved its points
+/// more than 5 cm.
+pub fn near_unobserved_labels(
+    gt: &GroundTruth,
+    observed: &[Vec3],
+    positions: &[Vec3],
+) -> Vec<bool> {
     let rec: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
-    let rec_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&rec).expect("non-empty");
+    let seen: Vec<[f32; 3]> = observed.iter().map(|p| p.to_array()).collect();
+    let rec_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&seen).expect("non-empty");
     let unobserved: Vec<[f32; 3]> = gt
         .surface_points
         .iter()
@@ -193,7 +230,7 @@ pub fn anomalies(
     } else {
         job.poses.clone()
     };
-    let camera = SimCamera::new(ctx, scene, None)?;
+    let camera = SimCamera::new(ctx, scene, job.noise)?;
     let mut map = GpuVoxelMap::new(ctx, job.map)?;
     let matrices: Vec<_> = poses.iter().map(|p| p.world_from_camera()).collect();
     let frames = camera.capture_batch(ctx, &job.intrinsics, &matrices)?;
@@ -226,13 +263,30 @@ pub fn anomalies(
     }
     let auroc = if job.evaluate {
         let gt = GroundTruth::build(scene, job.map.voxel_size_m, job.seed)?;
-        let labels = near_unobserved_labels(&gt, &positions);
+        let observed = match job.noise {
+            None => positions.clone(),
+            Some(_) => {
+                let clean = SimCamera::new(ctx, scene, None)?.capture_batch(
+                    ctx,
+                    &job.intrinsics,
+                    &matrices,
+                )?;
+                let mut clean_map = GpuVoxelMap::new(ctx, job.map)?;
+                for f in &clean {
+                    clean_map.integrate_frames(ctx, std::slice::from_ref(f), true)?;
+                }
+                let pts = clean_map.mirror.surface_points();
+                pts.iter().map(|p| p.position).collect()
+            }
+        };
+        let labels = near_unobserved_labels(&gt, &observed, &positions);
         Some(AurocReport {
             positives: labels.iter().filter(|l| **l).count(),
             negatives: labels.iter().filter(|l| !**l).count(),
             delta_net: auroc(&scores.score, &labels),
             unknown_neighbourhood: auroc(&unknown_neighbourhood(&map.mirror, &positions), &labels),
             sparsity: auroc(&sparsity(&positions, 0.15), &labels),
+            map_to_surface_mean_m: mean_distance_to(&gt.surface_points, &positions),
         })
     } else {
         None
@@ -241,6 +295,7 @@ pub fn anomalies(
     let summary = AnomalySummary {
         scene: scene.name.clone(),
         frames: poses.len(),
+        noisy_depth: job.noise.is_some(),
         points: points.len(),
         chunks: scores.chunks,
         raw_delta_max_m: scores.raw.iter().copied().fold(0.0, f32::max),

@@ -32,6 +32,16 @@ pub struct ViewConfig {
     /// Allowed camera heights, metres above the explore bounds' floor.
     pub height_band_m: (f32, f32),
     pub robot_radius_m: f32,
+    /// When a view's position fails validation, try others on the same
+    /// anchor before dropping it ([`fallback_positions`]). Views at the
+    /// paper's fixed standoff along the normal often land in space no ray
+    /// has carved (a floor seen at a grazing angle has unknown space above
+    /// it) or against the opposite wall of a narrow room; with noisy depth
+    /// nearly all of them did (`policy_stats.funnel`, docs/benchmarks.md).
+    /// Off by default (the paper drops invalid views): on proc-dev (start 0,
+    /// clean depth) it explored 2.2 points less on average, 2 scenes up and
+    /// 8 down (docs/benchmarks.md).
+    pub relocate: bool,
 }
 
 impl Default for ViewConfig {
@@ -44,6 +54,7 @@ impl Default for ViewConfig {
             merge_angle_rad: 30f32.to_radians(),
             height_band_m: (0.4, 1.8),
             robot_radius_m: 0.2,
+            relocate: false,
         }
     }
 }
@@ -54,6 +65,8 @@ pub struct CandidateView {
     pub pose: Pose,
     pub anchor: Vec3,
     pub normal: Vec3,
+    /// Unit mean direction from the anchor's points toward the sensors that saw them.
+    pub sensor_dir: Vec3,
     /// s̄_k of the cluster (the largest of merged clusters).
     pub mean_score: f32,
     pub cluster_points: usize,
@@ -97,13 +110,15 @@ pub fn smallest_eigenvector(m: Mat3) -> Vec3 {
     Vec3::from(v[k]).normalize_or(Vec3::Z)
 }
 
-/// Surface normal at `anchor` from nearby P̃ points, oriented toward their sensors.
+/// Surface normal at `anchor` from nearby P̃ points, oriented toward their
+/// sensors, and the unit mean direction toward those sensors (the rays that
+/// observed the points carved free space along it).
 pub fn oriented_normal(
     points: &[SurfacePoint],
     tree: &ImmutableKdTree<f32, 3>,
     anchor: Vec3,
     radius_m: f32,
-) -> Vec3 {
+) -> (Vec3, Vec3) {
     let near = tree
         .query(&anchor.to_array())
         .within::<SquaredEuclidean<f32>>(radius_m * radius_m)
@@ -113,8 +128,9 @@ pub fn oriented_normal(
         let seen = near
             .first()
             .map(|n| points[n.item as usize].view_dir())
-            .unwrap_or(Vec3::Z);
-        return seen.normalize_or(Vec3::Z);
+            .unwrap_or(Vec3::Z)
+            .normalize_or(Vec3::Z);
+        return (seen, seen);
     }
     let idx: Vec<usize> = near.iter().map(|n| n.item as usize).collect();
     let mean = idx.iter().map(|&i| points[i].position).sum::<Vec3>() / idx.len() as f32;
@@ -125,7 +141,8 @@ pub fn oriented_normal(
     }
     let n = smallest_eigenvector(cov);
     let toward_sensor = idx.iter().map(|&i| points[i].view_dir()).sum::<Vec3>();
-    if n.dot(toward_sensor) < 0.0 { -n } else { n }
+    let n = if n.dot(toward_sensor) < 0.0 { -n } else { n };
+    (n, toward_sensor.normalize_or(n))
 }
 
 /// One view per cluster.
@@ -143,7 +160,8 @@ pub fn views_for_clusters(
     clusters
         .iter()
         .map(|c| {
-            let normal = oriented_normal(points, &tree, c.anchor, cfg.normal_radius_m);
+            let (normal, sensor_dir) =
+                oriented_normal(points, &tree, c.anchor, cfg.normal_radius_m);
             let standoff_m = cfg.d_min_m.max(c.radius_m / (0.5 * cfg.fov_h_rad).tan());
             let mut p = c.anchor + standoff_m * normal;
             p.z =
@@ -152,6 +170,7 @@ pub fn views_for_clusters(
                 pose: Pose::looking_at(p, c.anchor),
                 anchor: c.anchor,
                 normal,
+                sensor_dir,
                 mean_score: c.mean_score,
                 cluster_points: c.members.len(),
                 standoff_m,
@@ -183,25 +202,97 @@ pub fn merge_views(mut views: Vec<CandidateView>, cfg: &ViewConfig) -> Vec<Candi
     kept
 }
 
-/// Keeps views where the robot fits (known free) and the anchor is in line of sight.
+/// Why candidate views were dropped by [`validate_views`], and how many
+/// were kept at another position.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Rejections {
+    /// The robot sphere at the view is not known free space with clearance.
+    pub unsafe_position: usize,
+    /// An occupied voxel lies between the view and its anchor.
+    pub no_line_of_sight: usize,
+    /// Views whose own position failed but a fallback position passed
+    /// (counted in neither of the above).
+    pub relocated: usize,
+}
+
+/// Standoff factors and direction blends of [`fallback_positions`], nearest
+/// to the nominal view first (set by hand, not tuned).
+const FALLBACK_STANDOFF_FACTORS: [f32; 5] = [1.0, 1.25, 0.75, 1.5, 2.0];
+const FALLBACK_SENSOR_BLENDS: [f32; 3] = [0.0, 0.5, 1.0];
+
+/// Other camera positions for `v`'s anchor, in the order they are tried:
+/// the standoff times 1, 1.25, 0.75, 1.5 and 2, each along the surface
+/// normal, halfway to the sensor direction and along the sensor direction
+/// (where the rays that saw the anchor carved free space), heights clamped
+/// to the band as for the nominal view. The nominal position is not included.
+pub fn fallback_positions(v: &CandidateView, cfg: &ViewConfig, floor_z: f32) -> Vec<Vec3> {
+    let mut out = Vec::new();
+    for f in FALLBACK_STANDOFF_FACTORS {
+        for a in FALLBACK_SENSOR_BLENDS {
+            if f == 1.0 && a == 0.0 {
+                continue;
+            }
+            let dir = v.normal.lerp(v.sensor_dir, a).normalize_or(v.normal);
+            let mut p = v.anchor + f * v.standoff_m * dir;
+            p.z =
+                p.z.clamp(floor_z + cfg.height_band_m.0, floor_z + cfg.height_band_m.1);
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Keeps views where the robot fits (known free) and the anchor is in line
+/// of sight; with `cfg.relocate`, a view that fails moves to its first
+/// [`fallback_positions`] entry that passes. Also says how many failed each
+/// test (the free-space test first) and how many moved.
 pub fn validate_views(
     views: Vec<CandidateView>,
     grid: &ClearanceGrid,
     map: &dyn MapView,
     cfg: &ViewConfig,
-) -> Vec<CandidateView> {
-    views
-        .into_iter()
-        .filter(|v| {
-            let p = v.pose.position;
-            if !grid.is_safe(p, cfg.robot_radius_m) {
-                return false;
+    floor_z: f32,
+) -> (Vec<CandidateView>, Rejections) {
+    // Stop one voxel short of the anchor, which lies on the (occupied) surface.
+    let line_of_sight = |p: Vec3, anchor: Vec3| {
+        let to = anchor - (anchor - p).normalize_or_zero() * (2.0 * map.voxel_size());
+        map.segment_free(p, to, true).unwrap_or(false)
+    };
+    let safe = |p: Vec3| grid.is_safe(p, cfg.robot_radius_m);
+    let mut rejected = Rejections::default();
+    let mut kept = Vec::new();
+    for v in views {
+        let p = v.pose.position;
+        let failure = if !safe(p) {
+            Some(&mut rejected.unsafe_position)
+        } else if !line_of_sight(p, v.anchor) {
+            Some(&mut rejected.no_line_of_sight)
+        } else {
+            kept.push(v);
+            None
+        };
+        let Some(count) = failure else { continue };
+        let moved = cfg
+            .relocate
+            .then(|| {
+                fallback_positions(&v, cfg, floor_z)
+                    .into_iter()
+                    .find(|&q| safe(q) && line_of_sight(q, v.anchor))
+            })
+            .flatten();
+        match moved {
+            Some(q) => {
+                rejected.relocated += 1;
+                kept.push(CandidateView {
+                    pose: Pose::looking_at(q, v.anchor),
+                    standoff_m: q.distance(v.anchor),
+                    ..v
+                });
             }
-            // Stop one voxel short of the anchor, which lies on the (occupied) surface.
-            let to = v.anchor - (v.anchor - p).normalize_or_zero() * (2.0 * map.voxel_size());
-            map.segment_free(p, to, true).unwrap_or(false)
-        })
-        .collect()
+            None => *count += 1,
+        }
+    }
+    (kept, rejected)
 }
 
 #[cfg(test)]

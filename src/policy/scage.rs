@@ -16,7 +16,7 @@ use crate::plan::cluster::{ClusterConfig, cluster_anomalies};
 use crate::plan::rrt_star::{RrtConfig, plan_path};
 use crate::plan::utility::{Scored, UtilityKind, rank};
 use crate::plan::views::{
-    CandidateView, ViewConfig, merge_views, validate_views, views_for_clusters,
+    CandidateView, Rejections, ViewConfig, merge_views, validate_views, views_for_clusters,
 };
 use crate::sensor::camera::Intrinsics;
 
@@ -82,10 +82,37 @@ pub struct ScoringStats {
     pub chunks_new_centre: usize,
 }
 
+/// How one threshold of one planning iteration went from anomaly clusters
+/// to a target: each count is what was left after (or dropped at) that
+/// stage, so a stop ("no valid target") can be traced to the stage that
+/// emptied the list (`policy_stats.funnel` in `metrics.json`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct FunnelRow {
+    /// Planning iteration (1-based, as the episode counts them).
+    pub iteration: u32,
+    pub tau: f32,
+    /// Points with s > τ.
+    pub anomalous_points: usize,
+    pub clusters: usize,
+    /// Views left after merging.
+    pub merged_views: usize,
+    /// Views dropped by validation ([`Rejections`]).
+    pub rejected: Rejections,
+    /// Valid views dropped as near a visited view or an inspected anchor.
+    pub visited_or_inspected: usize,
+    /// Views left for ranking.
+    pub candidates: usize,
+    /// RRT* attempts, and whether one found a path.
+    pub paths_tried: usize,
+    pub chosen: bool,
+}
+
 pub struct ScagePolicy {
     pub scorer: Box<dyn PointScorer>,
     pub cfg: ScageConfig,
     pub stats: ScoringStats,
+    /// One row per threshold tried per iteration.
+    pub funnel: Vec<FunnelRow>,
     name: String,
     visited: Vec<Vec3>,
     /// Anchors of the clusters looked at so far.
@@ -105,6 +132,7 @@ impl ScagePolicy {
             scorer,
             cfg,
             stats: ScoringStats::default(),
+            funnel: Vec::new(),
             name,
             visited: Vec::new(),
             inspected: Vec::new(),
@@ -122,7 +150,9 @@ impl Policy for ScagePolicy {
     }
 
     fn stats_json(&self) -> serde_json::Value {
-        serde_json::to_value(self.stats).expect("stats serialise")
+        let mut v = serde_json::to_value(self.stats).expect("stats serialise");
+        v["funnel"] = serde_json::to_value(&self.funnel).expect("funnel rows serialise");
+        v
     }
 
     fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {
@@ -166,7 +196,11 @@ impl Policy for ScagePolicy {
             clusters_seen = clusters.iter().map(|c| (c.anchor, c.radius_m)).collect();
             let candidates = views_for_clusters(&clusters, &points, &self.cfg.views, floor);
             let candidates = merge_views(candidates, &self.cfg.views);
-            views = validate_views(candidates, ctx.clearance, ctx.map, &self.cfg.views);
+            let merged_views = candidates.len();
+            let rejected;
+            (views, rejected) =
+                validate_views(candidates, ctx.clearance, ctx.map, &self.cfg.views, floor);
+            let valid = views.len();
             views.retain(|v| {
                 self.visited
                     .iter()
@@ -175,6 +209,17 @@ impl Policy for ScagePolicy {
                         .inspected
                         .iter()
                         .all(|a| a.distance(v.anchor) > self.cfg.inspected_radius_m)
+            });
+            self.funnel.push(FunnelRow {
+                iteration: ctx.iteration,
+                tau,
+                anomalous_points: scores.score.iter().filter(|s| **s > tau).count(),
+                clusters: clusters.len(),
+                merged_views,
+                rejected,
+                visited_or_inspected: valid - views.len(),
+                candidates: views.len(),
+                ..FunnelRow::default()
             });
             if !views.is_empty() {
                 break;
@@ -215,7 +260,9 @@ impl Policy for ScagePolicy {
         let bounds = ctx.sampling_bounds();
         let r = ctx.limits.radius_m;
         let mut chosen: Option<(CandidateView, Vec<Vec3>)> = None;
+        let mut paths_tried = 0;
         for (i, (k, _)) in order.iter().enumerate().take(self.cfg.paths_tried) {
+            paths_tried += 1;
             let v = views[*k];
             if let Some(path) = plan_path(
                 ctx.robot.position,
@@ -231,6 +278,10 @@ impl Policy for ScagePolicy {
             }
             // Unreachable now: do not try it again.
             self.visited.push(v.pose.position);
+        }
+        if let Some(row) = self.funnel.last_mut() {
+            row.paths_tried = paths_tried;
+            row.chosen = chosen.is_some();
         }
         ctx.clock.lap(Stage::Planning);
         let overlay = PlanOverlay {
