@@ -14,3 +14,12 @@ pub fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
     bar.set_message(what.to_string());
     bar
 }
+
+/// Writes `line()` to stderr as one `scage:` line when `bar` is hidden
+/// (stderr is not a terminal: a background run with its log on disk), so
+/// long stages still say how far they are.
+pub fn log_if_hidden(bar: &indicatif::ProgressBar, line: impl FnOnce() -> String) {
+    if bar.is_hidden() {
+        eprintln!("scage: {}", line());
+    }
+}

@@ -287,6 +287,19 @@ pub fn train(
                 &md.description,
                 parameters,
             )?;
+            crate::progress::log_if_hidden(&bar, || {
+                let recent = &state.losses[state.losses.len().saturating_sub(100)..];
+                let mean = recent.iter().sum::<f32>() / recent.len().max(1) as f32;
+                let per_step = t0.elapsed().as_secs_f64() / (state.step - start_step).max(1) as f64;
+                format!(
+                    "training step {}/{}, mean loss of the last {} steps {mean:.5}, {:.2} steps/s, {:.0} s left; checkpoint written",
+                    state.step,
+                    cfg.steps,
+                    recent.len(),
+                    1.0 / per_step,
+                    per_step * (cfg.steps - state.step) as f64
+                )
+            });
         }
     }
     bar.finish_and_clear();

@@ -377,6 +377,14 @@ impl ObservedData {
             )?;
             data.add_scene(&scene, seed, cache)?;
             bar.inc(1);
+            crate::progress::log_if_hidden(&bar, || {
+                format!(
+                    "observed training apartment {}/{n} ({} chunks so far, {:.0} s)",
+                    i + 1,
+                    data.chunk_count(),
+                    bar.elapsed().as_secs_f64()
+                )
+            });
         }
         bar.finish_and_clear();
         Ok(data)
