@@ -94,12 +94,7 @@ impl Suite {
         }
         let path = Path::new(spec);
         if path.is_dir() {
-            let mut files: Vec<PathBuf> = std::fs::read_dir(path)
-                .map_err(|e| Error::io(path, e))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| crate::scene::load::MeshFormat::from_path(p).is_ok())
-                .collect();
-            files.sort();
+            let files = crate::scene::load::mesh_files(path)?;
             if files.is_empty() {
                 return Err(Error::invalid(
                     "--suite",

@@ -188,13 +188,13 @@ pub fn near_unobserved_labels(
 ) -> Vec<bool> {
     let rec: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
     let seen: Vec<[f32; 3]> = observed.iter().map(|p| p.to_array()).collect();
-    let rec_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&seen).expect("non-empty");
+    let seen_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&seen).expect("non-empty");
     let unobserved: Vec<[f32; 3]> = gt
         .surface_points
         .iter()
         .map(|p| p.to_array())
         .filter(|p| {
-            rec_tree
+            seen_tree
                 .query(p)
                 .nearest_one::<SquaredEuclidean<f32>>()
                 .execute()
@@ -217,6 +217,24 @@ pub fn near_unobserved_labels(
         .collect()
 }
 
+/// The partial map of `scene` seen from `world_from_camera` poses with the
+/// job's camera and map settings, on depth with `noise` (`None`: clean).
+fn observe(
+    ctx: &GpuContext,
+    scene: &Scene,
+    job: &AnomalyJob,
+    noise: Option<(crate::sim::noise::DepthNoise, u64)>,
+    world_from_camera: &[glam::Mat4],
+) -> Result<GpuVoxelMap> {
+    let camera = SimCamera::new(ctx, scene, noise)?;
+    let mut map = GpuVoxelMap::new(ctx, job.map)?;
+    let frames = camera.capture_batch(ctx, &job.intrinsics, world_from_camera)?;
+    for f in &frames {
+        map.integrate_frames(ctx, std::slice::from_ref(f), true)?;
+    }
+    Ok(map)
+}
+
 /// Runs the job; writes `anomaly.ply`, `anomaly_view_NNN.png`, optionally
 /// `features_pca.ply`, and `scores.json` into `out_dir`.
 pub fn anomalies(
@@ -230,13 +248,8 @@ pub fn anomalies(
     } else {
         job.poses.clone()
     };
-    let camera = SimCamera::new(ctx, scene, job.noise)?;
-    let mut map = GpuVoxelMap::new(ctx, job.map)?;
     let matrices: Vec<_> = poses.iter().map(|p| p.world_from_camera()).collect();
-    let frames = camera.capture_batch(ctx, &job.intrinsics, &matrices)?;
-    for f in &frames {
-        map.integrate_frames(ctx, std::slice::from_ref(f), true)?;
-    }
+    let map = observe(ctx, scene, job, job.noise, &matrices)?;
     let points = map.mirror.surface_points();
     let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
     let scores = scorer.score(&points)?;
@@ -265,19 +278,12 @@ pub fn anomalies(
         let gt = GroundTruth::build(scene, job.map.voxel_size_m, job.seed)?;
         let observed = match job.noise {
             None => positions.clone(),
-            Some(_) => {
-                let clean = SimCamera::new(ctx, scene, None)?.capture_batch(
-                    ctx,
-                    &job.intrinsics,
-                    &matrices,
-                )?;
-                let mut clean_map = GpuVoxelMap::new(ctx, job.map)?;
-                for f in &clean {
-                    clean_map.integrate_frames(ctx, std::slice::from_ref(f), true)?;
-                }
-                let pts = clean_map.mirror.surface_points();
-                pts.iter().map(|p| p.position).collect()
-            }
+            Some(_) => observe(ctx, scene, job, None, &matrices)?
+                .mirror
+                .surface_points()
+                .iter()
+                .map(|p| p.position)
+                .collect(),
         };
         let labels = near_unobserved_labels(&gt, &observed, &positions);
         Some(AurocReport {

@@ -58,6 +58,18 @@ impl UpAxis {
     }
 }
 
+/// The mesh files (.glb/.gltf/.ply/.obj) directly in `dir`, sorted (a
+/// suite folder, a training `--meshes` folder).
+pub fn mesh_files(dir: &Path) -> Result<Vec<std::path::PathBuf>> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| MeshFormat::from_path(p).is_ok())
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
 /// Mesh file formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum MeshFormat {

@@ -44,17 +44,6 @@ pub fn voxel_downsample(samples: &[Vec3], voxel_m: f32) -> Vec<Vec3> {
     v.into_iter().map(|(_, p)| p).collect()
 }
 
-/// The mesh files (.glb/.gltf/.ply/.obj) in `dir`, sorted.
-pub fn mesh_files(dir: &Path) -> Result<Vec<std::path::PathBuf>> {
-    let mut files: Vec<_> = std::fs::read_dir(dir)
-        .map_err(|e| Error::io(dir, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| crate::scene::load::MeshFormat::from_path(p).is_ok())
-        .collect();
-    files.sort();
-    Ok(files)
-}
-
 /// A training scene's complete surface, voxel-downsampled, with a k-d tree.
 pub struct SurfaceCloud {
     pub name: String,
@@ -151,7 +140,7 @@ impl TrainingData {
         dir: &Path,
         options: &crate::scene::load::LoadOptions,
     ) -> Result<usize> {
-        let files = mesh_files(dir)?;
+        let files = crate::scene::load::mesh_files(dir)?;
         for (i, f) in files.iter().enumerate() {
             let scene = Scene::from_file(f, options)?;
             self.clouds.push(SurfaceCloud::from_scene(

@@ -367,7 +367,7 @@ fn write_checkpoint(
     )
 }
 
-/// A 640×320 loss curve (log scale, smoothed), white background.
+/// A 760×420 loss curve (log scale, per step and smoothed), white background.
 pub fn write_loss_png(path: &Path, losses: &[f32]) -> Result<()> {
     use crate::export::plot::{Panel, Series, write_panels_png};
     let vals: Vec<(f64, f64)> = losses

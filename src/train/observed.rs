@@ -226,15 +226,28 @@ fn cache_path(
     scene_key: &str,
     k: usize,
 ) -> PathBuf {
-    // Only what makes the maps: sample-time settings share the cache.
+    // Only what makes the maps: sample-time settings share the cache. The
+    // exhaustive pattern makes a new recipe field a compile error here until
+    // it is put in the key or named as sample-time.
+    let ObservationRecipe {
+        maps_per_scene,
+        frames,
+        spin_fraction,
+        step_m,
+        turn_deg,
+        pitch_deg,
+        noise_fraction,
+        min_chunk_points: _,
+        target_margin_m: _,
+    } = *recipe;
     let key = serde_json::json!({
-        "maps_per_scene": recipe.maps_per_scene,
-        "frames": recipe.frames,
-        "spin_fraction": recipe.spin_fraction,
-        "step_m": recipe.step_m,
-        "turn_deg": recipe.turn_deg,
-        "pitch_deg": recipe.pitch_deg,
-        "noise_fraction": recipe.noise_fraction,
+        "maps_per_scene": maps_per_scene,
+        "frames": frames,
+        "spin_fraction": spin_fraction,
+        "step_m": step_m,
+        "turn_deg": turn_deg,
+        "pitch_deg": pitch_deg,
+        "noise_fraction": noise_fraction,
         "voxel_m": voxel_m,
         "scene": scene_key,
         "format": 1,
@@ -393,7 +406,7 @@ impl ObservedData {
     /// Observes every mesh file (.glb/.gltf/.ply/.obj) in `dir`; a mesh
     /// without start poses gets sampled ones (`scage scene starts`).
     pub fn add_folder(&mut self, dir: &Path, cache: Option<&Path>) -> Result<usize> {
-        let files = super::data::mesh_files(dir)?;
+        let files = crate::scene::load::mesh_files(dir)?;
         for (i, f) in files.iter().enumerate() {
             let scene = Scene::from_file(f, &Default::default())?;
             self.add_scene(&scene, i as u64, cache)?;
