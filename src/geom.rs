@@ -68,3 +68,17 @@ impl Aabb {
         )
     }
 }
+
+/// `n` unit directions spread evenly over the sphere (a Fibonacci lattice:
+/// equal-area bands in z, golden-angle steps in azimuth).
+pub fn sphere_directions(n: usize) -> Vec<Vec3> {
+    let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+            let r = (1.0 - z * z).sqrt();
+            let phi = golden * i as f32;
+            Vec3::new(r * phi.cos(), r * phi.sin(), z)
+        })
+        .collect()
+}

@@ -16,6 +16,7 @@
 //! plan      clusters → views → utility; clearance grid; RRT*
 //! policy    SCAGE, frontier, NBVP behind `Policy`, seeing only a PlanContext
 //! scene     meshes, loaders, procedural apartments, named suites, BVH
+//! logs      real sensor logs (TUM RGB-D, Redwood) read as frames, conventions converted
 //! sim       the simulator: renderer (GPU + twin), noise, ground truth, metrics
 //! episode   the loop: sim and policy side by side, stage timing
 //! train     Δ-Net training data (from scenes) and the training loop
@@ -51,6 +52,8 @@ pub mod plan;
 pub mod policy;
 
 pub mod scene;
+
+pub mod logs;
 
 pub mod sim;
 

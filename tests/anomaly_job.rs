@@ -25,6 +25,7 @@ fn run(noise: Option<(DepthNoise, u64)>, out: &std::path::Path) -> AnomalySummar
         intrinsics: Intrinsics::from_fov(160, 160, 77.32f32.to_radians(), 5.0),
         map: MapConfig::default(),
         score: ScoreConfig::default(),
+        surface: Default::default(),
         out_dir: out.to_path_buf(),
         evaluate: true,
         pca_level: None,

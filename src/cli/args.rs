@@ -48,6 +48,9 @@ pub enum Command {
     Anomalies(AnomalyArgs),
     /// Run one exploration episode (SCAGE or a baseline) and write its metrics and images.
     Explore(ExploreArgs),
+    /// One planning iteration on the map of a real sensor log: ranked candidate
+    /// views as JSON and a top-down picture (what a robot calls between moves).
+    NextView(NextViewArgs),
     /// Measure throughput, GPU kernels beside their CPU twins.
     #[command(subcommand)]
     Profile(ProfileCommand),
@@ -127,6 +130,27 @@ pub struct ModelArgs {
     pub nn_backend: crate::anomaly::backend::NnBackend,
 }
 
+/// Which P̃ points the prior scores (`map::surface_filter`; default: all, the paper's P̃).
+#[derive(Args)]
+pub struct SurfaceFilterArgs {
+    /// Score only P̃ points whose voxel is occupied now (drops returns that
+    /// later rays carved as free).
+    #[arg(long)]
+    pub occupied_only: bool,
+    /// Score only P̃ points built from at least this many returns.
+    #[arg(long, default_value_t = 0)]
+    pub min_returns: u32,
+}
+
+impl SurfaceFilterArgs {
+    pub fn filter(&self) -> crate::map::surface_filter::SurfaceFilter {
+        crate::map::surface_filter::SurfaceFilter {
+            occupied_only: self.occupied_only,
+            min_returns: self.min_returns,
+        }
+    }
+}
+
 #[derive(Args)]
 pub struct AnomalyArgs {
     #[command(flatten)]
@@ -157,6 +181,14 @@ pub struct AnomalyArgs {
     /// ground truth.
     #[arg(long)]
     pub noise: bool,
+    #[command(flatten)]
+    pub surface: SurfaceFilterArgs,
+    #[command(flatten)]
+    pub log: LogArgs,
+    /// With --frames: anomaly images splatted into this many of the log's
+    /// camera views, evenly spaced from the first to the last.
+    #[arg(long, default_value_t = 4)]
+    pub log_views: usize,
     /// Seed of the GT surface samples and of the depth noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -216,11 +248,119 @@ pub struct ExploreArgs {
     #[arg(long, value_enum, default_value = "overlapping")]
     pub chunking: crate::anomaly::chunks::Chunking,
     #[command(flatten)]
+    pub surface: SurfaceFilterArgs,
+    #[command(flatten)]
     pub camera: CameraArgs,
     #[command(flatten)]
     pub model: ModelArgs,
     #[arg(long, default_value = "out/explore")]
     pub out: PathBuf,
+}
+
+#[derive(Args)]
+pub struct NextViewArgs {
+    #[command(flatten)]
+    pub log: LogArgs,
+    /// Up axis of the log's world frame.
+    #[arg(long)]
+    pub up: Option<UpAxis>,
+    /// Sensor range: returns beyond it are dropped, metres.
+    #[arg(long, default_value_t = camera::DEFAULT_MAX_DEPTH_M)]
+    pub max_depth: f32,
+    /// Policy: scage, frontier or nbvp.
+    #[arg(long, value_enum, default_value = "scage")]
+    pub policy: crate::policy::PolicyKind,
+    /// SCAGE utility: g*s/d (paper), g/d, s/d or s.
+    #[arg(long, value_enum, default_value = "g*s/d")]
+    pub utility: crate::plan::utility::UtilityKind,
+    /// The box to explore, xmin,ymin,zmin,xmax,ymax,zmax in metres (world,
+    /// +Z up); default: the observed part of the map. Its bottom is the floor.
+    #[arg(long, allow_hyphen_values = true)]
+    pub explore_box: Option<String>,
+    /// Heights views may take, lo,hi in metres (absolute z); default: the
+    /// heights the log's camera was at, widened by 0.3 m each way.
+    #[arg(long, allow_hyphen_values = true)]
+    pub height_band: Option<String>,
+    #[command(flatten)]
+    pub map: MapConfigArgs,
+    #[command(flatten)]
+    pub surface: SurfaceFilterArgs,
+    /// Policy settings as a suite file's `policy_config` (any subset of the
+    /// fields of `scage`, `frontier`, `nbvp`): a JSON file or inline JSON,
+    /// e.g. '{"scage": {"views": {"relocate": true}}}'.
+    #[arg(long)]
+    pub policy_config: Option<String>,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Seed of the planner's random choices (RRT*, NBVP's tree).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value = "out/next_view")]
+    pub out: PathBuf,
+}
+
+impl NextViewArgs {
+    /// `--policy-config` (a file, or inline JSON when it starts with `{`),
+    /// with the P̃ filter flags applied to SCAGE when given.
+    fn policy_configs(&self) -> Result<crate::policy::registry::PolicyConfigs> {
+        let mut c: crate::policy::registry::PolicyConfigs = match &self.policy_config {
+            None => Default::default(),
+            Some(s) => {
+                let (origin, text) = if s.trim_start().starts_with('{') {
+                    ("--policy-config".to_string(), s.clone())
+                } else {
+                    let text = std::fs::read_to_string(s).map_err(|e| Error::io(s, e))?;
+                    (s.clone(), text)
+                };
+                serde_json::from_str(&text)
+                    .map_err(|e| Error::decode(origin, "reading the policy settings", e))?
+            }
+        };
+        if !self.surface.filter().keeps_all() {
+            c.scage.surface = self.surface.filter();
+        }
+        Ok(c)
+    }
+
+    pub fn job(&self) -> Result<crate::jobs::next_view::NextViewJob> {
+        let height_band_m = match &self.height_band {
+            None => None,
+            Some(s) => {
+                let v: Vec<f32> = s
+                    .split(',')
+                    .map(|x| x.trim().parse::<f32>())
+                    .collect::<std::result::Result<_, _>>()
+                    .map_err(|_| {
+                        Error::invalid("--height-band", format!("{s:?}; expected lo,hi"))
+                    })?;
+                match v.as_slice() {
+                    [lo, hi] if lo.is_finite() && hi.is_finite() && lo <= hi => Some((*lo, *hi)),
+                    _ => {
+                        return Err(Error::invalid(
+                            "--height-band",
+                            format!("{s:?}; expected lo,hi in metres with lo <= hi"),
+                        ));
+                    }
+                }
+            }
+        };
+        let episode = crate::episode::EpisodeConfig::default();
+        Ok(crate::jobs::next_view::NextViewJob {
+            log: self.log.job(self.map.config(), &self.out),
+            policy: crate::policy::PolicySpec {
+                kind: self.policy,
+                utility: self.utility,
+                lookahead: None,
+                noisy: false,
+            },
+            configs: self.policy_configs()?,
+            robot: episode.robot,
+            clearance_margin_m: episode.clearance_margin_m,
+            explore_box: self.explore_box.as_deref().map(parse_box).transpose()?,
+            height_band_m,
+            seed: self.seed,
+        })
+    }
 }
 
 #[derive(Args)]
@@ -326,9 +466,108 @@ pub struct MapArgs {
     /// Seed of the depth noise and of the GT surface sampling.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    #[command(flatten)]
+    pub log: LogArgs,
+    /// With --frames: keep watching the log for frames another process
+    /// appends, integrating them and rewriting the outputs atomically.
+    #[arg(long, requires = "frames")]
+    pub follow: bool,
+    /// With --follow: seconds between looks at the log.
+    #[arg(long, default_value_t = 0.5, requires = "follow")]
+    pub poll_s: f64,
+    /// With --follow: stop after this many seconds without a new frame
+    /// (default: run until interrupted).
+    #[arg(long, requires = "follow")]
+    pub idle_s: Option<f64>,
     /// Output folder.
     #[arg(long, default_value = "out/map")]
     pub out: PathBuf,
+}
+
+/// A real sensor log instead of a scene (`logs`): its folder and how to read it.
+/// `--up` names the log's up axis (default z), `--max-depth` the range kept.
+#[derive(Args, Clone)]
+pub struct LogArgs {
+    /// Map this sensor log (a TUM RGB-D or Redwood folder, or .pcd/.ply
+    /// point clouds) instead of rendering a scene.
+    #[arg(long)]
+    pub frames: Option<PathBuf>,
+    /// Layout of --frames (default: detected from its files).
+    #[arg(long, value_enum, requires = "frames")]
+    pub format: Option<crate::logs::LogFormat>,
+    /// Depth units per metre in the PNGs (default: TUM 5000, Redwood 1000).
+    #[arg(long, requires = "frames")]
+    pub depth_scale: Option<f32>,
+    /// Intrinsics fx,fy,cx,cy in pixels, OpenCV convention (pixel centres at
+    /// integers); default: the log's camera*.json or TUM's calibration.
+    #[arg(long, requires = "frames")]
+    pub intrinsics: Option<String>,
+    /// Camera axes of the log's poses.
+    #[arg(long, value_enum, default_value = "optical")]
+    pub camera_convention: crate::logs::CameraConvention,
+    /// TUM: trajectory file (default: groundtruth.txt in the folder).
+    #[arg(long, requires = "frames")]
+    pub trajectory: Option<PathBuf>,
+    /// Point clouds: the sensor position x,y,z in the log's world frame
+    /// (default: each PCD's VIEWPOINT; PLY clouds need it).
+    #[arg(long, allow_hyphen_values = true, requires = "frames")]
+    pub sensor_origin: Option<String>,
+    /// TUM: largest time difference between a depth frame and its pose, seconds.
+    #[arg(long, default_value_t = 0.02)]
+    pub max_time_diff: f64,
+    /// Integrate every N-th frame.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub stride: u64,
+    /// Integrate at most this many frames.
+    #[arg(long)]
+    pub max_frames: Option<usize>,
+}
+
+impl LogArgs {
+    /// Opens `--frames` (`None` when not given); `up` and `max_depth_m` come
+    /// from the command's scene and camera flags.
+    pub fn open(
+        &self,
+        up: Option<UpAxis>,
+        max_depth_m: f32,
+    ) -> Result<Option<Box<dyn crate::logs::FrameSource>>> {
+        let Some(dir) = &self.frames else {
+            return Ok(None);
+        };
+        let opts = self.options(up, max_depth_m)?;
+        crate::logs::open(dir, self.format, &opts).map(Some)
+    }
+
+    /// How the log is read (`--frames` aside).
+    pub fn options(&self, up: Option<UpAxis>, max_depth_m: f32) -> Result<crate::logs::LogOptions> {
+        Ok(crate::logs::LogOptions {
+            depth_units_per_m: self.depth_scale,
+            max_depth_m,
+            pinhole: self
+                .intrinsics
+                .as_deref()
+                .map(crate::logs::intrinsics::Pinhole::parse)
+                .transpose()?,
+            world_from_log: up.unwrap_or(UpAxis::Z).world_from_file(),
+            convention: self.camera_convention,
+            max_time_diff_s: self.max_time_diff,
+            trajectory: self.trajectory.clone(),
+            sensor_origin: self.sensor_origin.as_deref().map(parse_point).transpose()?,
+        })
+    }
+
+    pub fn job(
+        &self,
+        map: crate::map::MapConfig,
+        out: &std::path::Path,
+    ) -> crate::jobs::log_map::LogMapJob {
+        crate::jobs::log_map::LogMapJob {
+            map,
+            stride: self.stride as usize,
+            max_frames: self.max_frames,
+            out_dir: out.to_path_buf(),
+        }
+    }
 }
 
 #[derive(Args, Clone)]
@@ -583,6 +822,7 @@ impl AnomalyArgs {
                 chunking: self.chunking,
                 ..Default::default()
             },
+            surface: self.surface.filter(),
             out_dir: self.out.clone(),
             evaluate: self.evaluate,
             pca_level: self.pca_level,
@@ -591,6 +831,22 @@ impl AnomalyArgs {
                 .then_some((crate::sim::noise::DepthNoise::default(), self.seed)),
             seed: self.seed,
         })
+    }
+}
+
+/// Parses `x,y,z` (metres) for `--sensor-origin`.
+fn parse_point(s: &str) -> Result<glam::Vec3> {
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| Error::invalid("--sensor-origin", format!("{s:?}; expected x,y,z")))?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(glam::Vec3::new(*x, *y, *z)),
+        _ => Err(Error::invalid(
+            "--sensor-origin",
+            format!("{s:?}; expected three finite numbers x,y,z in metres"),
+        )),
     }
 }
 
@@ -672,6 +928,7 @@ impl ExploreArgs {
                         chunking: self.chunking,
                         ..Default::default()
                     },
+                    surface: self.surface.filter(),
                     ..Default::default()
                 },
                 ..Default::default()

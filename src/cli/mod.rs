@@ -74,7 +74,52 @@ pub fn run(cli: &Cli) -> Result<()> {
                 args.out.display()
             );
         }
+        Command::Map(args) if args.follow => {
+            let dir = args.log.frames.clone().unwrap_or_default();
+            let opts = args.log.options(args.scene.up, args.camera.max_depth)?;
+            let format = args.log.format;
+            let open = || crate::logs::open(&dir, format, &opts);
+            let job = args.log.job(args.map.config(), &args.out);
+            let follow = jobs::log_map::FollowOptions {
+                poll_s: args.poll_s,
+                idle_s: args.idle_s,
+            };
+            eprintln!(
+                "scage: following {} (every {} s{}); outputs in {}",
+                dir.display(),
+                args.poll_s,
+                args.idle_s
+                    .map_or(", until interrupted".to_string(), |s| format!(
+                        ", until {s} s without a frame"
+                    )),
+                args.out.display()
+            );
+            let s = jobs::log_map::follow_log(&gpu(cli)?, &open, &job, &follow, &mut |s| {
+                eprintln!(
+                    "scage: {} frames, {:.2} m³ observed, {} P̃ points",
+                    s.frames, s.observed_volume_m3, s.point_store_points
+                )
+            })?;
+            eprintln!("scage: stopped following after {} frames", s.frames);
+        }
         Command::Map(args) => {
+            if let Some(source) = args.log.open(args.scene.up, args.camera.max_depth)? {
+                let job = args.log.job(args.map.config(), &args.out);
+                let (_, s) = jobs::log_map::map_log(&gpu(cli)?, source.as_ref(), &job)?;
+                let mean_ms = s.integrate_ms.iter().sum::<f64>() / s.frames.max(1) as f64;
+                eprintln!(
+                    "scage: {} frames of {}: {:.2} m³ observed ({} free, {} occupied voxels), \
+                     {} P̃ points, {mean_ms:.1} ms per frame to integrate; wrote {}",
+                    s.frames,
+                    s.source,
+                    s.observed_volume_m3,
+                    s.free_voxels,
+                    s.occupied_voxels,
+                    s.point_store_points,
+                    args.out.display()
+                );
+                return Ok(());
+            }
             let scene = args.scene.load()?;
             let job = args.job()?;
             let summary = jobs::map(&gpu(cli)?, &scene, &job)?;
@@ -86,6 +131,73 @@ pub fn run(cli: &Cli) -> Result<()> {
                 summary.surface.chamfer_e3,
                 args.out.display()
             );
+        }
+        Command::Anomalies(args) if args.log.frames.is_some() => {
+            let source = args
+                .log
+                .open(args.scene.up, args.camera.max_depth)?
+                .ok_or_else(|| crate::Error::invalid("--frames", "no sensor log given"))?;
+            let ctx = gpu(cli)?;
+            let job = args.log.job(crate::map::MapConfig::default(), &args.out);
+            let (map, _) = jobs::log_map::map_log(&ctx, source.as_ref(), &job)?;
+            let frames = jobs::log_map::selected(source.as_ref(), &job);
+            let n = args.log_views.clamp(1, frames.len().max(1));
+            let views: Vec<usize> = (0..n)
+                .map(|i| frames[i * (frames.len() - 1) / (n - 1).max(1)])
+                .collect();
+            let m = args.model.load(Some(&ctx))?;
+            let score = crate::anomaly::chunks::ScoreConfig {
+                chunking: args.chunking,
+                ..Default::default()
+            };
+            let mut scorer = AnomalyScorer::new(m.model, m.meta, m.device, score);
+            print_json(&jobs::anomalies::log_anomalies(
+                &map,
+                source.as_ref(),
+                &views,
+                &mut scorer,
+                &args.surface.filter(),
+                args.pca_level,
+                &args.out,
+            )?);
+        }
+        Command::NextView(args) => {
+            let Some(source) = args.log.open(args.up, args.max_depth)? else {
+                return Err(crate::Error::invalid(
+                    "--frames",
+                    "next-view plans on a sensor log: give --frames FOLDER",
+                ));
+            };
+            let ctx = gpu(cli)?;
+            let job = args.job()?;
+            let model = match job.policy.kind {
+                crate::policy::PolicyKind::Scage => Some(args.model.load(Some(&ctx))?),
+                _ => None,
+            };
+            let s = jobs::next_view::next_view(&ctx, source.as_ref(), model.as_ref(), &job)?;
+            match &s.chosen {
+                Some(c) => eprintln!(
+                    "scage: {} on {} frames of {}: next view at {} (yaw {:.0}°, pitch {:.0}°), \
+                     path {:.2} m, {} candidates; wrote {}",
+                    s.policy,
+                    s.map.frames,
+                    s.map.source,
+                    c.pose.position,
+                    c.pose.yaw_rad.to_degrees(),
+                    c.pose.pitch_rad.to_degrees(),
+                    c.path_length_m,
+                    s.ranked.len(),
+                    args.out.display()
+                ),
+                None => eprintln!(
+                    "scage: {} on {} frames of {}: no valid reachable view (see policy_stats \
+                     in next_view.json); wrote {}",
+                    s.policy,
+                    s.map.frames,
+                    s.map.source,
+                    args.out.display()
+                ),
+            }
         }
         Command::Anomalies(args) => {
             let scene = args.scene.load()?;

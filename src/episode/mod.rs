@@ -9,18 +9,21 @@
 
 use std::path::PathBuf;
 
+pub mod planning;
+
+use planning::{PlanInputs, body_free_ray_ends, plan_on_map};
+
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
 
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
-use crate::map::info_gain::{Gain, InfoGain};
+use crate::map::info_gain::InfoGain;
 use crate::map::voxel_map::{MapStats, TableGrowth};
 use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, MapView};
-use crate::plan::clearance::ClearanceGrid;
 pub use crate::policy::StageTimes;
 use crate::policy::registry::{LoadedModel, PolicyConfigs, PolicySpec, make_policy};
-use crate::policy::{GainOracle, PlanContext, Policy, RobotLimits, Stage, StageClock, Target};
+use crate::policy::{Policy, RobotLimits, Stage, StageClock, Target};
 use crate::scene::Scene;
 use crate::scene::bvh::FlatBvh;
 use crate::sensor::camera::{Intrinsics, Pose};
@@ -375,18 +378,8 @@ impl<'a> Episode<'a> {
     fn clear_body(&mut self) -> Result<()> {
         self.clock.restart();
         let radius = self.cfg.robot.radius_m + 2.0 * self.cfg.map.voxel_size_m;
-        let n = 2048usize;
-        let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
         let o = self.robot.position;
-        let ends: Vec<glam::Vec4> = (0..n)
-            .map(|i| {
-                let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
-                let r = (1.0 - z * z).sqrt();
-                let phi = golden * i as f32;
-                (o + Vec3::new(r * phi.cos(), r * phi.sin(), z) * radius)
-                    .extend(crate::sensor::back_project::RAY_FREE)
-            })
-            .collect();
+        let ends = body_free_ray_ends(o, radius);
         self.map.integrate_ray_ends(self.ctx, &ends, &[o])?;
         self.clock.lap(Stage::Integrate);
         Ok(())
@@ -481,23 +474,7 @@ impl<'a> Episode<'a> {
         seed: u64,
         iteration: u32,
     ) -> Result<Option<Target>> {
-        self.clock.restart();
-        // The clearance grid is limited to the declared exploration box.
-        let clearance = ClearanceGrid::build(
-            &self.map.mirror,
-            self.cfg.clearance_margin_m,
-            Some(&self.explore_box),
-        );
-        self.clock.lap(Stage::Planning);
-        let mut gain = GpuGain {
-            ctx: self.ctx,
-            kernel: &self.info_gain,
-            map: &self.map,
-        };
-        let mut plan_ctx = PlanContext {
-            map: &self.map.mirror,
-            gain: &mut gain,
-            clearance: &clearance,
+        let inputs = PlanInputs {
             robot: self.robot,
             limits: RobotLimits {
                 radius_m: self.cfg.robot.radius_m,
@@ -505,26 +482,19 @@ impl<'a> Episode<'a> {
             },
             sensor: self.cfg.intrinsics,
             explore_box: self.explore_box,
+            clearance_margin_m: self.cfg.clearance_margin_m,
             seed,
             iteration,
-            clock: &mut self.clock,
             dump_dir: self.cfg.dump_dir.as_deref(),
         };
-        policy.next_target(&mut plan_ctx)
-    }
-}
-
-/// The GPU information-gain kernel over the robot's GPU map.
-struct GpuGain<'e> {
-    ctx: &'e GpuContext,
-    kernel: &'e InfoGain,
-    map: &'e GpuVoxelMap,
-}
-
-impl GainOracle for GpuGain<'_> {
-    fn gains(&mut self, world_from_camera: &[glam::Mat4], grid: &Intrinsics) -> Result<Vec<Gain>> {
-        self.kernel
-            .compute(self.ctx, self.map, world_from_camera, grid)
+        plan_on_map(
+            self.ctx,
+            &self.map,
+            &self.info_gain,
+            policy,
+            &inputs,
+            &mut self.clock,
+        )
     }
 }
 

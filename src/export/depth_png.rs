@@ -7,14 +7,14 @@ use super::{encode_png, write_atomic};
 use crate::error::{Error, Result};
 use crate::sensor::depth::DepthImage;
 
-/// Depth in millimetres, saturated to 65535 mm; invalid pixels 0.
-pub fn depth_to_mm(frame: &DepthImage) -> Vec<u16> {
-    frame
-        .depth_m
+/// Depth in `units_per_m` (1000: millimetres), saturated to 65535 units;
+/// invalid pixels (NaN, ≤ 0) 0.
+pub fn depth_to_units(depth_m: &[f32], units_per_m: f32) -> Vec<u16> {
+    depth_m
         .iter()
         .map(|&d| {
             if d.is_finite() && d > 0.0 {
-                (d * 1000.0).round().clamp(1.0, 65535.0) as u16
+                (d * units_per_m).round().clamp(1.0, 65535.0) as u16
             } else {
                 0
             }
@@ -22,17 +22,40 @@ pub fn depth_to_mm(frame: &DepthImage) -> Vec<u16> {
         .collect()
 }
 
-/// Writes a 16-bit grayscale PNG of depth in millimetres.
-pub fn write_depth_mm_png(path: &Path, frame: &DepthImage) -> Result<()> {
-    let mm = depth_to_mm(frame);
+/// Depth in millimetres, saturated to 65535 mm; invalid pixels 0.
+pub fn depth_to_mm(frame: &DepthImage) -> Vec<u16> {
+    depth_to_units(&frame.depth_m, 1000.0)
+}
+
+/// Writes `depth_m` (metres, row-major) as a 16-bit grayscale PNG in
+/// `units_per_m` (1000: millimetres; TUM RGB-D: 5000).
+pub fn write_depth_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    depth_m: &[f32],
+    units_per_m: f32,
+) -> Result<()> {
+    if depth_m.len() != (width * height) as usize {
+        return Err(Error::invalid(
+            path.display().to_string(),
+            format!("{} depth values for {width}x{height}", depth_m.len()),
+        ));
+    }
+    let units = depth_to_units(depth_m, units_per_m);
     // The encoder takes 16-bit samples in native byte order (PNG itself stores big-endian).
     let png = encode_png(
-        frame.width(),
-        frame.height(),
+        width,
+        height,
         image::ExtendedColorType::L16,
-        bytemuck::cast_slice(&mm),
+        bytemuck::cast_slice(&units),
     )?;
     write_atomic(path, &png)
+}
+
+/// Writes a 16-bit grayscale PNG of depth in millimetres.
+pub fn write_depth_mm_png(path: &Path, frame: &DepthImage) -> Result<()> {
+    write_depth_png(path, frame.width(), frame.height(), &frame.depth_m, 1000.0)
 }
 
 /// Colour for a value in [0, 1] on the turbo map.
@@ -66,6 +89,13 @@ pub fn write_depth_color_png(path: &Path, frame: &DepthImage) -> Result<()> {
 
 /// Reads a 16-bit millimetre depth PNG back into metres (0 stays 0 = no return).
 pub fn read_depth_mm_png(path: &Path) -> Result<(u32, u32, Vec<f32>)> {
+    read_depth_png(path, 1000.0)
+}
+
+/// Reads a single-channel 16-bit depth PNG holding `units_per_m` units per
+/// metre into metres (0 stays 0 = no measurement). Any other encoding
+/// (8-bit, colour) is an error naming the file and what it holds.
+pub fn read_depth_png(path: &Path, units_per_m: f32) -> Result<(u32, u32, Vec<f32>)> {
     let img =
         image::open(path).map_err(|e| Error::decode(path.display(), "reading a depth PNG", e))?;
     let img = match img {
@@ -74,19 +104,20 @@ pub fn read_depth_mm_png(path: &Path) -> Result<(u32, u32, Vec<f32>)> {
             return Err(Error::invalid(
                 path.display().to_string(),
                 format!(
-                    "expected a 16-bit grayscale depth PNG (mm), got {:?}",
+                    "depth PNG is {:?}; expected one 16-bit channel (depth units, 0 = no measurement)",
                     other.color()
                 ),
             ));
         }
     };
     let (w, h) = img.dimensions();
+    let scale = 1.0 / units_per_m;
     Ok((
         w,
         h,
         img.into_raw()
             .into_iter()
-            .map(|mm| mm as f32 / 1000.0)
+            .map(|d| d as f32 * scale)
             .collect(),
     ))
 }

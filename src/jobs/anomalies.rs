@@ -30,6 +30,8 @@ pub struct AnomalyJob {
     pub intrinsics: Intrinsics,
     pub map: MapConfig,
     pub score: ScoreConfig,
+    /// Which P̃ points are scored and evaluated (default: all).
+    pub surface: crate::map::surface_filter::SurfaceFilter,
     pub out_dir: PathBuf,
     /// Compute AUROC against the scene's unobserved GT surface.
     pub evaluate: bool,
@@ -250,30 +252,19 @@ pub fn anomalies(
     };
     let matrices: Vec<_> = poses.iter().map(|p| p.world_from_camera()).collect();
     let map = observe(ctx, scene, job, job.noise, &matrices)?;
-    let points = map.mirror.surface_points();
+    let points = job.surface.apply(map.mirror.surface_points(), &map.mirror);
     let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
     let scores = scorer.score(&points)?;
-    let colors: Vec<[u8; 3]> = scores.score.iter().map(|s| turbo(*s)).collect();
-    write_points_ply(&job.out_dir.join("anomaly.ply"), &positions, Some(&colors))?;
-    for (i, p) in poses.iter().enumerate() {
-        let path = job.out_dir.join(format!("anomaly_view_{i:03}.png"));
-        write_splat_png(
-            &path,
-            &positions,
-            &colors,
-            &p.world_from_camera(),
-            &job.intrinsics,
-            job.map.voxel_size_m,
-        )?;
-    }
-    if let Some(level) = job.pca_level {
-        let feats = encoder_features(scorer, &positions, level)?;
-        write_points_ply(
-            &job.out_dir.join("features_pca.ply"),
-            &positions,
-            Some(&pca_rgb(&feats)),
-        )?;
-    }
+    let views: Vec<_> = matrices.iter().map(|m| (*m, job.intrinsics)).collect();
+    write_anomaly_outputs(
+        scorer,
+        &positions,
+        &scores.score,
+        &views,
+        job.pca_level,
+        job.map.voxel_size_m,
+        &job.out_dir,
+    )?;
     let auroc = if job.evaluate {
         let gt = GroundTruth::build(scene, job.map.voxel_size_m, job.seed)?;
         let observed = match job.noise {
@@ -297,21 +288,121 @@ pub fn anomalies(
     } else {
         None
     };
-    let n = scores.raw.len().max(1) as f32;
+    let summary = AnomalySummary::of(scene.name.clone(), poses.len(), &scores, auroc, scorer);
     let summary = AnomalySummary {
-        scene: scene.name.clone(),
-        frames: poses.len(),
         noisy_depth: job.noise.is_some(),
-        points: points.len(),
-        chunks: scores.chunks,
-        raw_delta_max_m: scores.raw.iter().copied().fold(0.0, f32::max),
-        raw_delta_mean_m: scores.raw.iter().sum::<f32>() / n,
-        anomalous_fraction: scores.score.iter().filter(|s| **s > 0.5).count() as f32 / n,
-        auroc,
-        model: scorer.meta.recipe.clone(),
+        ..summary
     };
     crate::export::write_atomic(
         &job.out_dir.join("scores.json"),
+        &serde_json::to_vec_pretty(&summary).expect("json"),
+    )?;
+    Ok(summary)
+}
+
+impl AnomalySummary {
+    /// The summary of `scores` over the P̃ of `frames` frames of `source`
+    /// (clean depth; set `noisy_depth` after).
+    pub fn of(
+        source: String,
+        frames: usize,
+        scores: &crate::anomaly::chunks::AnomalyScores,
+        auroc: Option<AurocReport>,
+        scorer: &AnomalyScorer,
+    ) -> Self {
+        let n = scores.raw.len().max(1) as f32;
+        AnomalySummary {
+            scene: source,
+            frames,
+            noisy_depth: false,
+            points: scores.raw.len(),
+            chunks: scores.chunks,
+            raw_delta_max_m: scores.raw.iter().copied().fold(0.0, f32::max),
+            raw_delta_mean_m: scores.raw.iter().sum::<f32>() / n,
+            anomalous_fraction: scores.score.iter().filter(|s| **s > 0.5).count() as f32 / n,
+            auroc,
+            model: scorer.meta.recipe.clone(),
+        }
+    }
+}
+
+/// Writes `anomaly.ply` (P̃ coloured by score), `anomaly_view_NNN.png`
+/// (P̃ splatted into each of `views`: `world_from_camera` and intrinsics)
+/// and, with `pca_level`, `features_pca.ply`.
+pub fn write_anomaly_outputs(
+    scorer: &mut AnomalyScorer,
+    positions: &[Vec3],
+    score: &[f32],
+    views: &[(glam::Mat4, Intrinsics)],
+    pca_level: Option<usize>,
+    voxel_size_m: f32,
+    out_dir: &std::path::Path,
+) -> Result<()> {
+    let colors: Vec<[u8; 3]> = score.iter().map(|s| turbo(*s)).collect();
+    write_points_ply(&out_dir.join("anomaly.ply"), positions, Some(&colors))?;
+    for (i, (world_from_camera, k)) in views.iter().enumerate() {
+        let path = out_dir.join(format!("anomaly_view_{i:03}.png"));
+        write_splat_png(
+            &path,
+            positions,
+            &colors,
+            world_from_camera,
+            k,
+            voxel_size_m,
+        )?;
+    }
+    if let Some(level) = pca_level {
+        let feats = encoder_features(scorer, positions, level)?;
+        write_points_ply(
+            &out_dir.join("features_pca.ply"),
+            positions,
+            Some(&pca_rgb(&feats)),
+        )?;
+    }
+    Ok(())
+}
+
+/// `scage anomalies --frames`: scores the P̃ of a map built from a sensor log
+/// (`surface`-filtered) and writes the anomaly outputs, the images splatted
+/// into the log's own camera views `view_frames` (frame indices).
+pub fn log_anomalies(
+    map: &GpuVoxelMap,
+    source: &dyn crate::logs::FrameSource,
+    view_frames: &[usize],
+    scorer: &mut AnomalyScorer,
+    surface: &crate::map::surface_filter::SurfaceFilter,
+    pca_level: Option<usize>,
+    out_dir: &std::path::Path,
+) -> Result<AnomalySummary> {
+    let points = surface.apply(map.mirror.surface_points(), &map.mirror);
+    let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
+    let scores = scorer.score(&points)?;
+    let views = view_frames
+        .iter()
+        .map(|&i| {
+            let f = source.frame(i)?;
+            Ok((f.world_from_sensor(), f.view_intrinsics()))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let voxel = map.mirror.voxel_size();
+    write_anomaly_outputs(
+        scorer,
+        &positions,
+        &scores.score,
+        &views,
+        pca_level,
+        voxel,
+        out_dir,
+    )?;
+    let summary = AnomalySummary::of(
+        source.describe(),
+        map.mirror.frames as usize,
+        &scores,
+        None,
+        scorer,
+    );
+    crate::export::write_atomic(
+        &out_dir.join("scores.json"),
         &serde_json::to_vec_pretty(&summary).expect("json"),
     )?;
     Ok(summary)

@@ -4,7 +4,9 @@
 pub mod anomalies;
 pub mod bench;
 pub mod explore;
+pub mod log_map;
 pub mod map;
+pub mod next_view;
 pub mod profile;
 pub mod profile_net;
 pub mod render;

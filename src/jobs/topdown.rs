@@ -117,6 +117,25 @@ impl TopDown {
         });
     }
 
+    /// Camera positions in time order (a sensor log's trajectory), coloured
+    /// like [`Self::draw_trajectory`], the first marked as the start.
+    pub fn draw_positions(&mut self, positions: &[Vec3]) {
+        self.draw(|area, px| {
+            let n = positions.len().max(2) as f32;
+            for (k, pair) in positions.windows(2).enumerate() {
+                let c = turbo(k as f32 / (n - 1.0));
+                let c = RGBColor(c[0], c[1], c[2]);
+                let _ = area.draw(&PathElement::new(
+                    vec![px(pair[0]), px(pair[1])],
+                    c.stroke_width(2),
+                ));
+            }
+            if let Some(first) = positions.first() {
+                let _ = area.draw(&Circle::new(px(*first), 5, START.filled()));
+            }
+        });
+    }
+
     /// The camera's horizontal field of view at `pose`, drawn to 1.5 m.
     pub fn draw_frustum(&mut self, pose: &Pose, k: &Intrinsics) {
         self.draw(|area, px| {

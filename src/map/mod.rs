@@ -11,6 +11,7 @@ mod gpu_integrate;
 mod gpu_mirror;
 pub mod hash_table;
 pub mod info_gain;
+pub mod surface_filter;
 pub mod view;
 pub mod voxel;
 pub mod voxel_map;

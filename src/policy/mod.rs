@@ -52,6 +52,31 @@ pub struct PlanOverlay {
     /// NBVP: the best branch of the tree (positions from the robot on);
     /// frontier: the chosen frontier's centroid.
     pub branch: Vec<Vec3>,
+    /// SCAGE: every valid candidate view, best utility first (what
+    /// `scage next-view` prints).
+    pub ranked: Vec<RankedView>,
+}
+
+/// A candidate view as SCAGE ranked it; world frame, metres.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RankedView {
+    /// The view (position, yaw about +Z, pitch; radians).
+    pub pose: Pose,
+    /// The anomaly cluster's anchor a_k the view looks at.
+    pub anchor: Vec3,
+    /// Mean anomaly score s̄_k of the cluster, in [0, 1].
+    pub mean_score: f32,
+    /// P̃ points in the cluster.
+    pub cluster_points: usize,
+    /// Information gain g: unknown volume the view would observe, m³.
+    pub gain_m3: f64,
+    /// Straight-line distance from the robot's position, metres.
+    pub distance_m: f32,
+    /// The utility the ranking used (paper: g·s̄ / max(d, ε)).
+    pub utility: f64,
+    /// Whether RRT* found a path to it: `None` when not tried (only the best
+    /// few are tried, in order, until one is reachable).
+    pub path_found: Option<bool>,
 }
 
 /// Information gain of candidate camera poses over the robot's current map

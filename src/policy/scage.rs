@@ -7,11 +7,12 @@
 
 use glam::Vec3;
 
-use super::{PlanContext, PlanOverlay, Policy, Stage, Target};
+use super::{PlanContext, PlanOverlay, Policy, RankedView, Stage, Target};
 use crate::anomaly::chunks::{PointScorer, ScoreConfig};
 use crate::error::Result;
 use crate::export::depth_png::turbo;
 use crate::export::ply::write_points_ply;
+use crate::map::surface_filter::SurfaceFilter;
 use crate::plan::cluster::{ClusterConfig, cluster_anomalies};
 use crate::plan::rrt_star::{RrtConfig, plan_path};
 use crate::plan::utility::{Scored, UtilityKind, rank};
@@ -48,6 +49,8 @@ pub struct ScageConfig {
     /// Δ-Net scoring: chunking, batching and when a chunk's cached result is
     /// reused (a suite file's `policy_config.scage.score`).
     pub score: ScoreConfig,
+    /// Which P̃ points are scored (default: all, the paper's P̃).
+    pub surface: SurfaceFilter,
 }
 
 impl Default for ScageConfig {
@@ -64,6 +67,7 @@ impl Default for ScageConfig {
             inspected_radius_m: 0.5,
             paths_tried: 8,
             score: ScoreConfig::default(),
+            surface: SurfaceFilter::default(),
         }
     }
 }
@@ -157,7 +161,7 @@ impl Policy for ScagePolicy {
 
     fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {
         ctx.clock.restart();
-        let points = ctx.map.surface_points();
+        let points = self.cfg.surface.apply(ctx.map.surface_points(), ctx.map);
         if points.is_empty() {
             return Ok(None);
         }
@@ -259,12 +263,25 @@ impl Policy for ScagePolicy {
 
         let bounds = ctx.sampling_bounds();
         let r = ctx.limits.radius_m;
+        let mut ranked: Vec<RankedView> = order
+            .iter()
+            .map(|&(k, utility)| RankedView {
+                pose: views[k].pose,
+                anchor: views[k].anchor,
+                mean_score: views[k].mean_score,
+                cluster_points: views[k].cluster_points,
+                gain_m3: scored[k].gain_m3,
+                distance_m: ctx.robot.position.distance(views[k].pose.position),
+                utility,
+                path_found: None,
+            })
+            .collect();
         let mut chosen: Option<(CandidateView, Vec<Vec3>)> = None;
         let mut paths_tried = 0;
         for (i, (k, _)) in order.iter().enumerate().take(self.cfg.paths_tried) {
             paths_tried += 1;
             let v = views[*k];
-            if let Some(path) = plan_path(
+            let path = plan_path(
                 ctx.robot.position,
                 v.pose.position,
                 ctx.clearance,
@@ -272,7 +289,9 @@ impl Policy for ScagePolicy {
                 &bounds,
                 &self.cfg.rrt,
                 ctx.seed ^ i as u64,
-            ) {
+            );
+            ranked[i].path_found = Some(path.is_some());
+            if let Some(path) = path {
                 chosen = Some((v, path));
                 break;
             }
@@ -288,6 +307,7 @@ impl Policy for ScagePolicy {
             clusters: clusters_seen,
             candidates: views.iter().map(|v| v.pose.position).collect(),
             branch: Vec::new(),
+            ranked,
         };
         Ok(chosen.map(|(v, path)| {
             self.visited.push(v.pose.position);

@@ -26,6 +26,7 @@ use rand::{Rng, SeedableRng};
 use super::bvh::FlatBvh;
 use super::{START_CLEARANCE_M, START_HEIGHT_M, Scene};
 use crate::error::{Error, Result};
+use crate::geom::sphere_directions;
 use crate::sensor::camera::Pose;
 
 /// Settings of the start sampler.
@@ -57,19 +58,6 @@ impl Default for StartConfig {
 
 /// Flood-fill cell size, metres.
 const CELL_M: f32 = 0.1;
-
-/// `n` unit directions spread evenly over the sphere.
-fn sphere_directions(n: usize) -> Vec<Vec3> {
-    let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
-    (0..n)
-        .map(|i| {
-            let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
-            let r = (1.0 - z * z).sqrt();
-            let phi = golden * i as f32;
-            vec3(r * phi.cos(), r * phi.sin(), z)
-        })
-        .collect()
-}
 
 /// Why a candidate was rejected (counted for the error message).
 #[derive(Default, Debug)]

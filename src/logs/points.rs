@@ -1,0 +1,219 @@
+//! Point clouds with a sensor origin: PCD (`ascii`, `binary`,
+//! `binary_compressed`, read with `pcd-rs`; the header's `VIEWPOINT
+//! tx ty tz qw qx qy qz` is the sensor's pose) and PLY points (their
+//! `vertex` x, y, z; PLY has no viewpoint, so `--sensor-origin` gives it).
+//! One file per frame, in name order, or a single cloud. Points are in the
+//! log's world frame, as PCL and OctoMap's `insertPointCloud` take them; the
+//! sensor position is where every ray starts. NaN points (the holes of an
+//! organised cloud) are skipped, as are points beyond the sensor range.
+
+use std::path::{Path, PathBuf};
+
+use glam::{Mat4, Quat, Vec3};
+use pcd_rs::{DynReader, Field};
+
+use super::{FrameData, FrameSource, LogFrame, LogOptions};
+use crate::error::{Error, Result};
+
+/// Is `path` a `.pcd` or `.ply` file name?
+pub fn is_cloud_file(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("pcd") || e.eq_ignore_ascii_case("ply"))
+}
+
+/// The `.pcd`/`.ply` files directly in `dir`, sorted by name.
+pub fn cloud_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && is_cloud_file(p))
+        .collect();
+    out.sort();
+    Ok(out)
+}
+
+/// A cloud as its file holds it: points and, for PCD, the viewpoint
+/// (`log_world_from_sensor`), both in the log's world frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawCloud {
+    pub points: Vec<Vec3>,
+    pub viewpoint: Option<Mat4>,
+    /// Points with a NaN or infinite coordinate, skipped.
+    pub non_finite: usize,
+}
+
+/// Reads a PCD file: the `x`, `y`, `z` fields (F32 or F64, count 1) of every
+/// point and the `VIEWPOINT`.
+pub fn read_pcd(path: &Path) -> Result<RawCloud> {
+    let bad = |problem: String| Error::invalid(path.display().to_string(), problem);
+    let reader = DynReader::open(path).map_err(|e| bad(format!("unreadable PCD: {e}")))?;
+    let meta = reader.meta().clone();
+    let index = |axis: &str| {
+        meta.field_defs
+            .iter()
+            .position(|f| f.name == axis && f.count == 1)
+            .ok_or_else(|| bad(format!("PCD has no single-valued '{axis}' field")))
+    };
+    let (ix, iy, iz) = (index("x")?, index("y")?, index("z")?);
+    let value = |f: &Field| -> Option<f32> {
+        match f {
+            Field::F32(v) if v.len() == 1 => Some(v[0]),
+            Field::F64(v) if v.len() == 1 => Some(v[0] as f32),
+            _ => None,
+        }
+    };
+    let mut points = Vec::with_capacity(meta.num_points as usize);
+    let mut non_finite = 0;
+    for (i, record) in reader.enumerate() {
+        let record = record.map_err(|e| bad(format!("point {i}: {e}")))?;
+        let xyz = [ix, iy, iz].map(|k| record.0.get(k).and_then(value));
+        let [Some(x), Some(y), Some(z)] = xyz else {
+            return Err(bad(format!(
+                "point {i}: x, y, z must be F (float) fields of size 4 or 8"
+            )));
+        };
+        let p = Vec3::new(x, y, z);
+        if p.is_finite() {
+            points.push(p);
+        } else {
+            non_finite += 1;
+        }
+    }
+    if points.len() + non_finite != meta.num_points as usize {
+        return Err(bad(format!(
+            "truncated: {} of the {} points the header declares",
+            points.len() + non_finite,
+            meta.num_points
+        )));
+    }
+    let v = &meta.viewpoint;
+    let q = Quat::from_xyzw(v.qx as f32, v.qy as f32, v.qz as f32, v.qw as f32);
+    let t = Vec3::new(v.tx as f32, v.ty as f32, v.tz as f32);
+    if !(q.is_finite() && t.is_finite()) || (q.length() - 1.0).abs() > 0.01 {
+        return Err(bad(format!(
+            "VIEWPOINT {} {} {} {} {} {} {}: expected a position and a unit quaternion (qw qx qy qz)",
+            v.tx, v.ty, v.tz, v.qw, v.qx, v.qy, v.qz
+        )));
+    }
+    Ok(RawCloud {
+        points,
+        viewpoint: Some(Mat4::from_rotation_translation(q.normalize(), t)),
+        non_finite,
+    })
+}
+
+/// Reads the `vertex` x, y, z of a PLY file (faces, if any, are ignored).
+pub fn read_ply_points(path: &Path) -> Result<RawCloud> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let mesh = crate::scene::load_ply::parse(&bytes, path)?;
+    let total = mesh.positions.len();
+    let points: Vec<Vec3> = mesh
+        .positions
+        .into_iter()
+        .filter(|p| p.is_finite())
+        .collect();
+    Ok(RawCloud {
+        non_finite: total - points.len(),
+        points,
+        viewpoint: None,
+    })
+}
+
+/// An opened point-cloud log.
+#[derive(Debug)]
+pub struct PointCloudLog {
+    what: PathBuf,
+    files: Vec<PathBuf>,
+    opts: LogOptions,
+}
+
+impl PointCloudLog {
+    /// `path`: one `.pcd`/`.ply` file or a folder of them.
+    pub fn open(path: &Path, opts: &LogOptions) -> Result<Self> {
+        let files = if path.is_file() {
+            vec![path.to_path_buf()]
+        } else if path.is_dir() {
+            cloud_files(path)?
+        } else {
+            return Err(Error::invalid(
+                path.display().to_string(),
+                "missing (a .pcd/.ply point cloud or a folder of them)",
+            ));
+        };
+        if files.is_empty() {
+            return Err(Error::invalid(
+                path.display().to_string(),
+                "no .pcd or .ply point clouds in the folder",
+            ));
+        }
+        if let Some(o) = opts.sensor_origin
+            && !o.is_finite()
+        {
+            return Err(Error::invalid(
+                "--sensor-origin",
+                format!("{o} is not finite"),
+            ));
+        }
+        Ok(Self {
+            what: path.to_path_buf(),
+            files,
+            opts: opts.clone(),
+        })
+    }
+}
+
+impl FrameSource for PointCloudLog {
+    fn describe(&self) -> String {
+        format!("point clouds {}", self.what.display())
+    }
+
+    fn len(&self) -> usize {
+        self.files.len()
+    }
+
+    fn frame_file(&self, i: usize) -> PathBuf {
+        self.files[i].clone()
+    }
+
+    fn frame(&self, i: usize) -> Result<LogFrame> {
+        let path = &self.files[i];
+        let is_pcd = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("pcd"));
+        let raw = if is_pcd {
+            read_pcd(path)?
+        } else {
+            read_ply_points(path)?
+        };
+        let log_pose = match (self.opts.sensor_origin, raw.viewpoint) {
+            (Some(o), _) => Mat4::from_translation(o),
+            (None, Some(v)) => v,
+            (None, None) => {
+                return Err(Error::invalid(
+                    path.display().to_string(),
+                    "a PLY cloud has no viewpoint: give the sensor position with --sensor-origin x,y,z",
+                ));
+            }
+        };
+        let what = format!("{} viewpoint", path.display());
+        let world_from_sensor = self.opts.world_from_camera(log_pose, &what)?;
+        let origin = world_from_sensor.w_axis.truncate();
+        let range = self.opts.max_depth_m;
+        let points = raw
+            .points
+            .iter()
+            .map(|p| self.opts.world_from_log * *p)
+            .filter(|p| p.distance(origin) <= range)
+            .collect();
+        Ok(LogFrame {
+            timestamp_s: i as f64,
+            file: path.display().to_string(),
+            data: FrameData::Points {
+                world_from_sensor,
+                points,
+                max_range_m: range,
+            },
+        })
+    }
+}

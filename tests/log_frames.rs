@@ -1,0 +1,661 @@
+//! Real sensor logs (`logs`): each loader puts a known pixel where its pose
+//! says, rejects each kind of bad input with one line naming the file, and
+//! the Redwood sequence from `../shared` maps on the GPU exactly as its CPU
+//! twin back-projects and integrates the same frames.
+
+mod common;
+
+use std::path::Path;
+
+use glam::Vec3;
+use scage::export::depth_png::write_depth_png;
+use scage::jobs::log_map::{LogMapJob, map_log};
+use scage::logs::{self, FrameSource, LogFormat, LogOptions};
+use scage::map::{CpuVoxelMap, MapConfig};
+use scage::scene::load::UpAxis;
+use scage::sensor::back_project::{back_project_cpu, valid_points};
+
+/// A 4×3 depth image with one return: 2.0 m at pixel (u 3, v 1).
+fn one_return() -> Vec<f32> {
+    let mut d = vec![0.0; 12];
+    d[4 + 3] = 2.0;
+    d
+}
+
+/// Where that return must land: intrinsics fx = fy = 2, cx = 1.5, cy = 1.0
+/// (OpenCV), camera at (1, 2, 3) with the world's axes: the ray through the
+/// centre of pixel (3, 1) is ((3 − 1.5)/2, (1 − 1)/2, 1), times 2 m.
+const EXPECTED: Vec3 = Vec3::new(1.0 + 1.5, 2.0, 3.0 + 2.0);
+
+fn write_redwood(dir: &Path, poses: usize, units: f32) {
+    std::fs::create_dir_all(dir.join("depth")).unwrap();
+    for i in 0..poses.max(1) {
+        let p = dir.join(format!("depth/{i:05}.png"));
+        write_depth_png(&p, 4, 3, &one_return(), units).unwrap();
+    }
+    let mut log = String::new();
+    for i in 0..poses {
+        log += &format!("{i} {i} {}\n1 0 0 1\n0 1 0 2\n0 0 1 3\n0 0 0 1\n", i + 1);
+    }
+    std::fs::write(dir.join("trajectory.log"), log).unwrap();
+    std::fs::write(
+        dir.join("camera_test.json"),
+        r#"{"width": 4, "height": 3, "intrinsic_matrix": [2, 0, 0, 0, 2, 0, 1.5, 1.0, 1]}"#,
+    )
+    .unwrap();
+}
+
+fn write_tum(dir: &Path) {
+    std::fs::create_dir_all(dir.join("depth")).unwrap();
+    write_depth_png(&dir.join("depth/10.000.png"), 4, 3, &one_return(), 5000.0).unwrap();
+    std::fs::write(
+        dir.join("depth.txt"),
+        "# depth maps\n10.000 depth/10.000.png\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("groundtruth.txt"),
+        "# timestamp tx ty tz qx qy qz qw\n9.990 1 2 3 0 0 0 1\n10.500 9 9 9 0 0 0 1\n",
+    )
+    .unwrap();
+}
+
+fn tum_options() -> LogOptions {
+    LogOptions {
+        pinhole: Some(logs::intrinsics::Pinhole::parse("2,2,1.5,1.0").unwrap()),
+        ..Default::default()
+    }
+}
+
+fn world_points(source: &dyn FrameSource) -> Vec<Vec3> {
+    let frames: Vec<_> = (0..source.len())
+        .map(|i| source.frame(i).unwrap().depth().unwrap().clone())
+        .collect();
+    valid_points(&back_project_cpu(&frames, false).unwrap())
+}
+
+#[test]
+fn a_known_pixel_lands_where_the_pose_puts_it_in_each_layout() {
+    let dir = common::tempdir();
+    let red = dir.path().join("redwood");
+    write_redwood(&red, 1, 1000.0);
+    let source = logs::open(&red, None, &LogOptions::default()).unwrap();
+    assert!(source.describe().contains("Redwood"));
+    let pts = world_points(source.as_ref());
+    assert_eq!(pts.len(), 1);
+    assert!((pts[0] - EXPECTED).length() < 1e-4, "{}", pts[0]);
+
+    let tum = dir.path().join("tum");
+    write_tum(&tum);
+    let source = logs::open(&tum, None, &tum_options()).unwrap();
+    assert!(source.describe().contains("TUM"));
+    let pts = world_points(source.as_ref());
+    assert_eq!(
+        pts.len(),
+        1,
+        "the 10.5 s pose is 0.5 s away: one frame, one pose"
+    );
+    assert!((pts[0] - EXPECTED).length() < 1e-4, "{}", pts[0]);
+
+    // A Y-up log: the log's +Y becomes the world's +Z.
+    let y_up = LogOptions {
+        world_from_log: UpAxis::Y.world_from_file(),
+        ..Default::default()
+    };
+    let source = logs::open(&red, Some(LogFormat::Redwood), &y_up).unwrap();
+    let p = world_points(source.as_ref())[0];
+    let want = UpAxis::Y.world_from_file() * EXPECTED;
+    assert!((p - want).length() < 1e-4, "{p} vs {want}");
+    assert_eq!(want.z, EXPECTED.y);
+}
+
+/// Opens `dir`, expecting an error whose message contains every `want`.
+fn open_error(dir: &Path, format: Option<LogFormat>, opts: &LogOptions, want: &[&str]) {
+    let e = match logs::open(dir, format, opts) {
+        Ok(s) => match (0..s.len()).try_for_each(|i| s.frame(i).map(|_| ())) {
+            Ok(()) => panic!("{} opened and decoded; expected {want:?}", dir.display()),
+            Err(e) => e.to_string(),
+        },
+        Err(e) => e.to_string(),
+    };
+    for w in want {
+        assert!(e.contains(w), "expected {w:?} in: {e}");
+    }
+    assert!(!e.contains('\n'), "one line: {e}");
+}
+
+#[test]
+fn bad_redwood_folders_get_one_line_naming_the_file() {
+    let root = common::tempdir();
+    let opts = LogOptions::default();
+    let case = |name: &str| {
+        let d = root.path().join(name);
+        write_redwood(&d, 2, 1000.0);
+        d
+    };
+    let d = root.path().join("empty");
+    std::fs::create_dir_all(&d).unwrap();
+    open_error(&d, None, &opts, &["not a known layout"]);
+    open_error(&d, Some(LogFormat::Redwood), &opts, &["depth", "missing"]);
+
+    let d = case("no_log");
+    std::fs::remove_file(d.join("trajectory.log")).unwrap();
+    open_error(&d, Some(LogFormat::Redwood), &opts, &["no .log trajectory"]);
+
+    let d = case("count");
+    std::fs::write(d.join("depth/00002.png"), b"").unwrap();
+    open_error(
+        &d,
+        None,
+        &opts,
+        &["trajectory.log", "2 poses for 3 depth images"],
+    );
+
+    // The first pose row, edited.
+    let edit_first_row = |d: &Path, row: &str| {
+        let log = std::fs::read_to_string(d.join("trajectory.log")).unwrap();
+        std::fs::write(d.join("trajectory.log"), log.replacen("1 0 0 1", row, 1)).unwrap();
+    };
+    let d = case("nan");
+    edit_first_row(&d, "1 0 0 NaN");
+    open_error(&d, None, &opts, &["trajectory.log", "NaN"]);
+
+    let d = case("not_rigid");
+    edit_first_row(&d, "2 0 0 1");
+    open_error(&d, None, &opts, &["frame 0", "not a rigid transform"]);
+
+    let d = case("truncated");
+    let png = d.join("depth/00001.png");
+    let bytes = std::fs::read(&png).unwrap();
+    std::fs::write(&png, &bytes[..bytes.len() / 2]).unwrap();
+    open_error(&d, None, &opts, &["00001.png"]);
+
+    let d = case("eight_bit");
+    image::GrayImage::new(4, 3)
+        .save(d.join("depth/00000.png"))
+        .unwrap();
+    open_error(&d, None, &opts, &["00000.png", "16-bit"]);
+
+    let d = case("wrong_size");
+    write_depth_png(&d.join("depth/00000.png"), 5, 3, &[1.0; 15], 1000.0).unwrap();
+    open_error(&d, None, &opts, &["00000.png", "5x3", "4x3"]);
+
+    let d = case("no_camera");
+    std::fs::remove_file(d.join("camera_test.json")).unwrap();
+    open_error(&d, None, &opts, &["camera*.json", "--intrinsics"]);
+}
+
+#[test]
+fn bad_tum_folders_get_one_line_naming_the_file() {
+    let root = common::tempdir();
+    let case = |name: &str| {
+        let d = root.path().join(name);
+        write_tum(&d);
+        d
+    };
+    let d = case("unmatched");
+    std::fs::write(d.join("groundtruth.txt"), "20.0 0 0 0 0 0 0 1\n").unwrap();
+    open_error(
+        &d,
+        None,
+        &tum_options(),
+        &["depth.txt", "no depth frame has a pose", "--max-time-diff"],
+    );
+
+    let d = case("no_gt");
+    std::fs::remove_file(d.join("groundtruth.txt")).unwrap();
+    open_error(
+        &d,
+        None,
+        &tum_options(),
+        &["groundtruth.txt", "missing", "--trajectory"],
+    );
+
+    let d = case("bad_line");
+    std::fs::write(d.join("depth.txt"), "10.0\n").unwrap();
+    open_error(
+        &d,
+        None,
+        &tum_options(),
+        &["depth.txt:1", "timestamp depth_file"],
+    );
+
+    let d = case("no_intrinsics");
+    open_error(
+        &d,
+        None,
+        &LogOptions::default(),
+        &["freiburg", "--intrinsics"],
+    );
+
+    let d = case("missing_png");
+    std::fs::remove_file(d.join("depth/10.000.png")).unwrap();
+    open_error(&d, None, &tum_options(), &["10.000.png"]);
+
+    // A folder named after a TUM sensor takes its published calibration.
+    let d = root.path().join("rgbd_dataset_freiburg1_xyz");
+    write_tum(&d);
+    let s = logs::open(&d, None, &LogOptions::default()).unwrap();
+    let k = s.frame(0).unwrap().view_intrinsics();
+    assert_eq!((k.fx, k.cx), (517.3, 318.6 + 0.5));
+}
+
+#[test]
+fn the_redwood_sequence_maps_on_the_gpu_as_its_cpu_twin_does() {
+    let Some(dir) = common::shared_real("redwood_livingroom_rgbd") else {
+        return;
+    };
+    let opts = LogOptions {
+        world_from_log: UpAxis::Y.world_from_file(),
+        ..Default::default()
+    };
+    let source = logs::open(&dir, None, &opts).unwrap();
+    assert_eq!(source.len(), 5);
+    let out = common::tempdir();
+    let job = LogMapJob {
+        map: MapConfig::default(),
+        stride: 1,
+        max_frames: None,
+        out_dir: out.path().to_path_buf(),
+    };
+    let ctx = common::gpu();
+    let (gpu, summary) = map_log(&ctx, source.as_ref(), &job).unwrap();
+    for f in [
+        "occupied.ply",
+        "points.ply",
+        "map.bt",
+        "topdown.png",
+        "metrics.json",
+    ] {
+        assert!(out.path().join(f).exists(), "{f}");
+    }
+    assert_eq!(summary.frames, 5);
+    assert_eq!(summary.integrate_ms.len(), 5);
+
+    // The CPU twin: back-project the same frames on the CPU and integrate
+    // them one by one into the CPU map.
+    let mut cpu = CpuVoxelMap::new(MapConfig::default()).unwrap();
+    for i in 0..source.len() {
+        let f = source.frame(i).unwrap().depth().unwrap().clone();
+        let ends = back_project_cpu(std::slice::from_ref(&f), false).unwrap();
+        cpu.integrate_frame(&ends, f.world_from_camera.w_axis.truncate())
+            .unwrap();
+    }
+    common::assert_same_map(&gpu.mirror, &cpu);
+
+    // PROVENANCE.txt: the five frames fuse into a 1.5 × 1.6 × 2.6 m cloud
+    // (x, y, z of the log's Y-up frame); with --up y its y (1.6 m) is the
+    // world's height and its z (2.6 m) the world's y.
+    let pts: Vec<Vec3> = cpu.surface_points().iter().map(|p| p.position).collect();
+    let lo = pts.iter().fold(Vec3::INFINITY, |a, p| a.min(*p));
+    let hi = pts.iter().fold(Vec3::NEG_INFINITY, |a, p| a.max(*p));
+    let extent = hi - lo;
+    assert!(pts.len() > 2_000, "{} P̃ points", pts.len());
+    assert!(
+        (extent - Vec3::new(1.5, 2.6, 1.6)).abs().max_element() < 0.15,
+        "extent {extent} m"
+    );
+    // The camera looks roughly horizontally: the world's up is the log's +Y.
+    let down = (source.frame(0).unwrap().world_from_sensor() * glam::Vec4::Y).truncate();
+    assert!(down.z < -0.99, "camera down is world -Z: {down}");
+}
+
+#[test]
+fn the_redwood_sequence_gets_an_anomaly_map_and_next_views() {
+    use scage::anomaly::backend::{NnBackend, choose_device};
+    use scage::anomaly::chunks::{AnomalyScorer, ScoreConfig};
+    use scage::jobs::anomalies::log_anomalies;
+    use scage::jobs::next_view::{NextViewJob, next_view};
+    use scage::policy::registry::{LoadedModel, PolicyConfigs};
+    use scage::policy::{PolicyKind, PolicySpec};
+
+    let Some(dir) = common::shared_real("redwood_livingroom_rgbd") else {
+        return;
+    };
+    let opts = LogOptions {
+        world_from_log: UpAxis::Y.world_from_file(),
+        ..Default::default()
+    };
+    let source = logs::open(&dir, None, &opts).unwrap();
+    let ctx = common::gpu();
+    let out = common::tempdir();
+    let log_job = LogMapJob {
+        map: MapConfig::default(),
+        stride: 1,
+        max_frames: None,
+        out_dir: out.path().to_path_buf(),
+    };
+
+    // Anomalies, splatted into the log's first and last camera views.
+    let (map, _) = map_log(&ctx, source.as_ref(), &log_job).unwrap();
+    let device = choose_device(None, NnBackend::Flex).unwrap();
+    let (model, meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
+    let mut scorer = AnomalyScorer::new(model, meta, device, ScoreConfig::default());
+    let a = log_anomalies(
+        &map,
+        source.as_ref(),
+        &[0, 4],
+        &mut scorer,
+        &Default::default(),
+        None,
+        out.path(),
+    )
+    .unwrap();
+    assert_eq!(a.points, map.mirror.surface_points().len());
+    assert!(
+        a.raw_delta_max_m > 0.0 && a.anomalous_fraction > 0.0,
+        "{a:?}"
+    );
+    for f in [
+        "anomaly.ply",
+        "anomaly_view_000.png",
+        "anomaly_view_001.png",
+        "scores.json",
+    ] {
+        assert!(out.path().join(f).exists(), "{f}");
+    }
+
+    // One planning iteration per policy on the same map.
+    let loaded = LoadedModel::load(None, NnBackend::Flex, None).unwrap();
+    for kind in [PolicyKind::Frontier, PolicyKind::Nbvp, PolicyKind::Scage] {
+        let episode = scage::episode::EpisodeConfig::default();
+        let job = NextViewJob {
+            log: log_job.clone(),
+            policy: PolicySpec {
+                kind,
+                ..PolicySpec::parse("scage").unwrap()
+            },
+            configs: PolicyConfigs::default(),
+            robot: episode.robot,
+            clearance_margin_m: episode.clearance_margin_m,
+            explore_box: None,
+            height_band_m: None,
+            seed: 1,
+        };
+        let s = next_view(&ctx, source.as_ref(), Some(&loaded), &job).unwrap();
+        assert!(out.path().join("next_view.png").exists());
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.path().join("next_view.json")).unwrap())
+                .unwrap();
+        assert_eq!(json["policy"], s.policy);
+        // The robot stands where the last frame was taken.
+        let last = source
+            .frame(4)
+            .unwrap()
+            .world_from_sensor()
+            .w_axis
+            .truncate();
+        assert!(s.robot.position.distance(last) < 1e-5);
+        let (lo, hi) = s.height_band_m;
+        assert!(lo < s.robot.position.z && s.robot.position.z < hi);
+        match kind {
+            PolicyKind::Scage => {
+                // Too little is known free around five frames from one spot for
+                // the paper's views: the funnel says where every view went.
+                let funnel = json["policy_stats"]["funnel"].as_array().unwrap();
+                assert!(!funnel.is_empty());
+                assert!(funnel[0]["clusters"].as_u64().unwrap() >= 1, "{funnel:?}");
+                let u: Vec<f64> = s.ranked.iter().map(|r| r.utility).collect();
+                assert!(u.windows(2).all(|w| w[0] >= w[1]), "best first: {u:?}");
+            }
+            _ => {
+                let c = s
+                    .chosen
+                    .as_ref()
+                    .unwrap_or_else(|| panic!("{kind:?} found no view"));
+                let b = scage::geom::Aabb::new(
+                    Vec3::from_array(s.explore_box_min),
+                    Vec3::from_array(s.explore_box_max),
+                );
+                assert!(b.expanded(1e-3).contains(c.pose.position), "{:?}", c.pose);
+                // The map next-view planned on has the robot's body cleared;
+                // every vertex of the path to the chosen view is in known-free
+                // space of that map (the robot sphere may reach the unknown:
+                // a frontier goal sits at its edge).
+                let (mut m, _) = map_log(&ctx, source.as_ref(), &log_job).unwrap();
+                let r = episode.robot.radius_m + 2.0 * 0.05;
+                let ends = scage::episode::planning::body_free_ray_ends(last, r);
+                m.integrate_ray_ends(&ctx, &ends, &[last]).unwrap();
+                for p in &c.path {
+                    assert_eq!(m.mirror.state_at(*p), scage::map::VoxelState::Free, "{p}");
+                }
+                assert_eq!(c.path.first().copied(), Some(s.robot.position));
+            }
+        }
+    }
+}
+
+/// Writes `points` as a PCD (x y z F32 and an `intensity` field before z,
+/// so the reader must find z by name) with the sensor at `viewpoint`.
+fn write_pcd(path: &Path, points: &[[f32; 3]], viewpoint: [f64; 3], kind: pcd_rs::DataKind) {
+    use pcd_rs::{DynRecord, Field, Schema, ValueKind, WriterInit};
+    let schema = Schema::from_iter([
+        ("x", ValueKind::F32, 1),
+        ("y", ValueKind::F32, 1),
+        ("intensity", ValueKind::U8, 1),
+        ("z", ValueKind::F32, 1),
+    ]);
+    let mut w = WriterInit {
+        width: points.len() as u64,
+        height: 1,
+        viewpoint: pcd_rs::ViewPoint {
+            tx: viewpoint[0],
+            ty: viewpoint[1],
+            tz: viewpoint[2],
+            ..Default::default()
+        },
+        data_kind: kind,
+        schema: Some(schema),
+        version: None,
+    }
+    .create(path)
+    .unwrap();
+    for p in points {
+        w.push(&DynRecord(vec![
+            Field::F32(vec![p[0]]),
+            Field::F32(vec![p[1]]),
+            Field::U8(vec![7]),
+            Field::F32(vec![p[2]]),
+        ]))
+        .unwrap();
+    }
+    w.finish().unwrap();
+}
+
+fn cloud(frame: &logs::LogFrame) -> (Vec3, Vec<Vec3>) {
+    match &frame.data {
+        logs::FrameData::Points {
+            world_from_sensor,
+            points,
+            ..
+        } => (world_from_sensor.w_axis.truncate(), points.clone()),
+        other => panic!("expected points, got {other:?}"),
+    }
+}
+
+#[test]
+fn pcd_clouds_in_every_encoding_keep_their_points_and_viewpoint() {
+    let dir = common::tempdir();
+    // A NaN point (a hole of an organised cloud) and one 9 m away are skipped.
+    let pts = [
+        [1.5, 2.0, 3.5],
+        [f32::NAN, 0.0, 0.0],
+        [2.0, 2.5, 3.0],
+        [10.0, 2.0, 3.0],
+    ];
+    for (name, kind) in [
+        ("a_ascii.pcd", pcd_rs::DataKind::Ascii),
+        ("b_binary.pcd", pcd_rs::DataKind::Binary),
+        ("c_compressed.pcd", pcd_rs::DataKind::BinaryCompressed),
+    ] {
+        let p = dir.path().join(name);
+        write_pcd(&p, &pts, [1.0, 2.0, 3.0], kind);
+        let source = logs::open(&p, None, &LogOptions::default()).unwrap();
+        assert_eq!(source.len(), 1);
+        let (origin, got) = cloud(&source.frame(0).unwrap());
+        assert_eq!(origin, Vec3::new(1.0, 2.0, 3.0), "{name}");
+        assert_eq!(
+            got,
+            vec![Vec3::new(1.5, 2.0, 3.5), Vec3::new(2.0, 2.5, 3.0)],
+            "{name}"
+        );
+    }
+    // The folder is a log of three frames in name order; Y-up rotates points and sensor.
+    let y_up = LogOptions {
+        world_from_log: UpAxis::Y.world_from_file(),
+        ..Default::default()
+    };
+    let source = logs::open(dir.path(), None, &y_up).unwrap();
+    assert_eq!(source.len(), 3);
+    let (origin, got) = cloud(&source.frame(2).unwrap());
+    let r = UpAxis::Y.world_from_file();
+    assert!((origin - r * Vec3::new(1.0, 2.0, 3.0)).length() < 1e-6);
+    assert!((got[0] - r * Vec3::new(1.5, 2.0, 3.5)).length() < 1e-6);
+
+    // Truncated data and a cloud without z are one line naming the file.
+    let p = dir.path().join("b_binary.pcd");
+    let bytes = std::fs::read(&p).unwrap();
+    let cut = common::tempdir();
+    let q = cut.path().join("cut.pcd");
+    std::fs::write(&q, &bytes[..bytes.len() - 10]).unwrap();
+    open_error(&q, None, &LogOptions::default(), &["cut.pcd"]);
+    let text = "VERSION 0.7\nFIELDS x y\nSIZE 4 4\nTYPE F F\nCOUNT 1 1\nWIDTH 1\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\nDATA ascii\n1 2\n";
+    let q = cut.path().join("flat.pcd");
+    std::fs::write(&q, text).unwrap();
+    open_error(&q, None, &LogOptions::default(), &["flat.pcd", "'z'"]);
+}
+
+#[test]
+fn ply_points_need_a_sensor_origin_and_map_as_the_cpu_twin_does() {
+    let dir = common::tempdir();
+    let p = dir.path().join("cloud.ply");
+    let pts: Vec<Vec3> = (0..200)
+        .map(|i| {
+            Vec3::new(
+                2.0,
+                (i % 20) as f32 * 0.05 - 0.5,
+                (i / 20) as f32 * 0.05 + 0.5,
+            )
+        })
+        .collect();
+    scage::export::ply::write_points_ply(&p, &pts, None).unwrap();
+    open_error(
+        &p,
+        None,
+        &LogOptions::default(),
+        &["cloud.ply", "--sensor-origin"],
+    );
+    let opts = LogOptions {
+        sensor_origin: Some(Vec3::new(0.0, 0.0, 1.0)),
+        ..Default::default()
+    };
+    let source = logs::open(&p, None, &opts).unwrap();
+    let frame = source.frame(0).unwrap();
+    let (origin, got) = cloud(&frame);
+    assert_eq!(origin, Vec3::new(0.0, 0.0, 1.0));
+    assert_eq!(got.len(), 200);
+
+    // The GPU map of the cloud equals the CPU twin's integration of the same rays.
+    let ctx = common::gpu();
+    let out = common::tempdir();
+    let job = LogMapJob {
+        map: MapConfig::default(),
+        stride: 1,
+        max_frames: None,
+        out_dir: out.path().to_path_buf(),
+    };
+    let (gpu, summary) = map_log(&ctx, source.as_ref(), &job).unwrap();
+    let mut cpu = CpuVoxelMap::new(MapConfig::default()).unwrap();
+    let ends: Vec<glam::Vec4> = got
+        .iter()
+        .map(|p| p.extend(scage::sensor::back_project::RAY_HIT))
+        .collect();
+    cpu.integrate_frame(&ends, origin).unwrap();
+    common::assert_same_map(&gpu.mirror, &cpu);
+    assert!(summary.occupied_voxels > 50 && summary.free_voxels > summary.occupied_voxels);
+}
+
+#[test]
+fn following_a_growing_log_builds_the_map_of_the_finished_log() {
+    use scage::jobs::log_map::{FollowOptions, follow_log};
+    let Some(src) = common::shared_real("redwood_livingroom_rgbd") else {
+        return;
+    };
+    let live = common::tempdir();
+    let dir = live.path().to_path_buf();
+    std::fs::create_dir_all(dir.join("depth")).unwrap();
+    std::fs::copy(
+        src.join("camera_primesense.json"),
+        dir.join("camera_primesense.json"),
+    )
+    .unwrap();
+    let trajectory = std::fs::read_to_string(src.join("trajectory.log")).unwrap();
+    let pose_blocks: Vec<String> = trajectory
+        .lines()
+        .collect::<Vec<_>>()
+        .chunks(5)
+        .map(|c| c.join("\n") + "\n")
+        .collect();
+    // Another process appends a frame every 0.2 s, each file written and
+    // then renamed into place (as a recorder should).
+    let writer = {
+        let (src, dir) = (src.clone(), dir.clone());
+        std::thread::spawn(move || {
+            let mut log = String::new();
+            for (i, block) in pose_blocks.iter().enumerate() {
+                std::thread::sleep(std::time::Duration::from_millis(200));
+                let name = format!("{i:05}.png");
+                let tmp = dir.join(format!("depth/.{name}.tmp"));
+                std::fs::copy(src.join("depth").join(&name), &tmp).unwrap();
+                std::fs::rename(&tmp, dir.join("depth").join(&name)).unwrap();
+                log += block;
+                std::fs::write(dir.join(".trajectory.tmp"), &log).unwrap();
+                std::fs::rename(dir.join(".trajectory.tmp"), dir.join("trajectory.log")).unwrap();
+            }
+        })
+    };
+    let opts = LogOptions {
+        world_from_log: UpAxis::Y.world_from_file(),
+        ..Default::default()
+    };
+    let out = common::tempdir();
+    let job = LogMapJob {
+        map: MapConfig::default(),
+        stride: 1,
+        max_frames: None,
+        out_dir: out.path().to_path_buf(),
+    };
+    let ctx = common::gpu();
+    let open = || logs::open(&dir, Some(LogFormat::Redwood), &opts);
+    let follow = FollowOptions {
+        poll_s: 0.05,
+        idle_s: Some(1.5),
+    };
+    let mut updates = Vec::new();
+    let s = follow_log(&ctx, &open, &job, &follow, &mut |s| updates.push(s.frames)).unwrap();
+    writer.join().unwrap();
+    assert_eq!(s.frames, 5);
+    assert!(
+        updates.len() >= 2,
+        "the outputs were rewritten as frames came: {updates:?}"
+    );
+    assert!(updates.windows(2).all(|w| w[0] < w[1]), "{updates:?}");
+    let on_disk: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.path().join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(on_disk["frames"], 5);
+
+    // The same map as the finished log mapped at once: the outputs agree
+    // byte for byte.
+    let whole = common::tempdir();
+    let full = logs::open(&dir, None, &opts).unwrap();
+    let at_once = LogMapJob {
+        out_dir: whole.path().to_path_buf(),
+        ..job.clone()
+    };
+    map_log(&ctx, full.as_ref(), &at_once).unwrap();
+    for f in ["points.ply", "occupied.ply", "map.bt"] {
+        let a = std::fs::read(out.path().join(f)).unwrap();
+        let b = std::fs::read(whole.path().join(f)).unwrap();
+        assert!(a == b, "{f} differs between following and mapping at once");
+    }
+}
