@@ -46,8 +46,43 @@ pub struct RawCloud {
 /// Reads a PCD file: the `x`, `y`, `z` fields (F32 or F64, count 1) of every
 /// point and the `VIEWPOINT`.
 pub fn read_pcd(path: &Path) -> Result<RawCloud> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    read_pcd_bytes(&bytes, path)
+}
+
+/// [`read_pcd`] on the bytes of `path`. A header that promises more points
+/// than the bytes can hold is an error before anything is allocated, and a
+/// panic inside the PCD library (malformed input it does not check) is
+/// caught and reported as an error naming the file.
+pub fn read_pcd_bytes(bytes: &[u8], path: &Path) -> Result<RawCloud> {
     let bad = |problem: String| Error::invalid(path.display().to_string(), problem);
-    let reader = DynReader::open(path).map_err(|e| bad(format!("unreadable PCD: {e}")))?;
+    let parsed = std::panic::catch_unwind(|| parse_pcd(bytes, path));
+    parsed.unwrap_or_else(|_| Err(bad("malformed PCD (the PCD reader failed on it)".into())))
+}
+
+fn parse_pcd(bytes: &[u8], path: &Path) -> Result<RawCloud> {
+    let bad = |problem: String| Error::invalid(path.display().to_string(), problem);
+    let header = pcd_rs::PcdMeta::from_reader(std::io::Cursor::new(bytes))
+        .map_err(|e| bad(format!("unreadable PCD header: {e}")))?;
+    // The declared data cannot exceed what the file's bytes can encode:
+    // ascii needs about 2 bytes per value, and LZF (binary_compressed)
+    // shrinks data at most ~88-fold (a 3-byte back-reference covers 264
+    // bytes); 128 × the file size is a safe bound.
+    let point_bytes: u64 = header
+        .field_defs
+        .iter()
+        .map(|f| f.kind.byte_size() as u64 * f.count)
+        .sum();
+    let limit = (bytes.len() as u64).saturating_mul(128);
+    if header.num_points.saturating_mul(point_bytes.max(1)) > limit {
+        return Err(bad(format!(
+            "header declares {} points, far more than the file's {} bytes can hold",
+            header.num_points,
+            bytes.len()
+        )));
+    }
+    let reader = DynReader::from_reader(std::io::Cursor::new(bytes))
+        .map_err(|e| bad(format!("unreadable PCD: {e}")))?;
     let meta = reader.meta().clone();
     let index = |axis: &str| {
         meta.field_defs
@@ -63,7 +98,7 @@ pub fn read_pcd(path: &Path) -> Result<RawCloud> {
             _ => None,
         }
     };
-    let mut points = Vec::with_capacity(meta.num_points as usize);
+    let mut points = Vec::with_capacity((meta.num_points as usize).min(bytes.len()));
     let mut non_finite = 0;
     for (i, record) in reader.enumerate() {
         let record = record.map_err(|e| bad(format!("point {i}: {e}")))?;
@@ -215,5 +250,111 @@ impl FrameSource for PointCloudLog {
                 max_range_m: range,
             },
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+
+    use super::*;
+
+    fn valid_pcd(kind: pcd_rs::DataKind) -> Vec<u8> {
+        use pcd_rs::{DynRecord, Field, Schema, ValueKind, WriterInit};
+        let schema = Schema::from_iter([
+            ("x", ValueKind::F32, 1),
+            ("y", ValueKind::F32, 1),
+            ("z", ValueKind::F32, 1),
+        ]);
+        let mut buf = std::io::Cursor::new(Vec::new());
+        let mut w = WriterInit {
+            width: 64,
+            height: 1,
+            viewpoint: Default::default(),
+            data_kind: kind,
+            schema: Some(schema),
+            version: None,
+        }
+        .build_from_writer(&mut buf)
+        .unwrap();
+        for i in 0..64 {
+            let v = i as f32 * 0.1;
+            w.push(&DynRecord(vec![
+                Field::F32(vec![v]),
+                Field::F32(vec![1.0]),
+                Field::F32(vec![-v]),
+            ]))
+            .unwrap();
+        }
+        w.finish().unwrap();
+        buf.into_inner()
+    }
+
+    /// Fuzz-style: seeded mutations of valid files (flipped bytes, cuts,
+    /// a header line replaced) either read or fail with an error naming the
+    /// file; none panics or allocates what the header claims unchecked.
+    #[test]
+    fn mutated_pcd_files_are_errors_not_panics() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.pcd");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let header_lines = [
+            "POINTS 99999999999",
+            "WIDTH -3",
+            "SIZE 4 4",
+            "TYPE F F U",
+            "COUNT 0 1 1",
+            "DATA binary_compressed",
+            "VIEWPOINT 0 0 0 nan 0 0 0",
+            "FIELDS x x x",
+        ];
+        let mut errors = 0;
+        for kind in [
+            pcd_rs::DataKind::Ascii,
+            pcd_rs::DataKind::Binary,
+            pcd_rs::DataKind::BinaryCompressed,
+        ] {
+            let good = valid_pcd(kind);
+            assert_eq!(read_pcd_bytes(&good, &path).unwrap().points.len(), 64);
+            for round in 0..300 {
+                let mut bytes = good.clone();
+                match round % 3 {
+                    0 => {
+                        for _ in 0..rng.random_range(1..8) {
+                            let i = rng.random_range(0..bytes.len());
+                            bytes[i] = rng.random();
+                        }
+                    }
+                    1 => bytes.truncate(rng.random_range(0..bytes.len())),
+                    _ => {
+                        let text = String::from_utf8_lossy(&bytes).into_owned();
+                        let line = header_lines[rng.random_range(0..header_lines.len())];
+                        let key = line.split(' ').next().unwrap();
+                        let replaced: Vec<String> = text
+                            .split('\n')
+                            .map(|l| {
+                                if l.starts_with(key) {
+                                    line.to_string()
+                                } else {
+                                    l.to_string()
+                                }
+                            })
+                            .collect();
+                        bytes = replaced.join("\n").into_bytes();
+                    }
+                }
+                match read_pcd_bytes(&bytes, &path) {
+                    Ok(c) => assert!(c.points.iter().all(|p| p.is_finite())),
+                    Err(e) => {
+                        errors += 1;
+                        assert!(e.to_string().contains("m.pcd"), "{e}");
+                    }
+                }
+            }
+        }
+        assert!(
+            errors > 300,
+            "most mutations must be caught: {errors} of 900"
+        );
     }
 }
