@@ -15,6 +15,16 @@ use scage::map::{CpuVoxelMap, MapConfig};
 use scage::scene::load::UpAxis;
 use scage::sensor::back_project::{back_project_cpu, valid_points};
 
+/// Default map settings, every frame, outputs in `out`.
+fn map_job(out: &Path) -> LogMapJob {
+    LogMapJob {
+        map: MapConfig::default(),
+        stride: 1,
+        max_frames: None,
+        out_dir: out.to_path_buf(),
+    }
+}
+
 /// A 4×3 depth image with one return: 2.0 m at pixel (u 3, v 1).
 fn one_return() -> Vec<f32> {
     let mut d = vec![0.0; 12];
@@ -252,12 +262,7 @@ fn the_redwood_sequence_maps_on_the_gpu_as_its_cpu_twin_does() {
     let source = logs::open(&dir, None, &opts).unwrap();
     assert_eq!(source.len(), 5);
     let out = common::tempdir();
-    let job = LogMapJob {
-        map: MapConfig::default(),
-        stride: 1,
-        max_frames: None,
-        out_dir: out.path().to_path_buf(),
-    };
+    let job = map_job(out.path());
     let ctx = common::gpu();
     let (gpu, summary) = map_log(&ctx, source.as_ref(), &job).unwrap();
     for f in [
@@ -319,12 +324,7 @@ fn the_redwood_sequence_gets_an_anomaly_map_and_next_views() {
     let source = logs::open(&dir, None, &opts).unwrap();
     let ctx = common::gpu();
     let out = common::tempdir();
-    let log_job = LogMapJob {
-        map: MapConfig::default(),
-        stride: 1,
-        max_frames: None,
-        out_dir: out.path().to_path_buf(),
-    };
+    let log_job = map_job(out.path());
 
     // Anomalies, splatted into the log's first and last camera views.
     let (map, _) = map_log(&ctx, source.as_ref(), &log_job).unwrap();
@@ -558,12 +558,7 @@ fn ply_points_need_a_sensor_origin_and_map_as_the_cpu_twin_does() {
     // The GPU map of the cloud equals the CPU twin's integration of the same rays.
     let ctx = common::gpu();
     let out = common::tempdir();
-    let job = LogMapJob {
-        map: MapConfig::default(),
-        stride: 1,
-        max_frames: None,
-        out_dir: out.path().to_path_buf(),
-    };
+    let job = map_job(out.path());
     let (gpu, summary) = map_log(&ctx, source.as_ref(), &job).unwrap();
     let mut cpu = CpuVoxelMap::new(MapConfig::default()).unwrap();
     let ends: Vec<glam::Vec4> = got
@@ -619,12 +614,7 @@ fn following_a_growing_log_builds_the_map_of_the_finished_log() {
         ..Default::default()
     };
     let out = common::tempdir();
-    let job = LogMapJob {
-        map: MapConfig::default(),
-        stride: 1,
-        max_frames: None,
-        out_dir: out.path().to_path_buf(),
-    };
+    let job = map_job(out.path());
     let ctx = common::gpu();
     let open = || logs::open(&dir, Some(LogFormat::Redwood), &opts);
     let follow = FollowOptions {
@@ -657,5 +647,327 @@ fn following_a_growing_log_builds_the_map_of_the_finished_log() {
         let a = std::fs::read(out.path().join(f)).unwrap();
         let b = std::fs::read(whole.path().join(f)).unwrap();
         assert!(a == b, "{f} differs between following and mapping at once");
+    }
+}
+
+mod bag_tests {
+    use std::collections::BTreeMap;
+
+    use glam::{DMat4, Mat3, Mat4, Vec3};
+    use mcap::records::MessageHeader;
+    use scage::logs::bag::{
+        CAMERA_INFO, CameraInfo, Header, IMAGE, Image, Quaternion, TF_MESSAGE, TfMessage, Time,
+        Transform, TransformStamped, Vector3, encode_cdr,
+    };
+    use scage::logs::{self, LogOptions};
+
+    use super::*;
+
+    const DEPTH: &str = "/camera/depth/image_rect_raw";
+
+    /// Two optical-frame camera poses whose rotations have quaternion
+    /// components in {0, ±0.5} and positions on a 1/8 m grid, so that the tf
+    /// chain (f64) and a Redwood trajectory (text) give the same bits.
+    fn poses() -> [Mat4; 2] {
+        let look_x = Mat3::from_cols(-Vec3::Y, -Vec3::Z, Vec3::X);
+        let look_neg_x = Mat3::from_cols(Vec3::Y, -Vec3::Z, -Vec3::X);
+        [
+            Mat4::from_mat3_translation(look_x, Vec3::new(1.25, 1.5, 1.125)),
+            Mat4::from_mat3_translation(look_neg_x, Vec3::new(3.0, 1.75, 1.25)),
+        ]
+    }
+
+    /// Depth of `proc:tiny` from `poses()`, 64×48, quantised to millimetres.
+    fn frames() -> (Vec<Vec<u16>>, scage::sensor::camera::Intrinsics) {
+        let scene = scage::scene::Scene::load("proc:tiny", &Default::default()).unwrap();
+        let bvh = scage::scene::bvh::FlatBvh::build(&scene.mesh).unwrap();
+        // OpenCV cx = 31.5, cy = 23.5 → scage 32, 24.
+        let k = scage::sensor::camera::Intrinsics {
+            width: 64,
+            height: 48,
+            fx: 40.0,
+            fy: 40.0,
+            cx: 32.0,
+            cy: 24.0,
+            max_depth_m: 5.0,
+        };
+        let rendered = scage::sim::render_cpu::render_depth_cpu(&bvh, &k, &poses()).unwrap();
+        let mm = rendered
+            .iter()
+            .map(|f| scage::export::depth_png::depth_to_units(&f.depth_m, 1000.0))
+            .collect();
+        (mm, k)
+    }
+
+    fn header(t: f64, frame: &str) -> Header {
+        Header {
+            stamp: Time {
+                sec: t.floor() as i32,
+                nanosec: ((t - t.floor()) * 1e9).round() as u32,
+            },
+            frame_id: frame.to_string(),
+        }
+    }
+
+    fn transform(m: DMat4) -> Transform {
+        let (_, q, t) = m.to_scale_rotation_translation();
+        Transform {
+            translation: Vector3 {
+                x: t.x,
+                y: t.y,
+                z: t.z,
+            },
+            rotation: Quaternion {
+                x: q.x,
+                y: q.y,
+                z: q.z,
+                w: q.w,
+            },
+        }
+    }
+
+    struct BagSpec {
+        encoding: &'static str,
+        with_info: bool,
+        depth_schema: &'static str,
+        /// zstd chunks (mcap's default) or none.
+        compressed: bool,
+    }
+
+    impl Default for BagSpec {
+        fn default() -> Self {
+            Self {
+                encoding: "16UC1",
+                with_info: true,
+                depth_schema: IMAGE,
+                compressed: true,
+            }
+        }
+    }
+
+    /// A rosbag2-style MCAP: depth on DEPTH, CameraInfo beside it, /tf_static
+    /// map → base_link and /tf base_link → camera_optical per frame.
+    fn write_bag(path: &Path, spec: &BagSpec) {
+        let (mm, _) = frames();
+        let compression = spec.compressed.then_some(mcap::Compression::Zstd);
+        let options = mcap::WriteOptions::new().compression(compression);
+        let mut w = mcap::Writer::with_options(std::io::Cursor::new(Vec::new()), options).unwrap();
+        let none = BTreeMap::new();
+        let channel = |w: &mut mcap::Writer<_>, schema: &str, topic: &str| {
+            let s = w.add_schema(schema, "ros2msg", b"").unwrap();
+            w.add_channel(s, topic, "cdr", &none).unwrap()
+        };
+        let depth = channel(&mut w, spec.depth_schema, DEPTH);
+        let info = channel(&mut w, CAMERA_INFO, "/camera/depth/camera_info");
+        let tf = channel(&mut w, TF_MESSAGE, "/tf");
+        let tf_static = channel(&mut w, TF_MESSAGE, "/tf_static");
+        let mut seq = 0;
+        let mut put = |w: &mut mcap::Writer<_>, ch: u16, t: f64, data: Vec<u8>| {
+            seq += 1;
+            let ns = (t * 1e9) as u64;
+            let h = MessageHeader {
+                channel_id: ch,
+                sequence: seq,
+                log_time: ns,
+                publish_time: ns,
+            };
+            w.write_to_known_channel(&h, &data).unwrap();
+        };
+        let base = DMat4::from_translation(glam::DVec3::new(0.5, 0.25, 0.0));
+        let statics = TfMessage {
+            transforms: vec![TransformStamped {
+                header: header(0.0, "map"),
+                child_frame_id: "base_link".into(),
+                transform: transform(base),
+            }],
+        };
+        put(&mut w, tf_static, 0.0, encode_cdr(&statics));
+        for (i, (pose, depth_mm)) in poses().iter().zip(&mm).enumerate() {
+            let t = 10.0 + i as f64 * 0.5;
+            let base_from_camera = base.inverse() * pose.as_dmat4();
+            let link = TfMessage {
+                transforms: vec![TransformStamped {
+                    header: header(t, "base_link"),
+                    child_frame_id: "camera_optical".into(),
+                    transform: transform(base_from_camera),
+                }],
+            };
+            put(&mut w, tf, t - 0.005, encode_cdr(&link));
+            if spec.with_info {
+                let info_msg = CameraInfo {
+                    header: header(t, "camera_optical"),
+                    height: 48,
+                    width: 64,
+                    distortion_model: "plumb_bob".into(),
+                    d: vec![0.0; 5],
+                    k: [40.0, 0.0, 31.5, 0.0, 40.0, 23.5, 0.0, 0.0, 1.0],
+                    ..Default::default()
+                };
+                put(&mut w, info, t, encode_cdr(&info_msg));
+            }
+            let image = Image {
+                header: header(t, "camera_optical"),
+                height: 48,
+                width: 64,
+                encoding: spec.encoding.into(),
+                is_bigendian: 0,
+                step: 128,
+                data: depth_mm.iter().flat_map(|d| d.to_le_bytes()).collect(),
+            };
+            put(&mut w, depth, t, encode_cdr(&image));
+        }
+        w.finish().unwrap();
+        std::fs::write(path, w.into_inner().into_inner()).unwrap();
+    }
+
+    /// The same frames as a Redwood folder.
+    fn write_redwood_copy(dir: &Path) {
+        let (mm, _) = frames();
+        std::fs::create_dir_all(dir.join("depth")).unwrap();
+        let mut log = String::new();
+        for (i, (pose, depth_mm)) in poses().iter().zip(&mm).enumerate() {
+            let m: Vec<f32> = depth_mm.iter().map(|d| *d as f32 / 1000.0).collect();
+            write_depth_png(&dir.join(format!("depth/{i:05}.png")), 64, 48, &m, 1000.0).unwrap();
+            log += &format!("{i} {i} {}\n", i + 1);
+            let r = pose.transpose().to_cols_array_2d();
+            for row in r {
+                log += &format!("{} {} {} {}\n", row[0], row[1], row[2], row[3]);
+            }
+        }
+        std::fs::write(dir.join("trajectory.log"), log).unwrap();
+        std::fs::write(
+            dir.join("camera.json"),
+            r#"{"width": 64, "height": 48, "intrinsic_matrix": [40, 0, 0, 0, 40, 0, 31.5, 23.5, 1]}"#,
+        )
+        .unwrap();
+    }
+
+    fn map_of(source: &dyn logs::FrameSource) -> scage::map::GpuVoxelMap {
+        let out = common::tempdir();
+        let job = map_job(out.path());
+        map_log(&common::gpu(), source, &job).unwrap().0
+    }
+
+    #[test]
+    fn a_bag_with_depth_and_tf_maps_as_the_same_frames_in_a_redwood_folder() {
+        let dir = common::tempdir();
+        let bag = dir.path().join("run.mcap");
+        write_bag(&bag, &BagSpec::default());
+        let source = logs::open(&bag, None, &LogOptions::default()).unwrap();
+        assert_eq!(source.len(), 2);
+        assert!(
+            source.describe().contains(DEPTH),
+            "the only Image topic is found"
+        );
+        for (i, want) in poses().iter().enumerate() {
+            let got = source.frame(i).unwrap().world_from_sensor();
+            assert!(got.abs_diff_eq(*want, 0.0), "frame {i}: {got} vs {want}");
+        }
+        let red = dir.path().join("redwood");
+        write_redwood_copy(&red);
+        let redwood = logs::open(&red, None, &LogOptions::default()).unwrap();
+        let (a, b) = (map_of(source.as_ref()), map_of(redwood.as_ref()));
+        common::assert_same_map(&a.mirror, &b.mirror);
+        assert!(a.mirror.counts().1 > 100, "the frames saw surfaces");
+        // Uncompressed chunks give the same frames.
+        let plain = dir.path().join("plain.mcap");
+        write_bag(
+            &plain,
+            &BagSpec {
+                compressed: false,
+                ..Default::default()
+            },
+        );
+        let plain = logs::open(&plain, None, &LogOptions::default()).unwrap();
+        assert_eq!(plain.frame(1).unwrap().data, source.frame(1).unwrap().data);
+        // A rosbag2 folder holding the file opens too.
+        let folder = dir.path().join("rosbag2_run");
+        std::fs::create_dir_all(&folder).unwrap();
+        std::fs::copy(&bag, folder.join("run_0.mcap")).unwrap();
+        assert_eq!(
+            logs::open(&folder, None, &LogOptions::default())
+                .unwrap()
+                .len(),
+            2
+        );
+    }
+
+    #[test]
+    fn bad_bags_get_one_line_naming_the_file_and_the_problem() {
+        let dir = common::tempdir();
+        let opts = LogOptions::default();
+        let case = |name: &str, spec: BagSpec| {
+            let p = dir.path().join(format!("{name}.mcap"));
+            write_bag(&p, &spec);
+            p
+        };
+        let p = case(
+            "rgb",
+            BagSpec {
+                encoding: "rgb8",
+                ..Default::default()
+            },
+        );
+        open_error(&p, None, &opts, &["rgb.mcap", "\"rgb8\"", "16UC1"]);
+        let p = case(
+            "no_info",
+            BagSpec {
+                with_info: false,
+                ..Default::default()
+            },
+        );
+        open_error(
+            &p,
+            None,
+            &opts,
+            &["no_info.mcap", "CameraInfo", "--intrinsics"],
+        );
+        let p = case(
+            "schema",
+            BagSpec {
+                depth_schema: "sensor_msgs/msg/CompressedImage",
+                ..Default::default()
+            },
+        );
+        open_error(
+            &p,
+            None,
+            &LogOptions {
+                depth_topic: Some(DEPTH.into()),
+                ..Default::default()
+            },
+            &["schema.mcap", "CompressedImage", IMAGE],
+        );
+        let good = case("good", BagSpec::default());
+        let wrong_world = LogOptions {
+            tf_world_frame: "odom".into(),
+            ..Default::default()
+        };
+        open_error(&good, None, &wrong_world, &["good.mcap", "/tf from odom"]);
+        let missing = LogOptions {
+            depth_topic: Some("/nope".into()),
+            ..Default::default()
+        };
+        open_error(&good, None, &missing, &["good.mcap", "/nope"]);
+        // Truncated and flipped bytes: errors, never panics.
+        let bytes = std::fs::read(&good).unwrap();
+        let cut = dir.path().join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+        open_error(&cut, None, &opts, &["cut.mcap"]);
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
+        let fuzz = dir.path().join("fuzz.mcap");
+        for _ in 0..200 {
+            let mut b = bytes.clone();
+            for _ in 0..4 {
+                let i = rand::Rng::random_range(&mut rng, 0..b.len());
+                b[i] = rand::Rng::random(&mut rng);
+            }
+            std::fs::write(&fuzz, &b).unwrap();
+            if let Err(e) = logs::open(&fuzz, None, &opts)
+                .and_then(|s| (0..s.len()).try_for_each(|i| s.frame(i).map(|_| ())))
+            {
+                assert!(e.to_string().contains("fuzz.mcap"), "{e}");
+            }
+        }
     }
 }

@@ -488,8 +488,8 @@ pub struct MapArgs {
 /// `--up` names the log's up axis (default z), `--max-depth` the range kept.
 #[derive(Args, Clone)]
 pub struct LogArgs {
-    /// Map this sensor log (a TUM RGB-D or Redwood folder, or .pcd/.ply
-    /// point clouds) instead of rendering a scene.
+    /// Map this sensor log (a TUM RGB-D or Redwood folder, .pcd/.ply point
+    /// clouds, or a ROS 2 bag in MCAP) instead of rendering a scene.
     #[arg(long)]
     pub frames: Option<PathBuf>,
     /// Layout of --frames (default: detected from its files).
@@ -512,7 +512,22 @@ pub struct LogArgs {
     /// (default: each PCD's VIEWPOINT; PLY clouds need it).
     #[arg(long, allow_hyphen_values = true, requires = "frames")]
     pub sensor_origin: Option<String>,
-    /// TUM: largest time difference between a depth frame and its pose, seconds.
+    /// ROS 2 bags: the depth topic (sensor_msgs/msg/Image, 16UC1 or 32FC1;
+    /// default: the bag's only Image topic).
+    #[arg(long, requires = "frames")]
+    pub depth_topic: Option<String>,
+    /// ROS 2 bags: the CameraInfo topic (default: camera_info beside the depth topic).
+    #[arg(long, requires = "frames")]
+    pub camera_info_topic: Option<String>,
+    /// ROS 2 bags: a geometry_msgs/msg/PoseStamped topic of the camera's
+    /// optical-frame pose (default: the /tf tree).
+    #[arg(long, requires = "frames")]
+    pub pose_topic: Option<String>,
+    /// ROS 2 bags: the /tf frame that is the world (poses are world → the
+    /// image's frame_id).
+    #[arg(long, default_value = "map")]
+    pub tf_world_frame: String,
+    /// TUM and bags: largest time difference between a depth frame and its pose, seconds.
     #[arg(long, default_value_t = 0.02)]
     pub max_time_diff: f64,
     /// Integrate every N-th frame.
@@ -553,6 +568,10 @@ impl LogArgs {
             max_time_diff_s: self.max_time_diff,
             trajectory: self.trajectory.clone(),
             sensor_origin: self.sensor_origin.as_deref().map(parse_point).transpose()?,
+            depth_topic: self.depth_topic.clone(),
+            camera_info_topic: self.camera_info_topic.clone(),
+            pose_topic: self.pose_topic.clone(),
+            tf_world_frame: self.tf_world_frame.clone(),
         })
     }
 

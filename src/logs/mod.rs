@@ -14,6 +14,7 @@
 //!   values beyond the sensor range carve nothing (integrate with
 //!   `no_return_is_free = false`).
 
+pub mod bag;
 pub mod depth_png;
 pub mod intrinsics;
 pub mod points;
@@ -149,6 +150,14 @@ pub struct LogOptions {
     /// Point clouds: where the sensor was, in the log's world frame
     /// (`None`: the PCD VIEWPOINT; PLY files need it).
     pub sensor_origin: Option<glam::Vec3>,
+    /// ROS 2 bags: the depth topic (`None`: the bag's only Image topic).
+    pub depth_topic: Option<String>,
+    /// ROS 2 bags: the CameraInfo topic (`None`: `camera_info` beside the depth topic).
+    pub camera_info_topic: Option<String>,
+    /// ROS 2 bags: a PoseStamped topic of the camera pose (`None`: /tf).
+    pub pose_topic: Option<String>,
+    /// ROS 2 bags: the world frame of the /tf tree.
+    pub tf_world_frame: String,
 }
 
 impl Default for LogOptions {
@@ -162,6 +171,10 @@ impl Default for LogOptions {
             max_time_diff_s: 0.02,
             trajectory: None,
             sensor_origin: None,
+            depth_topic: None,
+            camera_info_topic: None,
+            pose_topic: None,
+            tf_world_frame: "map".to_string(),
         }
     }
 }
@@ -217,6 +230,8 @@ pub enum LogFormat {
     /// Point clouds: one `.pcd` / `.ply` file, or a folder of them (one per
     /// frame, in name order); the sensor at the PCD VIEWPOINT or `--sensor-origin`.
     Points,
+    /// A ROS 2 bag: one `.mcap` file, or a rosbag2 folder holding one.
+    Bag,
 }
 
 impl LogFormat {
@@ -226,6 +241,9 @@ impl LogFormat {
     pub fn detect(dir: &Path) -> Result<LogFormat> {
         if dir.is_file() && points::is_cloud_file(dir) {
             return Ok(LogFormat::Points);
+        }
+        if bag::mcap_file(dir).is_ok() {
+            return Ok(LogFormat::Bag);
         }
         if !dir.is_dir() {
             return Err(Error::invalid(
@@ -246,7 +264,7 @@ impl LogFormat {
             "--frames",
             format!(
                 "{}: not a known layout (TUM RGB-D: depth.txt + groundtruth.txt; Redwood: depth/ + \
-                 a .log trajectory; point clouds: .pcd/.ply files); name it with --format",
+                 a .log trajectory; point clouds: .pcd/.ply files; ROS 2 bags: .mcap); name it with --format",
                 dir.display()
             ),
         ))
@@ -268,6 +286,7 @@ pub fn open(
         LogFormat::Redwood => Box::new(redwood::RedwoodLog::open(dir, opts)?),
         LogFormat::Tum => Box::new(tum::TumLog::open(dir, opts)?),
         LogFormat::Points => Box::new(points::PointCloudLog::open(dir, opts)?),
+        LogFormat::Bag => Box::new(bag::BagLog::open(&bag::mcap_file(dir)?, opts)?),
     })
 }
 
