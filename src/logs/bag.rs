@@ -27,7 +27,7 @@ use glam::{DMat4, DQuat, DVec3, Mat4};
 use serde::{Deserialize, Serialize};
 
 use super::intrinsics::Pinhole;
-use super::{FrameData, FrameSource, LogFrame, LogOptions};
+use super::{FrameData, FrameSource, LogFrame, LogOptions, files_with_extensions, has_extension};
 use crate::error::{Error, Result};
 use crate::sensor::camera::Intrinsics;
 use crate::sensor::depth::DepthImage;
@@ -269,23 +269,14 @@ fn transform_matrix(t: &Transform) -> Option<DMat4> {
 
 /// The bag file of `path`: a `.mcap` file, or the one `.mcap` in a rosbag2 folder.
 pub fn mcap_file(path: &Path) -> Result<PathBuf> {
-    let is_mcap = |p: &Path| {
-        p.extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("mcap"))
-    };
-    if path.is_file() && is_mcap(path) {
+    if path.is_file() && has_extension(path, &["mcap"]) {
         return Ok(path.to_path_buf());
     }
     let bad = |problem: &str| Error::invalid(path.display().to_string(), problem);
     if !path.is_dir() {
         return Err(bad("not an .mcap file or a rosbag2 folder"));
     }
-    let mut found: Vec<PathBuf> = std::fs::read_dir(path)
-        .map_err(|e| Error::io(path, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_file() && is_mcap(p))
-        .collect();
-    found.sort();
+    let mut found = files_with_extensions(path, &["mcap"])?;
     match found.len() {
         1 => Ok(found.remove(0)),
         0 => Err(bad("no .mcap file in the folder")),

@@ -338,6 +338,25 @@ pub(crate) fn required_file(dir: &Path, name: &str, what: &str) -> Result<PathBu
     }
 }
 
+/// The files directly in `dir` whose extension is one of `exts` (any case),
+/// sorted by name: depth images, trajectories, clouds, bags.
+pub(crate) fn files_with_extensions(dir: &Path, exts: &[&str]) -> Result<Vec<PathBuf>> {
+    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && has_extension(p, exts))
+        .collect();
+    out.sort();
+    Ok(out)
+}
+
+/// Does `path` end in one of `exts` (any case)?
+pub(crate) fn has_extension(path: &Path, exts: &[&str]) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| exts.iter().any(|x| e.eq_ignore_ascii_case(x)))
+}
+
 /// Reads a text file, naming it on failure.
 pub(crate) fn read_text(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).map_err(|e| Error::io(path, e))

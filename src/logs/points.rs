@@ -12,25 +12,17 @@ use std::path::{Path, PathBuf};
 use glam::{Mat4, Quat, Vec3};
 use pcd_rs::{DynReader, Field};
 
-use super::{FrameData, FrameSource, LogFrame, LogOptions};
+use super::{FrameData, FrameSource, LogFrame, LogOptions, files_with_extensions, has_extension};
 use crate::error::{Error, Result};
 
 /// Is `path` a `.pcd` or `.ply` file name?
 pub fn is_cloud_file(path: &Path) -> bool {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("pcd") || e.eq_ignore_ascii_case("ply"))
+    has_extension(path, &["pcd", "ply"])
 }
 
 /// The `.pcd`/`.ply` files directly in `dir`, sorted by name.
 pub fn cloud_files(dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| Error::io(dir, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_file() && is_cloud_file(p))
-        .collect();
-    out.sort();
-    Ok(out)
+    files_with_extensions(dir, &["pcd", "ply"])
 }
 
 /// A cloud as its file holds it: points and, for PCD, the viewpoint
@@ -213,9 +205,7 @@ impl FrameSource for PointCloudLog {
 
     fn frame(&self, i: usize) -> Result<LogFrame> {
         let path = &self.files[i];
-        let is_pcd = path
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("pcd"));
+        let is_pcd = has_extension(path, &["pcd"]);
         let raw = if is_pcd {
             read_pcd(path)?
         } else {

@@ -10,7 +10,7 @@ use glam::Mat4;
 use super::depth_png::read_depth_png;
 use super::intrinsics::read_open3d_json;
 use super::trajectory::parse_redwood_log;
-use super::{Camera, FrameData, FrameSource, LogFrame, LogOptions};
+use super::{Camera, FrameData, FrameSource, LogFrame, LogOptions, files_with_extensions};
 use crate::error::{Error, Result};
 use crate::sensor::depth::DepthImage;
 
@@ -23,7 +23,7 @@ pub fn find_trajectory(dir: &Path) -> Result<PathBuf> {
     if named.is_file() {
         return Ok(named);
     }
-    let logs = files_with_extension(dir, "log")?;
+    let logs = files_with_extensions(dir, &["log"])?;
     match logs.as_slice() {
         [one] => Ok(one.clone()),
         [] => Err(Error::invalid(
@@ -35,16 +35,6 @@ pub fn find_trajectory(dir: &Path) -> Result<PathBuf> {
             "several .log files and none named trajectory.log: which is the trajectory?",
         )),
     }
-}
-
-fn files_with_extension(dir: &Path, ext: &str) -> Result<Vec<PathBuf>> {
-    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
-        .map_err(|e| Error::io(dir, e))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.is_file() && p.extension().is_some_and(|x| x.eq_ignore_ascii_case(ext)))
-        .collect();
-    out.sort();
-    Ok(out)
 }
 
 /// An opened Redwood folder.
@@ -69,7 +59,7 @@ impl RedwoodLog {
                 "missing (Redwood layout: a depth/ folder of 16-bit PNGs)",
             ));
         }
-        let depth_files = files_with_extension(&depth_dir, "png")?;
+        let depth_files = files_with_extensions(&depth_dir, &["png"])?;
         if depth_files.is_empty() {
             return Err(Error::invalid(
                 depth_dir.display().to_string(),
@@ -97,7 +87,7 @@ impl RedwoodLog {
         let camera = match opts.pinhole {
             Some(p) => Camera::Pinhole(p),
             None => {
-                let json = files_with_extension(dir, "json")?
+                let json = files_with_extensions(dir, &["json"])?
                     .into_iter()
                     .find(|p| {
                         p.file_name()
