@@ -15,6 +15,14 @@ use scage::map::{CpuVoxelMap, MapConfig};
 use scage::scene::load::UpAxis;
 use scage::sensor::back_project::{back_project_cpu, valid_points};
 
+/// Reading options for a log whose world is Y-up (ICL-NUIM, Redwood's living room).
+fn y_up() -> LogOptions {
+    LogOptions {
+        world_from_log: UpAxis::Y.world_from_file(),
+        ..Default::default()
+    }
+}
+
 /// Default map settings, every frame, outputs in `out`.
 fn map_job(out: &Path) -> LogMapJob {
     LogMapJob {
@@ -108,10 +116,7 @@ fn a_known_pixel_lands_where_the_pose_puts_it_in_each_layout() {
     assert!((pts[0] - EXPECTED).length() < 1e-4, "{}", pts[0]);
 
     // A Y-up log: the log's +Y becomes the world's +Z.
-    let y_up = LogOptions {
-        world_from_log: UpAxis::Y.world_from_file(),
-        ..Default::default()
-    };
+    let y_up = y_up();
     let source = logs::open(&red, Some(LogFormat::Redwood), &y_up).unwrap();
     let p = world_points(source.as_ref())[0];
     let want = UpAxis::Y.world_from_file() * EXPECTED;
@@ -255,10 +260,7 @@ fn the_redwood_sequence_maps_on_the_gpu_as_its_cpu_twin_does() {
     let Some(dir) = common::shared_real("redwood_livingroom_rgbd") else {
         return;
     };
-    let opts = LogOptions {
-        world_from_log: UpAxis::Y.world_from_file(),
-        ..Default::default()
-    };
+    let opts = y_up();
     let source = logs::open(&dir, None, &opts).unwrap();
     assert_eq!(source.len(), 5);
     let out = common::tempdir();
@@ -317,10 +319,7 @@ fn the_redwood_sequence_gets_an_anomaly_map_and_next_views() {
     let Some(dir) = common::shared_real("redwood_livingroom_rgbd") else {
         return;
     };
-    let opts = LogOptions {
-        world_from_log: UpAxis::Y.world_from_file(),
-        ..Default::default()
-    };
+    let opts = y_up();
     let source = logs::open(&dir, None, &opts).unwrap();
     let ctx = common::gpu();
     let out = common::tempdir();
@@ -501,10 +500,7 @@ fn pcd_clouds_in_every_encoding_keep_their_points_and_viewpoint() {
         );
     }
     // The folder is a log of three frames in name order; Y-up rotates points and sensor.
-    let y_up = LogOptions {
-        world_from_log: UpAxis::Y.world_from_file(),
-        ..Default::default()
-    };
+    let y_up = y_up();
     let source = logs::open(dir.path(), None, &y_up).unwrap();
     assert_eq!(source.len(), 3);
     let (origin, got) = cloud(&source.frame(2).unwrap());
@@ -609,10 +605,7 @@ fn following_a_growing_log_builds_the_map_of_the_finished_log() {
             }
         })
     };
-    let opts = LogOptions {
-        world_from_log: UpAxis::Y.world_from_file(),
-        ..Default::default()
-    };
+    let opts = y_up();
     let out = common::tempdir();
     let job = map_job(out.path());
     let ctx = common::gpu();
