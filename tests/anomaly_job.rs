@@ -48,7 +48,11 @@ fn anomaly_evaluation_runs_on_clean_and_noisy_depth() {
     for s in [&clean, &noisy] {
         let a = s.auroc.expect("evaluated");
         assert!(a.positives > 0 && a.negatives > 0, "{a:?}");
+        let ap = a.average_precision;
         for v in [a.delta_net, a.sparsity, a.unknown_neighbourhood] {
+            assert!((0.0..=1.0).contains(&v), "{a:?}");
+        }
+        for v in [ap.delta_net, ap.sparsity, ap.unknown_neighbourhood] {
             assert!((0.0..=1.0).contains(&v), "{a:?}");
         }
     }
@@ -59,4 +63,79 @@ fn anomaly_evaluation_runs_on_clean_and_noisy_depth() {
         d_noisy > 1.5 * d_clean && d_noisy > 0.01,
         "noisy P̃ leaves it: {d_noisy} m vs {d_clean} m"
     );
+}
+
+#[test]
+fn average_precision_matches_hand_computed_rankings() {
+    use scage::jobs::anomalies::average_precision;
+    // Ranked positives at 1, 3: (1/1 + 2/3) / 2.
+    let labels = [true, false, true, false];
+    let got = average_precision(&[0.9, 0.8, 0.7, 0.1], &labels);
+    assert!((got - (1.0 + 2.0 / 3.0) / 2.0).abs() < 1e-12, "{got}");
+    // A perfect ranking scores 1, an inverted one the lowest possible.
+    assert_eq!(average_precision(&[4.0, 1.0, 3.0, 2.0], &labels), 1.0);
+    let worst = average_precision(&[1.0, 4.0, 2.0, 3.0], &labels);
+    assert!(
+        (worst - (1.0 / 3.0 + 2.0 / 4.0) / 2.0).abs() < 1e-12,
+        "{worst}"
+    );
+    // One tie over everything: precision is the positives' share.
+    assert_eq!(average_precision(&[1.0; 4], &labels), 0.5);
+    assert!(average_precision(&[1.0, 2.0], &[false, false]).is_nan());
+}
+
+#[test]
+fn calibrated_normalisation_divides_by_twice_the_complete_quantile_and_needs_it() {
+    use scage::anomaly::chunks::{Normalisation, normalise};
+    let raw = [0.0, 0.01, 0.02, 0.05];
+    let s = normalise(&raw, Normalisation::Calibrated, Some(0.01)).unwrap();
+    assert_eq!(s, vec![0.0, 0.5, 1.0, 1.0]);
+    let mm = normalise(&raw, Normalisation::MinMax, None).unwrap();
+    for (got, want) in mm.iter().zip([0.0, 0.2, 0.4, 1.0]) {
+        assert!((got - want).abs() < 1e-6, "{mm:?}");
+    }
+    for bad in [None, Some(0.0), Some(f32::NAN)] {
+        let err = normalise(&raw, Normalisation::Calibrated, bad)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("complete_q99_m") && err.contains("scage calibrate"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn calibration_leaves_about_one_percent_of_a_complete_apartment_above_tau() {
+    use scage::anomaly::chunks::{AnomalyScorer, Normalisation, ScoreConfig};
+    use scage::map::SurfacePoint;
+    use scage::train::calibrate::{complete_q99, quantile};
+    let device = choose_device(None, NnBackend::Flex).unwrap();
+    let (model, mut meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
+    let q = complete_q99(&model, &meta, &device, 1).unwrap();
+    assert!(q.is_finite() && q > 0.0, "{q}");
+    assert_eq!(quantile(&mut [3.0, 1.0, 2.0], 0.5), 2.0);
+    // The same complete apartment scored the calibrated way: the points
+    // above τ = 0.5 are those above the 99th percentile.
+    let data = scage::train::data::TrainingData::procedural(1, meta.data).unwrap();
+    let points: Vec<SurfacePoint> = data.clouds[0]
+        .points
+        .iter()
+        .map(|p| SurfacePoint {
+            voxel: (*p / meta.data.voxel_m).floor().as_ivec3(),
+            position: *p,
+            seen_from: *p,
+            count: 1,
+        })
+        .collect();
+    meta.complete_q99_m = Some(q);
+    let config = ScoreConfig {
+        normalisation: Normalisation::Calibrated,
+        ..Default::default()
+    };
+    let s = AnomalyScorer::new(model, meta, device, config)
+        .score(&points)
+        .unwrap();
+    let above = s.score.iter().filter(|v| **v > 0.5).count() as f64 / s.score.len() as f64;
+    assert!(above > 0.0 && above <= 0.011, "{above}");
 }

@@ -53,7 +53,11 @@ fn samples() -> Vec<Sample> {
                     )
                 })
                 .collect();
-            Sample { input, target }
+            Sample {
+                input,
+                target,
+                target_shift: None,
+            }
         })
         .collect()
 }

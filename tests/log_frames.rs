@@ -813,6 +813,17 @@ mod bag_tests {
         std::fs::write(path, w.into_inner().into_inner()).unwrap();
     }
 
+    /// The fuzz seeds of `fuzz_mcap`: the good bag with zstd and with
+    /// uncompressed chunks.
+    pub fn write_seed_bags(dir: &Path) {
+        write_bag(&dir.join("two_frames_zstd.mcap"), &BagSpec::default());
+        let plain = BagSpec {
+            compressed: false,
+            ..Default::default()
+        };
+        write_bag(&dir.join("two_frames_plain.mcap"), &plain);
+    }
+
     /// The same frames as a Redwood folder.
     fn write_redwood_copy(dir: &Path) {
         let (mm, _) = frames();
@@ -960,6 +971,96 @@ mod bag_tests {
                 .and_then(|s| (0..s.len()).try_for_each(|i| s.frame(i).map(|_| ())))
             {
                 assert!(e.to_string().contains("fuzz.mcap"), "{e}");
+            }
+        }
+    }
+}
+
+/// The fuzz targets' seeds (`fuzz/seeds/fuzz_pcd`, `fuzz/seeds/fuzz_mcap`)
+/// are valid logs, so fuzzing starts from inputs that reach the frame
+/// decoders. `SCAGE_WRITE_FUZZ_SEEDS=1` rewrites them first from the
+/// writers these tests use (pcd-rs, and the bag of `bag_tests`).
+mod fuzz_seeds {
+    use std::path::{Path, PathBuf};
+
+    use scage::logs::bag::BagLog;
+    use scage::logs::points::read_pcd;
+    use scage::logs::{FrameSource, LogOptions};
+
+    fn seeds(target: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("fuzz/seeds")
+            .join(target)
+    }
+
+    fn write_pcd(path: &Path, kind: pcd_rs::DataKind) {
+        use pcd_rs::{DynRecord, Field, Schema, ValueKind, WriterInit};
+        let schema = Schema::from_iter([
+            ("x", ValueKind::F32, 1),
+            ("y", ValueKind::F32, 1),
+            ("z", ValueKind::F32, 1),
+        ]);
+        let mut w = WriterInit {
+            width: 16,
+            height: 1,
+            viewpoint: Default::default(),
+            data_kind: kind,
+            schema: Some(schema),
+            version: None,
+        }
+        .create(path)
+        .unwrap();
+        for i in 0..16 {
+            let v = i as f32 * 0.1;
+            w.push(&DynRecord(vec![
+                Field::F32(vec![v]),
+                Field::F32(vec![1.0]),
+                Field::F32(vec![-v]),
+            ]))
+            .unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn the_fuzz_seeds_are_valid_logs() {
+        if std::env::var_os("SCAGE_WRITE_FUZZ_SEEDS").is_some() {
+            let pcd = seeds("fuzz_pcd");
+            std::fs::create_dir_all(&pcd).unwrap();
+            for (name, kind) in [
+                ("ascii", pcd_rs::DataKind::Ascii),
+                ("binary", pcd_rs::DataKind::Binary),
+                ("binary_compressed", pcd_rs::DataKind::BinaryCompressed),
+            ] {
+                write_pcd(&pcd.join(format!("{name}.pcd")), kind);
+            }
+            let mcap = seeds("fuzz_mcap");
+            std::fs::create_dir_all(&mcap).unwrap();
+            super::bag_tests::write_seed_bags(&mcap);
+        }
+        let files = |t: &str| -> Vec<PathBuf> {
+            let mut v: Vec<PathBuf> = std::fs::read_dir(seeds(t))
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .collect();
+            v.sort();
+            v
+        };
+        let pcds = files("fuzz_pcd");
+        assert_eq!(pcds.len(), 3, "{pcds:?}");
+        for p in &pcds {
+            let cloud = read_pcd(p).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(cloud.points.len(), 16, "{}", p.display());
+        }
+        let bags = files("fuzz_mcap");
+        assert_eq!(bags.len(), 2, "{bags:?}");
+        for b in &bags {
+            let bytes = std::fs::read(b).unwrap();
+            let log =
+                BagLog::parse(&bytes, b, &LogOptions::default()).unwrap_or_else(|e| panic!("{e}"));
+            assert_eq!(log.len(), 2, "{}", b.display());
+            for i in 0..log.len() {
+                log.frame(i).unwrap_or_else(|e| panic!("{e}"));
             }
         }
     }

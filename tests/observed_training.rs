@@ -213,3 +213,88 @@ fn a_target_margin_keeps_only_surface_near_what_was_observed() {
         "partial maps leave surface farther than 0.2 m from what was seen"
     );
 }
+
+#[test]
+fn the_shift_target_points_at_unseen_surface_and_vanishes_where_the_map_is_complete() {
+    use scage::train::observed::shift_towards_unseen;
+    // A 2 m × 2 m floor at 5 cm; the map saw the half x < 1 m.
+    let floor: Vec<Vec3> = (0..40)
+        .flat_map(|i| (0..40).map(move |j| Vec3::new(i as f32 * 0.05, j as f32 * 0.05, 0.0)))
+        .collect();
+    let seen: Vec<Vec3> = floor.iter().copied().filter(|p| p.x < 1.0).collect();
+    // seen_m 6 cm covers x = 1.0 (5 cm from 0.95); radius 0.32 m lies
+    // between the grid's distances, away from float ties.
+    let shift = shift_towards_unseen(&floor, &seen, 0.06, 0.32);
+    assert_eq!(shift.len(), seen.len());
+    let (mut moved, mut still) = (0, 0);
+    for (p, s) in seen.iter().zip(&shift) {
+        // The nearest unseen sample is at x = 1.05, straight ahead in +x.
+        let d = 1.05 - p.x;
+        if d > 0.32 {
+            assert_eq!(*s, Vec3::ZERO, "no unseen surface within reach of {p}");
+            still += 1;
+        } else {
+            assert!(
+                (s.length() - (0.32 - d)).abs() < 1e-4,
+                "{p}: |Δ*| {}",
+                s.length()
+            );
+            assert!(
+                s.x > 0.0 && s.y.abs() < 1e-4 && s.z == 0.0,
+                "{p}: towards +x, got {s}"
+            );
+            moved += 1;
+        }
+    }
+    // Columns x = 0.75 … 0.95 lie within 0.32 m of x = 1.05.
+    assert!(
+        moved == 5 * 40 && still == 15 * 40,
+        "{moved} moved, {still} still"
+    );
+    // A complete map has nothing to move towards.
+    assert!(
+        shift_towards_unseen(&floor, &floor, 0.05, 0.3)
+            .iter()
+            .all(|s| *s == Vec3::ZERO)
+    );
+}
+
+#[test]
+fn a_shift_sample_carries_one_shift_per_input_point_turned_with_the_chunk() {
+    use scage::train::observed::ObservedTarget;
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    let r = ObservationRecipe {
+        target: ObservedTarget::Shift,
+        ..recipe(0.0)
+    };
+    let d = data(&scene, r, None);
+    let surface = data(&scene, recipe(0.0), None);
+    let (mut moved, mut still) = (0, 0);
+    for index in 0..6 {
+        let s = d.sample(3, index).unwrap();
+        let plain = surface.sample(3, index).unwrap();
+        assert_eq!(s.input, plain.input, "the target does not change the input");
+        let shift = s.target_shift.expect("a shift target");
+        assert_eq!(shift.len(), s.input.len());
+        for v in &shift {
+            assert!(
+                v.length() <= 0.3 + 1e-4,
+                "|Δ*| {} beyond the radius",
+                v.length()
+            );
+            if *v == Vec3::ZERO {
+                still += 1;
+            } else {
+                moved += 1;
+            }
+        }
+    }
+    assert!(
+        moved > 0 && still > 0,
+        "a partial map has points near and far from unseen surface ({moved} moved, {still} still)"
+    );
+    // The per-map shifts are the world-frame ones; a sample's are their
+    // quarter-turned copies, so lengths agree point by point.
+    let map = &d.maps[0];
+    assert_eq!(map.shift.len(), map.points.len());
+}

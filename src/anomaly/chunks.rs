@@ -87,6 +87,69 @@ pub struct ScoreConfig {
     /// |Δ| sit on scattered points of the noise layer, so after min-max the
     /// few points above τ form no cluster and SCAGE* stops (docs/benchmarks.md).
     pub smooth_radius_m: Option<f32>,
+    /// How |Δ| becomes the score that τ thresholds.
+    pub normalisation: Normalisation,
+}
+
+/// How raw |Δ| (metres) becomes the score s ∈ [0, 1] that τ thresholds.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Normalisation {
+    /// The paper's: min-max over P̃, so the strongest response is always 1
+    /// and clusters clear τ even where the map is complete.
+    #[default]
+    MinMax,
+    /// `min(1, |Δ| / (2·q))` with `q` the weights' 99th percentile of |Δ|
+    /// on complete-surface chunks (`ModelMeta::complete_q99_m`): τ = 0.5
+    /// keeps what is larger than all but 1 % of |Δ| on complete surface,
+    /// so a complete map has (almost) no anomalies.
+    Calibrated,
+}
+
+/// `raw` as scores in [0, 1] by `normalisation`; `complete_q99_m` is needed
+/// for [`Normalisation::Calibrated`] (an error names the missing field).
+pub fn normalise(
+    raw: &[f32],
+    normalisation: Normalisation,
+    complete_q99_m: Option<f32>,
+) -> Result<Vec<f32>> {
+    match normalisation {
+        Normalisation::MinMax => {
+            let (lo, hi) = raw
+                .iter()
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
+                    (a.min(*v), b.max(*v))
+                });
+            let span = hi - lo;
+            Ok(raw
+                .iter()
+                .map(|v| if span > 0.0 { (v - lo) / span } else { 0.0 })
+                .collect())
+        }
+        Normalisation::Calibrated => {
+            let q = complete_q99_m.filter(|q| q.is_finite() && *q > 0.0).ok_or_else(|| {
+                crate::error::Error::invalid(
+                    "complete_q99_m",
+                    "--normalisation calibrated needs weights whose sidecar JSON has a positive \
+                     complete_q99_m (weights trained by this version, or `scage calibrate`)",
+                )
+            })?;
+            Ok(raw
+                .iter()
+                .map(|v| (v / (2.0 * q)).clamp(0.0, 1.0))
+                .collect())
+        }
+    }
 }
 
 impl Default for ScoreConfig {
@@ -101,6 +164,7 @@ impl Default for ScoreConfig {
             reuse_below: 0.3,
             reuse_tolerance_m: Some(REUSE_TOLERANCE_M),
             smooth_radius_m: None,
+            normalisation: Normalisation::MinMax,
         }
     }
 }
@@ -165,7 +229,7 @@ pub const REUSE_TOLERANCE_M: f32 = 0.005;
 pub struct AnomalyScores {
     /// |Δ| from the chunk whose core holds the point, metres.
     pub raw: Vec<f32>,
-    /// `raw` min-max normalised over the point set, in [0, 1].
+    /// `raw` normalised ([`ScoreConfig::normalisation`]), in [0, 1].
     pub score: Vec<f32>,
     pub chunks: usize,
     pub chunks_run: usize,
@@ -757,16 +821,11 @@ impl AnomalyScorer {
             .smooth_radius_m
             .map(|r| smooth_over_neighbours(&positions, &raw, r));
         let to_normalise = smoothed.as_deref().unwrap_or(&raw);
-        let (lo, hi) = to_normalise
-            .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
-                (a.min(*v), b.max(*v))
-            });
-        let span = hi - lo;
-        let score = to_normalise
-            .iter()
-            .map(|v| if span > 0.0 { (v - lo) / span } else { 0.0 })
-            .collect();
+        let score = normalise(
+            to_normalise,
+            self.config.normalisation,
+            self.meta.complete_q99_m,
+        )?;
         // The reuse rule compares chunks' raw |Δ| with the last call's largest.
         let raw_max = raw.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         self.last_max = if raw_max.is_finite() { raw_max } else { 0.0 };

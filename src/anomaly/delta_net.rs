@@ -47,6 +47,11 @@ pub struct DeltaNetConfig {
 pub enum Preset {
     /// ~1.6 M parameters; trains on 2 CPU cores in about an hour (the shipped default).
     Tiny,
+    /// `tiny` at half the width below the latent (16-32-64, then 512), ~0.45 M
+    /// parameters: 1.9× tiny's inference rate and 2.3× its training rate on
+    /// 2 CPU cores (`scage profile delta-net --presets tiny,fast --backends
+    /// flex`, docs/performance.md), for the faster episodes of issue 12.
+    Fast,
     /// ~10 M parameters.
     Small,
     /// The paper-scale model: channels 32-64-128-256-512, encoder depths
@@ -62,6 +67,13 @@ impl DeltaNetConfig {
                 vec![1, 1, 1, 0],
                 vec![1, 1, 1],
                 vec![2, 4, 8, 16],
+            )
+            .with_patch_size(64),
+            Preset::Fast => DeltaNetConfig::new(
+                vec![16, 32, 64, 512],
+                vec![1, 1, 1, 0],
+                vec![1, 1, 1],
+                vec![1, 2, 4, 8],
             )
             .with_patch_size(64),
             Preset::Small => DeltaNetConfig::new(

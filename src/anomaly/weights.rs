@@ -23,6 +23,11 @@ pub struct ModelMeta {
     pub recipe: String,
     /// Mean Chamfer loss of the last logged steps.
     pub final_loss: f32,
+    /// 99th percentile of |Δ| over the points of complete-surface chunks
+    /// of training scenes, metres: the scale of
+    /// [`super::chunks::Normalisation::Calibrated`] (`None`: not calibrated).
+    #[serde(default)]
+    pub complete_q99_m: Option<f32>,
 }
 
 /// The sidecar path of a weight file.

@@ -43,6 +43,9 @@ pub enum Command {
     Map(MapArgs),
     /// Train Δ-Net on procedural apartments (and mesh folders); checkpoints, resume, loss curve.
     Train(TrainArgs),
+    /// Measure a model's |Δ| on complete training apartments and write it into the
+    /// weights' sidecar JSON (`complete_q99_m`), the scale of `--normalisation calibrated`.
+    Calibrate(CalibrateArgs),
     /// Score a partial map of a scene with Δ-Net: anomaly PLY, per-view anomaly images,
     /// encoder-feature PCA, and optionally AUROC against unobserved GT surface.
     Anomalies(AnomalyArgs),
@@ -142,6 +145,31 @@ pub struct SurfaceFilterArgs {
     pub min_returns: u32,
 }
 
+/// How Δ-Net scores P̃ (`anomaly::chunks::ScoreConfig`).
+#[derive(Args)]
+pub struct ScoringArgs {
+    /// How SCAGE cuts P̃ into Δ-Net chunks: overlapping (a point's |Δ| is
+    /// its largest over the chunks it is in; the default) or tiled (from
+    /// the one chunk whose core holds it: no chunk seams).
+    #[arg(long, value_enum, default_value = "overlapping")]
+    pub chunking: crate::anomaly::chunks::Chunking,
+    /// |Δ| to score: min-max over P̃ (the paper's), or calibrated (|Δ|
+    /// over twice the weights' 99th percentile on complete surface, so a
+    /// complete map stays below τ = 0.5; needs weights with a calibration).
+    #[arg(long, value_enum, default_value = "min-max")]
+    pub normalisation: crate::anomaly::chunks::Normalisation,
+}
+
+impl ScoringArgs {
+    pub fn config(&self) -> crate::anomaly::chunks::ScoreConfig {
+        crate::anomaly::chunks::ScoreConfig {
+            chunking: self.chunking,
+            normalisation: self.normalisation,
+            ..Default::default()
+        }
+    }
+}
+
 impl SurfaceFilterArgs {
     pub fn filter(&self) -> crate::map::surface_filter::SurfaceFilter {
         crate::map::surface_filter::SurfaceFilter {
@@ -171,11 +199,8 @@ pub struct AnomalyArgs {
     /// Encoder level for the PCA feature dump (0 = finest); omit to skip.
     #[arg(long)]
     pub pca_level: Option<usize>,
-    /// How SCAGE cuts P̃ into Δ-Net chunks: overlapping (a point's |Δ| is
-    /// its largest over the chunks it is in; the default) or tiled (from
-    /// the one chunk whose core holds it: no chunk seams).
-    #[arg(long, value_enum, default_value = "overlapping")]
-    pub chunking: crate::anomaly::chunks::Chunking,
+    #[command(flatten)]
+    pub scoring: ScoringArgs,
     /// Build the partial map from noisy depth (the model of `explore
     /// --noise`, seeded by --seed); the labels still come from the clean
     /// ground truth.
@@ -242,11 +267,8 @@ pub struct ExploreArgs {
     /// llvmpipe, where it is faster; the GPU kernel on a hardware GPU), gpu or cpu.
     #[arg(long, value_enum, default_value = "auto")]
     pub renderer: crate::sim::RendererChoice,
-    /// How SCAGE cuts P̃ into Δ-Net chunks: overlapping (a point's |Δ| is
-    /// its largest over the chunks it is in; the default) or tiled (from
-    /// the one chunk whose core holds it: no chunk seams).
-    #[arg(long, value_enum, default_value = "overlapping")]
-    pub chunking: crate::anomaly::chunks::Chunking,
+    #[command(flatten)]
+    pub scoring: ScoringArgs,
     #[command(flatten)]
     pub surface: SurfaceFilterArgs,
     #[command(flatten)]
@@ -364,6 +386,19 @@ impl NextViewArgs {
 }
 
 #[derive(Args)]
+pub struct CalibrateArgs {
+    /// Δ-Net weights (.bpk); its .json sidecar is rewritten.
+    #[arg(long)]
+    pub weights: PathBuf,
+    /// Complete training apartments to measure on (seeds from 1 000 000).
+    #[arg(long, default_value_t = crate::train::CALIBRATION_SCENES)]
+    pub scenes: usize,
+    /// Burn backend: auto, flex or wgpu.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub nn_backend: crate::anomaly::backend::NnBackend,
+}
+
+#[derive(Args)]
 pub struct TrainArgs {
     /// Model size.
     #[arg(long, value_enum, default_value = "tiny")]
@@ -408,6 +443,14 @@ pub struct TrainArgs {
     /// an observed point (0: the whole complete surface in the chunk's radius).
     #[arg(long, default_value_t = 0.0)]
     pub target_margin: f32,
+    /// Observed data: surface (the paper's Chamfer to the complete surface)
+    /// or shift (beyond the paper: per-point shift towards the nearest
+    /// unseen ground-truth surface, mean squared error).
+    #[arg(long, value_enum, default_value = "surface")]
+    pub target: crate::train::observed::ObservedTarget,
+    /// Shift target: reach of the shift, metres (|Δ*| = radius − distance).
+    #[arg(long, default_value_t = 0.3)]
+    pub shift_radius: f32,
     /// Folder caching the partial maps under a hash of their recipe, so a
     /// rerun or --resume does not regenerate them.
     #[arg(long, default_value = "out/train_cache")]
@@ -837,10 +880,7 @@ impl AnomalyArgs {
             spin: self.spin,
             intrinsics: self.camera.intrinsics()?,
             map: crate::map::MapConfig::default(),
-            score: crate::anomaly::chunks::ScoreConfig {
-                chunking: self.chunking,
-                ..Default::default()
-            },
+            score: self.scoring.config(),
             surface: self.surface.filter(),
             out_dir: self.out.clone(),
             evaluate: self.evaluate,
@@ -943,10 +983,7 @@ impl ExploreArgs {
             renderer: self.renderer,
             policies: crate::policy::registry::PolicyConfigs {
                 scage: crate::policy::scage::ScageConfig {
-                    score: crate::anomaly::chunks::ScoreConfig {
-                        chunking: self.chunking,
-                        ..Default::default()
-                    },
+                    score: self.scoring.config(),
                     surface: self.surface.filter(),
                     ..Default::default()
                 },
@@ -979,6 +1016,8 @@ impl TrainArgs {
             observation: crate::train::observed::ObservationRecipe {
                 maps_per_scene: self.maps_per_scene,
                 target_margin_m: self.target_margin,
+                target: self.target,
+                shift_radius_m: self.shift_radius,
                 ..Default::default()
             },
             observation_cache: Some(self.data_cache.clone()),

@@ -146,10 +146,7 @@ pub fn run(cli: &Cli) -> Result<()> {
                 .map(|i| frames[i * (frames.len() - 1) / (n - 1).max(1)])
                 .collect();
             let m = args.model.load(Some(&ctx))?;
-            let score = crate::anomaly::chunks::ScoreConfig {
-                chunking: args.chunking,
-                ..Default::default()
-            };
+            let score = args.scoring.config();
             let mut scorer = AnomalyScorer::new(m.model, m.meta, m.device, score);
             print_json(&jobs::anomalies::log_anomalies(
                 &map,
@@ -280,6 +277,26 @@ pub fn run(cli: &Cli) -> Result<()> {
                 args.resume,
                 &md,
             )?);
+        }
+        Command::Calibrate(args) => {
+            let ctx = match args.nn_backend {
+                NnBackend::Flex => None,
+                _ => Some(gpu(cli)?),
+            };
+            let md = crate::anomaly::backend::choose_device(ctx.as_ref(), args.nn_backend)?;
+            let (model, mut meta) = crate::anomaly::weights::load(&args.weights, &md.device)?;
+            let q = crate::train::calibrate::complete_q99(&model, &meta, &md, args.scenes)?;
+            meta.complete_q99_m = Some(q);
+            let sidecar = crate::anomaly::weights::meta_path(&args.weights);
+            crate::export::write_atomic(
+                &sidecar,
+                &serde_json::to_vec_pretty(&meta).expect("meta serialises"),
+            )?;
+            eprintln!(
+                "scage: |Δ| 99th percentile on {} complete apartments: {q:.4} m; wrote {}",
+                args.scenes,
+                sidecar.display()
+            );
         }
         Command::Profile(command) => profile(cli, command)?,
         Command::Bench(args) => bench(cli, args)?,

@@ -56,6 +56,18 @@ pub struct AurocReport {
     /// Mean distance from a P̃ point to the nearest GT surface sample,
     /// metres: how far depth noise moved the map off the surface.
     pub map_to_surface_mean_m: f64,
+    /// Average precision of the same three scores (the positives' share
+    /// of points is the value a random score gets).
+    #[serde(default)]
+    pub average_precision: DetectorValues,
+}
+
+/// One value per detector.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct DetectorValues {
+    pub delta_net: f64,
+    pub unknown_neighbourhood: f64,
+    pub sparsity: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -116,6 +128,37 @@ pub fn auroc(scores: &[f32], labels: &[bool]) -> f64 {
         .map(|(r, _)| r)
         .sum();
     (rank_sum - pos * (pos + 1.0) / 2.0) / (pos * neg)
+}
+
+/// Average precision of `scores` for `labels` (higher score = more likely
+/// positive): the precision at each positive's rank, averaged over the
+/// positives, with tied scores taken as one step (every member of a tie
+/// gets the precision at the tie's end). NaN without positives.
+pub fn average_precision(scores: &[f32], labels: &[bool]) -> f64 {
+    let mut idx: Vec<usize> = (0..scores.len()).collect();
+    idx.sort_by(|&a, &b| {
+        scores[b]
+            .partial_cmp(&scores[a])
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let pos = labels.iter().filter(|l| **l).count();
+    if pos == 0 {
+        return f64::NAN;
+    }
+    let (mut seen, mut hits, mut sum) = (0usize, 0usize, 0.0f64);
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && scores[idx[j + 1]] == scores[idx[i]] {
+            j += 1;
+        }
+        let group_hits = (i..=j).filter(|&k| labels[idx[k]]).count();
+        seen += j - i + 1;
+        hits += group_hits;
+        sum += group_hits as f64 * hits as f64 / seen as f64;
+        i = j + 1;
+    }
+    sum / pos as f64
 }
 
 /// Fraction of unknown voxels within ±2 voxels of each point (a non-learned baseline).
@@ -277,13 +320,20 @@ pub fn anomalies(
                 .collect(),
         };
         let labels = near_unobserved_labels(&gt, &observed, &positions);
+        let unknown = unknown_neighbourhood(&map.mirror, &positions);
+        let sparse = sparsity(&positions, 0.15);
         Some(AurocReport {
             positives: labels.iter().filter(|l| **l).count(),
             negatives: labels.iter().filter(|l| !**l).count(),
             delta_net: auroc(&scores.score, &labels),
-            unknown_neighbourhood: auroc(&unknown_neighbourhood(&map.mirror, &positions), &labels),
-            sparsity: auroc(&sparsity(&positions, 0.15), &labels),
+            unknown_neighbourhood: auroc(&unknown, &labels),
+            sparsity: auroc(&sparse, &labels),
             map_to_surface_mean_m: mean_distance_to(&gt.surface_points, &positions),
+            average_precision: DetectorValues {
+                delta_net: average_precision(&scores.score, &labels),
+                unknown_neighbourhood: average_precision(&unknown, &labels),
+                sparsity: average_precision(&sparse, &labels),
+            },
         })
     } else {
         None

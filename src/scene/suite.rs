@@ -3,7 +3,9 @@
 //! scenes of the FrontierNet protocol) and the `proc-dev` development suite
 //! (the same sizes from other seeds). Their seeds (10_000..10_009,
 //! 20_000..20_009, 10_100, 42, 7) are reserved: training data uses seeds from
-//! [`TRAINING_SEED_BASE`] upward.
+//! [`TRAINING_SEED_BASE`] upward. Seeds 30_000..30_009 are the held-out
+//! apartments of the prior's evaluation (`scripts/prior_eval.sh`), used by
+//! no suite, no training and no tuning.
 
 use super::procedural::ApartmentSpec;
 

@@ -105,7 +105,12 @@ impl SurfaceCloud {
 /// A training pair in the chunk frame.
 pub struct Sample {
     pub input: Vec<Vec3>,
+    /// The Chamfer target (unused when `target_shift` is set).
     pub target: Vec<Vec3>,
+    /// A per-point target shift, one per input point (chunk frame, metres):
+    /// trained by mean squared error instead of Chamfer
+    /// ([`crate::train::observed::ObservedTarget::Shift`]).
+    pub target_shift: Option<Vec<Vec3>>,
 }
 
 /// The training scenes and the deterministic sample stream over them.
@@ -166,6 +171,10 @@ impl TrainingData {
             rng.random_bool(0.5),
         );
         let input = corrupt(&target, &self.config.corruption, &mut rng);
-        Sample { input, target }
+        Sample {
+            input,
+            target,
+            target_shift: None,
+        }
     }
 }

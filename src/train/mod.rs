@@ -13,6 +13,7 @@ use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use glam::Vec3;
 
+pub mod calibrate;
 pub mod data;
 pub mod observed;
 
@@ -118,7 +119,8 @@ fn tensor_of(points: &[Vec3], device: &Device) -> Tensor<2> {
     Tensor::<2>::from_data(TensorData::new(flat, [points.len(), 3]), device)
 }
 
-/// The mean Chamfer loss of one batch and the batch's predicted points.
+/// The mean loss of one batch: Chamfer to each sample's target, or the
+/// mean squared error to its per-point target shift where it has one.
 pub fn batch_loss(
     model: &DeltaNet,
     cfg: &DeltaNetConfig,
@@ -142,13 +144,20 @@ pub fn batch_loss(
         .flat_map(|s| s.input.iter().copied())
         .collect();
     let x = tensor_of(&input, device);
-    let pred = x.clone() + model.forward(x, &tensors); // pred = noisy + Δ
+    let pred = x.clone() + model.forward(x.clone(), &tensors); // pred = noisy + Δ
     let mut start = 0;
     let mut total: Option<Tensor<1>> = None;
     for s in samples {
         let n = s.input.len();
         let p = pred.clone().narrow(0, start, n);
-        let l = chamfer_loss(p, tensor_of(&s.target, device));
+        let l = match &s.target_shift {
+            // Mean over points of |Δ − Δ*|², m².
+            Some(shift) => {
+                let target = x.clone().narrow(0, start, n) + tensor_of(shift, device);
+                (p - target).powf_scalar(2.0).sum_dim(1).mean()
+            }
+            None => chamfer_loss(p, tensor_of(&s.target, device)),
+        };
         total = Some(match total {
             None => l,
             Some(t) => t + l,
@@ -307,7 +316,16 @@ pub fn train(
     let done = (state.step - start_step).max(1) as f64;
     let tail = &state.losses[state.losses.len().saturating_sub(50)..];
     let final_loss = tail.iter().sum::<f32>() / tail.len().max(1) as f32;
-    let meta = meta_for(cfg, &state, final_loss);
+    let mut meta = meta_for(cfg, &state, final_loss);
+    // The calibrated score's scale, on a copy of the weights on the plain
+    // (non-autodiff) device.
+    let inference = weights::copy_to_device(&model, &cfg.model, &md.device)?;
+    meta.complete_q99_m = Some(calibrate::complete_q99(
+        &inference,
+        &meta,
+        md,
+        CALIBRATION_SCENES,
+    )?);
     weights::save(&model, &meta, &out_dir.join("delta_net.bpk"))?;
     let report = TrainReport {
         steps: state.step,
@@ -327,6 +345,9 @@ pub fn train(
     Ok(report)
 }
 
+/// Complete training apartments the calibrated score's scale is measured on.
+pub const CALIBRATION_SCENES: usize = 4;
+
 fn meta_for(cfg: &TrainConfig, state: &TrainState, final_loss: f32) -> ModelMeta {
     ModelMeta {
         model: cfg.model.clone(),
@@ -334,6 +355,7 @@ fn meta_for(cfg: &TrainConfig, state: &TrainState, final_loss: f32) -> ModelMeta
         steps: state.step,
         recipe: cfg.recipe.clone(),
         final_loss,
+        complete_q99_m: None,
     }
 }
 
@@ -356,7 +378,7 @@ fn write_checkpoint(
         .map_err(|e| Error::decode(ck_optim.display(), "saving optimizer state", e))?;
     std::fs::rename(&tmp, &ck_optim).map_err(|e| Error::io(&ck_optim, e))?;
     crate::export::write_atomic(&ck_state, &serde_json::to_vec(state).expect("serialisable"))?;
-    write_loss_png(&out_dir.join("loss.png"), &state.losses)?;
+    write_loss_png(&out_dir.join("loss.png"), &state.losses, loss_name(cfg))?;
     let metrics = serde_json::json!({
         "step": state.step, "recent_loss": recent, "device": device, "parameters": parameters,
         "config": cfg,
@@ -367,8 +389,18 @@ fn write_checkpoint(
     )
 }
 
+/// What the loss of `cfg` is, for the loss curve's title.
+fn loss_name(cfg: &TrainConfig) -> &'static str {
+    let shift = cfg.observation.target == observed::ObservedTarget::Shift;
+    match (cfg.source, shift) {
+        (TrainingSource::Corrupted, _) | (_, false) => "bidirectional Chamfer, m²",
+        (TrainingSource::Observed, true) => "mean squared error of Δ, m²",
+        (TrainingSource::Mixed, true) => "Chamfer / mean squared error of Δ, m²",
+    }
+}
+
 /// A 760×420 loss curve (log scale, per step and smoothed), white background.
-pub fn write_loss_png(path: &Path, losses: &[f32]) -> Result<()> {
+pub fn write_loss_png(path: &Path, losses: &[f32], loss_name: &str) -> Result<()> {
     use crate::export::plot::{Panel, Series, write_panels_png};
     let vals: Vec<(f64, f64)> = losses
         .iter()
@@ -396,7 +428,7 @@ pub fn write_loss_png(path: &Path, losses: &[f32]) -> Result<()> {
         (1e-3, 1.0)
     };
     let panel = Panel {
-        title: "training loss (bidirectional Chamfer, m²)".into(),
+        title: format!("training loss ({loss_name})"),
         x_label: "step".into(),
         y_label: "loss".into(),
         x_range: (1.0, vals.len().max(2) as f64),

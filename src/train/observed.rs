@@ -64,7 +64,46 @@ pub struct ObservationRecipe {
     /// observed point (holes in and next to what was seen, not whole unseen
     /// sides of the chunk's sphere).
     pub target_margin_m: f32,
+    /// What the model is trained to output on a partial-map chunk.
+    pub target: ObservedTarget,
+    /// [`ObservedTarget::Shift`]: a point's target shift points at the
+    /// nearest unseen ground-truth surface sample, with length
+    /// `shift_radius_m − d` for a sample `d` metres away (0 beyond), so |Δ|
+    /// rises monotonically as unseen surface gets closer.
+    pub shift_radius_m: f32,
 }
+
+/// The training target of an observed chunk.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum ObservedTarget {
+    /// The paper's: Chamfer distance to the complete surface of the chunk's
+    /// region (within `target_margin_m` of an observed point when set).
+    #[default]
+    Surface,
+    /// Beyond the paper: a per-point shift towards the nearest ground-truth
+    /// surface the map has not seen, trained by mean squared error, so |Δ|
+    /// learns "unseen surface is near" directly instead of as a by-product
+    /// of reconstruction error (which also fires on thin structures).
+    Shift,
+}
+
+/// A GT surface sample counts as seen when a P̃ point lies within this
+/// distance: 5 cm on clean depth (as `scage anomalies --evaluate` labels),
+/// 10 cm on noisy depth, whose points scatter by a few centimetres (the
+/// evaluation re-observes clean instead; the cache keeps only the noisy map).
+const SEEN_CLEAN_M: f32 = 0.05;
+const SEEN_NOISY_M: f32 = 0.10;
 
 impl Default for ObservationRecipe {
     fn default() -> Self {
@@ -78,6 +117,8 @@ impl Default for ObservationRecipe {
             noise_fraction: 0.5,
             min_chunk_points: 256,
             target_margin_m: 0.0,
+            target: ObservedTarget::Surface,
+            shift_radius_m: 0.3,
         }
     }
 }
@@ -111,6 +152,7 @@ impl ObservationRecipe {
             ("turn_deg", self.turn_deg),
             ("pitch_deg", self.pitch_deg),
             ("target_margin_m", self.target_margin_m),
+            ("shift_radius_m", self.shift_radius_m),
         ] {
             if !v.is_finite() || v < 0.0 {
                 return bad(field, format!("{v}: expected a finite value >= 0"));
@@ -204,6 +246,55 @@ pub struct PartialMap {
     pub points: Vec<Vec3>,
     /// Chunks with at least `min_chunk_points` members.
     pub chunks: Vec<Chunk>,
+    /// Per point, the target shift of [`ObservedTarget::Shift`] (world
+    /// frame, metres); empty for the surface target.
+    pub shift: Vec<Vec3>,
+}
+
+/// Per point of `points`, the shift towards the nearest sample of
+/// `surface` that no point of `points` covers within `seen_m`: length
+/// `radius_m − d` at distance `d`, zero when none is nearer than `radius_m`.
+pub fn shift_towards_unseen(
+    surface: &[Vec3],
+    points: &[Vec3],
+    seen_m: f32,
+    radius_m: f32,
+) -> Vec<Vec3> {
+    if points.is_empty() {
+        return Vec::new();
+    }
+    let pts: Vec<[f32; 3]> = points.iter().map(|p| p.to_array()).collect();
+    let seen = ImmutableKdTree::<f32, 3>::new_from_slice(&pts).expect("non-empty");
+    let unseen: Vec<[f32; 3]> = surface
+        .iter()
+        .map(|p| p.to_array())
+        .filter(|p| {
+            seen.query(p)
+                .nearest_one::<SquaredEuclidean<f32>>()
+                .execute()
+                .distance
+                > seen_m * seen_m
+        })
+        .collect();
+    if unseen.is_empty() {
+        return vec![Vec3::ZERO; points.len()];
+    }
+    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&unseen).expect("non-empty");
+    points
+        .iter()
+        .map(|p| {
+            let n = tree
+                .query(&p.to_array())
+                .nearest_one::<SquaredEuclidean<f32>>()
+                .execute();
+            let d = n.distance.sqrt();
+            if d >= radius_m || d == 0.0 {
+                return Vec3::ZERO;
+            }
+            let u = Vec3::from_array(unseen[n.item as usize]);
+            (u - *p) / d * (radius_m - d)
+        })
+        .collect()
 }
 
 /// Partial maps of training scenes and the deterministic sample stream over them.
@@ -239,6 +330,8 @@ fn cache_path(
         noise_fraction,
         min_chunk_points: _,
         target_margin_m: _,
+        target: _,
+        shift_radius_m: _,
     } = *recipe;
     let key = serde_json::json!({
         "maps_per_scene": maps_per_scene,
@@ -359,11 +452,21 @@ impl ObservedData {
                 .into_iter()
                 .filter(|c| c.members.len() >= r.min_chunk_points)
                 .collect();
+            let shift = match r.target {
+                ObservedTarget::Surface => Vec::new(),
+                ObservedTarget::Shift => shift_towards_unseen(
+                    &cloud.points,
+                    &points,
+                    if noisy { SEEN_NOISY_M } else { SEEN_CLEAN_M },
+                    r.shift_radius_m,
+                ),
+            };
             self.maps.push(PartialMap {
                 scene: scene_index,
                 noisy,
                 points,
                 chunks,
+                shift,
             });
         }
         self.clouds.push(cloud);
@@ -448,6 +551,24 @@ impl ObservedData {
             .expect("pick < total");
         let center = map.points[chunk.center];
         let world: Vec<Vec3> = chunk.members.iter().map(|&m| map.points[m]).collect();
+        let (turns, mirror) = (rng.random_range(0..4), rng.random_bool(0.5));
+        let input = to_chunk_frame(&world, center, self.voxel_m, turns, mirror);
+        if self.recipe.target == ObservedTarget::Shift {
+            // The shift turns and mirrors with the chunk: move the shifted
+            // points into the chunk frame and subtract.
+            let moved: Vec<Vec3> = chunk
+                .members
+                .iter()
+                .map(|&m| map.points[m] + map.shift[m])
+                .collect();
+            let moved = to_chunk_frame(&moved, center, self.voxel_m, turns, mirror);
+            let shift = moved.iter().zip(&input).map(|(m, i)| *m - *i).collect();
+            return Ok(Sample {
+                input,
+                target: Vec::new(),
+                target_shift: Some(shift),
+            });
+        }
         let radius = world.iter().map(|p| p.distance(center)).fold(0.0, f32::max) + self.voxel_m;
         let mut target_world = self.clouds[map.scene].within(center, radius);
         if self.recipe.target_margin_m > 0.0 && !world.is_empty() {
@@ -462,10 +583,10 @@ impl ObservedData {
                     <= m2
             });
         }
-        let (turns, mirror) = (rng.random_range(0..4), rng.random_bool(0.5));
         Ok(Sample {
-            input: to_chunk_frame(&world, center, self.voxel_m, turns, mirror),
+            input,
             target: to_chunk_frame(&target_world, center, self.voxel_m, turns, mirror),
+            target_shift: None,
         })
     }
 }
