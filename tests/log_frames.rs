@@ -1022,6 +1022,22 @@ mod fuzz_seeds {
         w.finish().unwrap();
     }
 
+    /// fuzz_pcd's first crash (2026-12-18): binary_compressed with POINTS 32
+    /// but WIDTH 16 × HEIGHT 1 made pcd-rs slice past its data. Now one line
+    /// naming the file, before pcd-rs reads the data.
+    #[test]
+    fn a_pcd_whose_points_are_not_width_times_height_is_refused() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz/pcd_points_not_width_times_height.pcd");
+        let err = read_pcd(&p).unwrap_err().to_string();
+        assert!(
+            err.contains("pcd_points_not_width_times_height.pcd")
+                && err.contains("POINTS 32")
+                && err.contains("16 × 1"),
+            "{err}"
+        );
+    }
+
     #[test]
     fn the_fuzz_seeds_are_valid_logs() {
         if std::env::var_os("SCAGE_WRITE_FUZZ_SEEDS").is_some() {

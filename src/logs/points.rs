@@ -56,6 +56,15 @@ fn parse_pcd(bytes: &[u8], path: &Path) -> Result<RawCloud> {
     let bad = |problem: String| Error::invalid(path.display().to_string(), problem);
     let header = pcd_rs::PcdMeta::from_reader(std::io::Cursor::new(bytes))
         .map_err(|e| bad(format!("unreadable PCD header: {e}")))?;
+    // The PCD spec has POINTS = WIDTH × HEIGHT; pcd-rs sizes binary_compressed
+    // data by one and reads it by the other, and panics when they differ
+    // (found by fuzz/fuzz_targets/fuzz_pcd.rs).
+    if header.width.checked_mul(header.height) != Some(header.num_points) {
+        return Err(bad(format!(
+            "header declares POINTS {} but WIDTH × HEIGHT = {} × {}; expected them equal",
+            header.num_points, header.width, header.height
+        )));
+    }
     // The declared data cannot exceed what the file's bytes can encode:
     // ascii needs about 2 bytes per value, and LZF (binary_compressed)
     // shrinks data at most ~88-fold (a 3-byte back-reference covers 264
