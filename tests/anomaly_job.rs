@@ -108,8 +108,7 @@ fn calibrated_normalisation_divides_by_twice_the_complete_quantile_and_needs_it(
 #[test]
 fn calibration_leaves_about_one_percent_of_a_complete_apartment_above_tau() {
     use scage::anomaly::chunks::{AnomalyScorer, Normalisation, ScoreConfig};
-    use scage::map::SurfacePoint;
-    use scage::train::calibrate::{complete_q99, quantile};
+    use scage::train::calibrate::{as_surface, complete_q99, quantile};
     let device = choose_device(None, NnBackend::Flex).unwrap();
     let (model, mut meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
     let q = complete_q99(&model, &meta, &device, 1).unwrap();
@@ -118,16 +117,7 @@ fn calibration_leaves_about_one_percent_of_a_complete_apartment_above_tau() {
     // The same complete apartment scored the calibrated way: the points
     // above τ = 0.5 are those above the 99th percentile.
     let data = scage::train::data::TrainingData::procedural(1, meta.data).unwrap();
-    let points: Vec<SurfacePoint> = data.clouds[0]
-        .points
-        .iter()
-        .map(|p| SurfacePoint {
-            voxel: (*p / meta.data.voxel_m).floor().as_ivec3(),
-            position: *p,
-            seen_from: *p,
-            count: 1,
-        })
-        .collect();
+    let points = as_surface(&data.clouds[0].points, meta.data.voxel_m);
     meta.complete_q99_m = Some(q);
     let config = ScoreConfig {
         normalisation: Normalisation::Calibrated,

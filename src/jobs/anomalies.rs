@@ -232,21 +232,7 @@ pub fn near_unobserved_labels(
     positions: &[Vec3],
 ) -> Vec<bool> {
     let rec: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
-    let seen: Vec<[f32; 3]> = observed.iter().map(|p| p.to_array()).collect();
-    let seen_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&seen).expect("non-empty");
-    let unobserved: Vec<[f32; 3]> = gt
-        .surface_points
-        .iter()
-        .map(|p| p.to_array())
-        .filter(|p| {
-            seen_tree
-                .query(p)
-                .nearest_one::<SquaredEuclidean<f32>>()
-                .execute()
-                .distance
-                > 0.05 * 0.05
-        })
-        .collect();
+    let unobserved = crate::sim::ground_truth::unseen_samples(&gt.surface_points, observed, 0.05);
     if unobserved.is_empty() {
         return vec![false; positions.len()];
     }

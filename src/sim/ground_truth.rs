@@ -241,3 +241,26 @@ pub fn triangle_box_overlap(tri: [Vec3; 3], center: Vec3, half: Vec3) -> bool {
     let r = half.x * n.x.abs() + half.y * n.y.abs() + half.z * n.z.abs();
     d.abs() <= r
 }
+
+/// The samples of `surface` that no point of `observed` covers within
+/// `seen_m` metres: ground-truth surface the map has not seen. Shared by the
+/// prior's evaluation labels and its `shift` training target.
+pub fn unseen_samples(surface: &[Vec3], observed: &[Vec3], seen_m: f32) -> Vec<[f32; 3]> {
+    use kiddo::{ImmutableKdTree, SquaredEuclidean};
+    if observed.is_empty() {
+        return surface.iter().map(|p| p.to_array()).collect();
+    }
+    let seen: Vec<[f32; 3]> = observed.iter().map(|p| p.to_array()).collect();
+    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&seen).expect("non-empty");
+    surface
+        .iter()
+        .map(|p| p.to_array())
+        .filter(|p| {
+            tree.query(p)
+                .nearest_one::<SquaredEuclidean<f32>>()
+                .execute()
+                .distance
+                > seen_m * seen_m
+        })
+        .collect()
+}

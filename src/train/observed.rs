@@ -263,19 +263,7 @@ pub fn shift_towards_unseen(
     if points.is_empty() {
         return Vec::new();
     }
-    let pts: Vec<[f32; 3]> = points.iter().map(|p| p.to_array()).collect();
-    let seen = ImmutableKdTree::<f32, 3>::new_from_slice(&pts).expect("non-empty");
-    let unseen: Vec<[f32; 3]> = surface
-        .iter()
-        .map(|p| p.to_array())
-        .filter(|p| {
-            seen.query(p)
-                .nearest_one::<SquaredEuclidean<f32>>()
-                .execute()
-                .distance
-                > seen_m * seen_m
-        })
-        .collect();
+    let unseen = crate::sim::ground_truth::unseen_samples(surface, points, seen_m);
     if unseen.is_empty() {
         return vec![Vec3::ZERO; points.len()];
     }
