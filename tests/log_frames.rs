@@ -1038,6 +1038,24 @@ mod fuzz_seeds {
         );
     }
 
+    /// fuzz_mcap's first crash (2026-12-18): a mutated bag whose record
+    /// inside a zstd chunk declares 6.7e17 bytes made the mcap reader
+    /// reserve that much and abort the process. Now one line naming the file.
+    #[test]
+    fn a_bag_whose_record_in_a_chunk_declares_an_impossible_length_is_refused() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz/mcap_record_length_in_chunk.mcap");
+        let bytes = std::fs::read(&p).unwrap();
+        let Err(err) = BagLog::parse(&bytes, &p, &LogOptions::default()) else {
+            panic!("a corrupt bag must be refused");
+        };
+        let err = err.to_string();
+        assert!(
+            err.contains("mcap_record_length_in_chunk.mcap") && err.contains("record"),
+            "{err}"
+        );
+    }
+
     #[test]
     fn the_fuzz_seeds_are_valid_logs() {
         if std::env::var_os("SCAGE_WRITE_FUZZ_SEEDS").is_some() {

@@ -355,7 +355,7 @@ impl BagLog {
     /// [`Self::open`] on the bytes of `path`.
     pub fn parse(bytes: &[u8], path: &Path, opts: &LogOptions) -> Result<Self> {
         let bad = |problem: String| Error::invalid(path.display().to_string(), problem);
-        check_chunks(bytes).map_err(bad)?;
+        let largest_chunk = check_chunks(bytes).map_err(bad)?;
         let topics = &topics(bytes, path, opts)?;
         let info_topic = topics.camera_info_topic();
         let pose_topic = match &topics.poses {
@@ -367,9 +367,10 @@ impl BagLog {
         let mut poses: Vec<(f64, DMat4)> = Vec::new();
         // child frame → (parent frame, links in time; static links have stamp NaN).
         let mut tree: HashMap<String, (String, Vec<Link>)> = HashMap::new();
-        let stream = mcap::MessageStream::new(bytes)
-            .map_err(|e| bad(format!("not a readable MCAP file: {e}")))?;
-        for (n, message) in stream.enumerate() {
+        // No record is longer than the file or, inside a chunk, than the
+        // chunk's declared (and already bounded) uncompressed size.
+        let record_limit = largest_chunk.max(bytes.len() as u64) as usize;
+        for (n, message) in messages(bytes, record_limit).enumerate() {
             let m = message.map_err(|e| bad(format!("record {n}: {e}")))?;
             let topic = m.channel.topic.as_str();
             let wanted = if topic == topics.depth {
@@ -510,16 +511,48 @@ impl BagLog {
 }
 
 /// Largest decompressed chunk accepted, bytes. rosbag2 writes chunks of
-/// about 1 MiB (one large image makes a bigger one); the `mcap` reader
-/// allocates a chunk's declared size before decompressing it, so a corrupt
-/// size would abort the process on allocation instead of failing.
-pub const MAX_CHUNK_BYTES: u64 = 1 << 31;
+/// about 1 MiB (one large image makes a bigger one; its cache holds at most
+/// 100 MiB by default); the `mcap` reader allocates a chunk's or a record's
+/// declared size before decompressing it, so a corrupt size would abort the
+/// process on allocation instead of failing.
+pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
+
+/// The bag's messages in file order, each record's declared length bounded
+/// by `record_limit` bytes. `mcap::MessageStream` bounds no record inside a
+/// chunk and reserves a corrupt length (fuzz_mcap found 6.7e17 bytes) before
+/// reading it, which aborts; its sans-io reader takes the bound.
+fn messages(
+    bytes: &[u8],
+    record_limit: usize,
+) -> impl Iterator<Item = mcap::McapResult<mcap::Message<'static>>> + '_ {
+    use mcap::sans_io::{LinearReaderOptions, MessageReadEvent, MessageReader};
+    let mut reader = MessageReader::new_with_options(
+        LinearReaderOptions::default().with_record_length_limit(record_limit),
+    );
+    let mut rest = bytes;
+    std::iter::from_fn(move || {
+        loop {
+            match reader.next_event()? {
+                Ok(MessageReadEvent::ReadRequest(need)) => {
+                    let n = need.min(rest.len());
+                    reader.insert(n).copy_from_slice(&rest[..n]);
+                    reader.notify_read(n);
+                    rest = &rest[n..];
+                }
+                Ok(MessageReadEvent::Message(m)) => return Some(Ok(m)),
+                Err(e) => return Some(Err(e)),
+            }
+        }
+    })
+}
 
 /// Walks the bag's records without decompressing and refuses chunks whose
 /// declared size is implausible or whose compression is not supported.
-fn check_chunks(bytes: &[u8]) -> std::result::Result<(), String> {
+/// Returns the largest declared uncompressed chunk size, bytes.
+fn check_chunks(bytes: &[u8]) -> std::result::Result<u64, String> {
     let reader = mcap::read::LinearReader::new(bytes)
         .map_err(|e| format!("not a readable MCAP file: {e}"))?;
+    let mut largest = 0;
     for (n, record) in reader.enumerate() {
         let record = record.map_err(|e| format!("record {n}: {e}"))?;
         if let mcap::records::Record::Chunk { header, .. } = record {
@@ -535,9 +568,10 @@ fn check_chunks(bytes: &[u8]) -> std::result::Result<(), String> {
                     header.compression
                 ));
             }
+            largest = largest.max(header.uncompressed_size);
         }
     }
-    Ok(())
+    Ok(largest)
 }
 
 /// The pose nearest in time to `t` within `tol` (`poses` sorted).
