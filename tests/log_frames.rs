@@ -1056,6 +1056,25 @@ mod fuzz_seeds {
         );
     }
 
+    /// fuzz_mcap's second crash (2026-12-18): an attachment record shorter
+    /// than its header made the mcap crate's `parse_record` slice past its
+    /// end and panic. The reader now parses only the records a bag's frames
+    /// need; this one fails on what follows, with one line naming the file.
+    #[test]
+    fn a_bag_with_a_short_attachment_record_is_refused_without_a_panic() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz/mcap_short_attachment.mcap");
+        let bytes = std::fs::read(&p).unwrap();
+        let parsed = std::panic::catch_unwind(|| {
+            BagLog::parse(&bytes, &p, &LogOptions::default()).map(|_| ())
+        });
+        let Ok(Err(err)) = parsed else {
+            panic!("expected an error, got {parsed:?}");
+        };
+        let err = err.to_string();
+        assert!(err.contains("mcap_short_attachment.mcap"), "{err}");
+    }
+
     #[test]
     fn the_fuzz_seeds_are_valid_logs() {
         if std::env::var_os("SCAGE_WRITE_FUZZ_SEEDS").is_some() {

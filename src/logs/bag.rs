@@ -520,42 +520,130 @@ pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
 /// The bag's messages in file order, each record's declared length bounded
 /// by `record_limit` bytes. `mcap::MessageStream` bounds no record inside a
 /// chunk and reserves a corrupt length (fuzz_mcap found 6.7e17 bytes) before
-/// reading it, which aborts; its sans-io reader takes the bound.
-fn messages(
-    bytes: &[u8],
-    record_limit: usize,
-) -> impl Iterator<Item = mcap::McapResult<mcap::Message<'static>>> + '_ {
-    use mcap::sans_io::{LinearReaderOptions, MessageReadEvent, MessageReader};
-    let mut reader = MessageReader::new_with_options(
-        LinearReaderOptions::default().with_record_length_limit(record_limit),
-    );
-    let mut rest = bytes;
-    std::iter::from_fn(move || {
+/// reading it, which aborts; and it parses every record, where a short
+/// attachment record panics (`parse_record` slices past its end). This
+/// reader drives the crate's sans-io reader with the bound and parses only
+/// schemas, channels and messages.
+fn messages(bytes: &[u8], record_limit: usize) -> BagMessages<'_> {
+    BagMessages {
+        reader: mcap::sans_io::LinearReader::new_with_options(
+            mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(record_limit),
+        ),
+        rest: bytes,
+        channels: mcap::read::ChannelAccumulator::default(),
+        past_data_end: false,
+        done: false,
+    }
+}
+
+struct BagMessages<'a> {
+    reader: mcap::sans_io::LinearReader,
+    /// The bytes not yet handed to the reader.
+    rest: &'a [u8],
+    channels: mcap::read::ChannelAccumulator<'static>,
+    /// After the data end record come the summary's copies, not read.
+    past_data_end: bool,
+    /// Nothing follows an error.
+    done: bool,
+}
+
+impl Iterator for BagMessages<'_> {
+    type Item = mcap::McapResult<mcap::Message<'static>>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        use mcap::records::{Record, op};
+        use mcap::sans_io::LinearReadEvent;
+        if self.done {
+            return None;
+        }
         loop {
-            match reader.next_event()? {
-                Ok(MessageReadEvent::ReadRequest(need)) => {
-                    let n = need.min(rest.len());
-                    reader.insert(n).copy_from_slice(&rest[..n]);
-                    reader.notify_read(n);
-                    rest = &rest[n..];
+            let record = match self.reader.next_event()? {
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
                 }
-                Ok(MessageReadEvent::Message(m)) => return Some(Ok(m)),
-                Err(e) => return Some(Err(e)),
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let n = need.min(self.rest.len());
+                    self.reader.insert(n).copy_from_slice(&self.rest[..n]);
+                    self.reader.notify_read(n);
+                    self.rest = &self.rest[n..];
+                    continue;
+                }
+                Ok(LinearReadEvent::Record { opcode, data }) => {
+                    if opcode == op::DATA_END {
+                        self.past_data_end = true;
+                    }
+                    if self.past_data_end
+                        || !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE)
+                    {
+                        continue;
+                    }
+                    mcap::parse_record(opcode, data).map(Record::into_owned)
+                }
+            };
+            let linked = match record {
+                Ok(Record::Schema { header, data }) => self.channels.add_schema(header, data),
+                Ok(Record::Channel(channel)) => self.channels.add_channel(channel),
+                Ok(Record::Message { header, data }) => {
+                    match self.channels.get(header.channel_id) {
+                        Some(channel) => {
+                            return Some(Ok(mcap::Message {
+                                channel,
+                                sequence: header.sequence,
+                                log_time: header.log_time,
+                                publish_time: header.publish_time,
+                                data,
+                            }));
+                        }
+                        None => Err(mcap::McapError::UnknownChannel(
+                            header.sequence,
+                            header.channel_id,
+                        )),
+                    }
+                }
+                Ok(_) => Ok(()),
+                Err(e) => Err(e),
+            };
+            if let Err(e) = linked {
+                self.done = true;
+                return Some(Err(e));
             }
         }
-    })
+    }
 }
 
 /// Walks the bag's records without decompressing and refuses chunks whose
 /// declared size is implausible or whose compression is not supported.
 /// Returns the largest declared uncompressed chunk size, bytes.
 fn check_chunks(bytes: &[u8]) -> std::result::Result<u64, String> {
-    let reader = mcap::read::LinearReader::new(bytes)
-        .map_err(|e| format!("not a readable MCAP file: {e}"))?;
+    use mcap::records::{Record, op};
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_record_length_limit(bytes.len())
+            .with_emit_chunks(true),
+    );
+    let mut rest = bytes;
     let mut largest = 0;
-    for (n, record) in reader.enumerate() {
-        let record = record.map_err(|e| format!("record {n}: {e}"))?;
-        if let mcap::records::Record::Chunk { header, .. } = record {
+    let mut n = 0usize;
+    while let Some(event) = reader.next_event() {
+        let record = match event.map_err(|e| format!("record {n}: {e}"))? {
+            LinearReadEvent::ReadRequest(need) => {
+                let k = need.min(rest.len());
+                reader.insert(k).copy_from_slice(&rest[..k]);
+                reader.notify_read(k);
+                rest = &rest[k..];
+                continue;
+            }
+            LinearReadEvent::Record { opcode, data } => {
+                n += 1;
+                if opcode != op::CHUNK {
+                    continue;
+                }
+                mcap::parse_record(opcode, data).map_err(|e| format!("record {n}: {e}"))?
+            }
+        };
+        if let Record::Chunk { header, .. } = record {
             if header.uncompressed_size > MAX_CHUNK_BYTES {
                 return Err(format!(
                     "record {n}: a chunk declares {} bytes uncompressed (at most {MAX_CHUNK_BYTES} accepted): corrupt bag",
