@@ -392,6 +392,8 @@ fn policy_labels_parse_and_round_trip() {
         "scage*",
         "nbvp*",
         "scage[g/d]*",
+        "scage+cal",
+        "scage+cal*",
     ] {
         assert_eq!(PolicySpec::parse(label).unwrap().label(), label);
     }
@@ -402,6 +404,8 @@ fn policy_labels_parse_and_round_trip() {
         "frontiernet",
         "nbvp[s]",
         "frontier+lookahead",
+        "frontier+cal",
+        "scage+cal+lookahead",
         "scage[x]",
         "scage[s",
     ] {
@@ -412,6 +416,20 @@ fn policy_labels_parse_and_round_trip() {
     for bad in ["3/3", "1", "a/b", "0/0"] {
         assert!(bench::parse_shard(bad).is_err(), "{bad}");
     }
+}
+
+#[test]
+fn scage_cal_scores_with_the_calibrated_normalisation_under_its_own_name() {
+    let model = LoadedModel::load(None, NnBackend::Flex, None).unwrap();
+    let configs = scage::policy::registry::PolicyConfigs::default();
+    let policy =
+        |label: &str| make_policy(&PolicySpec::parse(label).unwrap(), Some(&model), &configs);
+    let cal = policy("scage+cal*").unwrap();
+    assert_eq!(cal.name(), "scage+cal");
+    assert_eq!(cal.config_json()["score"]["normalisation"], "calibrated");
+    let paper = policy("scage").unwrap();
+    assert_eq!(paper.name(), "scage");
+    assert_eq!(paper.config_json()["score"]["normalisation"], "min_max");
 }
 
 #[test]

@@ -374,6 +374,7 @@ impl NextViewArgs {
                 utility: self.utility,
                 lookahead: None,
                 noisy: false,
+                calibrated: false,
             },
             configs: self.policy_configs()?,
             robot: episode.robot,
@@ -963,6 +964,8 @@ impl ExploreArgs {
             utility: self.utility,
             lookahead: self.lookahead,
             noisy: self.noise,
+            calibrated: self.scoring.normalisation
+                == crate::anomaly::chunks::Normalisation::Calibrated,
         }
     }
 

@@ -8,7 +8,7 @@ use super::frontier::{FrontierConfig, FrontierPolicy};
 use super::nbvp::{NbvpConfig, NbvpPolicy};
 use super::scage::{ScageConfig, ScagePolicy};
 use crate::anomaly::backend::{ModelDevice, NnBackend, choose_device};
-use crate::anomaly::chunks::AnomalyScorer;
+use crate::anomaly::chunks::{AnomalyScorer, Normalisation};
 use crate::anomaly::delta_net::DeltaNet;
 use crate::anomaly::weights::ModelMeta;
 use crate::error::{Error, Result};
@@ -52,6 +52,10 @@ pub struct PolicySpec {
     pub lookahead: Option<f64>,
     /// Noisy depth (the paper's starred rows, e.g. `scage*`).
     pub noisy: bool,
+    /// SCAGE with the calibrated score (`scage+cal`, beyond the paper):
+    /// |Δ| over the weights' complete-surface scale instead of min-max over
+    /// P̃ ([`Normalisation::Calibrated`]).
+    pub calibrated: bool,
 }
 
 /// Discount of the second target when a bench names `scage+lookahead`.
@@ -64,23 +68,27 @@ impl PolicySpec {
             utility: UtilityKind::GSOverD,
             lookahead: None,
             noisy: false,
+            calibrated: false,
         }
     }
 
     /// Parses a label: `scage`, `frontier`, `nbvp`, `scage[s]`, `scage[s/d]`,
-    /// `scage[g/d]`, `scage+lookahead`, each optionally ending in `*` (noisy depth).
+    /// `scage[g/d]`, `scage+lookahead`, SCAGE's then optionally with `+cal`
+    /// (the calibrated score), each optionally ending in `*` (noisy depth).
     pub fn parse(label: &str) -> Result<Self> {
         let bad = || {
             Error::invalid(
                 "--policies",
                 format!(
-                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, optionally with a trailing * for noisy depth"
+                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), any with a trailing * for noisy depth"
                 ),
             )
         };
         let mut s = label.trim();
         let noisy = s.ends_with('*');
         s = s.trim_end_matches('*');
+        let calibrated = s.ends_with("+cal");
+        s = s.trim_end_matches("+cal");
         let lookahead = s.ends_with("+lookahead");
         s = s.trim_end_matches("+lookahead");
         let (base, utility) = match s.split_once('[') {
@@ -100,7 +108,8 @@ impl PolicySpec {
             None => (s, UtilityKind::GSOverD),
         };
         let kind = PolicyKind::parse(base).ok_or_else(bad)?;
-        if kind != PolicyKind::Scage && (lookahead || utility != UtilityKind::GSOverD) {
+        if kind != PolicyKind::Scage && (lookahead || calibrated || utility != UtilityKind::GSOverD)
+        {
             return Err(bad());
         }
         Ok(Self {
@@ -108,6 +117,7 @@ impl PolicySpec {
             utility,
             lookahead: lookahead.then_some(DEFAULT_LOOKAHEAD_GAMMA),
             noisy,
+            calibrated,
         })
     }
 
@@ -135,6 +145,9 @@ impl PolicySpec {
                 }
                 if self.lookahead.is_some() {
                     s.push_str("+lookahead");
+                }
+                if self.calibrated {
+                    s.push_str("+cal");
                 }
                 s
             }
@@ -191,15 +204,16 @@ pub fn make_policy(
     Ok(match spec.kind {
         PolicyKind::Scage => {
             let m = model.ok_or_else(|| Error::invalid("--policy scage", "needs Δ-Net weights"))?;
-            let scorer = AnomalyScorer::new(
-                m.model.clone(),
-                m.meta.clone(),
-                m.device.clone(),
-                configs.scage.score,
-            );
+            let mut score = configs.scage.score;
+            if spec.calibrated {
+                score.normalisation = Normalisation::Calibrated;
+            }
+            let scorer =
+                AnomalyScorer::new(m.model.clone(), m.meta.clone(), m.device.clone(), score);
             let cfg = ScageConfig {
                 utility: spec.utility,
                 lookahead: spec.lookahead,
+                score,
                 ..configs.scage.clone()
             };
             Box::new(ScagePolicy::new(Box::new(scorer), cfg))
@@ -234,5 +248,10 @@ mod tests {
         assert!(!ablation("scage") && !ablation("scage*") && !ablation("nbvp"));
         assert!(PolicySpec::parse("nbvp[s]").is_err());
         assert!(PolicySpec::parse("frontier+lookahead").is_err());
+        assert!(PolicySpec::parse("nbvp+cal").is_err());
+        let cal = PolicySpec::parse("scage[g/d]+lookahead+cal*").unwrap();
+        assert!(cal.calibrated && cal.noisy && cal.lookahead.is_some());
+        assert_eq!(cal.label(), "scage[g/d]+lookahead+cal*");
+        assert!(!ablation("scage+cal"));
     }
 }

@@ -132,6 +132,9 @@ impl ScagePolicy {
         if cfg.lookahead.is_some() {
             name.push_str("+lookahead");
         }
+        if cfg.score.normalisation == crate::anomaly::chunks::Normalisation::Calibrated {
+            name.push_str("+cal");
+        }
         Self {
             scorer,
             cfg,
