@@ -42,7 +42,24 @@ pub struct ViewConfig {
     /// clean depth) it explored 2.2 points less on average, 2 scenes up and
     /// 8 down (docs/benchmarks.md).
     pub relocate: bool,
+    /// Beyond the paper: a cluster on a floor-like or ceiling-like surface
+    /// (normal within [`HORIZONTAL_SURFACE_DEG`] of vertical) is viewed
+    /// obliquely, from [`OBLIQUE_ELEVATION_DEG`] above (below) the surface
+    /// toward the horizontal direction it was seen from, instead of from
+    /// straight above (below) along the normal. A ground robot's camera
+    /// never sees the floor next to itself, so a prior trained on what the
+    /// map misses fires on floor; the paper's view of such an anchor looks
+    /// straight down at a floor patch and gains almost nothing.
+    pub oblique_horizontal: bool,
 }
+
+/// A surface counts as horizontal for [`ViewConfig::oblique_horizontal`]
+/// when its normal is within this angle of vertical (set by hand).
+pub const HORIZONTAL_SURFACE_DEG: f32 = 30.0;
+/// Elevation of an oblique view above a horizontal surface, seen from the
+/// anchor (set by hand): the camera looks down at the anchor at this angle,
+/// so its upper image edge stays above the horizon (vertical FOV 77°).
+pub const OBLIQUE_ELEVATION_DEG: f32 = 30.0;
 
 impl Default for ViewConfig {
     fn default() -> Self {
@@ -55,6 +72,7 @@ impl Default for ViewConfig {
             height_band_m: (0.4, 1.8),
             robot_radius_m: 0.2,
             relocate: false,
+            oblique_horizontal: false,
         }
     }
 }
@@ -163,7 +181,12 @@ pub fn views_for_clusters(
             let (normal, sensor_dir) =
                 oriented_normal(points, &tree, c.anchor, cfg.normal_radius_m);
             let standoff_m = cfg.d_min_m.max(c.radius_m / (0.5 * cfg.fov_h_rad).tan());
-            let mut p = c.anchor + standoff_m * normal;
+            let direction = if cfg.oblique_horizontal {
+                oblique_direction(normal, sensor_dir).unwrap_or(normal)
+            } else {
+                normal
+            };
+            let mut p = c.anchor + standoff_m * direction;
             p.z =
                 p.z.clamp(floor_z + cfg.height_band_m.0, floor_z + cfg.height_band_m.1);
             CandidateView {
@@ -177,6 +200,23 @@ pub fn views_for_clusters(
             }
         })
         .collect()
+}
+
+/// The direction from an anchor on a horizontal surface to an oblique view
+/// of it ([`ViewConfig::oblique_horizontal`]): [`OBLIQUE_ELEVATION_DEG`]
+/// off the surface, on the side of `normal`, toward the horizontal part of
+/// `sensor_dir`. `None` for a surface that is not horizontal or was seen
+/// from straight above or below.
+pub fn oblique_direction(normal: Vec3, sensor_dir: Vec3) -> Option<Vec3> {
+    if normal.z.abs() < HORIZONTAL_SURFACE_DEG.to_radians().cos() {
+        return None;
+    }
+    let horizontal = Vec3::new(sensor_dir.x, sensor_dir.y, 0.0);
+    if horizontal.length() < 0.1 {
+        return None;
+    }
+    let (sin, cos) = OBLIQUE_ELEVATION_DEG.to_radians().sin_cos();
+    Some(cos * horizontal.normalize() + sin * normal.z.signum() * Vec3::Z)
 }
 
 /// Merges overlapping views: greedily by decreasing s̄, a view joins a kept one
@@ -349,5 +389,52 @@ mod tests {
             views_for_clusters(&[small], &pts, &cfg, 0.0)[0].standoff_m,
             cfg.d_min_m
         );
+    }
+
+    #[test]
+    fn oblique_views_of_floor_look_down_from_the_side_it_was_seen_from() {
+        // Floor at z = 0 seen from a camera 2 m to -x and 1.2 m up.
+        let pts: Vec<SurfacePoint> = (0..100)
+            .map(|i| SurfacePoint {
+                voxel: glam::IVec3::new(i % 10, i / 10, 0),
+                position: Vec3::new(0.04 * (i % 10) as f32, 0.04 * (i / 10) as f32, 0.0),
+                seen_from: Vec3::new(-2.0, 0.2, 1.2),
+                count: 1,
+            })
+            .collect();
+        let cluster = Cluster {
+            members: (0..100).collect(),
+            anchor: Vec3::new(0.2, 0.2, 0.0),
+            mean_score: 0.8,
+            radius_m: 0.2,
+        };
+        let paper = views_for_clusters(&[cluster.clone()], &pts, &ViewConfig::default(), 0.0)[0];
+        assert!(paper.normal.z > 0.99, "{}", paper.normal);
+        assert!(
+            paper.pose.forward().z < -0.99,
+            "straight down: {}",
+            paper.pose.forward()
+        );
+        let cfg = ViewConfig {
+            oblique_horizontal: true,
+            ..ViewConfig::default()
+        };
+        let v = views_for_clusters(&[cluster], &pts, &cfg, 0.0)[0];
+        let offset = v.pose.position - v.anchor;
+        let elevation = offset.z.atan2(offset.truncate().length()).to_degrees();
+        // 30° up toward -x, then raised to the height band's floor (0.4 m).
+        assert!(offset.x < -0.6 && offset.y.abs() < 0.05, "{offset}");
+        assert!(
+            (v.pose.position.z - 0.4).abs() < 1e-4,
+            "{}",
+            v.pose.position
+        );
+        assert!(elevation > 29.9 && elevation < 35.0, "{elevation}");
+        let down = (v.anchor - v.pose.position).normalize();
+        assert!((v.pose.forward() - down).length() < 1e-3);
+        // A wall is left to the paper's rule.
+        assert_eq!(oblique_direction(Vec3::X, Vec3::new(1.0, 0.0, 0.3)), None);
+        // Seen from straight above: no horizontal side to choose.
+        assert_eq!(oblique_direction(Vec3::Z, Vec3::Z), None);
     }
 }
