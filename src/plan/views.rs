@@ -408,7 +408,12 @@ mod tests {
             mean_score: 0.8,
             radius_m: 0.2,
         };
-        let paper = views_for_clusters(&[cluster.clone()], &pts, &ViewConfig::default(), 0.0)[0];
+        let paper = views_for_clusters(
+            std::slice::from_ref(&cluster),
+            &pts,
+            &ViewConfig::default(),
+            0.0,
+        )[0];
         assert!(paper.normal.z > 0.99, "{}", paper.normal);
         assert!(
             paper.pose.forward().z < -0.99,
