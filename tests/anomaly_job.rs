@@ -129,3 +129,47 @@ fn calibration_leaves_about_one_percent_of_a_complete_apartment_above_tau() {
     let above = s.score.iter().filter(|v| **v > 0.5).count() as f64 / s.score.len() as f64;
     assert!(above > 0.0 && above <= 0.011, "{above}");
 }
+
+/// The shift model shipped beside the default (`assets/delta_net_fast_shift`)
+/// on one held-out apartment (seed 30000, reserved for the prior's
+/// evaluation, never trained or tuned on): its score finds the unseen
+/// surface better than local sparsity and the unknown neighbourhood, as the
+/// held-out table in docs/benchmarks.md says it does on all 30 maps.
+#[test]
+fn the_shift_model_beats_both_non_learned_scores_on_a_held_out_map() {
+    let ctx = common::gpu();
+    let scene = Scene::load("proc:seed=30000", &Default::default()).unwrap();
+    let device = choose_device(None, NnBackend::Flex).unwrap();
+    let weights =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/delta_net_fast_shift.bpk");
+    let (model, meta) = scage::anomaly::weights::load(&weights, &device.device).unwrap();
+    assert!(
+        meta.complete_q99_m.is_some(),
+        "the asset carries its calibration"
+    );
+    let mut scorer = AnomalyScorer::new(model, meta, device, ScoreConfig::default());
+    let out = common::tempdir();
+    let job = AnomalyJob {
+        poses: Vec::new(),
+        spin: 4,
+        intrinsics: Intrinsics::from_fov(240, 240, 77.32f32.to_radians(), 5.0),
+        map: MapConfig::default(),
+        score: ScoreConfig::default(),
+        surface: Default::default(),
+        out_dir: out.path().to_path_buf(),
+        evaluate: true,
+        pca_level: None,
+        noise: None,
+        seed: 0,
+    };
+    let a = anomalies(&ctx, &scene, &mut scorer, &job)
+        .unwrap()
+        .auroc
+        .expect("evaluated");
+    eprintln!("{a:?}");
+    assert!(a.positives > 100 && a.negatives > 100, "{a:?}");
+    assert!(
+        a.delta_net > a.sparsity + 0.05 && a.delta_net > a.unknown_neighbourhood + 0.05,
+        "{a:?}"
+    );
+}
