@@ -1038,6 +1038,23 @@ mod fuzz_seeds {
         );
     }
 
+    /// fuzz_pcd's second crash (2026-12-18): binary_compressed data whose
+    /// uncompressed size (192 bytes) is not POINTS × the point's bytes
+    /// (16 × 16) made pcd-rs slice past the decompressed data. Now one line
+    /// naming the file and both sizes, before pcd-rs reads the data.
+    #[test]
+    fn a_pcd_whose_compressed_data_has_the_wrong_uncompressed_size_is_refused() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz/pcd_compressed_size_not_points_times_fields.pcd");
+        let err = read_pcd(&p).unwrap_err().to_string();
+        assert!(
+            err.contains("pcd_compressed_size_not_points_times_fields.pcd")
+                && err.contains("192 bytes uncompressed")
+                && err.contains("make 256"),
+            "{err}"
+        );
+    }
+
     /// fuzz_mcap's first crash (2026-12-18): a mutated bag whose record
     /// inside a zstd chunk declares 6.7e17 bytes made the mcap reader
     /// reserve that much and abort the process. Now one line naming the file.

@@ -52,6 +52,50 @@ pub fn read_pcd_bytes(bytes: &[u8], path: &Path) -> Result<RawCloud> {
     parsed.unwrap_or_else(|_| Err(bad("malformed PCD (the PCD reader failed on it)".into())))
 }
 
+/// `binary_compressed` data starts with its compressed and uncompressed
+/// sizes (u32 each). pcd-rs allocates the compressed size before reading
+/// and transposes the uncompressed data by the header's point layout,
+/// slicing past its end when the two disagree (a panic fuzz_pcd found), so
+/// both are checked first: the compressed size against the bytes left, the
+/// uncompressed size against POINTS × the point's bytes (`expected`).
+fn check_compressed_sizes(bytes: &[u8], expected: u64) -> std::result::Result<(), String> {
+    let mut start = 0;
+    let data = loop {
+        let end = bytes[start..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map_or(bytes.len(), |i| start + i + 1);
+        if bytes[start..end].starts_with(b"DATA") {
+            break end;
+        }
+        if end == bytes.len() {
+            return Err("no DATA line".into());
+        }
+        start = end;
+    };
+    let word = |at: usize| {
+        bytes
+            .get(at..at + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    };
+    let (Some(compressed), Some(uncompressed)) = (word(data), word(data + 4)) else {
+        return Err("binary_compressed data shorter than its two size words".into());
+    };
+    let left = bytes.len() - (data + 8).min(bytes.len());
+    if compressed as usize > left {
+        return Err(format!(
+            "binary_compressed data declares {compressed} compressed bytes, but {left} follow"
+        ));
+    }
+    let empty = compressed == 0 && uncompressed == 0;
+    if !empty && u64::from(uncompressed) != expected {
+        return Err(format!(
+            "binary_compressed data declares {uncompressed} bytes uncompressed; the header's points and fields make {expected}"
+        ));
+    }
+    Ok(())
+}
+
 fn parse_pcd(bytes: &[u8], path: &Path) -> Result<RawCloud> {
     let bad = |problem: String| Error::invalid(path.display().to_string(), problem);
     let header = pcd_rs::PcdMeta::from_reader(std::io::Cursor::new(bytes))
@@ -81,6 +125,10 @@ fn parse_pcd(bytes: &[u8], path: &Path) -> Result<RawCloud> {
             header.num_points,
             bytes.len()
         )));
+    }
+    if header.data == pcd_rs::DataKind::BinaryCompressed {
+        check_compressed_sizes(bytes, header.num_points.saturating_mul(point_bytes))
+            .map_err(bad)?;
     }
     let reader = DynReader::from_reader(std::io::Cursor::new(bytes))
         .map_err(|e| bad(format!("unreadable PCD: {e}")))?;
