@@ -13,16 +13,18 @@ use scage::scene::Scene;
 use scage::sensor::camera::Intrinsics;
 use scage::sim::noise::DepthNoise;
 
-fn run(noise: Option<(DepthNoise, u64)>, out: &std::path::Path) -> AnomalySummary {
-    let ctx = common::gpu();
-    let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
-    let device = choose_device(None, NnBackend::Flex).unwrap();
-    let (model, meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
-    let mut scorer = AnomalyScorer::new(model, meta, device, ScoreConfig::default());
-    let job = AnomalyJob {
+/// An evaluated `spin`-view anomaly job at `size_px`² pixels writing to `out`.
+fn spin_job(
+    spin: usize,
+    size_px: u32,
+    out: &std::path::Path,
+    noise: Option<(DepthNoise, u64)>,
+    seed: u64,
+) -> AnomalyJob {
+    AnomalyJob {
         poses: Vec::new(),
-        spin: 2,
-        intrinsics: Intrinsics::from_fov(160, 160, 77.32f32.to_radians(), 5.0),
+        spin,
+        intrinsics: Intrinsics::from_fov(size_px, size_px, 77.32f32.to_radians(), 5.0),
         map: MapConfig::default(),
         score: ScoreConfig::default(),
         surface: Default::default(),
@@ -30,8 +32,17 @@ fn run(noise: Option<(DepthNoise, u64)>, out: &std::path::Path) -> AnomalySummar
         evaluate: true,
         pca_level: None,
         noise,
-        seed: 3,
-    };
+        seed,
+    }
+}
+
+fn run(noise: Option<(DepthNoise, u64)>, out: &std::path::Path) -> AnomalySummary {
+    let ctx = common::gpu();
+    let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
+    let device = choose_device(None, NnBackend::Flex).unwrap();
+    let (model, meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
+    let mut scorer = AnomalyScorer::new(model, meta, device, ScoreConfig::default());
+    let job = spin_job(2, 160, out, noise, 3);
     let summary = anomalies(&ctx, &scene, &mut scorer, &job).unwrap();
     for file in ["anomaly.ply", "anomaly_view_000.png", "scores.json"] {
         assert!(out.join(file).exists(), "{file}");
@@ -149,19 +160,7 @@ fn the_shift_model_beats_both_non_learned_scores_on_a_held_out_map() {
     );
     let mut scorer = AnomalyScorer::new(model, meta, device, ScoreConfig::default());
     let out = common::tempdir();
-    let job = AnomalyJob {
-        poses: Vec::new(),
-        spin: 4,
-        intrinsics: Intrinsics::from_fov(240, 240, 77.32f32.to_radians(), 5.0),
-        map: MapConfig::default(),
-        score: ScoreConfig::default(),
-        surface: Default::default(),
-        out_dir: out.path().to_path_buf(),
-        evaluate: true,
-        pca_level: None,
-        noise: None,
-        seed: 0,
-    };
+    let job = spin_job(4, 240, out.path(), None, 0);
     let a = anomalies(&ctx, &scene, &mut scorer, &job)
         .unwrap()
         .auroc

@@ -1027,15 +1027,23 @@ mod fuzz_seeds {
     /// naming the file, before pcd-rs reads the data.
     #[test]
     fn a_pcd_whose_points_are_not_width_times_height_is_refused() {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/fuzz/pcd_points_not_width_times_height.pcd");
-        let err = read_pcd(&p).unwrap_err().to_string();
-        assert!(
-            err.contains("pcd_points_not_width_times_height.pcd")
-                && err.contains("POINTS 32")
-                && err.contains("16 × 1"),
-            "{err}"
+        refused_pcd(
+            "pcd_points_not_width_times_height.pcd",
+            &["POINTS 32", "16 × 1"],
         );
+    }
+
+    /// Reads the fuzz input `name` of `tests/data/fuzz/` and checks it is
+    /// refused with an error naming the file and saying each of `says`.
+    fn refused_pcd(name: &str, says: &[&str]) {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/data/fuzz")
+            .join(name);
+        let err = read_pcd(&p).unwrap_err().to_string();
+        assert!(err.contains(name), "{err}");
+        for s in says {
+            assert!(err.contains(s), "{s:?} missing: {err}");
+        }
     }
 
     /// fuzz_pcd's second crash (2026-12-18): binary_compressed data whose
@@ -1044,14 +1052,9 @@ mod fuzz_seeds {
     /// naming the file and both sizes, before pcd-rs reads the data.
     #[test]
     fn a_pcd_whose_compressed_data_has_the_wrong_uncompressed_size_is_refused() {
-        let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/fuzz/pcd_compressed_size_not_points_times_fields.pcd");
-        let err = read_pcd(&p).unwrap_err().to_string();
-        assert!(
-            err.contains("pcd_compressed_size_not_points_times_fields.pcd")
-                && err.contains("192 bytes uncompressed")
-                && err.contains("make 256"),
-            "{err}"
+        refused_pcd(
+            "pcd_compressed_size_not_points_times_fields.pcd",
+            &["192 bytes uncompressed", "make 256"],
         );
     }
 
