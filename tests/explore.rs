@@ -420,7 +420,9 @@ fn policy_labels_parse_and_round_trip() {
 
 #[test]
 fn scage_cal_scores_with_the_calibrated_normalisation_under_its_own_name() {
-    let model = LoadedModel::load(None, NnBackend::Flex, None).unwrap();
+    let shift =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/delta_net_fast_shift.bpk");
+    let model = LoadedModel::load(Some(&shift), NnBackend::Flex, None).unwrap();
     let configs = scage::policy::registry::PolicyConfigs::default();
     let policy =
         |label: &str| make_policy(&PolicySpec::parse(label).unwrap(), Some(&model), &configs);
@@ -430,6 +432,17 @@ fn scage_cal_scores_with_the_calibrated_normalisation_under_its_own_name() {
     let paper = policy("scage").unwrap();
     assert_eq!(paper.name(), "scage");
     assert_eq!(paper.config_json()["score"]["normalisation"], "min_max");
+    // The default weights carry no calibration: refused when the policy is
+    // built, before the episode starts.
+    let default = LoadedModel::load(None, NnBackend::Flex, None).unwrap();
+    let Err(err) = make_policy(
+        &PolicySpec::parse("scage+cal").unwrap(),
+        Some(&default),
+        &configs,
+    ) else {
+        panic!("weights without a calibration must be refused");
+    };
+    assert!(err.to_string().contains("complete_q99_m"), "{err}");
 }
 
 #[test]

@@ -8,7 +8,7 @@ use super::frontier::{FrontierConfig, FrontierPolicy};
 use super::nbvp::{NbvpConfig, NbvpPolicy};
 use super::scage::{ScageConfig, ScagePolicy};
 use crate::anomaly::backend::{ModelDevice, NnBackend, choose_device};
-use crate::anomaly::chunks::{AnomalyScorer, Normalisation};
+use crate::anomaly::chunks::{AnomalyScorer, Normalisation, normalise};
 use crate::anomaly::delta_net::DeltaNet;
 use crate::anomaly::weights::ModelMeta;
 use crate::error::{Error, Result};
@@ -208,6 +208,9 @@ pub fn make_policy(
             if spec.calibrated {
                 score.normalisation = Normalisation::Calibrated;
             }
+            // Refuse weights without a calibration now, not at the first
+            // scoring call some steps into the episode.
+            normalise(&[], score.normalisation, m.meta.complete_q99_m)?;
             let scorer =
                 AnomalyScorer::new(m.model.clone(), m.meta.clone(), m.device.clone(), score);
             let cfg = ScageConfig {
