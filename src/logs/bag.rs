@@ -536,6 +536,15 @@ fn messages(bytes: &[u8], record_limit: usize) -> BagMessages<'_> {
     }
 }
 
+/// Answers a sans-io reader's request for `need` bytes from the front of
+/// `rest` (none left: end of file).
+fn feed(reader: &mut mcap::sans_io::LinearReader, rest: &mut &[u8], need: usize) {
+    let n = need.min(rest.len());
+    reader.insert(n).copy_from_slice(&rest[..n]);
+    reader.notify_read(n);
+    *rest = &rest[n..];
+}
+
 struct BagMessages<'a> {
     reader: mcap::sans_io::LinearReader,
     /// The bytes not yet handed to the reader.
@@ -563,10 +572,7 @@ impl Iterator for BagMessages<'_> {
                     return Some(Err(e));
                 }
                 Ok(LinearReadEvent::ReadRequest(need)) => {
-                    let n = need.min(self.rest.len());
-                    self.reader.insert(n).copy_from_slice(&self.rest[..n]);
-                    self.reader.notify_read(n);
-                    self.rest = &self.rest[n..];
+                    feed(&mut self.reader, &mut self.rest, need);
                     continue;
                 }
                 Ok(LinearReadEvent::Record { opcode, data }) => {
@@ -629,10 +635,7 @@ fn check_chunks(bytes: &[u8]) -> std::result::Result<u64, String> {
     while let Some(event) = reader.next_event() {
         let record = match event.map_err(|e| format!("record {n}: {e}"))? {
             LinearReadEvent::ReadRequest(need) => {
-                let k = need.min(rest.len());
-                reader.insert(k).copy_from_slice(&rest[..k]);
-                reader.notify_read(k);
-                rest = &rest[k..];
+                feed(&mut reader, &mut rest, need);
                 continue;
             }
             LinearReadEvent::Record { opcode, data } => {

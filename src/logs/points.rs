@@ -58,21 +58,12 @@ pub fn read_pcd_bytes(bytes: &[u8], path: &Path) -> Result<RawCloud> {
 /// slicing past its end when the two disagree (a panic fuzz_pcd found), so
 /// both are checked first: the compressed size against the bytes left, the
 /// uncompressed size against POINTS × the point's bytes (`expected`).
-fn check_compressed_sizes(bytes: &[u8], expected: u64) -> std::result::Result<(), String> {
-    let mut start = 0;
-    let data = loop {
-        let end = bytes[start..]
-            .iter()
-            .position(|&b| b == b'\n')
-            .map_or(bytes.len(), |i| start + i + 1);
-        if bytes[start..end].starts_with(b"DATA") {
-            break end;
-        }
-        if end == bytes.len() {
-            return Err("no DATA line".into());
-        }
-        start = end;
-    };
+/// `data` is the offset of the data, just after the header's DATA line.
+fn check_compressed_sizes(
+    bytes: &[u8],
+    data: usize,
+    expected: u64,
+) -> std::result::Result<(), String> {
     let word = |at: usize| {
         bytes
             .get(at..at + 4)
@@ -98,8 +89,12 @@ fn check_compressed_sizes(bytes: &[u8], expected: u64) -> std::result::Result<()
 
 fn parse_pcd(bytes: &[u8], path: &Path) -> Result<RawCloud> {
     let bad = |problem: String| Error::invalid(path.display().to_string(), problem);
-    let header = pcd_rs::PcdMeta::from_reader(std::io::Cursor::new(bytes))
+    // pcd-rs reads the header line by line up to DATA, so the cursor ends
+    // where the data starts, as it does when pcd-rs reads the data itself.
+    let mut cursor = std::io::Cursor::new(bytes);
+    let header = pcd_rs::PcdMeta::from_reader(&mut cursor)
         .map_err(|e| bad(format!("unreadable PCD header: {e}")))?;
+    let data_start = cursor.position() as usize;
     // The PCD spec has POINTS = WIDTH × HEIGHT; pcd-rs sizes binary_compressed
     // data by one and reads it by the other, and panics when they differ
     // (found by fuzz/fuzz_targets/fuzz_pcd.rs).
@@ -127,8 +122,12 @@ fn parse_pcd(bytes: &[u8], path: &Path) -> Result<RawCloud> {
         )));
     }
     if header.data == pcd_rs::DataKind::BinaryCompressed {
-        check_compressed_sizes(bytes, header.num_points.saturating_mul(point_bytes))
-            .map_err(bad)?;
+        check_compressed_sizes(
+            bytes,
+            data_start,
+            header.num_points.saturating_mul(point_bytes),
+        )
+        .map_err(bad)?;
     }
     let reader = DynReader::from_reader(std::io::Cursor::new(bytes))
         .map_err(|e| bad(format!("unreadable PCD: {e}")))?;
