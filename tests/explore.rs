@@ -394,6 +394,8 @@ fn policy_labels_parse_and_round_trip() {
         "scage[g/d]*",
         "scage+cal",
         "scage+cal*",
+        "scage+blind",
+        "scage+cal+blind*",
     ] {
         assert_eq!(PolicySpec::parse(label).unwrap().label(), label);
     }
@@ -406,6 +408,8 @@ fn policy_labels_parse_and_round_trip() {
         "frontier+lookahead",
         "frontier+cal",
         "scage+cal+lookahead",
+        "scage+blind+cal",
+        "frontier+blind",
         "scage[x]",
         "scage[s",
     ] {
@@ -432,6 +436,10 @@ fn scage_cal_scores_with_the_calibrated_normalisation_under_its_own_name() {
     let paper = policy("scage").unwrap();
     assert_eq!(paper.name(), "scage");
     assert_eq!(paper.config_json()["score"]["normalisation"], "min_max");
+    assert!(paper.config_json()["blind_cone_margin_m"].is_null());
+    let blind = policy("scage+cal+blind").unwrap();
+    assert_eq!(blind.name(), "scage+cal+blind");
+    assert_eq!(blind.config_json()["blind_cone_margin_m"], 0.3f32 as f64);
     // The default weights carry no calibration: refused when the policy is
     // built, before the episode starts.
     let default = LoadedModel::load(None, NnBackend::Flex, None).unwrap();

@@ -223,6 +223,63 @@ fn scage_goes_to_look_at_the_anomalous_patch() {
     );
 }
 
+/// Raw scores set by hand: 1 on the floor within 1 m of the robot (the disk
+/// a level camera never sees), 0.6 on the −Y wall patch of [`WallPatch`].
+struct FloorUnderRobotAndWallPatch;
+
+impl PointScorer for FloorUnderRobotAndWallPatch {
+    fn score_points(&mut self, points: &[SurfacePoint]) -> scage::Result<AnomalyScores> {
+        let patch = WallPatch.score_points(points)?.raw;
+        let raw: Vec<f32> = points
+            .iter()
+            .zip(patch)
+            .map(|(p, on_patch)| {
+                let under_robot =
+                    p.position.z < 0.1 && p.position.truncate().distance(ROBOT.truncate()) < 1.0;
+                if under_robot { 1.0 } else { 0.6 * on_patch }
+            })
+            .collect();
+        Ok(AnomalyScores {
+            score: scage::anomaly::chunks::normalise(&raw, Default::default(), None)?,
+            raw,
+            ..Default::default()
+        })
+    }
+}
+
+#[test]
+fn the_blind_cone_option_leaves_the_floor_under_the_robot_out_of_the_anomalies() {
+    let map = room_map(false);
+    // The paper's SCAGE goes to look at the strongest anomaly: the floor
+    // under the robot.
+    let mut paper = ScagePolicy::new(
+        Box::new(FloorUnderRobotAndWallPatch),
+        ScageConfig::default(),
+    );
+    let t = choose(&mut paper, &map, 7).expect("a SCAGE target");
+    assert!(
+        t.pose.pitch_rad < -0.5,
+        "looks down at the floor: {:?}",
+        t.pose
+    );
+    // With the blind cones left out, the floor disk gets score 0, min-max
+    // is taken over the rest, and the wall patch is the target.
+    let cfg = ScageConfig {
+        blind_cone_margin_m: Some(0.3),
+        ..ScageConfig::default()
+    };
+    let mut blind = ScagePolicy::new(Box::new(FloorUnderRobotAndWallPatch), cfg);
+    let t = choose(&mut blind, &map, 7).expect("a SCAGE target");
+    assert_path_is_safe(&t, &map);
+    let yaw = t.pose.yaw_rad;
+    assert!(
+        (yaw + std::f32::consts::FRAC_PI_2).abs() < 0.4 && t.pose.pitch_rad.abs() < 0.5,
+        "looks toward the −Y wall: {:?}",
+        t.pose
+    );
+    assert_eq!(blind.funnel[0].clusters, 1, "{:?}", blind.funnel);
+}
+
 /// A candidate view for an anchor on the +X wall at the given normal, with
 /// the sensor seen toward the robot (−X).
 fn wall_view(normal: Vec3, sensor_dir: Vec3) -> CandidateView {

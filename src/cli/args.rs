@@ -94,7 +94,9 @@ pub struct BenchRunArgs {
     #[arg(long, default_value = "proc-10")]
     pub suite: String,
     /// Comma-separated policies: scage, frontier, nbvp, scage[s], scage[s/d], scage[g/d],
-    /// scage+lookahead; a trailing * runs it on noisy depth (e.g. scage*).
+    /// scage+lookahead, SCAGE's with +cal (calibrated score) and/or +blind (the
+    /// blind cones of the driven path left out; both beyond the paper); a
+    /// trailing * runs it on noisy depth (e.g. scage*, scage+blind*).
     #[arg(long, default_value = "scage,frontier,nbvp")]
     pub policies: String,
     /// Also run the utility ablations (scage[s], scage[s/d], scage[g/d], scage+lookahead).
@@ -234,6 +236,11 @@ pub struct ExploreArgs {
     /// SCAGE two-step lookahead with discount γ.
     #[arg(long)]
     pub lookahead: Option<f64>,
+    /// SCAGE leaves P̃ points in the level camera's blind cones along the
+    /// path driven so far (the floor disk under it, the ceiling above it)
+    /// out of the anomalies: policy scage+blind, beyond the paper.
+    #[arg(long)]
+    pub blind_cones: bool,
     /// Index of the scene's start pose (a mesh without listed starts gets
     /// 3 sampled ones, as `scage scene starts` prints them).
     #[arg(long, default_value_t = 0)]
@@ -375,6 +382,7 @@ impl NextViewArgs {
                 lookahead: None,
                 noisy: false,
                 calibrated: false,
+                blind_cones: false,
             },
             configs: self.policy_configs()?,
             robot: episode.robot,
@@ -966,6 +974,7 @@ impl ExploreArgs {
             noisy: self.noise,
             calibrated: self.scoring.normalisation
                 == crate::anomaly::chunks::Normalisation::Calibrated,
+            blind_cones: self.blind_cones,
         }
     }
 

@@ -56,10 +56,19 @@ pub struct PolicySpec {
     /// |Δ| over the weights' complete-surface scale instead of min-max over
     /// P̃ ([`Normalisation::Calibrated`]).
     pub calibrated: bool,
+    /// SCAGE leaving the sensor's blind cones along the driven path out of
+    /// the anomalies (`scage+blind`, beyond the paper;
+    /// [`crate::plan::blind_cone`]).
+    pub blind_cones: bool,
 }
 
 /// Discount of the second target when a bench names `scage+lookahead`.
 pub const DEFAULT_LOOKAHEAD_GAMMA: f64 = 0.5;
+
+/// Margin of the blind cones when a label names `+blind` and the suite's
+/// `policy_config` sets none, metres: the shift prior's 0.3 m target radius
+/// (set by that reasoning, not tuned on any suite).
+pub const DEFAULT_BLIND_CONE_MARGIN_M: f32 = 0.3;
 
 impl PolicySpec {
     pub fn new(kind: PolicyKind) -> Self {
@@ -69,24 +78,28 @@ impl PolicySpec {
             lookahead: None,
             noisy: false,
             calibrated: false,
+            blind_cones: false,
         }
     }
 
     /// Parses a label: `scage`, `frontier`, `nbvp`, `scage[s]`, `scage[s/d]`,
     /// `scage[g/d]`, `scage+lookahead`, SCAGE's then optionally with `+cal`
-    /// (the calibrated score), each optionally ending in `*` (noisy depth).
+    /// (the calibrated score) and then `+blind` (blind cones left out), each
+    /// optionally ending in `*` (noisy depth).
     pub fn parse(label: &str) -> Result<Self> {
         let bad = || {
             Error::invalid(
                 "--policies",
                 format!(
-                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), any with a trailing * for noisy depth"
+                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score) then +blind (blind cones left out), any with a trailing * for noisy depth"
                 ),
             )
         };
         let mut s = label.trim();
         let noisy = s.ends_with('*');
         s = s.trim_end_matches('*');
+        let blind_cones = s.ends_with("+blind");
+        s = s.trim_end_matches("+blind");
         let calibrated = s.ends_with("+cal");
         s = s.trim_end_matches("+cal");
         let lookahead = s.ends_with("+lookahead");
@@ -108,7 +121,8 @@ impl PolicySpec {
             None => (s, UtilityKind::GSOverD),
         };
         let kind = PolicyKind::parse(base).ok_or_else(bad)?;
-        if kind != PolicyKind::Scage && (lookahead || calibrated || utility != UtilityKind::GSOverD)
+        if kind != PolicyKind::Scage
+            && (lookahead || calibrated || blind_cones || utility != UtilityKind::GSOverD)
         {
             return Err(bad());
         }
@@ -118,6 +132,7 @@ impl PolicySpec {
             lookahead: lookahead.then_some(DEFAULT_LOOKAHEAD_GAMMA),
             noisy,
             calibrated,
+            blind_cones,
         })
     }
 
@@ -148,6 +163,9 @@ impl PolicySpec {
                 }
                 if self.calibrated {
                     s.push_str("+cal");
+                }
+                if self.blind_cones {
+                    s.push_str("+blind");
                 }
                 s
             }
@@ -213,10 +231,18 @@ pub fn make_policy(
             normalise(&[], score.normalisation, m.meta.complete_q99_m)?;
             let scorer =
                 AnomalyScorer::new(m.model.clone(), m.meta.clone(), m.device.clone(), score);
+            let blind_cone_margin_m = match spec.blind_cones {
+                true => configs
+                    .scage
+                    .blind_cone_margin_m
+                    .or(Some(DEFAULT_BLIND_CONE_MARGIN_M)),
+                false => configs.scage.blind_cone_margin_m,
+            };
             let cfg = ScageConfig {
                 utility: spec.utility,
                 lookahead: spec.lookahead,
                 score,
+                blind_cone_margin_m,
                 ..configs.scage.clone()
             };
             Box::new(ScagePolicy::new(Box::new(scorer), cfg))
@@ -255,6 +281,7 @@ mod tests {
         let cal = PolicySpec::parse("scage[g/d]+lookahead+cal*").unwrap();
         assert!(cal.calibrated && cal.noisy && cal.lookahead.is_some());
         assert_eq!(cal.label(), "scage[g/d]+lookahead+cal*");
-        assert!(!ablation("scage+cal"));
+        assert!(!ablation("scage+cal") && !ablation("scage+cal+blind*"));
+        assert!(PolicySpec::parse("nbvp+blind").is_err());
     }
 }

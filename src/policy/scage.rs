@@ -8,11 +8,12 @@
 use glam::Vec3;
 
 use super::{PlanContext, PlanOverlay, Policy, RankedView, Stage, Target};
-use crate::anomaly::chunks::{PointScorer, ScoreConfig};
+use crate::anomaly::chunks::{Normalisation, PointScorer, ScoreConfig};
 use crate::error::Result;
 use crate::export::depth_png::turbo;
 use crate::export::ply::write_points_ply;
 use crate::map::surface_filter::SurfaceFilter;
+use crate::plan::blind_cone::{DrivenPath, in_blind_cones};
 use crate::plan::cluster::{ClusterConfig, cluster_anomalies};
 use crate::plan::rrt_star::{RrtConfig, plan_path};
 use crate::plan::utility::{Scored, UtilityKind, rank};
@@ -51,6 +52,12 @@ pub struct ScageConfig {
     pub score: ScoreConfig,
     /// Which P̃ points are scored (default: all, the paper's P̃).
     pub surface: SurfaceFilter,
+    /// Beyond the paper (None, the default: off): P̃ points in the level
+    /// camera's blind cones along the path driven so far, widened by this
+    /// margin in metres, get score 0 and the min-max scale is taken over
+    /// the rest ([`crate::plan::blind_cone`]). 0.3 m is the shift prior's
+    /// target radius; set by that reasoning, not tuned.
+    pub blind_cone_margin_m: Option<f32>,
 }
 
 impl Default for ScageConfig {
@@ -68,6 +75,48 @@ impl Default for ScageConfig {
             paths_tried: 8,
             score: ScoreConfig::default(),
             surface: SurfaceFilter::default(),
+            blind_cone_margin_m: None,
+        }
+    }
+}
+
+/// Spacing of the driven-path samples whose blind cones are tested, metres.
+const DRIVEN_PATH_SPACING_M: f32 = 0.25;
+/// Surface within this height of the camera is never in its blind cone
+/// (walls beside the path), metres.
+const BLIND_CONE_MIN_DZ_M: f32 = 0.3;
+
+/// Scores with the `blind` points set to 0. Under min-max the scale is
+/// taken over the other points' raw |Δ|, so the blind floor does not set
+/// it; a calibrated score is absolute and only masked.
+fn without_blind(
+    raw: &[f32],
+    score: &[f32],
+    blind: &[bool],
+    normalisation: Normalisation,
+) -> Vec<f32> {
+    match normalisation {
+        Normalisation::Calibrated => score
+            .iter()
+            .zip(blind)
+            .map(|(s, b)| if *b { 0.0 } else { *s })
+            .collect(),
+        Normalisation::MinMax => {
+            let kept = raw.iter().zip(blind).filter(|(_, b)| !**b).map(|(r, _)| *r);
+            let (lo, hi) = kept.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+            let span = hi - lo;
+            raw.iter()
+                .zip(blind)
+                .map(|(r, b)| {
+                    if *b || span <= 0.0 {
+                        0.0
+                    } else {
+                        (r - lo) / span
+                    }
+                })
+                .collect()
         }
     }
 }
@@ -121,6 +170,8 @@ pub struct ScagePolicy {
     visited: Vec<Vec3>,
     /// Anchors of the clusters looked at so far.
     inspected: Vec<Vec3>,
+    /// Camera positions the robot drove through (for `blind_cone_margin_m`).
+    driven: DrivenPath,
 }
 
 impl ScagePolicy {
@@ -132,8 +183,11 @@ impl ScagePolicy {
         if cfg.lookahead.is_some() {
             name.push_str("+lookahead");
         }
-        if cfg.score.normalisation == crate::anomaly::chunks::Normalisation::Calibrated {
+        if cfg.score.normalisation == Normalisation::Calibrated {
             name.push_str("+cal");
+        }
+        if cfg.blind_cone_margin_m.is_some() {
+            name.push_str("+blind");
         }
         Self {
             scorer,
@@ -143,6 +197,7 @@ impl ScagePolicy {
             name,
             visited: Vec::new(),
             inspected: Vec::new(),
+            driven: DrivenPath::new(DRIVEN_PATH_SPACING_M),
         }
     }
 }
@@ -168,7 +223,24 @@ impl Policy for ScagePolicy {
         if points.is_empty() {
             return Ok(None);
         }
-        let scores = self.scorer.score_points(&points)?;
+        let mut scores = self.scorer.score_points(&points)?;
+        let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
+        self.driven.add_polyline(&[ctx.robot.position]);
+        if let Some(margin) = self.cfg.blind_cone_margin_m {
+            let blind = in_blind_cones(
+                &positions,
+                self.driven.positions(),
+                ctx.sensor.vfov_rad(),
+                margin,
+                BLIND_CONE_MIN_DZ_M,
+            );
+            scores.score = without_blind(
+                &scores.raw,
+                &scores.score,
+                &blind,
+                self.cfg.score.normalisation,
+            );
+        }
         ctx.clock.lap(Stage::Anomaly);
         self.stats.calls += 1;
         self.stats.chunks += scores.chunks;
@@ -176,17 +248,15 @@ impl Policy for ScagePolicy {
         self.stats.chunks_reused += scores.chunks_reused;
         self.stats.chunks_new_centre += scores.chunks_new_key;
         if let Some(dir) = ctx.dump_dir {
-            let pos: Vec<Vec3> = points.iter().map(|p| p.position).collect();
             let colors: Vec<[u8; 3]> = scores.score.iter().map(|s| turbo(*s)).collect();
             write_points_ply(
                 &dir.join(format!("anomaly_{:03}.ply", ctx.iteration)),
-                &pos,
+                &positions,
                 Some(&colors),
             )?;
             ctx.clock.restart();
         }
 
-        let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
         let floor = ctx.floor_z();
         let mut views = Vec::new();
         let mut clusters_seen = Vec::new();
@@ -313,6 +383,7 @@ impl Policy for ScagePolicy {
             ranked,
         };
         Ok(chosen.map(|(v, path)| {
+            self.driven.add_polyline(&path);
             self.visited.push(v.pose.position);
             self.inspected.push(v.anchor);
             Target {
