@@ -12,6 +12,8 @@
 //! which P̃ points lie in (or within a margin of) such a cone, so a policy
 //! can leave them out of the anomaly set.
 
+use std::collections::HashMap;
+
 use glam::Vec3;
 
 /// Camera positions along the driven path (world frame, metres), sampled
@@ -54,6 +56,10 @@ impl DrivenPath {
 /// blind cone of a level camera at any of `cameras`: horizontal distance
 /// below `|Δz| / tan(vfov/2) + margin_m`. Points within `min_dz_m` of a
 /// camera's height are never in its cone (the side walls along a corridor).
+///
+/// The cameras are bucketed on a horizontal grid, so each point is tested
+/// only against those within its largest possible reach: the cost grows
+/// with the path's density, not its length.
 pub fn in_blind_cones(
     points: &[Vec3],
     cameras: &[Vec3],
@@ -61,21 +67,43 @@ pub fn in_blind_cones(
     margin_m: f32,
     min_dz_m: f32,
 ) -> Vec<bool> {
+    if cameras.is_empty() {
+        return vec![false; points.len()];
+    }
     let tan_half = (0.5 * vfov_rad).tan().max(1e-3);
+    let mut grid: HashMap<(i32, i32), Vec<Vec3>> = HashMap::new();
+    let cell = |x: f32| (x / GRID_CELL_M).floor() as i32;
+    let (mut z_lo, mut z_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for c in cameras {
+        grid.entry((cell(c.x), cell(c.y))).or_default().push(*c);
+        z_lo = z_lo.min(c.z);
+        z_hi = z_hi.max(c.z);
+    }
     points
         .iter()
         .map(|p| {
-            cameras.iter().any(|c| {
-                let dz = (p.z - c.z).abs();
-                if dz < min_dz_m {
-                    return false;
-                }
-                let reach = dz / tan_half + margin_m;
-                p.truncate().distance_squared(c.truncate()) < reach * reach
-            })
+            let max_dz = (p.z - z_lo).abs().max((p.z - z_hi).abs());
+            let max_reach = max_dz / tan_half + margin_m;
+            let (x0, x1) = (cell(p.x - max_reach), cell(p.x + max_reach));
+            let (y0, y1) = (cell(p.y - max_reach), cell(p.y + max_reach));
+            (x0..=x1)
+                .flat_map(|i| (y0..=y1).map(move |j| (i, j)))
+                .filter_map(|k| grid.get(&k))
+                .flatten()
+                .any(|c| {
+                    let dz = (p.z - c.z).abs();
+                    if dz < min_dz_m {
+                        return false;
+                    }
+                    let reach = dz / tan_half + margin_m;
+                    p.truncate().distance_squared(c.truncate()) < reach * reach
+                })
         })
         .collect()
 }
+
+/// Side of the horizontal grid cells the cameras are bucketed in, metres.
+const GRID_CELL_M: f32 = 1.0;
 
 #[cfg(test)]
 mod tests {
@@ -103,6 +131,41 @@ mod tests {
         ];
         let blind = in_blind_cones(&points, path.positions(), VFOV_77, 0.1, 0.3);
         assert_eq!(blind, vec![true, false, true, false, true, false]);
+    }
+
+    #[test]
+    fn the_grid_finds_what_testing_every_camera_finds() {
+        let mut path = DrivenPath::new(0.25);
+        path.add_polyline(&[
+            Vec3::new(0.0, 0.0, 1.2),
+            Vec3::new(6.0, 1.0, 1.2),
+            Vec3::new(6.5, 7.0, 0.9),
+        ]);
+        let points: Vec<Vec3> = (0..2000)
+            .map(|i| {
+                let t = i as f32;
+                Vec3::new(
+                    (t * 0.618).fract() * 10.0 - 2.0,
+                    (t * 0.414).fract() * 10.0 - 2.0,
+                    (t * 0.732).fract() * 2.6,
+                )
+            })
+            .collect();
+        let (vfov, margin, min_dz) = (VFOV_77, 0.3, 0.3);
+        let brute: Vec<bool> = points
+            .iter()
+            .map(|p| {
+                path.positions().iter().any(|c| {
+                    let dz = (p.z - c.z).abs();
+                    let reach = dz / (0.5 * vfov).tan() + margin;
+                    dz >= min_dz && p.truncate().distance(c.truncate()) < reach
+                })
+            })
+            .collect();
+        let blind = in_blind_cones(&points, path.positions(), vfov, margin, min_dz);
+        assert_eq!(blind, brute);
+        let n = blind.iter().filter(|b| **b).count();
+        assert!(n > 200 && n < 1800, "a mix of blind and seen points: {n}");
     }
 
     #[test]
