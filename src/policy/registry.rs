@@ -231,13 +231,10 @@ pub fn make_policy(
             normalise(&[], score.normalisation, m.meta.complete_q99_m)?;
             let scorer =
                 AnomalyScorer::new(m.model.clone(), m.meta.clone(), m.device.clone(), score);
-            let blind_cone_margin_m = match spec.blind_cones {
-                true => configs
-                    .scage
-                    .blind_cone_margin_m
-                    .or(Some(DEFAULT_BLIND_CONE_MARGIN_M)),
-                false => configs.scage.blind_cone_margin_m,
-            };
+            let blind_cone_margin_m = configs
+                .scage
+                .blind_cone_margin_m
+                .or(spec.blind_cones.then_some(DEFAULT_BLIND_CONE_MARGIN_M));
             let cfg = ScageConfig {
                 utility: spec.utility,
                 lookahead: spec.lookahead,

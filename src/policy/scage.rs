@@ -8,7 +8,7 @@
 use glam::Vec3;
 
 use super::{PlanContext, PlanOverlay, Policy, RankedView, Stage, Target};
-use crate::anomaly::chunks::{Normalisation, PointScorer, ScoreConfig};
+use crate::anomaly::chunks::{Normalisation, PointScorer, ScoreConfig, normalise};
 use crate::error::Result;
 use crate::export::depth_png::turbo;
 use crate::export::ply::write_points_ply;
@@ -87,38 +87,38 @@ const DRIVEN_PATH_SPACING_M: f32 = 0.25;
 const BLIND_CONE_MIN_DZ_M: f32 = 0.3;
 
 /// Scores with the `blind` points set to 0. Under min-max the scale is
-/// taken over the other points' raw |Δ|, so the blind floor does not set
-/// it; a calibrated score is absolute and only masked.
+/// taken over the other points' raw |Δ| (the same [`normalise`] as the
+/// scorer's), so the blind floor does not set it; a calibrated score is
+/// absolute and only masked.
 fn without_blind(
     raw: &[f32],
     score: &[f32],
     blind: &[bool],
     normalisation: Normalisation,
-) -> Vec<f32> {
-    match normalisation {
+) -> Result<Vec<f32>> {
+    Ok(match normalisation {
         Normalisation::Calibrated => score
             .iter()
             .zip(blind)
             .map(|(s, b)| if *b { 0.0 } else { *s })
             .collect(),
         Normalisation::MinMax => {
-            let kept = raw.iter().zip(blind).filter(|(_, b)| !**b).map(|(r, _)| *r);
-            let (lo, hi) = kept.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), v| {
-                (a.min(v), b.max(v))
-            });
-            let span = hi - lo;
-            raw.iter()
+            let kept: Vec<f32> = raw
+                .iter()
                 .zip(blind)
-                .map(|(r, b)| {
-                    if *b || span <= 0.0 {
-                        0.0
-                    } else {
-                        (r - lo) / span
-                    }
+                .filter(|(_, b)| !**b)
+                .map(|(r, _)| *r)
+                .collect();
+            let mut kept_scores = normalise(&kept, Normalisation::MinMax, None)?.into_iter();
+            blind
+                .iter()
+                .map(|b| match b {
+                    true => 0.0,
+                    false => kept_scores.next().unwrap_or(0.0),
                 })
                 .collect()
         }
-    }
+    })
 }
 
 /// What SCAGE's scoring did over an episode.
@@ -170,8 +170,9 @@ pub struct ScagePolicy {
     visited: Vec<Vec3>,
     /// Anchors of the clusters looked at so far.
     inspected: Vec<Vec3>,
-    /// Camera positions the robot drove through (for `blind_cone_margin_m`).
-    driven: DrivenPath,
+    /// Camera positions the robot drove through, kept only when
+    /// `blind_cone_margin_m` is set.
+    driven: Option<DrivenPath>,
 }
 
 impl ScagePolicy {
@@ -189,6 +190,9 @@ impl ScagePolicy {
         if cfg.blind_cone_margin_m.is_some() {
             name.push_str("+blind");
         }
+        let driven = cfg
+            .blind_cone_margin_m
+            .map(|_| DrivenPath::new(DRIVEN_PATH_SPACING_M));
         Self {
             scorer,
             cfg,
@@ -197,7 +201,7 @@ impl ScagePolicy {
             name,
             visited: Vec::new(),
             inspected: Vec::new(),
-            driven: DrivenPath::new(DRIVEN_PATH_SPACING_M),
+            driven,
         }
     }
 }
@@ -225,11 +229,11 @@ impl Policy for ScagePolicy {
         }
         let mut scores = self.scorer.score_points(&points)?;
         let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
-        self.driven.add_polyline(&[ctx.robot.position]);
-        if let Some(margin) = self.cfg.blind_cone_margin_m {
+        if let (Some(margin), Some(driven)) = (self.cfg.blind_cone_margin_m, &mut self.driven) {
+            driven.add_polyline(&[ctx.robot.position]);
             let blind = in_blind_cones(
                 &positions,
-                self.driven.positions(),
+                driven.positions(),
                 ctx.sensor.vfov_rad(),
                 margin,
                 BLIND_CONE_MIN_DZ_M,
@@ -239,7 +243,7 @@ impl Policy for ScagePolicy {
                 &scores.score,
                 &blind,
                 self.cfg.score.normalisation,
-            );
+            )?;
         }
         ctx.clock.lap(Stage::Anomaly);
         self.stats.calls += 1;
@@ -383,7 +387,9 @@ impl Policy for ScagePolicy {
             ranked,
         };
         Ok(chosen.map(|(v, path)| {
-            self.driven.add_polyline(&path);
+            if let Some(driven) = &mut self.driven {
+                driven.add_polyline(&path);
+            }
             self.visited.push(v.pose.position);
             self.inspected.push(v.anchor);
             Target {
