@@ -4,6 +4,7 @@
 //! so an interrupted run never leaves a half-written file behind.
 
 pub mod depth_png;
+pub mod palette;
 pub mod plot;
 pub mod ply;
 pub mod splat;

@@ -8,7 +8,7 @@
 //! pixels per metre, the image's top-left corner at (bounds.min.x, bounds.max.y).
 
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
@@ -17,6 +17,7 @@ use plotters::prelude::*;
 use crate::episode::{EpisodeObserver, FrameView, StepRecord};
 use crate::error::{Error, Result};
 use crate::export::depth_png::turbo;
+use crate::export::palette::Palette;
 use crate::export::plot::{FONT_FAMILY, register_font};
 use crate::geom::Aabb;
 use crate::map::MapView;
@@ -303,15 +304,30 @@ pub fn write_topdown_png(
 
 /// Writes `episode.gif` while the episode runs: about `max_frames` frames
 /// over the episode's step budget (the first, every few steps, the last), the map as it was then, the trajectory so far, the
-/// camera's frustum, and the plan being followed.
+/// camera's frustum, and the plan being followed. Frames use one fixed
+/// palette ([`gif_palette`]) that holds the map's and the overlay's colours
+/// exactly.
 pub struct EpisodeGif {
     path: PathBuf,
     tmp: PathBuf,
-    encoder: Option<image::codecs::gif::GifEncoder<BufWriter<File>>>,
+    /// The file until the first frame gives the picture's size.
+    file: Option<BufWriter<File>>,
+    encoder: Option<gif::Encoder<BufWriter<File>>>,
     max_frames: u32,
     frames: usize,
     /// Frame delay, milliseconds.
     delay_ms: u32,
+}
+
+/// The colours `episode.gif` shows exactly: the map's, the trajectory's
+/// start, the overlay's, and the legend strip's black and white.
+pub fn gif_palette() -> &'static Palette {
+    static PALETTE: std::sync::OnceLock<Palette> = std::sync::OnceLock::new();
+    PALETTE.get_or_init(|| {
+        let mut exact: Vec<[u8; 3]> = vec![[0, 0, 0], [255, 255, 255]];
+        exact.extend(MAP_LEGEND.iter().chain(PLAN_LEGEND.iter()).map(|(c, _)| *c));
+        Palette::new(&exact)
+    })
 }
 
 impl EpisodeGif {
@@ -322,14 +338,11 @@ impl EpisodeGif {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
         let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        let mut encoder = image::codecs::gif::GifEncoder::new_with_speed(BufWriter::new(file), 20);
-        encoder
-            .set_repeat(image::codecs::gif::Repeat::Infinite)
-            .map_err(|e| Error::decode(path.display().to_string(), "writing GIF", e))?;
         Ok(Self {
             path: path.to_path_buf(),
             tmp,
-            encoder: Some(encoder),
+            file: Some(BufWriter::new(file)),
+            encoder: None,
             max_frames: max_frames.max(1),
             frames: 0,
             delay_ms: 120,
@@ -338,9 +351,45 @@ impl EpisodeGif {
 
     /// Finishes the file (renames it into place).
     pub fn finish(mut self) -> Result<usize> {
-        drop(self.encoder.take());
+        if let Some(enc) = self.encoder.take() {
+            let mut file = enc.into_inner().map_err(|e| self.gif_error(e))?;
+            file.flush().map_err(|e| Error::io(&self.tmp, e))?;
+        }
+        self.file = None;
         std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
         Ok(self.frames)
+    }
+
+    fn gif_error(&self, e: gif::EncodingError) -> Error {
+        Error::decode(self.path.display().to_string(), "writing GIF", e)
+    }
+
+    /// Appends one RGB picture as a frame; the first frame sets the GIF's size.
+    fn push(&mut self, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+        let too_big = || {
+            Error::invalid(
+                "episode.gif",
+                format!("a {width} x {height} frame; a GIF holds at most 65535 x 65535 pixels"),
+            )
+        };
+        let w = u16::try_from(width).map_err(|_| too_big())?;
+        let h = u16::try_from(height).map_err(|_| too_big())?;
+        if self.encoder.is_none() {
+            let file = self.file.take().expect("a file until the first frame");
+            let mut enc = gif::Encoder::new(file, w, h, gif_palette().rgb())
+                .map_err(|e| self.gif_error(e))?;
+            enc.set_repeat(gif::Repeat::Infinite)
+                .map_err(|e| self.gif_error(e))?;
+            self.encoder = Some(enc);
+        }
+        let mut frame = gif::Frame::from_indexed_pixels(w, h, gif_palette().quantise(rgb), None);
+        frame.delay = (self.delay_ms / 10) as u16;
+        let written = self
+            .encoder
+            .as_mut()
+            .expect("set above")
+            .write_frame(&frame);
+        written.map_err(|e| self.gif_error(e))
     }
 }
 
@@ -365,22 +414,7 @@ impl EpisodeObserver for EpisodeGif {
             100.0 * coverage
         );
         img.draw_legend(&PLAN_LEGEND, Some(&caption));
-        let rgba: Vec<u8> = img
-            .rgb
-            .chunks(3)
-            .flat_map(|p| [p[0], p[1], p[2], 255])
-            .collect();
-        let buffer = image::RgbaImage::from_raw(img.width, img.height, rgba).expect("w*h*4 bytes");
-        let frame = image::Frame::from_parts(
-            buffer,
-            0,
-            0,
-            image::Delay::from_numer_denom_ms(self.delay_ms, 1),
-        );
-        if let Some(enc) = self.encoder.as_mut() {
-            enc.encode_frame(frame)
-                .map_err(|e| Error::decode(self.path.display().to_string(), "writing GIF", e))?;
-        }
+        self.push(img.width, img.height, &img.rgb)?;
         self.frames += 1;
         Ok(())
     }
@@ -389,7 +423,7 @@ impl EpisodeObserver for EpisodeGif {
 impl Drop for EpisodeGif {
     fn drop(&mut self) {
         // An episode that failed leaves no half-written GIF behind.
-        if self.encoder.take().is_some() {
+        if self.encoder.take().is_some() || self.file.take().is_some() {
             let _ = std::fs::remove_file(&self.tmp);
         }
     }

@@ -12,7 +12,6 @@
 //!   GT (precision).
 
 use glam::Vec3;
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 use super::ground_truth::GroundTruth;
 use crate::map::{MapView, VoxelState};
@@ -43,58 +42,110 @@ pub struct SurfaceMetrics {
     pub gt_points: usize,
 }
 
-/// Mean squared distance from `from` to its nearest point in `to` (the
-/// tree of `to_points`), and the fraction within `within`. The queries run
-/// in parallel over runs of consecutive points; the sum runs in input
-/// order, so the result does not depend on the thread count.
+/// Exact nearest-point queries over a fixed point set, fast both near the
+/// set and far from it. A point within `cell_m` of a query lies in the 27
+/// grid cells (of side `cell_m`) around the query's cell, so those are
+/// searched first; a query with nothing that near goes to an R*-tree.
 ///
-/// Each query starts from a bound: the distance to the nearest point of the
-/// previous query (its neighbour in the input, which is spatially ordered:
-/// P̃ and the GT samples both by voxel, see `GroundTruth::build`). The exact nearest lies
-/// within that bound, so a bounded search returns the same distance as an
-/// unbounded one; it only visits fewer nodes, which matters for samples far
-/// from a sparse map (completeness early in an episode), where an unbounded
-/// search starts from a poor first candidate and visits many leaves.
-fn mean_sq_nearest(
-    from: &[Vec3],
-    to: &ImmutableKdTree<f32, 3>,
-    to_points: &[[f32; 3]],
-    within: f32,
-) -> (f64, f64) {
+/// Why not one k-d tree (as before): most GT samples of a partial map are
+/// far from P̃ (unseen surface), and kiddo's exact nearest search backtracks
+/// through many leaves for those: on the main command's final P̃ with half
+/// of it removed, 7 µs a query against 1.3 µs here, and the same squared
+/// distances bit for bit (the distances are computed by [`squared_distance`]
+/// whichever structure found the point). The R*-tree's boxes fit surfaces
+/// tightly, so far queries prune well; the grid answers the near ones
+/// faster than either tree.
+pub struct NearestPoints {
+    points: Vec<Vec3>,
+    cell_m: f32,
+    /// Cell → the range of `order` holding its points.
+    cells: rustc_hash::FxHashMap<glam::IVec3, (u32, u32)>,
+    /// Point indices sorted by cell.
+    order: Vec<u32>,
+    tree: rstar::RTree<rstar::primitives::GeomWithData<[f32; 3], u32>>,
+}
+
+/// The squared distance of the metrics, one formula for every search
+/// structure so that their answers agree bit for bit.
+fn squared_distance(a: Vec3, b: Vec3) -> f32 {
+    let d = a - b;
+    d.x * d.x + d.y * d.y + d.z * d.z
+}
+
+impl NearestPoints {
+    /// `None` for no points. `cell_m` > 0: the near-query reach (the
+    /// metrics' 5 cm threshold suits: covered surface is that near).
+    pub fn new(points: &[Vec3], cell_m: f32) -> Option<Self> {
+        if points.is_empty() {
+            return None;
+        }
+        assert!(cell_m > 0.0, "cell size {cell_m}");
+        let cell = |p: Vec3| (p / cell_m).floor().as_ivec3();
+        let keys: Vec<glam::IVec3> = points.iter().map(|&p| cell(p)).collect();
+        let mut order: Vec<u32> = (0..points.len() as u32).collect();
+        order.sort_unstable_by_key(|&i| {
+            let k = keys[i as usize];
+            (k.x, k.y, k.z, i)
+        });
+        let mut cells = rustc_hash::FxHashMap::default();
+        let mut run = 0;
+        while run < order.len() {
+            let k = keys[order[run] as usize];
+            let end = run + order[run..].partition_point(|&i| keys[i as usize] == k);
+            cells.insert(k, (run as u32, (end - run) as u32));
+            run = end;
+        }
+        let tree = rstar::RTree::bulk_load(
+            points
+                .iter()
+                .enumerate()
+                .map(|(i, p)| rstar::primitives::GeomWithData::new(p.to_array(), i as u32))
+                .collect(),
+        );
+        Some(Self {
+            points: points.to_vec(),
+            cell_m,
+            cells,
+            order,
+            tree,
+        })
+    }
+
+    /// Squared distance from `q` to its nearest point.
+    pub fn nearest_d2(&self, q: Vec3) -> f32 {
+        let k = (q / self.cell_m).floor().as_ivec3();
+        let mut best = f32::INFINITY;
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let Some(&(first, n)) = self.cells.get(&(k + glam::IVec3::new(dx, dy, dz)))
+                    else {
+                        continue;
+                    };
+                    for &i in &self.order[first as usize..(first + n) as usize] {
+                        best = best.min(squared_distance(self.points[i as usize], q));
+                    }
+                }
+            }
+        }
+        if best <= self.cell_m * self.cell_m {
+            return best;
+        }
+        let near = self
+            .tree
+            .nearest_neighbor(&q.to_array())
+            .expect("non-empty tree");
+        squared_distance(self.points[near.data as usize], q)
+    }
+}
+
+/// Mean squared distance from `from` to its nearest point in `to`, and the
+/// fraction within `within`. The queries run in parallel; the sum runs in
+/// input order, so the result does not depend on the thread count.
+fn mean_sq_nearest(from: &[Vec3], to: &NearestPoints, within: f32) -> (f64, f64) {
     use rayon::prelude::*;
     let within2 = within * within;
-    let one = std::num::NonZeroUsize::MIN;
-    let d2: Vec<f32> = from
-        .par_chunks(1024)
-        .flat_map_iter(|run| {
-            let mut prev: Option<usize> = None;
-            run.iter()
-                .map(move |p| {
-                    let q = p.to_array();
-                    let bounded = prev.and_then(|i| {
-                        let b = Vec3::from_array(to_points[i]).distance_squared(*p);
-                        // Slack for rounding: the bound is this point's own distance.
-                        let r = b * (1.0 + 1e-5) + 1e-12;
-                        to.query(&q)
-                            .nearest_n::<SquaredEuclidean<f32>>(one)
-                            .within(r)
-                            .execute()
-                            .first()
-                            .map(|n| (n.distance, n.item as usize))
-                    });
-                    let (d, item) = bounded.unwrap_or_else(|| {
-                        let n = to
-                            .query(&q)
-                            .nearest_one::<SquaredEuclidean<f32>>()
-                            .execute();
-                        (n.distance, n.item as usize)
-                    });
-                    prev = Some(item);
-                    d
-                })
-                .collect::<Vec<f32>>()
-        })
-        .collect();
+    let d2: Vec<f32> = from.par_iter().map(|&p| to.nearest_d2(p)).collect();
     let mut sum = 0.0f64;
     let mut close = 0usize;
     for d2 in d2 {
@@ -105,12 +156,32 @@ fn mean_sq_nearest(
     (sum / n, close as f64 / n)
 }
 
+/// Distance within which a point counts as on the other surface (recall
+/// and precision), metres.
+pub const SURFACE_MATCH_M: f32 = 0.05;
+
 /// Surface metrics of `reconstruction` against `gt` samples. With an empty
 /// reconstruction, completeness is the mean squared distance to nothing:
 /// reported as infinity (and recall 0).
 pub fn surface_metrics(reconstruction: &[Vec3], gt: &[Vec3]) -> SurfaceMetrics {
-    let arrays = |v: &[Vec3]| v.iter().map(|p| p.to_array()).collect::<Vec<[f32; 3]>>();
-    if reconstruction.is_empty() || gt.is_empty() {
+    surface_metrics_against(
+        reconstruction,
+        gt,
+        NearestPoints::new(gt, SURFACE_MATCH_M).as_ref(),
+    )
+}
+
+/// [`surface_metrics`] with the GT samples' index built once (`gt_index`
+/// of `gt`; `None` when `gt` is empty), as the judge does for a whole episode.
+pub fn surface_metrics_against(
+    reconstruction: &[Vec3],
+    gt: &[Vec3],
+    gt_index: Option<&NearestPoints>,
+) -> SurfaceMetrics {
+    let (Some(gt_index), Some(rec_index)) = (
+        gt_index,
+        NearestPoints::new(reconstruction, SURFACE_MATCH_M),
+    ) else {
         return SurfaceMetrics {
             accuracy_m2: f64::INFINITY,
             completeness_m2: f64::INFINITY,
@@ -120,12 +191,9 @@ pub fn surface_metrics(reconstruction: &[Vec3], gt: &[Vec3]) -> SurfaceMetrics {
             gt_points: gt.len(),
             ..Default::default()
         };
-    }
-    let (gt_points, rec_points) = (arrays(gt), arrays(reconstruction));
-    let gt_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&gt_points).expect("non-empty");
-    let rec_tree = ImmutableKdTree::<f32, 3>::new_from_slice(&rec_points).expect("non-empty");
-    let (accuracy, precision) = mean_sq_nearest(reconstruction, &gt_tree, &gt_points, 0.05);
-    let (completeness, recall) = mean_sq_nearest(gt, &rec_tree, &rec_points, 0.05);
+    };
+    let (accuracy, precision) = mean_sq_nearest(reconstruction, gt_index, SURFACE_MATCH_M);
+    let (completeness, recall) = mean_sq_nearest(gt, &rec_index, SURFACE_MATCH_M);
     SurfaceMetrics {
         accuracy_m2: accuracy,
         completeness_m2: completeness,
@@ -174,5 +242,46 @@ impl CoverageTracker {
         } else {
             self.seen as f64 / gt.free_count as f64
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Points on two walls and a floor patch, and queries on them, near
+    /// them and metres away: the index returns the brute-force squared
+    /// distance, bit for bit.
+    #[test]
+    fn nearest_points_match_brute_force_near_and_far() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut points = Vec::new();
+        for _ in 0..3000 {
+            let (a, b) = (rng.random_range(0.0..3.0f32), rng.random_range(0.0..2.5f32));
+            points.push(match rng.random_range(0..3) {
+                0 => Vec3::new(0.0, a, b),
+                1 => Vec3::new(a, 3.0, b),
+                _ => Vec3::new(a, a * 0.3, 0.0),
+            });
+        }
+        let index = NearestPoints::new(&points, SURFACE_MATCH_M).unwrap();
+        for i in 0..2000 {
+            let reach = [0.01f32, 0.04, 0.2, 4.0][i % 4];
+            let base = points[rng.random_range(0..points.len())];
+            let q = base
+                + reach
+                    * Vec3::new(
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                        rng.random_range(-1.0..1.0),
+                    );
+            let want = points
+                .iter()
+                .map(|&p| squared_distance(p, q))
+                .fold(f32::INFINITY, f32::min);
+            assert_eq!(index.nearest_d2(q).to_bits(), want.to_bits(), "query {q}");
+        }
+        assert!(NearestPoints::new(&[], SURFACE_MATCH_M).is_none());
     }
 }

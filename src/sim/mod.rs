@@ -20,7 +20,9 @@ use crate::scene::bvh::FlatBvh;
 use crate::sensor::camera::Intrinsics;
 use crate::sensor::depth::DepthImage;
 use ground_truth::GroundTruth;
-use metrics::{CoverageTracker, SurfaceMetrics, surface_metrics};
+use metrics::{
+    CoverageTracker, NearestPoints, SURFACE_MATCH_M, SurfaceMetrics, surface_metrics_against,
+};
 use noise::{DepthNoise, apply_depth_noise};
 use render::DepthRenderer;
 use render_cpu::render_depth_cpu;
@@ -158,6 +160,8 @@ impl SimCamera {
 pub struct Judge {
     pub gt: GroundTruth,
     coverage: CoverageTracker,
+    /// Nearest-sample index of `gt.surface_points`, built once per episode.
+    gt_index: Option<NearestPoints>,
 }
 
 impl Judge {
@@ -166,6 +170,7 @@ impl Judge {
         let gt = GroundTruth::build(scene, voxel_size_m, seed)?;
         Ok(Self {
             coverage: CoverageTracker::new(&gt),
+            gt_index: NearestPoints::new(&gt.surface_points, SURFACE_MATCH_M),
             gt,
         })
     }
@@ -183,6 +188,6 @@ impl Judge {
     /// Chamfer, accuracy and completeness of `map`'s P̃ against the GT surface.
     pub fn surface_metrics(&self, map: &dyn MapView) -> SurfaceMetrics {
         let rec: Vec<glam::Vec3> = map.surface_points().iter().map(|p| p.position).collect();
-        surface_metrics(&rec, &self.gt.surface_points)
+        surface_metrics_against(&rec, &self.gt.surface_points, self.gt_index.as_ref())
     }
 }
