@@ -141,22 +141,20 @@ fn calibration_leaves_about_one_percent_of_a_complete_apartment_above_tau() {
     assert!(above > 0.0 && above <= 0.011, "{above}");
 }
 
-/// The shift model shipped beside the default (`assets/delta_net_fast_shift`)
-/// on one held-out apartment (seed 30000, reserved for the prior's
-/// evaluation, never trained or tuned on): its score finds the unseen
-/// surface better than local sparsity and the unknown neighbourhood, as the
-/// held-out table in docs/benchmarks.md says it does on all 30 maps.
+/// The embedded default model (`assets/delta_net_fast_shift`, issue 13's
+/// "shipped model") on one held-out apartment (seed 30000, reserved for the
+/// prior's evaluation, never trained or tuned on): its score finds the
+/// unseen surface better than local sparsity and the unknown neighbourhood,
+/// as the held-out table in docs/benchmarks.md says it does on all 30 maps.
 #[test]
-fn the_shift_model_beats_both_non_learned_scores_on_a_held_out_map() {
+fn the_default_model_beats_both_non_learned_scores_on_a_held_out_map() {
     let ctx = common::gpu();
     let scene = Scene::load("proc:seed=30000", &Default::default()).unwrap();
     let device = choose_device(None, NnBackend::Flex).unwrap();
-    let weights =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/delta_net_fast_shift.bpk");
-    let (model, meta) = scage::anomaly::weights::load(&weights, &device.device).unwrap();
+    let (model, meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
     assert!(
         meta.complete_q99_m.is_some(),
-        "the asset carries its calibration"
+        "the default carries its calibration"
     );
     let mut scorer = AnomalyScorer::new(model, meta, device, ScoreConfig::default());
     let out = common::tempdir();

@@ -437,15 +437,30 @@ fn scage_cal_scores_with_the_calibrated_normalisation_under_its_own_name() {
     assert_eq!(paper.name(), "scage");
     assert_eq!(paper.config_json()["score"]["normalisation"], "min_max");
     assert!(paper.config_json()["blind_cone_margin_m"].is_null());
+    // The record names the weights that scored (recipe and calibration).
+    let weights = &paper.config_json()["weights"];
+    assert!(
+        weights["recipe"]
+            .as_str()
+            .unwrap()
+            .contains("--target shift"),
+        "{weights}"
+    );
+    assert!(
+        weights["complete_q99_m"].as_f64().unwrap() > 0.0,
+        "{weights}"
+    );
     let blind = policy("scage+cal+blind").unwrap();
     assert_eq!(blind.name(), "scage+cal+blind");
     assert_eq!(blind.config_json()["blind_cone_margin_m"], 0.3f32 as f64);
-    // The default weights carry no calibration: refused when the policy is
-    // built, before the episode starts.
-    let default = LoadedModel::load(None, NnBackend::Flex, None).unwrap();
+    // Weights without a calibration (the paper-recipe `tiny` file) are
+    // refused when the policy is built, before the episode starts.
+    let tiny = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/delta_net_tiny.bpk");
+    let uncalibrated = LoadedModel::load(Some(&tiny), NnBackend::Flex, None).unwrap();
+    assert!(uncalibrated.meta.complete_q99_m.is_none());
     let Err(err) = make_policy(
         &PolicySpec::parse("scage+cal").unwrap(),
-        Some(&default),
+        Some(&uncalibrated),
         &configs,
     ) else {
         panic!("weights without a calibration must be refused");

@@ -209,7 +209,7 @@ pub fn smooth_over_neighbours(positions: &[Vec3], values: &[f32], radius_m: f32)
 pub enum Chunking {
     /// Nearest-neighbour chunks around grid-leaf centres, overlapping; a
     /// point's |Δ| is its largest over the chunks it is in (the paper's
-    /// rule). The default: with the shipped weights it explores proc-dev
+    /// rule). The default: with the `tiny` weights it explores proc-dev
     /// better than `tiled` (docs/benchmarks.md), though its chunk edges
     /// draw seams.
     #[default]
@@ -886,10 +886,27 @@ fn chunk_deltas(
 pub trait PointScorer {
     /// Scores of `points`, one per point, in their order.
     fn score_points(&mut self, points: &[SurfacePoint]) -> Result<AnomalyScores>;
+
+    /// What scores: for Δ-Net, the weights' recipe, steps, final loss and
+    /// calibration, so that an episode's record says which model made it
+    /// (`null` for other scorers).
+    fn describe(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
 }
 
 impl PointScorer for AnomalyScorer {
     fn score_points(&mut self, points: &[SurfacePoint]) -> Result<AnomalyScores> {
         self.score(points)
+    }
+
+    fn describe(&self) -> serde_json::Value {
+        serde_json::json!({
+            "recipe": self.meta.recipe,
+            "steps": self.meta.steps,
+            "final_loss": self.meta.final_loss,
+            "complete_q99_m": self.meta.complete_q99_m,
+            "channels": self.meta.model.channels,
+        })
     }
 }

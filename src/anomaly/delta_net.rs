@@ -45,12 +45,14 @@ pub struct DeltaNetConfig {
     Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
 )]
 pub enum Preset {
-    /// ~1.6 M parameters; trains on 2 CPU cores in about an hour (the shipped default).
+    /// ~1.6 M parameters; trains on 2 CPU cores in about an hour (the
+    /// paper-recipe model shipped as `assets/delta_net_tiny.bpk`).
     Tiny,
     /// `tiny` at half the width below the latent (16-32-64, then 512), ~0.45 M
     /// parameters: 1.9× tiny's inference rate and 2.3× its training rate on
     /// 2 CPU cores (`scage profile delta-net --presets tiny,fast --backends
-    /// flex`, docs/performance.md), for the faster episodes of issue 12.
+    /// flex`, docs/performance.md), for the faster episodes of issue 12;
+    /// the embedded default's preset.
     Fast,
     /// ~10 M parameters.
     Small,

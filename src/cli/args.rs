@@ -440,8 +440,9 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 4096)]
     pub chunk_points: usize,
     /// Training pairs: corrupted (complete surface chunks with synthetic
-    /// corruptions: the shipped weights), observed (chunks of partial maps
-    /// made by the sensor and map pipeline, against the complete surface),
+    /// corruptions: the paper's recipe, assets/delta_net_tiny.bpk), observed
+    /// (chunks of partial maps made by the sensor and map pipeline, against
+    /// the complete surface; with `--target shift` the embedded default),
     /// or mixed (half each).
     #[arg(long, value_enum, default_value = "corrupted")]
     pub data: crate::train::TrainingSource,

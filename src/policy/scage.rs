@@ -212,7 +212,12 @@ impl Policy for ScagePolicy {
     }
 
     fn config_json(&self) -> serde_json::Value {
-        serde_json::to_value(&self.cfg).expect("policy configs serialise")
+        let mut v = serde_json::to_value(&self.cfg).expect("policy configs serialise");
+        let weights = self.scorer.describe();
+        if !weights.is_null() {
+            v["weights"] = weights;
+        }
+        v
     }
 
     fn stats_json(&self) -> serde_json::Value {

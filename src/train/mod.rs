@@ -71,7 +71,8 @@ pub struct TrainConfig {
 #[serde(rename_all = "snake_case")]
 pub enum TrainingSource {
     /// Complete surface chunks with synthetic corruptions (noise, scaling,
-    /// shear, masking: [`DataConfig::corruption`]); the shipped weights.
+    /// shear, masking: [`DataConfig::corruption`]); the paper's recipe, that of
+    /// `assets/delta_net_tiny.bpk`.
     #[default]
     Corrupted,
     /// Chunks of partial maps made by the sensor and map pipeline, against
