@@ -59,24 +59,27 @@ impl Palette {
             }
         }
         assert!(colours.len() <= 256, "{} palette colours", colours.len());
-        let half = 1u32 << (7 - LUT_BITS);
-        let centre = |i: usize| ((i as u32) << (8 - LUT_BITS)) + half;
-        let n = 1usize << LUT_BITS;
-        let mut lut = vec![0u8; n * n * n];
-        for r in 0..n {
-            for g in 0..n {
-                for b in 0..n {
-                    let (cr, cg, cb) = (centre(r) as i32, centre(g) as i32, centre(b) as i32);
+        // The centre colour of each lookup cell, and its nearest entry.
+        let centres =
+            (0..1u32 << LUT_BITS).map(|i| ((i << (8 - LUT_BITS)) + (1 << (7 - LUT_BITS))) as u8);
+        let mut lut = vec![0u8; 1 << (3 * LUT_BITS)];
+        for r in centres.clone() {
+            for g in centres.clone() {
+                for b in centres.clone() {
                     let nearest = colours
                         .iter()
                         .enumerate()
                         .min_by_key(|(_, c)| {
-                            let d = [c[0] as i32 - cr, c[1] as i32 - cg, c[2] as i32 - cb];
+                            let d = [
+                                c[0] as i32 - r as i32,
+                                c[1] as i32 - g as i32,
+                                c[2] as i32 - b as i32,
+                            ];
                             d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
                         })
                         .map(|(i, _)| i)
                         .expect("non-empty palette");
-                    lut[(r << (2 * LUT_BITS)) | (g << LUT_BITS) | b] = nearest as u8;
+                    lut[cell(r, g, b)] = nearest as u8;
                 }
             }
         }

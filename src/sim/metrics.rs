@@ -56,13 +56,12 @@ pub struct SurfaceMetrics {
 /// tightly, so far queries prune well; the grid answers the near ones
 /// faster than either tree.
 pub struct NearestPoints {
-    points: Vec<Vec3>,
+    /// The points, sorted by grid cell.
+    by_cell: Vec<Vec3>,
     cell_m: f32,
-    /// Cell → the range of `order` holding its points.
+    /// Cell → the range of `by_cell` holding its points.
     cells: rustc_hash::FxHashMap<glam::IVec3, (u32, u32)>,
-    /// Point indices sorted by cell.
-    order: Vec<u32>,
-    tree: rstar::RTree<rstar::primitives::GeomWithData<[f32; 3], u32>>,
+    tree: rstar::RTree<[f32; 3]>,
 }
 
 /// The squared distance of the metrics, one formula for every search
@@ -81,32 +80,24 @@ impl NearestPoints {
         }
         assert!(cell_m > 0.0, "cell size {cell_m}");
         let cell = |p: Vec3| (p / cell_m).floor().as_ivec3();
-        let keys: Vec<glam::IVec3> = points.iter().map(|&p| cell(p)).collect();
-        let mut order: Vec<u32> = (0..points.len() as u32).collect();
-        order.sort_unstable_by_key(|&i| {
-            let k = keys[i as usize];
-            (k.x, k.y, k.z, i)
+        let mut by_cell = points.to_vec();
+        by_cell.sort_unstable_by_key(|&p| {
+            let k = cell(p);
+            (k.x, k.y, k.z)
         });
         let mut cells = rustc_hash::FxHashMap::default();
         let mut run = 0;
-        while run < order.len() {
-            let k = keys[order[run] as usize];
-            let end = run + order[run..].partition_point(|&i| keys[i as usize] == k);
+        while run < by_cell.len() {
+            let k = cell(by_cell[run]);
+            let end = run + by_cell[run..].partition_point(|&p| cell(p) == k);
             cells.insert(k, (run as u32, (end - run) as u32));
             run = end;
         }
-        let tree = rstar::RTree::bulk_load(
-            points
-                .iter()
-                .enumerate()
-                .map(|(i, p)| rstar::primitives::GeomWithData::new(p.to_array(), i as u32))
-                .collect(),
-        );
+        let tree = rstar::RTree::bulk_load(points.iter().map(|p| p.to_array()).collect());
         Some(Self {
-            points: points.to_vec(),
+            by_cell,
             cell_m,
             cells,
-            order,
             tree,
         })
     }
@@ -122,8 +113,8 @@ impl NearestPoints {
                     else {
                         continue;
                     };
-                    for &i in &self.order[first as usize..(first + n) as usize] {
-                        best = best.min(squared_distance(self.points[i as usize], q));
+                    for &p in &self.by_cell[first as usize..(first + n) as usize] {
+                        best = best.min(squared_distance(p, q));
                     }
                 }
             }
@@ -135,7 +126,7 @@ impl NearestPoints {
             .tree
             .nearest_neighbor(&q.to_array())
             .expect("non-empty tree");
-        squared_distance(self.points[near.data as usize], q)
+        squared_distance(Vec3::from_array(*near), q)
     }
 }
 
