@@ -1,5 +1,5 @@
 // scene → depth: ray-cast the triangle BVH for every pixel of every pose in a batch.
-// CPU twin: src/sensor/depth_cpu.rs. Bindings match src/sensor/depth.rs.
+// CPU twin: render_depth_cpu in src/sim/render_cpu.rs (FlatBvh::cast_ray4). Bindings match src/sim/render.rs.
 // Output: z-depth in metres per pixel, 0 where nothing is hit within camera.max_depth_m.
 // One invocation per 2x2 pixel block: its four rays share one origin and are
 // traversed as a packet (bvh_closest_hit4), which on llvmpipe halves the node

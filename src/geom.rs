@@ -13,6 +13,26 @@ pub const FACE_NEIGHBOURS: [IVec3; 6] = [
     IVec3::NEG_Z,
 ];
 
+/// `v.floor().as_ivec3()`, component by component, for every input (NaN
+/// → 0, saturating beyond `i32`), without the libm `floorf` call that
+/// `f32::floor` becomes on baseline x86-64 (no SSE4.1 `roundss`): in an
+/// episode's set-up (the ground truth's voxel sort, the Chamfer index) that
+/// call was a tenth of the CPU time (`perf record` of a one-step episode).
+#[inline]
+pub fn floor_ivec3(v: Vec3) -> IVec3 {
+    IVec3::new(floor_i32(v.x), floor_i32(v.y), floor_i32(v.z))
+}
+
+/// `x.floor() as i32` without a libm call: truncate, then step down when
+/// truncation rounded up (negative non-integers). Exact for every f32:
+/// below 2²⁴ the truncated value converts back exactly, above it every f32
+/// is an integer.
+#[inline]
+pub fn floor_i32(x: f32) -> i32 {
+    let t = x as i32;
+    t.saturating_sub(((t as f32) > x) as i32)
+}
+
 /// Axis-aligned box, metres.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Aabb {
@@ -81,4 +101,53 @@ pub fn sphere_directions(n: usize) -> Vec<Vec3> {
             Vec3::new(r * phi.cos(), r * phi.sin(), z)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn floor_i32_equals_f32_floor_everywhere_that_matters() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            -1.0e-30,
+            16_777_215.5,
+            -16_777_215.5,
+            16_777_217.0,
+            2_147_483_520.0,
+            -2_147_483_648.0,
+            -2_147_483_904.0,
+            3.0e9,
+            -3.0e9,
+            f32::MAX,
+            f32::MIN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+        ];
+        // Every bit pattern step of a sweep over the f32 range, both signs.
+        let mut bits = 0u32;
+        while let Some(next) = bits.checked_add(0x0001_0203) {
+            xs.push(f32::from_bits(bits));
+            bits = next;
+        }
+        for x in xs {
+            assert_eq!(
+                floor_i32(x),
+                x.floor() as i32,
+                "x = {x:e} ({:#x})",
+                x.to_bits()
+            );
+        }
+        let v = Vec3::new(-0.05, 0.049_999, -7.5);
+        assert_eq!(floor_ivec3(v / 0.05), (v / 0.05).floor().as_ivec3());
+    }
 }

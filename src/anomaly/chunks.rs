@@ -46,6 +46,7 @@ use super::geometry::{build_geometry, grid_coords, to_chunk_frame};
 use super::serialize::Order;
 use super::weights::ModelMeta;
 use crate::error::Result;
+use crate::geom::floor_ivec3;
 use crate::map::SurfacePoint;
 
 /// Inference settings.
@@ -337,7 +338,7 @@ fn grid_leaves(
         std::collections::BTreeMap::new();
     for (i, p) in positions.iter().enumerate() {
         cells
-            .entry((*p / cell_m).floor().as_ivec3().to_array())
+            .entry(floor_ivec3(*p / cell_m).to_array())
             .or_default()
             .push(i);
     }

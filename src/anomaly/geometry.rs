@@ -14,6 +14,7 @@ use rustc_hash::FxHashMap as HashMap;
 use glam::{IVec3, UVec3, Vec3};
 
 use super::serialize::{Order, argsort};
+use crate::geom::floor_ivec3;
 
 /// Structure of one level.
 #[derive(Clone, Debug)]
@@ -69,7 +70,7 @@ pub struct BatchGeometry {
 pub fn grid_coords(points: &[Vec3], grid_size_m: f32) -> Vec<UVec3> {
     let cells: Vec<IVec3> = points
         .iter()
-        .map(|p| (*p / grid_size_m + 0.5).floor().as_ivec3())
+        .map(|p| floor_ivec3(*p / grid_size_m + 0.5))
         .collect();
     let min = cells.iter().fold(IVec3::MAX, |a, c| a.min(*c));
     cells.iter().map(|c| (*c - min).as_uvec3()).collect()

@@ -29,7 +29,7 @@ use crate::scene::bvh::FlatBvh;
 use crate::sensor::camera::{Intrinsics, Pose};
 use crate::sim::metrics::SurfaceMetrics;
 use crate::sim::noise::DepthNoise;
-use crate::sim::{Judge, RendererChoice, SimCamera};
+use crate::sim::{Background, Judge, RendererChoice, SimCamera};
 
 /// The free-flying camera robot.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -214,8 +214,9 @@ struct Episode<'a> {
     band: (f32, f32),
     /// The box the robot is told to explore ([`EpisodeConfig::explore_box`]).
     explore_box: crate::geom::Aabb,
-    /// The surface metrics last computed, and after which step.
-    last_surface: Option<(u32, SurfaceMetrics)>,
+    /// Surface metrics being computed in the background: the index of the
+    /// step's record and the metrics of P̃ as it was after that step.
+    pending_surface: Vec<(usize, Background<SurfaceMetrics>)>,
     /// The target being followed.
     target: Option<Target>,
     observer: Option<&'a mut dyn EpisodeObserver>,
@@ -311,7 +312,7 @@ impl<'a> Episode<'a> {
                 floor + cfg.robot.height_band_m.1,
             ),
             explore_box,
-            last_surface: None,
+            pending_surface: Vec::new(),
             target: None,
             observer: None,
         })
@@ -340,18 +341,24 @@ impl<'a> Episode<'a> {
         self.clock.lap(Stage::Integrate);
         self.judge.observe(&self.map.mirror, &self.map.last_touched);
         let step = self.steps() + 1;
-        let chamfer_e3 = chamfer_due(step, self.budget, self.cfg.chamfer_every).then(|| {
-            let m = self.judge.surface_metrics(&self.map.mirror);
-            self.last_surface = Some((step, m));
-            m.chamfer_e3
-        });
+        if chamfer_due(step, self.budget, self.cfg.chamfer_every) {
+            // The last step's metrics are waited for at once: computed here,
+            // on every core, instead of on one in the background.
+            let job = if step == self.budget {
+                Background::ready(self.judge.surface_metrics(&self.map.mirror))
+            } else {
+                self.judge.surface_metrics_later(&self.map.mirror)
+            };
+            self.pending_surface.push((self.records.len(), job));
+        }
         self.records.push(StepRecord {
             step,
             position: self.robot.position,
             yaw_rad: self.robot.yaw_rad,
             pitch_rad: self.robot.pitch_rad,
             coverage: self.judge.coverage(),
-            chamfer_e3,
+            // Filled in when the background computation is joined.
+            chamfer_e3: None,
             path_length_m: self.path_length_m,
         });
         self.clock.lap(Stage::Metrics);
@@ -627,9 +634,15 @@ pub fn run_episode(
     }
     bar.finish_and_clear();
     ep.clock.restart();
+    let mut last_surface = None;
+    for (record, job) in std::mem::take(&mut ep.pending_surface) {
+        let m = job.wait();
+        ep.records[record].chamfer_e3 = Some(m.chamfer_e3);
+        last_surface = Some((record, m));
+    }
     // The map has not changed since a Chamfer at the last step.
-    let surface = match ep.last_surface {
-        Some((step, m)) if step == ep.steps() => m,
+    let surface = match last_surface {
+        Some((record, m)) if record + 1 == ep.records.len() => m,
         _ => ep.judge.surface_metrics(&ep.map.mirror),
     };
     ep.clock.lap(Stage::Metrics);

@@ -9,7 +9,7 @@ use super::view::MapView;
 use super::voxel::VoxelState;
 use crate::error::{Error, Result};
 use crate::export::{ply::write_points_ply, write_atomic};
-use crate::geom::Aabb;
+use crate::geom::{Aabb, floor_ivec3};
 
 /// Writes the centres of occupied voxels as a PLY point cloud.
 pub fn write_occupied_ply(path: &Path, map: &dyn MapView) -> Result<()> {
@@ -174,7 +174,7 @@ fn read_bt_node(
 /// free, grey if all unknown. One pixel per voxel. Returns RGB rows.
 pub fn top_down_rgb(map: &dyn MapView, bounds: &Aabb, z_band: (f32, f32)) -> (u32, u32, Vec<u8>) {
     let s = map.voxel_size();
-    let lo = (bounds.min / s).floor().as_ivec3();
+    let lo = floor_ivec3(bounds.min / s);
     let hi = (bounds.max / s).ceil().as_ivec3();
     let (w, h) = ((hi.x - lo.x).max(1) as u32, (hi.y - lo.y).max(1) as u32);
     let (z0, z1) = ((z_band.0 / s).floor() as i32, (z_band.1 / s).ceil() as i32);

@@ -66,7 +66,7 @@ pub fn to_fixed(p: Vec3, fixed_per_m: f32) -> Option<IVec3> {
     if s.is_nan() || s.abs().max_element() > FIXED_LIMIT {
         return None;
     }
-    Some(s.floor().as_ivec3())
+    Some(crate::geom::floor_ivec3(s))
 }
 
 /// Voxel of a fixed-point coordinate.

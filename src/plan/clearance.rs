@@ -7,7 +7,7 @@
 
 use glam::{IVec3, Vec3};
 
-use crate::geom::Aabb;
+use crate::geom::{Aabb, floor_ivec3};
 use crate::map::{MapView, VoxelState};
 
 /// Distances to the nearest non-free voxel, metres, on a dense grid.
@@ -65,8 +65,8 @@ impl ClearanceGrid {
         lo -= IVec3::splat(m);
         hi += IVec3::splat(m);
         if let Some(l) = limit {
-            lo = lo.max((l.min / s).floor().as_ivec3() - IVec3::ONE);
-            hi = hi.min((l.max / s).floor().as_ivec3() + IVec3::ONE);
+            lo = lo.max(floor_ivec3(l.min / s) - IVec3::ONE);
+            hi = hi.min(floor_ivec3(l.max / s) + IVec3::ONE);
             hi = hi.max(lo);
         }
         let dims = hi - lo + IVec3::ONE;
@@ -122,7 +122,7 @@ impl ClearanceGrid {
 
     /// Clearance of the voxel containing `p`, metres (0 outside the grid).
     pub fn clearance(&self, p: Vec3) -> f32 {
-        let v = (p / self.voxel_m).floor().as_ivec3() - self.origin;
+        let v = floor_ivec3(p / self.voxel_m) - self.origin;
         if v.cmplt(IVec3::ZERO).any() || v.cmpge(self.dims).any() {
             return 0.0;
         }

@@ -1,13 +1,15 @@
 //! Triangle BVH: built on the CPU with `obvhs` (PLOC + SAH-driven reinsertion
 //! and leaf collapse), flattened into the Pod arrays the GPU traverses, plus
-//! the CPU traversal that is the reference for `shaders/shared/bvh.wgsl`.
-//! Keep `cast_ray` in sync with `bvh_closest_hit4` there: per ray, the same
-//! box and triangle tests, so each ray's closest hit agrees (the GPU traverses
-//! 2x2 packets, so on exact ties in t the triangle may differ, t does not).
+//! the CPU traversals that are the reference for `shaders/shared/bvh.wgsl`:
+//! `cast_ray4` is the twin of `bvh_closest_hit4` (2×2 packets, what the
+//! depth renderers run) and `cast_ray` the same tests for one ray (what
+//! every other ray query uses). Keep all three in sync: per ray, the same
+//! box and triangle tests, so each ray's closest hit agrees (on exact ties
+//! in t the triangle may differ, t does not).
 
 use std::time::Duration;
 
-use glam::{Vec3, Vec3A};
+use glam::{Vec3, Vec3A, Vec4};
 use obvhs::BvhBuildParams;
 use obvhs::bvh2::builder::build_bvh2_from_tris;
 
@@ -161,6 +163,162 @@ impl FlatBvh {
             triangle: self.source_triangle[i as usize],
         })
     }
+}
+
+/// Four rays from one origin, one vector per axis (a 2×2 pixel packet).
+#[derive(Clone, Copy, Debug)]
+struct Dirs4 {
+    x: Vec4,
+    y: Vec4,
+    z: Vec4,
+}
+
+impl FlatBvh {
+    /// Closest hits of four rays `origin + t * dirs[k]` with
+    /// `0 < t <= t_max[k]` (`t_max[k] < 0`: ray unused, `None`), traversed
+    /// together: the CPU twin of `bvh_closest_hit4` in bvh.wgsl, which the
+    /// depth kernel runs per 2×2 pixel block. A node is entered when any of
+    /// the four rays enters it before its own closest hit; each node and
+    /// triangle is fetched once for the four, and the tests run on four
+    /// lanes at once. Per ray the triangle test is [`FlatBvh::cast_ray`]'s,
+    /// operation for operation, so each ray's t is the one `cast_ray`
+    /// finds (tested bit for bit on rendered frames); on exact ties the
+    /// triangle may differ.
+    pub fn cast_ray4(&self, origin: Vec3, dirs: [Vec3; 4], t_max: [f32; 4]) -> [Option<Hit>; 4] {
+        let o = Vec3A::from(origin);
+        let d = Dirs4 {
+            x: Vec4::from_array(dirs.map(|v| v.x)),
+            y: Vec4::from_array(dirs.map(|v| v.y)),
+            z: Vec4::from_array(dirs.map(|v| v.z)),
+        };
+        let inv = Dirs4 {
+            x: safe_inverse4(d.x),
+            y: safe_inverse4(d.y),
+            z: safe_inverse4(d.z),
+        };
+        let mut best_t = Vec4::from_array(t_max);
+        let mut best = [u32::MAX; 4];
+        let mut stack = [0u32; MAX_STACK];
+        let mut sp = 0usize;
+        let mut node = 0u32;
+        let mut test_box = true;
+        loop {
+            let n = &self.nodes[node as usize];
+            if test_box && !slab4(n, o, &inv, best_t).cmpge(Vec4::ZERO).any() {
+                if sp == 0 {
+                    break;
+                }
+                sp -= 1;
+                node = stack[sp];
+                continue;
+            }
+            if n.count > 0 {
+                for i in n.first..n.first + n.count {
+                    let t = intersect_triangle4(&self.triangles[i as usize], o, &d);
+                    let closer = t.cmpgt(Vec4::ZERO) & t.cmple(best_t);
+                    if closer.any() {
+                        best_t = Vec4::select(closer, t, best_t);
+                        for (k, b) in best.iter_mut().enumerate() {
+                            if closer.test(k) {
+                                *b = i;
+                            }
+                        }
+                    }
+                }
+            } else {
+                let (c0, c1) = (n.first, n.first + 1);
+                let e0 = slab4(&self.nodes[c0 as usize], o, &inv, best_t);
+                let e1 = slab4(&self.nodes[c1 as usize], o, &inv, best_t);
+                let h0 = e0.cmpge(Vec4::ZERO).any();
+                let h1 = e1.cmpge(Vec4::ZERO).any();
+                if h0 && h1 {
+                    let (near, far) = if nearest_entry(e0) <= nearest_entry(e1) {
+                        (c0, c1)
+                    } else {
+                        (c1, c0)
+                    };
+                    stack[sp] = far;
+                    sp += 1;
+                    node = near;
+                    test_box = false;
+                    continue;
+                }
+                if h0 || h1 {
+                    node = if h0 { c0 } else { c1 };
+                    test_box = false;
+                    continue;
+                }
+            }
+            if sp == 0 {
+                break;
+            }
+            sp -= 1;
+            node = stack[sp];
+            test_box = true;
+        }
+        let t = best_t.to_array();
+        std::array::from_fn(|k| {
+            (best[k] != u32::MAX).then(|| Hit {
+                t: t[k],
+                triangle: self.source_triangle[best[k] as usize],
+            })
+        })
+    }
+}
+
+/// [`safe_inverse`] on four lanes (the huge value takes `d`'s sign, −0 included).
+fn safe_inverse4(d: Vec4) -> Vec4 {
+    let big = Vec4::splat(1e20).copysign(d);
+    Vec4::select(d.abs().cmplt(Vec4::splat(1e-20)), big, Vec4::ONE / d)
+}
+
+/// Per ray: the entry parameter into the node's box, or −1 when the ray
+/// misses it before its `t_max` ([`slab`] on four lanes).
+fn slab4(n: &GpuBvhNode, o: Vec3A, inv: &Dirs4, t_max: Vec4) -> Vec4 {
+    let a = Vec3A::from(n.min) - o;
+    let b = Vec3A::from(n.max) - o;
+    let (t0x, t1x) = (inv.x * a.x, inv.x * b.x);
+    let (t0y, t1y) = (inv.y * a.y, inv.y * b.y);
+    let (t0z, t1z) = (inv.z * a.z, inv.z * b.z);
+    let near = t0x
+        .min(t1x)
+        .max(t0y.min(t1y))
+        .max(t0z.min(t1z))
+        .max(Vec4::ZERO);
+    let far = t0x.max(t1x).min(t0y.max(t1y)).min(t0z.max(t1z)).min(t_max);
+    Vec4::select(near.cmple(far), near, Vec4::splat(-1.0))
+}
+
+/// Smallest entry parameter among the rays that enter (∞ if none).
+fn nearest_entry(e: Vec4) -> f32 {
+    Vec4::select(e.cmpge(Vec4::ZERO), e, Vec4::splat(f32::INFINITY)).min_element()
+}
+
+/// [`intersect_triangle`] for four rays from `o`: t > 0 per hit ray, −1
+/// otherwise. Each lane computes what the scalar test computes, in the same
+/// order (glam's `cross` and `dot` are these products and sums).
+fn intersect_triangle4(tri: &GpuTriangle, o: Vec3A, d: &Dirs4) -> Vec4 {
+    let v0 = Vec3A::from_slice(&tri.v0[..3]);
+    let e1 = Vec3A::from_slice(&tri.e1[..3]);
+    let e2 = Vec3A::from_slice(&tri.e2[..3]);
+    // p = d × e2, per ray.
+    let px = d.y * e2.z - d.z * e2.y;
+    let py = d.z * e2.x - d.x * e2.z;
+    let pz = d.x * e2.y - d.y * e2.x;
+    let det = px * e1.x + py * e1.y + pz * e1.z;
+    let inv_det = Vec4::ONE / det;
+    let s = o - v0;
+    let u = (px * s.x + py * s.y + pz * s.z) * inv_det;
+    let mut ok = !det.abs().cmplt(Vec4::splat(1e-14)) & u.cmpge(Vec4::ZERO) & u.cmple(Vec4::ONE);
+    if !ok.any() {
+        return Vec4::splat(-1.0);
+    }
+    // Shared by the four rays: q = s × e1 and e2 · q.
+    let q = s.cross(e1);
+    let v = (d.x * q.x + d.y * q.y + d.z * q.z) * inv_det;
+    let t = Vec4::splat(e2.dot(q)) * inv_det;
+    ok = ok & !v.cmplt(Vec4::ZERO) & !(u + v).cmpgt(Vec4::ONE) & t.cmpgt(Vec4::splat(1e-6));
+    Vec4::select(ok, t, Vec4::splat(-1.0))
 }
 
 fn tree_depth(nodes: &[GpuBvhNode]) -> usize {

@@ -15,7 +15,7 @@ use std::collections::VecDeque;
 use glam::{IVec3, UVec3, Vec3};
 
 use crate::error::{Error, Result};
-use crate::geom::Aabb;
+use crate::geom::{Aabb, floor_ivec3};
 use crate::scene::Scene;
 
 /// Surface samples per square metre of mesh before the observability filter.
@@ -41,7 +41,7 @@ impl GroundTruth {
     /// start poses (or the default pose). Deterministic for a given `seed`.
     pub fn build(scene: &Scene, voxel_size_m: f32, seed: u64) -> Result<Self> {
         let b = scene.explore_bounds;
-        let origin = (b.min / voxel_size_m).floor().as_ivec3();
+        let origin = floor_ivec3(b.min / voxel_size_m);
         let hi = (b.max / voxel_size_m).ceil().as_ivec3();
         let dims = (hi - origin).max(IVec3::ONE).as_uvec3();
         let cells = dims.x as u64 * dims.y as u64 * dims.z as u64;
@@ -77,10 +77,11 @@ impl GroundTruth {
             .filter(|p| gt.is_observable(*p))
             .collect();
         // Spatial order (by voxel, z then y then x; stable, so deterministic):
-        // the Chamfer queries take each point's bound from its predecessor's
-        // answer (`metrics::mean_sq_nearest`), which needs neighbours in turn.
-        gt.surface_points.sort_by_key(|p| {
-            let v = (*p / voxel_size_m).floor().as_ivec3();
+        // neighbouring Chamfer queries touch the same cells and tree nodes.
+        // The key is computed once per point, not per comparison (the sort
+        // was a fifth of an episode's set-up).
+        gt.surface_points.sort_by_cached_key(|p| {
+            let v = floor_ivec3(*p / voxel_size_m);
             (v.z, v.y, v.x)
         });
         Ok(gt)
@@ -126,8 +127,8 @@ impl GroundTruth {
         }
         // One voxel of slack: a face exactly on a voxel boundary touches both sides,
         // and floor(p / s) can round to either; the overlap test decides.
-        let lo = ((bb.min / s).floor().as_ivec3() - IVec3::ONE).max(self.origin);
-        let hi = ((bb.max / s).floor().as_ivec3() + IVec3::ONE)
+        let lo = (floor_ivec3(bb.min / s) - IVec3::ONE).max(self.origin);
+        let hi = (floor_ivec3(bb.max / s) + IVec3::ONE)
             .min(self.origin + self.dims.as_ivec3() - IVec3::ONE);
         for z in lo.z..=hi.z {
             for y in lo.y..=hi.y {
@@ -147,7 +148,7 @@ impl GroundTruth {
     fn flood(&mut self, seeds: &[Vec3]) -> Result<()> {
         let mut queue = VecDeque::new();
         for p in seeds {
-            let v = (*p / self.voxel_size_m).floor().as_ivec3();
+            let v = floor_ivec3(*p / self.voxel_size_m);
             let i = self.index(v).ok_or_else(|| {
                 Error::invalid(
                     "ground truth",
@@ -186,7 +187,7 @@ impl GroundTruth {
     /// or two voxels away along an axis (faces mark the voxels on both sides,
     /// so free space can start two voxels from a face).
     fn is_observable(&self, p: Vec3) -> bool {
-        let v = (p / self.voxel_size_m).floor().as_ivec3();
+        let v = floor_ivec3(p / self.voxel_size_m);
         let free_at = |d: IVec3| self.index(v + d).is_some_and(|i| self.free[i]);
         if crate::geom::FACE_NEIGHBOURS.iter().any(|d| free_at(*d * 2)) {
             return true;

@@ -14,6 +14,7 @@
 use glam::Vec3;
 
 use super::ground_truth::GroundTruth;
+use crate::geom::floor_ivec3;
 use crate::map::{MapView, VoxelState};
 
 /// Fraction of GT free voxels the map has observed.
@@ -79,20 +80,22 @@ impl NearestPoints {
             return None;
         }
         assert!(cell_m > 0.0, "cell size {cell_m}");
-        let cell = |p: Vec3| (p / cell_m).floor().as_ivec3();
-        let mut by_cell = points.to_vec();
-        by_cell.sort_unstable_by_key(|&p| {
-            let k = cell(p);
-            (k.x, k.y, k.z)
-        });
+        // Each point's cell once; the order within a cell does not matter
+        // (the nearest is a minimum).
+        let mut keyed: Vec<([i32; 3], Vec3)> = points
+            .iter()
+            .map(|&p| (floor_ivec3(p / cell_m).to_array(), p))
+            .collect();
+        keyed.sort_unstable_by_key(|&(k, _)| k);
         let mut cells = rustc_hash::FxHashMap::default();
         let mut run = 0;
-        while run < by_cell.len() {
-            let k = cell(by_cell[run]);
-            let end = run + by_cell[run..].partition_point(|&p| cell(p) == k);
-            cells.insert(k, (run as u32, (end - run) as u32));
+        while run < keyed.len() {
+            let k = keyed[run].0;
+            let end = run + keyed[run..].partition_point(|e| e.0 == k);
+            cells.insert(glam::IVec3::from_array(k), (run as u32, (end - run) as u32));
             run = end;
         }
+        let by_cell = keyed.into_iter().map(|(_, p)| p).collect();
         let tree = rstar::RTree::bulk_load(points.iter().map(|p| p.to_array()).collect());
         Some(Self {
             by_cell,
@@ -104,7 +107,7 @@ impl NearestPoints {
 
     /// Squared distance from `q` to its nearest point.
     pub fn nearest_d2(&self, q: Vec3) -> f32 {
-        let k = (q / self.cell_m).floor().as_ivec3();
+        let k = floor_ivec3(q / self.cell_m);
         let mut best = f32::INFINITY;
         for dz in -1..=1 {
             for dy in -1..=1 {

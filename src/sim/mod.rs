@@ -10,6 +10,8 @@ pub mod noise;
 pub mod render;
 pub mod render_cpu;
 
+use std::sync::Arc;
+
 use glam::{IVec3, Mat4};
 
 use crate::error::Result;
@@ -157,20 +159,37 @@ impl SimCamera {
 }
 
 /// The judge of an episode: ground truth of the scene and the coverage so far.
+///
+/// The surface metrics (Chamfer) are computed off the episode's critical
+/// path: the GT samples' index is built on a background thread at
+/// construction, and [`Judge::surface_metrics_later`] computes the metrics
+/// of a snapshot of P̃ on another one. Both run on a one-thread pool, so
+/// they use the core the episode leaves idle (a main-command episode keeps
+/// about 1.2 of the 2 cores busy) instead of queueing in front of the
+/// renderer's rayon jobs. The values do not depend on where they are
+/// computed ([`metrics::surface_metrics_against`] sums in input order).
 pub struct Judge {
     pub gt: GroundTruth,
     coverage: CoverageTracker,
-    /// Nearest-sample index of `gt.surface_points`, built once per episode.
-    gt_index: Option<NearestPoints>,
+    /// `gt.surface_points`, shared with the background threads.
+    gt_samples: Arc<Vec<glam::Vec3>>,
+    /// Nearest-sample index of the GT samples, built once per episode.
+    gt_index: Arc<Background<Option<NearestPoints>>>,
 }
 
 impl Judge {
     /// Ground truth at the map's voxel size (`seed`: GT surface sampling).
     pub fn new(scene: &Scene, voxel_size_m: f32, seed: u64) -> Result<Self> {
         let gt = GroundTruth::build(scene, voxel_size_m, seed)?;
+        let gt_samples = Arc::new(gt.surface_points.clone());
+        let samples = Arc::clone(&gt_samples);
+        let gt_index = Arc::new(Background::spawn(move || {
+            NearestPoints::new(&samples, SURFACE_MATCH_M)
+        }));
         Ok(Self {
             coverage: CoverageTracker::new(&gt),
-            gt_index: NearestPoints::new(&gt.surface_points, SURFACE_MATCH_M),
+            gt_samples,
+            gt_index,
             gt,
         })
     }
@@ -188,6 +207,68 @@ impl Judge {
     /// Chamfer, accuracy and completeness of `map`'s P̃ against the GT surface.
     pub fn surface_metrics(&self, map: &dyn MapView) -> SurfaceMetrics {
         let rec: Vec<glam::Vec3> = map.surface_points().iter().map(|p| p.position).collect();
-        surface_metrics_against(&rec, &self.gt.surface_points, self.gt_index.as_ref())
+        surface_metrics_against(&rec, &self.gt_samples, self.gt_index.get().as_ref())
+    }
+
+    /// [`Judge::surface_metrics`] of `map`'s P̃ as it is now, computed on a
+    /// background thread; the map may change meanwhile.
+    pub fn surface_metrics_later(&self, map: &dyn MapView) -> Background<SurfaceMetrics> {
+        let rec: Vec<glam::Vec3> = map.surface_points().iter().map(|p| p.position).collect();
+        let gt = Arc::clone(&self.gt_samples);
+        let index = Arc::clone(&self.gt_index);
+        Background::spawn(move || surface_metrics_against(&rec, &gt, index.get().as_ref()))
+    }
+}
+
+/// A value computed on its own thread (inside a one-thread rayon pool, so
+/// its parallel iterators run serially there), joined on first use. A panic
+/// in the computation resumes on the thread that asks for the value.
+pub struct Background<T> {
+    handle: std::sync::Mutex<Option<std::thread::JoinHandle<T>>>,
+    value: std::sync::OnceLock<T>,
+}
+
+impl<T: Send + 'static> Background<T> {
+    pub fn spawn(f: impl FnOnce() -> T + Send + 'static) -> Self {
+        let handle = std::thread::spawn(move || {
+            match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
+                Ok(pool) => pool.install(f),
+                // No pool (threads exhausted): compute on this thread anyway.
+                Err(_) => f(),
+            }
+        });
+        Self {
+            handle: std::sync::Mutex::new(Some(handle)),
+            value: std::sync::OnceLock::new(),
+        }
+    }
+
+    /// A value already computed.
+    pub fn ready(value: T) -> Self {
+        Self {
+            handle: std::sync::Mutex::new(None),
+            value: std::sync::OnceLock::from(value),
+        }
+    }
+
+    /// The value, waiting for the thread if it has not finished.
+    pub fn get(&self) -> &T {
+        self.value.get_or_init(|| {
+            let handle = self
+                .handle
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .take()
+                .expect("a background value is joined once");
+            handle
+                .join()
+                .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+        })
+    }
+
+    /// The value, by value.
+    pub fn wait(self) -> T {
+        self.get();
+        self.value.into_inner().expect("joined above")
     }
 }

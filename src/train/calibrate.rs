@@ -14,6 +14,7 @@ use crate::anomaly::chunks::{AnomalyScorer, ScoreConfig};
 use crate::anomaly::delta_net::DeltaNet;
 use crate::anomaly::weights::ModelMeta;
 use crate::error::{Error, Result};
+use crate::geom::floor_ivec3;
 use crate::map::SurfacePoint;
 
 /// P̃-like points at `positions`: one return each, seen from where it lies
@@ -22,7 +23,7 @@ pub fn as_surface(positions: &[Vec3], voxel_m: f32) -> Vec<SurfacePoint> {
     positions
         .iter()
         .map(|p| SurfacePoint {
-            voxel: (*p / voxel_m).floor().as_ivec3(),
+            voxel: floor_ivec3(*p / voxel_m),
             position: *p,
             seen_from: *p,
             count: 1,

@@ -21,6 +21,7 @@ use crate::anomaly::corrupt::corrupt;
 use crate::anomaly::geometry::to_chunk_frame;
 pub use crate::anomaly::recipe::DataConfig;
 use crate::error::{Error, Result};
+use crate::geom::floor_ivec3;
 use crate::scene::Scene;
 use crate::scene::procedural::ApartmentSpec;
 use crate::scene::suite::TRAINING_SEED_BASE;
@@ -31,7 +32,7 @@ pub fn voxel_downsample(samples: &[Vec3], voxel_m: f32) -> Vec<Vec3> {
     let mut cells: HashMap<IVec3, (Vec3, u32)> = HashMap::new();
     for p in samples {
         let e = cells
-            .entry((*p / voxel_m).floor().as_ivec3())
+            .entry(floor_ivec3(*p / voxel_m))
             .or_insert((Vec3::ZERO, 0));
         e.0 += *p;
         e.1 += 1;
