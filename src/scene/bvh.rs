@@ -101,19 +101,71 @@ impl FlatBvh {
 
     /// Closest hit with `0 < t <= t_max` along `origin + t * dir` (dir need not be unit).
     pub fn cast_ray(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<Hit> {
-        let o = Vec3A::from(origin);
         let d = Vec3A::from(dir);
-        let inv = safe_inverse(d);
-        let mut best_t = t_max;
-        let mut best: Option<u32> = None;
+        let mut ray = OneRay {
+            o: Vec3A::from(origin),
+            d,
+            inv: safe_inverse(d),
+            best_t: t_max,
+            best: None,
+        };
+        self.traverse(&mut ray);
+        ray.best.map(|i| Hit {
+            t: ray.best_t,
+            triangle: self.source_triangle[i as usize],
+        })
+    }
+
+    /// Closest hits of four rays `origin + t * dirs[k]` with
+    /// `0 < t <= t_max[k]` (`t_max[k] < 0`: ray unused, `None`), traversed
+    /// together: the CPU twin of `bvh_closest_hit4` in bvh.wgsl, which the
+    /// depth kernel runs per 2×2 pixel block. A node is entered when any of
+    /// the four rays enters it before its own closest hit; each node and
+    /// triangle is fetched once for the four, and the tests run on four
+    /// lanes at once. Per ray the triangle test is [`FlatBvh::cast_ray`]'s,
+    /// operation for operation, so each ray's t is the one `cast_ray`
+    /// finds (tested bit for bit on rendered frames); on exact ties the
+    /// triangle may differ.
+    pub fn cast_ray4(&self, origin: Vec3, dirs: [Vec3; 4], t_max: [f32; 4]) -> [Option<Hit>; 4] {
+        let d = Dirs4 {
+            x: Vec4::from_array(dirs.map(|v| v.x)),
+            y: Vec4::from_array(dirs.map(|v| v.y)),
+            z: Vec4::from_array(dirs.map(|v| v.z)),
+        };
+        let mut rays = FourRays {
+            o: Vec3A::from(origin),
+            d,
+            inv: Dirs4 {
+                x: safe_inverse4(d.x),
+                y: safe_inverse4(d.y),
+                z: safe_inverse4(d.z),
+            },
+            best_t: Vec4::from_array(t_max),
+            best: [u32::MAX; 4],
+        };
+        self.traverse(&mut rays);
+        let t = rays.best_t.to_array();
+        std::array::from_fn(|k| {
+            (rays.best[k] != u32::MAX).then(|| Hit {
+                t: t[k],
+                triangle: self.source_triangle[rays.best[k] as usize],
+            })
+        })
+    }
+
+    /// Closest-hit traversal shared by one ray and a packet (the loop of
+    /// `bvh_closest_hit4`): boxes are entered nearest first, popped boxes
+    /// are tested again against the closest hits found since they were
+    /// pushed.
+    fn traverse(&self, rays: &mut impl Rays) {
         let mut stack = [0u32; MAX_STACK];
         let mut sp = 0usize;
         let mut node = 0u32;
-        // Popped nodes (and the root) still need their box tested against best_t.
+        // Popped nodes (and the root) still need their box tested against the closest hits.
         let mut test_box = true;
         loop {
             let n = &self.nodes[node as usize];
-            if test_box && slab(n, o, inv, best_t).is_none() {
+            if test_box && rays.entry(n).is_none() {
                 if sp == 0 {
                     break;
                 }
@@ -123,17 +175,12 @@ impl FlatBvh {
             }
             if n.count > 0 {
                 for i in n.first..n.first + n.count {
-                    if let Some(t) = intersect_triangle(&self.triangles[i as usize], o, d)
-                        && t <= best_t
-                    {
-                        best_t = t;
-                        best = Some(i);
-                    }
+                    rays.test_triangle(&self.triangles[i as usize], i);
                 }
             } else {
                 let (c0, c1) = (n.first, n.first + 1);
-                let h0 = slab(&self.nodes[c0 as usize], o, inv, best_t);
-                let h1 = slab(&self.nodes[c1 as usize], o, inv, best_t);
+                let h0 = rays.entry(&self.nodes[c0 as usize]);
+                let h1 = rays.entry(&self.nodes[c1 as usize]);
                 match (h0, h1) {
                     (Some(t0), Some(t1)) => {
                         let (near, far) = if t0 <= t1 { (c0, c1) } else { (c1, c0) };
@@ -158,10 +205,39 @@ impl FlatBvh {
             node = stack[sp];
             test_box = true;
         }
-        best.map(|i| Hit {
-            t: best_t,
-            triangle: self.source_triangle[i as usize],
-        })
+    }
+}
+
+/// What the traversal asks of the rays it carries.
+trait Rays {
+    /// The nearest entry parameter into `n`'s box among the rays that enter
+    /// it before their closest hit so far; `None` when none does.
+    fn entry(&self, n: &GpuBvhNode) -> Option<f32>;
+    /// Tests triangle `i` (leaf order) and keeps it where it is closer.
+    fn test_triangle(&mut self, tri: &GpuTriangle, i: u32);
+}
+
+/// One ray and its closest hit so far.
+struct OneRay {
+    o: Vec3A,
+    d: Vec3A,
+    inv: Vec3A,
+    best_t: f32,
+    best: Option<u32>,
+}
+
+impl Rays for OneRay {
+    fn entry(&self, n: &GpuBvhNode) -> Option<f32> {
+        slab(n, self.o, self.inv, self.best_t)
+    }
+
+    fn test_triangle(&mut self, tri: &GpuTriangle, i: u32) {
+        if let Some(t) = intersect_triangle(tri, self.o, self.d)
+            && t <= self.best_t
+        {
+            self.best_t = t;
+            self.best = Some(i);
+        }
     }
 }
 
@@ -173,96 +249,32 @@ struct Dirs4 {
     z: Vec4,
 }
 
-impl FlatBvh {
-    /// Closest hits of four rays `origin + t * dirs[k]` with
-    /// `0 < t <= t_max[k]` (`t_max[k] < 0`: ray unused, `None`), traversed
-    /// together: the CPU twin of `bvh_closest_hit4` in bvh.wgsl, which the
-    /// depth kernel runs per 2×2 pixel block. A node is entered when any of
-    /// the four rays enters it before its own closest hit; each node and
-    /// triangle is fetched once for the four, and the tests run on four
-    /// lanes at once. Per ray the triangle test is [`FlatBvh::cast_ray`]'s,
-    /// operation for operation, so each ray's t is the one `cast_ray`
-    /// finds (tested bit for bit on rendered frames); on exact ties the
-    /// triangle may differ.
-    pub fn cast_ray4(&self, origin: Vec3, dirs: [Vec3; 4], t_max: [f32; 4]) -> [Option<Hit>; 4] {
-        let o = Vec3A::from(origin);
-        let d = Dirs4 {
-            x: Vec4::from_array(dirs.map(|v| v.x)),
-            y: Vec4::from_array(dirs.map(|v| v.y)),
-            z: Vec4::from_array(dirs.map(|v| v.z)),
-        };
-        let inv = Dirs4 {
-            x: safe_inverse4(d.x),
-            y: safe_inverse4(d.y),
-            z: safe_inverse4(d.z),
-        };
-        let mut best_t = Vec4::from_array(t_max);
-        let mut best = [u32::MAX; 4];
-        let mut stack = [0u32; MAX_STACK];
-        let mut sp = 0usize;
-        let mut node = 0u32;
-        let mut test_box = true;
-        loop {
-            let n = &self.nodes[node as usize];
-            if test_box && !slab4(n, o, &inv, best_t).cmpge(Vec4::ZERO).any() {
-                if sp == 0 {
-                    break;
-                }
-                sp -= 1;
-                node = stack[sp];
-                continue;
-            }
-            if n.count > 0 {
-                for i in n.first..n.first + n.count {
-                    let t = intersect_triangle4(&self.triangles[i as usize], o, &d);
-                    let closer = t.cmpgt(Vec4::ZERO) & t.cmple(best_t);
-                    if closer.any() {
-                        best_t = Vec4::select(closer, t, best_t);
-                        for (k, b) in best.iter_mut().enumerate() {
-                            if closer.test(k) {
-                                *b = i;
-                            }
-                        }
-                    }
-                }
-            } else {
-                let (c0, c1) = (n.first, n.first + 1);
-                let e0 = slab4(&self.nodes[c0 as usize], o, &inv, best_t);
-                let e1 = slab4(&self.nodes[c1 as usize], o, &inv, best_t);
-                let h0 = e0.cmpge(Vec4::ZERO).any();
-                let h1 = e1.cmpge(Vec4::ZERO).any();
-                if h0 && h1 {
-                    let (near, far) = if nearest_entry(e0) <= nearest_entry(e1) {
-                        (c0, c1)
-                    } else {
-                        (c1, c0)
-                    };
-                    stack[sp] = far;
-                    sp += 1;
-                    node = near;
-                    test_box = false;
-                    continue;
-                }
-                if h0 || h1 {
-                    node = if h0 { c0 } else { c1 };
-                    test_box = false;
-                    continue;
+/// A 2×2 packet and its closest hits so far (`u32::MAX`: none yet).
+struct FourRays {
+    o: Vec3A,
+    d: Dirs4,
+    inv: Dirs4,
+    best_t: Vec4,
+    best: [u32; 4],
+}
+
+impl Rays for FourRays {
+    fn entry(&self, n: &GpuBvhNode) -> Option<f32> {
+        let e = slab4(n, self.o, &self.inv, self.best_t);
+        e.cmpge(Vec4::ZERO).any().then(|| nearest_entry(e))
+    }
+
+    fn test_triangle(&mut self, tri: &GpuTriangle, i: u32) {
+        let t = intersect_triangle4(tri, self.o, &self.d);
+        let closer = t.cmpgt(Vec4::ZERO) & t.cmple(self.best_t);
+        if closer.any() {
+            self.best_t = Vec4::select(closer, t, self.best_t);
+            for (k, b) in self.best.iter_mut().enumerate() {
+                if closer.test(k) {
+                    *b = i;
                 }
             }
-            if sp == 0 {
-                break;
-            }
-            sp -= 1;
-            node = stack[sp];
-            test_box = true;
         }
-        let t = best_t.to_array();
-        std::array::from_fn(|k| {
-            (best[k] != u32::MAX).then(|| Hit {
-                t: t[k],
-                triangle: self.source_triangle[best[k] as usize],
-            })
-        })
     }
 }
 
