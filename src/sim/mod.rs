@@ -36,9 +36,11 @@ use render_cpu::render_depth_cpu;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 pub enum RendererChoice {
     /// The CPU twin on a CPU rasteriser (llvmpipe), the GPU kernel on a
-    /// hardware GPU. On llvmpipe the twin renders the 480×480 frame in
-    /// 35 ms against the kernel's 42 ms (`scage profile render`, 2 cores;
-    /// docs/performance.md), as Δ-Net picks flex there.
+    /// hardware GPU, as Δ-Net picks flex there. On llvmpipe the twin
+    /// rendered the 480×480 frame in 35 ms against the kernel's 42 ms one
+    /// ray at a time (`scage profile render`, 2 cores); with 2×2 packets
+    /// its render stage is 2.8× shorter again (docs/performance.md,
+    /// seventh look).
     #[default]
     Auto,
     Gpu,
