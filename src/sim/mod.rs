@@ -171,10 +171,9 @@ impl SimCamera {
 /// renderer's rayon jobs. The values do not depend on where they are
 /// computed ([`metrics::surface_metrics_against`] sums in input order).
 pub struct Judge {
-    pub gt: GroundTruth,
+    /// Shared with the background threads, which read its surface samples.
+    pub gt: Arc<GroundTruth>,
     coverage: CoverageTracker,
-    /// `gt.surface_points`, shared with the background threads.
-    gt_samples: Arc<Vec<glam::Vec3>>,
     /// Nearest-sample index of the GT samples, built once per episode.
     gt_index: Arc<Background<Option<NearestPoints>>>,
 }
@@ -182,15 +181,13 @@ pub struct Judge {
 impl Judge {
     /// Ground truth at the map's voxel size (`seed`: GT surface sampling).
     pub fn new(scene: &Scene, voxel_size_m: f32, seed: u64) -> Result<Self> {
-        let gt = GroundTruth::build(scene, voxel_size_m, seed)?;
-        let gt_samples = Arc::new(gt.surface_points.clone());
-        let samples = Arc::clone(&gt_samples);
+        let gt = Arc::new(GroundTruth::build(scene, voxel_size_m, seed)?);
+        let shared = Arc::clone(&gt);
         let gt_index = Arc::new(Background::spawn(move || {
-            NearestPoints::new(&samples, SURFACE_MATCH_M)
+            NearestPoints::new(&shared.surface_points, SURFACE_MATCH_M)
         }));
         Ok(Self {
             coverage: CoverageTracker::new(&gt),
-            gt_samples,
             gt_index,
             gt,
         })
@@ -209,16 +206,18 @@ impl Judge {
     /// Chamfer, accuracy and completeness of `map`'s P̃ against the GT surface.
     pub fn surface_metrics(&self, map: &dyn MapView) -> SurfaceMetrics {
         let rec: Vec<glam::Vec3> = map.surface_points().iter().map(|p| p.position).collect();
-        surface_metrics_against(&rec, &self.gt_samples, self.gt_index.get().as_ref())
+        surface_metrics_against(&rec, &self.gt.surface_points, self.gt_index.get().as_ref())
     }
 
     /// [`Judge::surface_metrics`] of `map`'s P̃ as it is now, computed on a
     /// background thread; the map may change meanwhile.
     pub fn surface_metrics_later(&self, map: &dyn MapView) -> Background<SurfaceMetrics> {
         let rec: Vec<glam::Vec3> = map.surface_points().iter().map(|p| p.position).collect();
-        let gt = Arc::clone(&self.gt_samples);
+        let gt = Arc::clone(&self.gt);
         let index = Arc::clone(&self.gt_index);
-        Background::spawn(move || surface_metrics_against(&rec, &gt, index.get().as_ref()))
+        Background::spawn(move || {
+            surface_metrics_against(&rec, &gt.surface_points, index.get().as_ref())
+        })
     }
 }
 

@@ -71,38 +71,38 @@ pub fn render_depth_cpu(
         .collect()
 }
 
-/// The same frame one ray at a time ([`FlatBvh::cast_ray`]): the reference
-/// the packet renderer is tested against.
-pub fn render_depth_cpu_per_ray(
-    bvh: &FlatBvh,
-    intrinsics: &Intrinsics,
-    pose: &Mat4,
-) -> Result<DepthImage> {
-    intrinsics.validate()?;
-    validate_world_from_camera(pose, "pose")?;
-    let origin = pose.w_axis.truncate();
-    let w = intrinsics.width as usize;
-    let mut depth_m = vec![0.0f32; intrinsics.pixel_count()];
-    depth_m.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
-        for (u, out) in row.iter_mut().enumerate() {
-            let dir = pose.transform_vector3(intrinsics.ray_dir_camera(u as u32, v as u32));
-            *out = bvh
-                .cast_ray(origin, dir, intrinsics.max_depth_m)
-                .map_or(0.0, |h| h.t);
-        }
-    });
-    Ok(DepthImage {
-        depth_m,
-        intrinsics: *intrinsics,
-        world_from_camera: *pose,
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::scene::Scene;
     use crate::sensor::camera::Pose;
+
+    /// The same frame one ray at a time ([`FlatBvh::cast_ray`]): the reference
+    /// the packet renderer is tested against.
+    fn render_depth_cpu_per_ray(
+        bvh: &FlatBvh,
+        intrinsics: &Intrinsics,
+        pose: &Mat4,
+    ) -> Result<DepthImage> {
+        intrinsics.validate()?;
+        validate_world_from_camera(pose, "pose")?;
+        let origin = pose.w_axis.truncate();
+        let w = intrinsics.width as usize;
+        let mut depth_m = vec![0.0f32; intrinsics.pixel_count()];
+        depth_m.par_chunks_mut(w).enumerate().for_each(|(v, row)| {
+            for (u, out) in row.iter_mut().enumerate() {
+                let dir = pose.transform_vector3(intrinsics.ray_dir_camera(u as u32, v as u32));
+                *out = bvh
+                    .cast_ray(origin, dir, intrinsics.max_depth_m)
+                    .map_or(0.0, |h| h.t);
+            }
+        });
+        Ok(DepthImage {
+            depth_m,
+            intrinsics: *intrinsics,
+            world_from_camera: *pose,
+        })
+    }
 
     /// Every pixel's depth from the packet renderer equals the per-ray one
     /// bit for bit, on a furnished apartment from poses inside it, looking
