@@ -61,9 +61,15 @@ fn gpu_back_projection_matches_cpu_twin() {
                 } else {
                     free += 1
                 }
-                let tol = 1e-5 * (1.0 + c.truncate().length());
+                // On llvmpipe the twin sums the pose product in the kernel's
+                // order, bit for bit; another compiler may round differently.
+                let tol = if ctx.is_software() {
+                    0.0
+                } else {
+                    1e-5 * (1.0 + c.truncate().length())
+                };
                 assert!(
-                    (g.truncate() - c.truncate()).length() < tol,
+                    (g.truncate() - c.truncate()).length() <= tol,
                     "{i}: {g} vs {c}"
                 );
             } else {

@@ -8,7 +8,8 @@ use common::assert_same_map;
 
 use glam::{Vec3, Vec4};
 use scage::map::hash_table::{TableLimits, shard_slots};
-use scage::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, VoxelState};
+use scage::map::info_gain::InfoGain;
+use scage::map::{CpuVoxelMap, GpuVoxelMap, MapChoice, MapConfig, RobotMap, VoxelState};
 use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
 use scage::sensor::back_project::{BackProjector, back_project_cpu};
@@ -262,21 +263,80 @@ fn gpu_frame_integration_matches_cpu_on_rendered_depth() {
     let k = Intrinsics::from_fov(48, 48, 77.32f32.to_radians(), 5.0);
     let (frames, origins) = start_pose_frames(&k);
     let mut gpu = GpuVoxelMap::new(&ctx, MapConfig::default()).unwrap();
-    // integrate_frames back-projects on the GPU; compare with the same on the CPU
-    // within one voxel boundary's worth of disagreement (float rounding of points).
+    // integrate_frames back-projects on the GPU; the CPU side back-projects
+    // with its twin.
     gpu.integrate_frames(&ctx, &frames, true).unwrap();
     let ends = back_project_cpu(&frames, true).unwrap();
     let cpu = cpu_map(MapConfig::default(), &ends, &origins);
+    if ctx.is_software() {
+        // On llvmpipe the back-projection twins are bit-identical, so the maps are equal.
+        assert_same_map(&gpu.mirror, &cpu);
+        return;
+    }
     let (g, c) = (gpu.mirror.observed_voxels(), cpu.observed_voxels());
     let gs: std::collections::HashMap<_, _> = g.into_iter().collect();
     let same = c.iter().filter(|(v, s)| gs.get(v) == Some(s)).count();
-    // Float rounding of GPU vs CPU back-projection moves a few ray ends across
-    // voxel boundaries, and each such end changes its whole ray.
+    // Another compiler may round the back-projection differently: a few ray
+    // ends cross voxel boundaries, and each such end changes its whole ray.
     assert!(
         same as f64 > 0.95 * c.len() as f64,
         "{same} of {} voxels agree",
         c.len()
     );
+}
+
+/// The robot's map on either side ([`MapChoice`]): after the same rendered
+/// frames and body-clearing rays, the same map and the same touched blocks,
+/// and the same information gains for candidate poses.
+#[test]
+fn robot_map_on_the_cpu_twin_equals_the_gpu_map() {
+    let ctx = common::gpu();
+    let k = Intrinsics::from_fov(64, 48, 77.32f32.to_radians(), 5.0);
+    let (frames, origins) = start_pose_frames(&k);
+    let config = growing_config(true);
+    let mut gpu = RobotMap::new(&ctx, config, MapChoice::Gpu).unwrap();
+    let mut cpu = RobotMap::new(&ctx, config, MapChoice::Cpu).unwrap();
+    assert_eq!((gpu.kind(), cpu.kind()), ("gpu", "cpu"));
+    let body: Vec<Vec4> = scage::geom::sphere_directions(256)
+        .into_iter()
+        .map(|d| (origins[0] + d * 0.4).extend(scage::sensor::back_project::RAY_FREE))
+        .collect();
+    for map in [&mut gpu, &mut cpu] {
+        map.integrate_ray_ends(&ctx, &body, &origins[..1]).unwrap();
+    }
+    for f in &frames {
+        for map in [&mut gpu, &mut cpu] {
+            map.integrate_frames(&ctx, std::slice::from_ref(f), true)
+                .unwrap();
+        }
+        let mut touched = [gpu.last_touched().to_vec(), cpu.last_touched().to_vec()];
+        for t in &mut touched {
+            t.sort_by_key(|b| (b.z, b.y, b.x));
+        }
+        assert!(!touched[1].is_empty());
+        if ctx.is_software() {
+            assert_eq!(touched[0], touched[1]);
+        }
+    }
+    assert!(cpu.mirror().observed_voxels().len() > 1000);
+    if !ctx.is_software() {
+        return; // the back-projection twins are bit-identical on llvmpipe only
+    }
+    assert_same_map(gpu.mirror(), cpu.mirror());
+    assert_eq!(gpu.mirror().surface_points(), cpu.mirror().surface_points());
+    let kernel = InfoGain::new(&ctx).unwrap();
+    let grid = Intrinsics::from_fov(16, 16, 77.32f32.to_radians(), 5.0);
+    let poses: Vec<_> = origins
+        .iter()
+        .map(|o| Pose::new(*o, 0.7, 0.0).world_from_camera())
+        .collect();
+    let g = gpu.gains(&ctx, &kernel, &poses, &grid).unwrap();
+    let c = cpu.gains(&ctx, &kernel, &poses, &grid).unwrap();
+    assert!(g.iter().any(|g| g.unknown_visits > 0));
+    for (g, c) in g.iter().zip(&c) {
+        assert_eq!(g.unknown_visits, c.unknown_visits);
+        assert!((g.volume_m3 - c.volume_m3).abs() <= 1e-4 * c.volume_m3.max(1e-6));
+    }
 }
 
 #[test]

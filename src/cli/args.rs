@@ -274,6 +274,11 @@ pub struct ExploreArgs {
     /// llvmpipe, where it is faster; the GPU kernel on a hardware GPU), gpu or cpu.
     #[arg(long, value_enum, default_value = "auto")]
     pub renderer: crate::sim::RendererChoice,
+    /// Map integration: auto (the CPU twin on a CPU rasteriser such as
+    /// llvmpipe, where it is faster; the GPU kernels on a hardware GPU), gpu
+    /// or cpu. Both give the same map on llvmpipe.
+    #[arg(long = "map-on", value_enum, default_value = "auto")]
+    pub map_on: crate::map::MapChoice,
     #[command(flatten)]
     pub scoring: ScoringArgs,
     #[command(flatten)]
@@ -994,6 +999,7 @@ impl ExploreArgs {
             explore_box: self.explore_box.as_deref().map(parse_box).transpose()?,
             chamfer_every: self.chamfer_every,
             renderer: self.renderer,
+            map_choice: self.map_on,
             policies: crate::policy::registry::PolicyConfigs {
                 scage: crate::policy::scage::ScageConfig {
                     score: self.scoring.config(),

@@ -20,7 +20,7 @@ use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::map::info_gain::InfoGain;
 use crate::map::voxel_map::{MapStats, TableGrowth};
-use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, MapView};
+use crate::map::{CpuVoxelMap, MapChoice, MapConfig, MapView, RobotMap};
 pub use crate::policy::StageTimes;
 use crate::policy::registry::{LoadedModel, PolicyConfigs, PolicySpec, make_policy};
 use crate::policy::{Policy, RobotLimits, Stage, StageClock, Target};
@@ -86,6 +86,8 @@ pub struct EpisodeConfig {
     pub idle_turn_rad: f32,
     /// Which implementation renders the simulated depth.
     pub renderer: RendererChoice,
+    /// Which side integrates the robot's map.
+    pub map_choice: MapChoice,
 }
 
 impl Default for EpisodeConfig {
@@ -105,6 +107,7 @@ impl Default for EpisodeConfig {
             policies: PolicyConfigs::default(),
             explore_box: None,
             renderer: RendererChoice::Auto,
+            map_choice: MapChoice::Auto,
         }
     }
 }
@@ -158,6 +161,10 @@ pub struct EpisodeResult {
     /// The GPU map's table sizes and counters at the end (its peaks).
     #[serde(default)]
     pub map: Option<MapStats>,
+    /// Which side integrated the map: `gpu` (the kernels) or `cpu` (the
+    /// twin, [`MapChoice`]); empty in episodes written before the choice.
+    #[serde(default)]
+    pub map_integrated_on: String,
     /// Coverage (fraction) after each step: the report's curves, AUC and milestones.
     #[serde(default)]
     pub coverage_curve: Vec<f32>,
@@ -203,7 +210,7 @@ struct Episode<'a> {
     cfg: &'a EpisodeConfig,
     camera: SimCamera,
     judge: Judge,
-    map: GpuVoxelMap,
+    map: RobotMap,
     info_gain: InfoGain,
     robot: Pose,
     records: Vec<StepRecord>,
@@ -300,7 +307,7 @@ impl<'a> Episode<'a> {
             cfg,
             camera,
             judge,
-            map: GpuVoxelMap::new(ctx, cfg.map)?,
+            map: RobotMap::new(ctx, cfg.map, cfg.map_choice)?,
             info_gain: InfoGain::new(ctx)?,
             robot: start,
             records: Vec::new(),
@@ -339,15 +346,16 @@ impl<'a> Episode<'a> {
         self.map
             .integrate_frames(self.ctx, std::slice::from_ref(&frame), true)?;
         self.clock.lap(Stage::Integrate);
-        self.judge.observe(&self.map.mirror, &self.map.last_touched);
+        self.judge
+            .observe(self.map.mirror(), self.map.last_touched());
         let step = self.steps() + 1;
         if chamfer_due(step, self.budget, self.cfg.chamfer_every) {
             // The last step's metrics are waited for at once: computed here,
             // on every core, instead of on one in the background.
             let job = if step == self.budget {
-                Background::ready(self.judge.surface_metrics(&self.map.mirror))
+                Background::ready(self.judge.surface_metrics(self.map.mirror()))
             } else {
-                self.judge.surface_metrics_later(&self.map.mirror)
+                self.judge.surface_metrics_later(self.map.mirror())
             };
             self.pending_surface.push((self.records.len(), job));
         }
@@ -366,7 +374,7 @@ impl<'a> Episode<'a> {
             observer.frame(&FrameView {
                 step,
                 budget: self.budget,
-                map: &self.map.mirror,
+                map: self.map.mirror(),
                 robot: self.robot,
                 intrinsics: &self.cfg.intrinsics,
                 target: self.target.as_ref(),
@@ -433,7 +441,7 @@ impl<'a> Episode<'a> {
                     return Ok(true);
                 }
                 let next = a + d * (i as f32 / n as f32);
-                if !self.map.mirror.sphere_free(next, r).unwrap_or(false) {
+                if !self.map.mirror().sphere_free(next, r).unwrap_or(false) {
                     return Ok(false);
                 }
                 self.path_length_m += self.robot.position.distance(next);
@@ -643,7 +651,7 @@ pub fn run_episode(
     // The map has not changed since a Chamfer at the last step.
     let surface = match last_surface {
         Some((record, m)) if record + 1 == ep.records.len() => m,
-        _ => ep.judge.surface_metrics(&ep.map.mirror),
+        _ => ep.judge.surface_metrics(ep.map.mirror()),
     };
     ep.clock.lap(Stage::Metrics);
     if let Some(last) = ep.records.last_mut() {
@@ -670,6 +678,7 @@ pub fn run_episode(
         steps_per_s: ep.steps() as f64 / seconds,
         timing: ep.clock.times(),
         map: Some(ep.map.stats()),
+        map_integrated_on: ep.map.kind().to_string(),
         coverage_curve: ep.records.iter().map(|r| r.coverage as f32).collect(),
         chamfer_curve: ep
             .records
@@ -679,7 +688,7 @@ pub fn run_episode(
         records: ep.records,
         growth_log: ep.map.growth_log().to_vec(),
     };
-    Ok((result, ep.map.mirror))
+    Ok((result, ep.map.into_mirror()))
 }
 
 /// One episode of the policy `spec` names from the scene's start pose

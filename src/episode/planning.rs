@@ -9,7 +9,7 @@ use glam::{Vec3, Vec4};
 use crate::error::Result;
 use crate::geom::{Aabb, sphere_directions};
 use crate::gpu::GpuContext;
-use crate::map::GpuVoxelMap;
+use crate::map::RobotMap;
 use crate::map::info_gain::{Gain, InfoGain};
 use crate::plan::clearance::ClearanceGrid;
 use crate::policy::{GainOracle, PlanContext, Policy, RobotLimits, Stage, StageClock, Target};
@@ -33,10 +33,11 @@ pub struct PlanInputs<'p> {
 }
 
 /// Asks `policy` for a target on `map` (its CPU mirror is what the policy
-/// reads; gains come from the GPU kernel over the GPU map).
+/// reads; gains come from the GPU kernel over the GPU map, or from its twin
+/// over the CPU twin).
 pub fn plan_on_map(
     ctx: &GpuContext,
-    map: &GpuVoxelMap,
+    map: &RobotMap,
     info_gain: &InfoGain,
     policy: &mut dyn Policy,
     inputs: &PlanInputs,
@@ -44,7 +45,7 @@ pub fn plan_on_map(
 ) -> Result<Option<Target>> {
     clock.restart();
     let clearance = ClearanceGrid::build(
-        &map.mirror,
+        map.mirror(),
         inputs.clearance_margin_m,
         Some(&inputs.explore_box),
     );
@@ -55,7 +56,7 @@ pub fn plan_on_map(
         map,
     };
     let mut plan_ctx = PlanContext {
-        map: &map.mirror,
+        map: map.mirror(),
         gain: &mut gain,
         clearance: &clearance,
         robot: inputs.robot,
@@ -81,16 +82,17 @@ pub fn body_free_ray_ends(center: Vec3, radius_m: f32) -> Vec<Vec4> {
         .collect()
 }
 
-/// The GPU information-gain kernel over the robot's GPU map.
+/// Information gain over the robot's map: the GPU kernel, or its CPU twin
+/// where the twin holds the map.
 struct GpuGain<'e> {
     ctx: &'e GpuContext,
     kernel: &'e InfoGain,
-    map: &'e GpuVoxelMap,
+    map: &'e RobotMap,
 }
 
 impl GainOracle for GpuGain<'_> {
     fn gains(&mut self, world_from_camera: &[glam::Mat4], grid: &Intrinsics) -> Result<Vec<Gain>> {
-        self.kernel
-            .compute(self.ctx, self.map, world_from_camera, grid)
+        self.map
+            .gains(self.ctx, self.kernel, world_from_camera, grid)
     }
 }

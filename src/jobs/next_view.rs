@@ -90,10 +90,12 @@ pub fn next_view(
     let robot = Pose::looking_at(position, position + m.z_axis.truncate());
     let radius = job.robot.radius_m + 2.0 * job.log.map.voxel_size_m;
     map.integrate_ray_ends(ctx, &body_free_ray_ends(position, radius), &[position])?;
+    // The log's map is the GPU map (`scage map` builds it); planning reads it as the robot's.
+    let map = crate::map::RobotMap::Gpu(Box::new(map));
 
     let explore_box = match job.explore_box {
         Some(b) => b,
-        None => observed_bounds(&map.mirror).ok_or_else(|| {
+        None => observed_bounds(map.mirror()).ok_or_else(|| {
             Error::invalid(
                 "--frames",
                 format!("{}: nothing observed", source.describe()),
@@ -126,7 +128,7 @@ pub fn next_view(
     let target = plan_on_map(ctx, &map, &info_gain, policy.as_mut(), &inputs, &mut clock)?;
 
     let mut img = TopDown::of_map(
-        &map.mirror,
+        map.mirror(),
         &explore_box,
         scale_for(&explore_box, job.log.map.voxel_size_m, 900),
     );

@@ -11,6 +11,7 @@ mod gpu_integrate;
 mod gpu_mirror;
 pub mod hash_table;
 pub mod info_gain;
+pub mod robot_map;
 pub mod surface_filter;
 pub mod view;
 pub mod voxel;
@@ -19,6 +20,7 @@ pub mod voxel_map_cpu;
 
 pub use config::MapConfig;
 pub use cpu_query::MapQuery;
+pub use robot_map::{MapChoice, RobotMap};
 pub use view::MapView;
 pub use voxel::VoxelState;
 pub use voxel_map::GpuVoxelMap;

@@ -416,22 +416,7 @@ impl GpuVoxelMap {
         origins: &[Vec3],
         depth: Option<&DepthBatch>,
     ) -> Result<()> {
-        if !n.is_multiple_of(origins.len()) {
-            return Err(Error::invalid(
-                "ray ends",
-                format!(
-                    "{n} ray ends do not split evenly into {} frames",
-                    origins.len()
-                ),
-            ));
-        }
-        if let Some(o) = origins.iter().find(|o| !o.is_finite()) {
-            return Err(Error::invalid(
-                "sensor origin",
-                format!("{o} is not finite"),
-            ));
-        }
-        let per_frame = n / origins.len();
+        let per_frame = rays_per_frame(n, origins)?;
         let origin_buf = kernel::storage_from(
             ctx,
             "origins",
@@ -472,4 +457,25 @@ impl GpuVoxelMap {
             0,
         )
     }
+}
+
+/// Rays per frame of `n` ray ends seen from `origins` (one per frame, not
+/// empty), or an error when they do not split evenly or an origin is not finite.
+pub(super) fn rays_per_frame(n: usize, origins: &[Vec3]) -> Result<usize> {
+    if !n.is_multiple_of(origins.len()) {
+        return Err(Error::invalid(
+            "ray ends",
+            format!(
+                "{n} ray ends do not split evenly into {} frames",
+                origins.len()
+            ),
+        ));
+    }
+    if let Some(o) = origins.iter().find(|o| !o.is_finite()) {
+        return Err(Error::invalid(
+            "sensor origin",
+            format!("{o} is not finite"),
+        ));
+    }
+    Ok(n / origins.len())
 }

@@ -54,6 +54,8 @@ pub struct FrameStats {
     pub hits: usize,
     pub free_rays: usize,
     pub skipped: usize,
+    /// Distinct (end voxel, kind) rays cast (discretize mode; 0 otherwise).
+    pub unique_ends: usize,
 }
 
 /// The voxel map: 8³-voxel blocks and the point store, keyed by coordinates.

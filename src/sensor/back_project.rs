@@ -72,7 +72,7 @@ pub fn back_project_cpu(frames: &[DepthImage], no_return_is_free: bool) -> Resul
                     let z = if valid { d } else { k.max_depth_m };
                     let p_cam = k.ray_dir_camera(u, v) * z;
                     let w = if valid { RAY_HIT } else { RAY_FREE };
-                    f.world_from_camera.transform_point3(p_cam).extend(w)
+                    world_point(&f.world_from_camera, p_cam).extend(w)
                 } else {
                     Vec4::ZERO
                 });
@@ -80,6 +80,18 @@ pub fn back_project_cpu(frames: &[DepthImage], no_return_is_free: bool) -> Resul
         }
     }
     Ok(out)
+}
+
+/// `world_from_camera · (p, 1)`, summed in the order Mesa lowers the
+/// kernel's `pose * vec4(p, 1.0)` (SPIR-V's matrix × vector, last column
+/// first, no fused multiply-add): on llvmpipe the twin's ray ends are then
+/// bit-identical to the kernel's (glam's `transform_point3` sums the other
+/// way and differs in the last bit for most pixels), so a map integrated
+/// by the CPU twin from CPU ray ends equals the GPU map.
+fn world_point(world_from_camera: &glam::Mat4, p: Vec3) -> Vec3 {
+    let m = world_from_camera;
+    let (c0, c1, c2, c3) = (m.x_axis, m.y_axis, m.z_axis, m.w_axis);
+    (c0 * p.x + (c1 * p.y + (c2 * p.z + c3))).truncate()
 }
 
 /// The valid points of `back_project_*` output.
