@@ -138,9 +138,14 @@ impl CpuVoxelMap {
         let unique: Vec<(IVec3, bool)> = unique_ends.into_iter().collect();
         stats.unique_ends = unique.len();
         let window = BlockWindow::around(qa >> 4_i32, unique.iter().map(|u| u.0));
-        let per_thread = unique.len().div_ceil(rayon::current_num_threads()).max(64);
+        // A few chunks per thread, so that a core shared with other work
+        // does not hold the whole pass back.
+        let per_chunk = unique
+            .len()
+            .div_ceil(4 * rayon::current_num_threads())
+            .max(256);
         let flags = unique
-            .par_chunks(per_thread)
+            .par_chunks(per_chunk)
             .map(|rays| {
                 let mut f = FrameFlags::new(window.clone());
                 for &(v, hit) in rays {
@@ -167,6 +172,11 @@ impl CpuVoxelMap {
     /// The per-pixel part of a discretized frame for rays `first..` of `rays`.
     fn distinct_ends(&self, first: usize, rays: &[Vec4], origin: Vec3) -> Result<FramePart> {
         let mut part = FramePart::default();
+        // Neighbouring pixels mostly end in the same voxel: a ray whose
+        // (end voxel, kind) equals the previous ray's adds nothing to either
+        // set (the earlier ray is already the voxel's representative), so
+        // it skips the hashing.
+        let mut previous = None;
         for (j, e) in rays.iter().enumerate() {
             let kind = e.w;
             if kind != RAY_HIT && kind != RAY_FREE {
@@ -174,12 +184,20 @@ impl CpuVoxelMap {
                 continue;
             }
             let (qa, qb) = self.checked_ray(first + j, origin, e.truncate())?;
-            part.unique_ends.insert((qb >> 4_i32, kind == RAY_HIT));
-            if kind == RAY_HIT {
+            let hit = kind == RAY_HIT;
+            if hit {
                 part.stats.hits += 1;
-                part.representative.entry(qb >> 4_i32).or_insert((qa, qb));
             } else {
                 part.stats.free_rays += 1;
+            }
+            let end = (qb >> 4_i32, hit);
+            if previous == Some(end) {
+                continue;
+            }
+            previous = Some(end);
+            part.unique_ends.insert(end);
+            if hit {
+                part.representative.entry(end.0).or_insert((qa, qb));
             }
         }
         Ok(part)

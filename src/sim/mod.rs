@@ -221,6 +221,18 @@ impl Judge {
     }
 }
 
+/// Sets the calling thread's nice value to 19 (Linux; elsewhere nothing).
+/// A failure leaves the priority as it was: only the timing would differ.
+fn lower_this_threads_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: gettid and setpriority take and return plain integers; on
+    // Linux PRIO_PROCESS with a thread id sets that thread's nice value.
+    unsafe {
+        let tid = libc::gettid();
+        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 19);
+    }
+}
+
 /// A value computed on its own thread (inside a one-thread rayon pool, so
 /// its parallel iterators run serially there), joined on first use. A panic
 /// in the computation resumes on the thread that asks for the value.
@@ -230,8 +242,13 @@ pub struct Background<T> {
 }
 
 impl<T: Send + 'static> Background<T> {
+    /// Runs `f` on a new thread at the lowest CPU priority (nice 19 on
+    /// Linux; its pool's worker inherits it): the episode's own stages keep
+    /// the cores they ask for, and the background work fills the time they
+    /// leave a core idle. Only the timing depends on the priority.
     pub fn spawn(f: impl FnOnce() -> T + Send + 'static) -> Self {
         let handle = std::thread::spawn(move || {
+            lower_this_threads_priority();
             match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
                 Ok(pool) => pool.install(f),
                 // No pool (threads exhausted): compute on this thread anyway.
