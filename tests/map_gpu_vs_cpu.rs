@@ -8,7 +8,6 @@ use common::assert_same_map;
 
 use glam::{Vec3, Vec4};
 use scage::map::hash_table::{TableLimits, shard_slots};
-use scage::map::info_gain::InfoGain;
 use scage::map::{CpuVoxelMap, GpuVoxelMap, MapChoice, MapConfig, RobotMap, VoxelState};
 use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
@@ -324,14 +323,13 @@ fn robot_map_on_the_cpu_twin_equals_the_gpu_map() {
     }
     assert_same_map(gpu.mirror(), cpu.mirror());
     assert_eq!(gpu.mirror().surface_points(), cpu.mirror().surface_points());
-    let kernel = InfoGain::new(&ctx).unwrap();
     let grid = Intrinsics::from_fov(16, 16, 77.32f32.to_radians(), 5.0);
     let poses: Vec<_> = origins
         .iter()
         .map(|o| Pose::new(*o, 0.7, 0.0).world_from_camera())
         .collect();
-    let g = gpu.gains(&ctx, &kernel, &poses, &grid).unwrap();
-    let c = cpu.gains(&ctx, &kernel, &poses, &grid).unwrap();
+    let g = gpu.gains(&ctx, &poses, &grid).unwrap();
+    let c = cpu.gains(&ctx, &poses, &grid).unwrap();
     assert!(g.iter().any(|g| g.unknown_visits > 0));
     for (g, c) in g.iter().zip(&c) {
         assert_eq!(g.unknown_visits, c.unknown_visits);

@@ -229,19 +229,11 @@ pub fn run(cli: &Cli) -> Result<()> {
             let ctx = gpu(cli)?;
             eprintln!(
                 "scage: depth rendered by {}",
-                which_side(
-                    cfg.renderer.uses_gpu(&ctx),
-                    cfg.renderer == crate::sim::RendererChoice::Auto,
-                    "kernel"
-                )
+                cfg.renderer.describe(&ctx, "kernel")
             );
             eprintln!(
                 "scage: map integrated by {}",
-                which_side(
-                    cfg.map_choice.uses_gpu(&ctx),
-                    cfg.map_choice == crate::map::MapChoice::Auto,
-                    "kernels"
-                )
+                cfg.map_choice.describe(&ctx, "kernels")
             );
             let spec = args.spec();
             let model = match spec.kind {
@@ -469,15 +461,4 @@ fn bench(cli: &Cli, args: &BenchArgs) -> Result<()> {
         ));
     }
     Ok(())
-}
-
-/// Which side of a GPU kernel and its CPU twin runs, in words for the log.
-fn which_side(uses_gpu: bool, auto: bool, kernel: &str) -> String {
-    match (uses_gpu, auto) {
-        (true, _) => format!("the GPU {kernel}"),
-        (false, true) => {
-            format!("the CPU twin: on a CPU rasteriser it is faster than the {kernel}")
-        }
-        (false, false) => "the CPU twin".to_string(),
-    }
 }

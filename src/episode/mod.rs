@@ -18,7 +18,6 @@ use rand::{Rng, SeedableRng};
 
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
-use crate::map::info_gain::InfoGain;
 use crate::map::voxel_map::{MapStats, TableGrowth};
 use crate::map::{CpuVoxelMap, MapChoice, MapConfig, MapView, RobotMap};
 pub use crate::policy::StageTimes;
@@ -211,7 +210,6 @@ struct Episode<'a> {
     camera: SimCamera,
     judge: Judge,
     map: RobotMap,
-    info_gain: InfoGain,
     robot: Pose,
     records: Vec<StepRecord>,
     clock: StageClock,
@@ -308,7 +306,6 @@ impl<'a> Episode<'a> {
             camera,
             judge,
             map: RobotMap::new(ctx, cfg.map, cfg.map_choice)?,
-            info_gain: InfoGain::new(ctx)?,
             robot: start,
             records: Vec::new(),
             clock: StageClock::default(),
@@ -502,14 +499,7 @@ impl<'a> Episode<'a> {
             iteration,
             dump_dir: self.cfg.dump_dir.as_deref(),
         };
-        plan_on_map(
-            self.ctx,
-            &self.map,
-            &self.info_gain,
-            policy,
-            &inputs,
-            &mut self.clock,
-        )
+        plan_on_map(self.ctx, &self.map, policy, &inputs, &mut self.clock)
     }
 }
 

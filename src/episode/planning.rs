@@ -10,7 +10,7 @@ use crate::error::Result;
 use crate::geom::{Aabb, sphere_directions};
 use crate::gpu::GpuContext;
 use crate::map::RobotMap;
-use crate::map::info_gain::{Gain, InfoGain};
+use crate::map::info_gain::Gain;
 use crate::plan::clearance::ClearanceGrid;
 use crate::policy::{GainOracle, PlanContext, Policy, RobotLimits, Stage, StageClock, Target};
 use crate::sensor::back_project::RAY_FREE;
@@ -38,7 +38,6 @@ pub struct PlanInputs<'p> {
 pub fn plan_on_map(
     ctx: &GpuContext,
     map: &RobotMap,
-    info_gain: &InfoGain,
     policy: &mut dyn Policy,
     inputs: &PlanInputs,
     clock: &mut StageClock,
@@ -50,11 +49,7 @@ pub fn plan_on_map(
         Some(&inputs.explore_box),
     );
     clock.lap(Stage::Planning);
-    let mut gain = GpuGain {
-        ctx,
-        kernel: info_gain,
-        map,
-    };
+    let mut gain = MapGain { ctx, map };
     let mut plan_ctx = PlanContext {
         map: map.mirror(),
         gain: &mut gain,
@@ -84,15 +79,13 @@ pub fn body_free_ray_ends(center: Vec3, radius_m: f32) -> Vec<Vec4> {
 
 /// Information gain over the robot's map: the GPU kernel, or its CPU twin
 /// where the twin holds the map.
-struct GpuGain<'e> {
+struct MapGain<'e> {
     ctx: &'e GpuContext,
-    kernel: &'e InfoGain,
     map: &'e RobotMap,
 }
 
-impl GainOracle for GpuGain<'_> {
+impl GainOracle for MapGain<'_> {
     fn gains(&mut self, world_from_camera: &[glam::Mat4], grid: &Intrinsics) -> Result<Vec<Gain>> {
-        self.map
-            .gains(self.ctx, self.kernel, world_from_camera, grid)
+        self.map.gains(self.ctx, world_from_camera, grid)
     }
 }

@@ -19,7 +19,6 @@ use crate::export::write_atomic;
 use crate::geom::Aabb;
 use crate::gpu::GpuContext;
 use crate::logs::FrameSource;
-use crate::map::info_gain::InfoGain;
 use crate::policy::registry::{LoadedModel, PolicyConfigs, PolicySpec, make_policy};
 use crate::policy::{RankedView, RobotLimits, StageClock};
 use crate::sensor::camera::Pose;
@@ -91,7 +90,7 @@ pub fn next_view(
     let radius = job.robot.radius_m + 2.0 * job.log.map.voxel_size_m;
     map.integrate_ray_ends(ctx, &body_free_ray_ends(position, radius), &[position])?;
     // The log's map is the GPU map (`scage map` builds it); planning reads it as the robot's.
-    let map = crate::map::RobotMap::Gpu(Box::new(map));
+    let map = crate::map::RobotMap::gpu(ctx, map)?;
 
     let explore_box = match job.explore_box {
         Some(b) => b,
@@ -123,9 +122,8 @@ pub fn next_view(
         iteration: 1,
         dump_dir: None,
     };
-    let info_gain = InfoGain::new(ctx)?;
     let mut clock = StageClock::default();
-    let target = plan_on_map(ctx, &map, &info_gain, policy.as_mut(), &inputs, &mut clock)?;
+    let target = plan_on_map(ctx, &map, policy.as_mut(), &inputs, &mut clock)?;
 
     let mut img = TopDown::of_map(
         map.mirror(),

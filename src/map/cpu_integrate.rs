@@ -73,7 +73,7 @@ impl CpuVoxelMap {
             rays: ends.len(),
             ..Default::default()
         };
-        let mut touched: HashSet<IVec3> = HashSet::default();
+        let mut flags = FrameFlags::new(None);
         for (i, e) in ends.iter().enumerate() {
             let kind = e.w;
             if kind != RAY_HIT && kind != RAY_FREE {
@@ -81,7 +81,7 @@ impl CpuVoxelMap {
                 continue;
             }
             let (qa, qb) = self.checked_ray(i, origin, e.truncate())?;
-            self.walk(qa, qb, kind == RAY_HIT, &mut touched);
+            flags.walk(qa, qb, kind == RAY_HIT);
             if kind == RAY_HIT {
                 stats.hits += 1;
                 self.add_return(qb >> 4_i32, qa, qb);
@@ -89,7 +89,7 @@ impl CpuVoxelMap {
                 stats.free_rays += 1;
             }
         }
-        Ok((stats, touched.into_iter().collect()))
+        Ok((stats, self.add_flags(flags)))
     }
 
     /// Discretize mode: each frame's distinct (end voxel, kind) pairs, cast
@@ -155,6 +155,12 @@ impl CpuVoxelMap {
                 f
             })
             .reduce(|| FrameFlags::new(window.clone()), FrameFlags::merge);
+        Ok((stats, self.add_flags(flags)))
+    }
+
+    /// ORs a frame's walk flags into the map's voxel words (creating the
+    /// blocks they reach); returns those blocks, the frame's touched ones.
+    fn add_flags(&mut self, flags: FrameFlags) -> Vec<IVec3> {
         let mut touched = Vec::with_capacity(flags.blocks.len());
         for (b, bits) in flags.blocks {
             let block = self
@@ -166,7 +172,7 @@ impl CpuVoxelMap {
             }
             touched.push(b);
         }
-        Ok((stats, touched))
+        touched
     }
 
     /// The per-pixel part of a discretized frame for rays `first..` of `rays`.
@@ -255,39 +261,6 @@ impl CpuVoxelMap {
         }
         p.count += 1;
     }
-
-    /// Twin of `walk` in occupancy_raycast.wgsl: flags the voxels from `qa` to
-    /// `qb` as passed, the last one as ended when `hit`.
-    fn walk(&mut self, qa: IVec3, qb: IVec3, hit: bool, touched: &mut HashSet<IVec3>) {
-        let mut dda = Dda::new(qa, qb);
-        let mut b = block_of(dda.v);
-        let mut block = self
-            .blocks
-            .entry(b)
-            .or_insert_with(|| Box::new([0; VOXELS_PER_BLOCK]));
-        touched.insert(b);
-        loop {
-            if block_of(dda.v) != b {
-                b = block_of(dda.v);
-                block = self
-                    .blocks
-                    .entry(b)
-                    .or_insert_with(|| Box::new([0; VOXELS_PER_BLOCK]));
-                touched.insert(b);
-            }
-            let last = dda.done();
-            let bit = if last && hit {
-                VOXEL_FRAME_HIT
-            } else {
-                VOXEL_FRAME_MISS
-            };
-            block[local_index(dda.v)] |= bit;
-            if last {
-                break;
-            }
-            dda.step();
-        }
-    }
 }
 
 /// What one range of a frame's pixels contributes (discretize mode).
@@ -351,7 +324,8 @@ impl BlockWindow {
 }
 
 /// A frame's pass/end flags ([`PASSED`], [`ENDED`]) per block, gathered off
-/// the map so that walks can run on several threads.
+/// the map (so that walks can run on several threads) and then OR-ed into
+/// it ([`CpuVoxelMap::add_flags`]).
 struct FrameFlags {
     window: Option<BlockWindow>,
     /// Without a window: block → index into `blocks`.
@@ -382,7 +356,8 @@ impl FrameFlags {
         *slot as usize
     }
 
-    /// Twin of `walk` in occupancy_raycast.wgsl, as [`CpuVoxelMap::walk`].
+    /// Twin of `walk` in occupancy_raycast.wgsl: flags the voxels from `qa`
+    /// to `qb` as passed, the last one as ended when `hit`.
     fn walk(&mut self, qa: IVec3, qb: IVec3, hit: bool) {
         let mut dda = Dda::new(qa, qb);
         let mut b = block_of(dda.v);

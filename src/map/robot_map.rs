@@ -22,28 +22,10 @@ use crate::sensor::back_project::back_project_cpu;
 use crate::sensor::camera::Intrinsics;
 use crate::sensor::depth::DepthImage;
 
-/// Where the robot's map is integrated.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-pub enum MapChoice {
-    /// The CPU twin on a CPU rasteriser, the GPU kernels on a hardware GPU.
-    /// On llvmpipe (2 cores) the twin integrates a 480×480 frame of
-    /// `proc:default` in about 60 % of the kernels' time.
-    #[default]
-    Auto,
-    Gpu,
-    Cpu,
-}
-
-impl MapChoice {
-    /// True when the map on `ctx` is integrated by the GPU kernels.
-    pub fn uses_gpu(self, ctx: &GpuContext) -> bool {
-        match self {
-            MapChoice::Auto => !ctx.is_software(),
-            MapChoice::Gpu => true,
-            MapChoice::Cpu => false,
-        }
-    }
-}
+/// Where the robot's map is integrated. On llvmpipe (2 cores) the twin
+/// integrates a 480×480 frame of `proc:default` in 60–80 % of the kernels'
+/// time (`scage profile map`), and both give the same map there.
+pub type MapChoice = crate::gpu::KernelOrTwin;
 
 /// The CPU side of a [`RobotMap`]: the twin and what the GPU map would
 /// report beside it.
@@ -54,16 +36,23 @@ pub struct CpuRobotMap {
     last_unique_ends: u32,
 }
 
+/// The GPU side of a [`RobotMap`]: the map and the information-gain
+/// kernel over it (compiled only for a map on the GPU).
+pub struct GpuRobotMap {
+    map: GpuVoxelMap,
+    gain: InfoGain,
+}
+
 /// The robot's map: the GPU map or its CPU twin ([`MapChoice`]).
 pub enum RobotMap {
-    Gpu(Box<GpuVoxelMap>),
+    Gpu(Box<GpuRobotMap>),
     Cpu(Box<CpuRobotMap>),
 }
 
 impl RobotMap {
     pub fn new(ctx: &GpuContext, config: MapConfig, choice: MapChoice) -> Result<Self> {
         Ok(if choice.uses_gpu(ctx) {
-            RobotMap::Gpu(Box::new(GpuVoxelMap::new(ctx, config)?))
+            RobotMap::gpu(ctx, GpuVoxelMap::new(ctx, config)?)?
         } else {
             RobotMap::Cpu(Box::new(CpuRobotMap {
                 map: CpuVoxelMap::new(config)?,
@@ -73,10 +62,18 @@ impl RobotMap {
         })
     }
 
+    /// A GPU map built elsewhere (`scage map` on a log) as the robot's.
+    pub fn gpu(ctx: &GpuContext, map: GpuVoxelMap) -> Result<Self> {
+        Ok(RobotMap::Gpu(Box::new(GpuRobotMap {
+            map,
+            gain: InfoGain::new(ctx)?,
+        })))
+    }
+
     /// What planners and metrics read: the GPU map's mirror, or the twin.
     pub fn mirror(&self) -> &CpuVoxelMap {
         match self {
-            RobotMap::Gpu(m) => &m.mirror,
+            RobotMap::Gpu(m) => &m.map.mirror,
             RobotMap::Cpu(m) => &m.map,
         }
     }
@@ -84,7 +81,7 @@ impl RobotMap {
     /// The map itself, for the end of an episode.
     pub fn into_mirror(self) -> CpuVoxelMap {
         match self {
-            RobotMap::Gpu(m) => m.mirror,
+            RobotMap::Gpu(m) => m.map.mirror,
             RobotMap::Cpu(m) => m.map,
         }
     }
@@ -92,7 +89,7 @@ impl RobotMap {
     /// The blocks the last frame touched.
     pub fn last_touched(&self) -> &[IVec3] {
         match self {
-            RobotMap::Gpu(m) => &m.last_touched,
+            RobotMap::Gpu(m) => &m.map.last_touched,
             RobotMap::Cpu(m) => &m.last_touched,
         }
     }
@@ -106,7 +103,7 @@ impl RobotMap {
         no_return_is_free: bool,
     ) -> Result<()> {
         let m = match self {
-            RobotMap::Gpu(m) => return m.integrate_frames(ctx, frames, no_return_is_free),
+            RobotMap::Gpu(m) => return m.map.integrate_frames(ctx, frames, no_return_is_free),
             RobotMap::Cpu(m) => m,
         };
         for f in frames {
@@ -132,7 +129,7 @@ impl RobotMap {
         origins: &[Vec3],
     ) -> Result<()> {
         match self {
-            RobotMap::Gpu(m) => m.integrate_ray_ends(ctx, ends, origins),
+            RobotMap::Gpu(m) => m.map.integrate_ray_ends(ctx, ends, origins),
             RobotMap::Cpu(m) => m.integrate_ends(ends, origins),
         }
     }
@@ -142,12 +139,11 @@ impl RobotMap {
     pub fn gains(
         &self,
         ctx: &GpuContext,
-        kernel: &InfoGain,
         world_from_camera: &[Mat4],
         grid: &Intrinsics,
     ) -> Result<Vec<Gain>> {
         match self {
-            RobotMap::Gpu(m) => kernel.compute(ctx, m, world_from_camera, grid),
+            RobotMap::Gpu(m) => m.gain.compute(ctx, &m.map, world_from_camera, grid),
             RobotMap::Cpu(m) => info_gain_cpu(&m.map, world_from_camera, grid),
         }
     }
@@ -155,7 +151,7 @@ impl RobotMap {
     /// Table sizes and counters; the CPU twin has no slots, growths or GPU bytes.
     pub fn stats(&self) -> MapStats {
         match self {
-            RobotMap::Gpu(m) => m.stats(),
+            RobotMap::Gpu(m) => m.map.stats(),
             RobotMap::Cpu(m) => {
                 let (blocks, points) = (m.map.block_count(), m.map.point_count());
                 MapStats {
@@ -172,7 +168,7 @@ impl RobotMap {
     /// Every GPU table growth (none for the CPU twin, whose tables are Rust hash maps).
     pub fn growth_log(&self) -> &[TableGrowth] {
         match self {
-            RobotMap::Gpu(m) => m.growth_log(),
+            RobotMap::Gpu(m) => m.map.growth_log(),
             RobotMap::Cpu(_) => &[],
         }
     }

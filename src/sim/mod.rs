@@ -32,31 +32,11 @@ use render_cpu::render_depth_cpu;
 /// Which implementation renders the simulated depth. Both give the same
 /// depth within the twin test's tolerance (2 mm; `tests/depth_gpu_vs_cpu.rs`),
 /// not bit for bit, so an episode is reproducible for a given choice and
-/// adapter.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-pub enum RendererChoice {
-    /// The CPU twin on a CPU rasteriser (llvmpipe), the GPU kernel on a
-    /// hardware GPU, as Δ-Net picks flex there. On llvmpipe the twin
-    /// rendered the 480×480 frame in 35 ms against the kernel's 42 ms one
-    /// ray at a time (`scage profile render`, 2 cores); with 2×2 packets
-    /// its render stage is 2.8× shorter again (docs/performance.md,
-    /// seventh look).
-    #[default]
-    Auto,
-    Gpu,
-    Cpu,
-}
-
-impl RendererChoice {
-    /// True when frames on `ctx` are rendered by the GPU kernel.
-    pub fn uses_gpu(self, ctx: &GpuContext) -> bool {
-        match self {
-            RendererChoice::Auto => !ctx.is_software(),
-            RendererChoice::Gpu => true,
-            RendererChoice::Cpu => false,
-        }
-    }
-}
+/// adapter. On llvmpipe the twin rendered the 480×480 frame in 35 ms against
+/// the kernel's 42 ms one ray at a time (`scage profile render`, 2 cores);
+/// with 2×2 packets its render stage is 2.8× shorter again
+/// (docs/performance.md, seventh look).
+pub type RendererChoice = crate::gpu::KernelOrTwin;
 
 /// The simulated depth camera: renders a scene and, when set, corrupts each
 /// frame with the noise model (seeded by `seed` and the frame's index, so a
