@@ -9,6 +9,7 @@
 //!
 //! ```text
 //! error, progress, gpu, geom   leaves: errors, progress bars, the wgpu device, boxes
+//! priority  a thread's CPU priority (background work fills idle cores)
 //! sensor    the depth camera as the robot knows it: intrinsics, poses, frames, back-projection
 //! export    file writers (atomic): PNG, depth PNG, point PLY, splats
 //! map       occupancy + P̃ on the GPU with its CPU twin; MapView; information gain
@@ -38,6 +39,8 @@ pub mod geom;
 pub mod gpu;
 
 pub mod progress;
+
+pub mod priority;
 
 pub mod sensor;
 

@@ -267,3 +267,48 @@ fn unsorted_visit_of_observed_voxels_equals_the_sorted_list_in_a_height_band() {
     got.sort_by_key(|(v, _)| v.to_array());
     assert_eq!(got, want);
 }
+
+/// The top-down picture's column states equal the strongest state of each
+/// column's observed voxels in the band, read voxel by voxel from the sorted
+/// list, on a rectangle that cuts through blocks on every side.
+#[test]
+fn column_states_are_the_strongest_state_of_each_column_in_the_band() {
+    let mut map = scage::map::CpuVoxelMap::new(MapConfig::default()).unwrap();
+    let o = Vec3::new(0.02, 0.02, 1.02);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+    let ends: Vec<_> = (0..600)
+        .map(|_| {
+            let d = Vec3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-0.6..0.6),
+            );
+            (o + d.normalize() * rng.random_range(0.5..2.5)).extend(1.0)
+        })
+        .collect();
+    map.integrate_frame(&ends, o).unwrap();
+    let (z0, z1) = (13, 27);
+    let (lo, size) = ((-37, -29), (61u32, 53u32));
+    let mut want = vec![0u8; (size.0 * size.1) as usize];
+    for (v, s) in map.observed_voxels() {
+        let (x, y) = (v.x - lo.0, v.y - lo.1);
+        if (z0..z1).contains(&v.z) && x >= 0 && y >= 0 && x < size.0 as i32 && y < size.1 as i32 {
+            let cell = &mut want[(y * size.0 as i32 + x) as usize];
+            *cell = (*cell).max(s as u8);
+        }
+    }
+    let got = map.column_states(lo, size, (z0, z1));
+    assert_eq!(got, want);
+    let occupied = want
+        .iter()
+        .filter(|&&s| s == VoxelState::Occupied as u8)
+        .count();
+    let free = want
+        .iter()
+        .filter(|&&s| s == VoxelState::Free as u8)
+        .count();
+    assert!(
+        occupied > 20 && free > 200,
+        "{occupied} occupied, {free} free columns"
+    );
+}

@@ -310,13 +310,22 @@ pub fn write_topdown_png(
 pub struct EpisodeGif {
     path: PathBuf,
     tmp: PathBuf,
-    /// The file until the first frame gives the picture's size.
-    file: Option<BufWriter<File>>,
-    encoder: Option<gif::Encoder<BufWriter<File>>>,
+    /// Frames go to a writer thread that quantises and LZW-encodes them
+    /// (as long as drawing a frame), so the episode does not wait for it.
+    frames_tx: Option<std::sync::mpsc::SyncSender<RgbFrame>>,
+    writer: Option<std::thread::JoinHandle<Result<()>>>,
     max_frames: u32,
     frames: usize,
-    /// Frame delay, milliseconds.
-    delay_ms: u32,
+}
+
+/// Delay between `episode.gif`'s frames, milliseconds.
+const GIF_DELAY_MS: u32 = 120;
+
+/// One drawn frame on its way to the writer thread.
+struct RgbFrame {
+    width: u16,
+    height: u16,
+    rgb: Vec<u8>,
 }
 
 /// The colours `episode.gif` shows exactly: the map's, the trajectory's
@@ -338,59 +347,110 @@ impl EpisodeGif {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
         let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        // Two frames in flight at most: the episode waits rather than
+        // queueing pictures faster than they are written.
+        let (frames_tx, frames_rx) = std::sync::mpsc::sync_channel(2);
+        let (gif_path, tmp_path) = (path.to_path_buf(), tmp.clone());
+        let writer = std::thread::spawn(move || {
+            crate::priority::lower_this_threads_priority();
+            write_frames(&gif_path, &tmp_path, BufWriter::new(file), frames_rx)
+        });
         Ok(Self {
             path: path.to_path_buf(),
             tmp,
-            file: Some(BufWriter::new(file)),
-            encoder: None,
+            frames_tx: Some(frames_tx),
+            writer: Some(writer),
             max_frames: max_frames.max(1),
             frames: 0,
-            delay_ms: 120,
         })
     }
 
-    /// Finishes the file (renames it into place).
+    /// Finishes the file (waits for the writer, renames it into place).
     pub fn finish(mut self) -> Result<usize> {
-        if let Some(enc) = self.encoder.take() {
-            let mut file = enc.into_inner().map_err(|e| self.gif_error(e))?;
-            file.flush().map_err(|e| Error::io(&self.tmp, e))?;
+        if let Err(e) = self.join_writer() {
+            let _ = std::fs::remove_file(&self.tmp);
+            return Err(e);
         }
-        self.file = None;
         std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
         Ok(self.frames)
     }
 
-    fn gif_error(&self, e: gif::EncodingError) -> Error {
-        Error::decode(self.path.display().to_string(), "writing GIF", e)
+    /// Closes the frame queue and waits for the writer's result.
+    fn join_writer(&mut self) -> Result<()> {
+        self.frames_tx = None;
+        match self.writer.take() {
+            Some(h) => h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)),
+            None => Ok(()),
+        }
     }
 
-    /// Appends one RGB picture as a frame; the first frame sets the GIF's size.
-    fn push(&mut self, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
+    /// Queues one RGB picture as a frame; the first frame sets the GIF's size.
+    fn push(&mut self, width: u32, height: u32, rgb: Vec<u8>) -> Result<()> {
         let too_big = || {
             Error::invalid(
                 "episode.gif",
                 format!("a {width} x {height} frame; a GIF holds at most 65535 x 65535 pixels"),
             )
         };
-        let w = u16::try_from(width).map_err(|_| too_big())?;
-        let h = u16::try_from(height).map_err(|_| too_big())?;
-        if self.encoder.is_none() {
-            let file = self.file.take().expect("a file until the first frame");
-            let mut enc = gif::Encoder::new(file, w, h, gif_palette().rgb())
-                .map_err(|e| self.gif_error(e))?;
-            enc.set_repeat(gif::Repeat::Infinite)
-                .map_err(|e| self.gif_error(e))?;
-            self.encoder = Some(enc);
+        let frame = RgbFrame {
+            width: u16::try_from(width).map_err(|_| too_big())?,
+            height: u16::try_from(height).map_err(|_| too_big())?,
+            rgb,
+        };
+        let sent = self.frames_tx.as_ref().map(|tx| tx.send(frame));
+        match sent {
+            Some(Ok(())) => Ok(()),
+            // The writer stopped: its error says why.
+            _ => {
+                self.join_writer()?;
+                Err(Error::invalid(
+                    "episode.gif",
+                    "its writer thread stopped before the episode ended",
+                ))
+            }
         }
-        let mut frame = gif::Frame::from_indexed_pixels(w, h, gif_palette().quantise(rgb), None);
-        frame.delay = (self.delay_ms / 10) as u16;
-        let written = self
-            .encoder
+    }
+}
+
+/// The writer thread: quantises each frame to [`gif_palette`] and appends it;
+/// the first frame sets the GIF's size. Ends when the queue closes.
+fn write_frames(
+    path: &Path,
+    tmp: &Path,
+    file: BufWriter<File>,
+    frames: std::sync::mpsc::Receiver<RgbFrame>,
+) -> Result<()> {
+    let gif_error =
+        |e: gif::EncodingError| Error::decode(path.display().to_string(), "writing GIF", e);
+    let mut file = Some(file);
+    let mut encoder: Option<gif::Encoder<BufWriter<File>>> = None;
+    for f in frames {
+        if encoder.is_none() {
+            let out = file.take().expect("a file until the first frame");
+            let mut enc = gif::Encoder::new(out, f.width, f.height, gif_palette().rgb())
+                .map_err(gif_error)?;
+            enc.set_repeat(gif::Repeat::Infinite).map_err(gif_error)?;
+            encoder = Some(enc);
+        }
+        let mut frame = gif::Frame::from_indexed_pixels(
+            f.width,
+            f.height,
+            gif_palette().quantise(&f.rgb),
+            None,
+        );
+        frame.delay = (GIF_DELAY_MS / 10) as u16;
+        encoder
             .as_mut()
             .expect("set above")
-            .write_frame(&frame);
-        written.map_err(|e| self.gif_error(e))
+            .write_frame(&frame)
+            .map_err(gif_error)?;
     }
+    let mut out = match (encoder, file) {
+        (Some(enc), _) => enc.into_inner().map_err(gif_error)?,
+        (None, Some(out)) => out,
+        (None, None) => unreachable!("the file goes into the encoder"),
+    };
+    out.flush().map_err(|e| Error::io(tmp, e))
 }
 
 impl EpisodeObserver for EpisodeGif {
@@ -414,7 +474,7 @@ impl EpisodeObserver for EpisodeGif {
             100.0 * coverage
         );
         img.draw_legend(&PLAN_LEGEND, Some(&caption));
-        self.push(img.width, img.height, &img.rgb)?;
+        self.push(img.width, img.height, img.rgb)?;
         self.frames += 1;
         Ok(())
     }
@@ -423,8 +483,52 @@ impl EpisodeObserver for EpisodeGif {
 impl Drop for EpisodeGif {
     fn drop(&mut self) {
         // An episode that failed leaves no half-written GIF behind.
-        if self.encoder.take().is_some() || self.file.take().is_some() {
+        if self.writer.is_some() {
+            let _ = self.join_writer();
             let _ = std::fs::remove_file(&self.tmp);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Frames queued to the writer thread all land, in order, when the GIF
+    /// is finished; a GIF dropped unfinished (a failed episode) leaves
+    /// neither the file nor its temporary behind.
+    #[test]
+    fn the_writer_thread_writes_every_frame_and_a_dropped_gif_leaves_nothing() {
+        let dir = std::env::temp_dir().join(format!("scage-gif-test-{}", std::process::id()));
+        let path = dir.join("episode.gif");
+        let mut gif = EpisodeGif::new(&path, 10).unwrap();
+        let (w, h) = (7u32, 5u32);
+        let shades = [[20u8, 20, 20], [245, 245, 245], [150, 150, 150]];
+        for s in shades {
+            gif.push(w, h, s.repeat((w * h) as usize)).unwrap();
+        }
+        assert_eq!(
+            gif.finish().unwrap(),
+            0,
+            "push does not count frames; frame() does"
+        );
+        use image::AnimationDecoder;
+        let file = std::io::BufReader::new(File::open(&path).unwrap());
+        let frames = image::codecs::gif::GifDecoder::new(file)
+            .unwrap()
+            .into_frames()
+            .collect_frames()
+            .unwrap();
+        assert_eq!(frames.len(), 3);
+        for (f, s) in frames.iter().zip(shades) {
+            assert_eq!(f.buffer().dimensions(), (w, h));
+            assert_eq!(&f.buffer().get_pixel(3, 2).0[..3], &s);
+        }
+        let unfinished = dir.join("failed.gif");
+        let mut gif = EpisodeGif::new(&unfinished, 10).unwrap();
+        gif.push(w, h, shades[0].repeat((w * h) as usize)).unwrap();
+        drop(gif);
+        assert!(!unfinished.exists() && !unfinished.with_extension("gif.tmp").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -116,14 +116,22 @@ impl CpuVoxelMap {
             rays: ends.len(),
             ..Default::default()
         };
-        let mut unique_ends: HashSet<(IVec3, bool)> = HashSet::default();
+        // The distinct ends in pixel order (first seen first): neighbouring
+        // pixels' walks then run one after another through the same
+        // blocks, which keeps a thread's flag blocks in cache.
+        let mut seen: HashSet<(IVec3, bool)> = HashSet::default();
+        let mut unique: Vec<(IVec3, bool)> = Vec::new();
         let mut representative: HashMap<IVec3, (IVec3, IVec3)> = HashMap::default();
         for part in parts {
             let part = part?;
             stats.hits += part.stats.hits;
             stats.free_rays += part.stats.free_rays;
             stats.skipped += part.stats.skipped;
-            unique_ends.extend(part.unique_ends);
+            for end in part.unique_ends {
+                if seen.insert(end) {
+                    unique.push(end);
+                }
+            }
             for (v, r) in part.representative {
                 representative.entry(v).or_insert(r);
             }
@@ -135,7 +143,6 @@ impl CpuVoxelMap {
             return Ok((stats, Vec::new()));
         };
         // The walks, each into per-thread frame flags, then OR-ed into the map.
-        let unique: Vec<(IVec3, bool)> = unique_ends.into_iter().collect();
         stats.unique_ends = unique.len();
         let window = BlockWindow::around(qa >> 4_i32, unique.iter().map(|u| u.0));
         // A few chunks per thread, so that a core shared with other work
@@ -201,7 +208,9 @@ impl CpuVoxelMap {
                 continue;
             }
             previous = Some(end);
-            part.unique_ends.insert(end);
+            if part.seen.insert(end) {
+                part.unique_ends.push(end);
+            }
             if hit {
                 part.representative.entry(end.0).or_insert((qa, qb));
             }
@@ -267,7 +276,9 @@ impl CpuVoxelMap {
 #[derive(Default)]
 struct FramePart {
     stats: FrameStats,
-    unique_ends: HashSet<(IVec3, bool)>,
+    /// The distinct (end voxel, kind) pairs, in pixel order.
+    unique_ends: Vec<(IVec3, bool)>,
+    seen: HashSet<(IVec3, bool)>,
     /// The first ray of the range that ended in each voxel.
     representative: HashMap<IVec3, (IVec3, IVec3)>,
 }
@@ -356,25 +367,29 @@ impl FrameFlags {
         *slot as usize
     }
 
+    /// The flags of block `b`, added when new.
+    fn block_flags(&mut self, b: IVec3) -> &mut [u8; VOXELS_PER_BLOCK] {
+        let i = self.block(b);
+        &mut self.blocks[i].1
+    }
+
     /// Twin of `walk` in occupancy_raycast.wgsl: flags the voxels from `qa`
     /// to `qb` as passed, the last one as ended when `hit`.
     fn walk(&mut self, qa: IVec3, qb: IVec3, hit: bool) {
         let mut dda = Dda::new(qa, qb);
         let mut b = block_of(dda.v);
-        let mut i = self.block(b);
-        loop {
+        // The current block's flags are held across steps (a byte store
+        // could alias the block list, so a lookup per step would reload it).
+        let mut flags = self.block_flags(b);
+        while !dda.done() {
+            flags[local_index(dda.v)] |= PASSED;
+            dda.step();
             if block_of(dda.v) != b {
                 b = block_of(dda.v);
-                i = self.block(b);
+                flags = self.block_flags(b);
             }
-            let block = &mut self.blocks[i].1;
-            let last = dda.done();
-            block[local_index(dda.v)] |= if last && hit { ENDED } else { PASSED };
-            if last {
-                break;
-            }
-            dda.step();
         }
+        flags[local_index(dda.v)] |= if hit { ENDED } else { PASSED };
     }
 
     fn merge(mut self, other: FrameFlags) -> FrameFlags {

@@ -178,21 +178,13 @@ pub fn top_down_rgb(map: &dyn MapView, bounds: &Aabb, z_band: (f32, f32)) -> (u3
     let hi = (bounds.max / s).ceil().as_ivec3();
     let (w, h) = ((hi.x - lo.x).max(1) as u32, (hi.y - lo.y).max(1) as u32);
     let (z0, z1) = ((z_band.0 / s).floor() as i32, (z_band.1 / s).ceil() as i32);
-    let mut state = vec![0u8; (w * h) as usize]; // 0 unknown, 1 free, 2 occupied
-    // Each pixel keeps the strongest state of its column: order-independent,
-    // so the map is visited unsorted (a sort of every observed voxel per
-    // frame was most of `episode.gif`'s cost).
-    map.visit_observed((z0, z1), &mut |v, st| {
-        if v.x < lo.x || v.y < lo.y || v.x >= hi.x || v.y >= hi.y {
-            return;
-        }
-        let px = (v.x - lo.x) as u32;
-        let py = h - 1 - (v.y - lo.y) as u32;
-        let cell = &mut state[(py * w + px) as usize];
-        *cell = (*cell).max(st as u8);
-    });
-    let rgb = state
-        .iter()
+    // 0 unknown, 1 free, 2 occupied; row 0 of `columns` is the lowest y,
+    // the image's bottom row.
+    let columns = map.column_states((lo.x, lo.y), (w, h), (z0, z1));
+    let rgb = columns
+        .chunks_exact(w as usize)
+        .rev()
+        .flatten()
         .flat_map(|s| match s {
             2 => [20u8, 20, 20],
             1 => [245, 245, 245],

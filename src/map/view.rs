@@ -48,6 +48,9 @@ pub trait MapView {
     /// order, for voxel heights `z_range` (voxel units, half-open): what an
     /// order-independent pass (a top-down image) needs without sorting the map.
     fn visit_observed(&self, z_range: (i32, i32), visit: &mut dyn FnMut(IVec3, VoxelState));
+    /// The strongest state of each voxel column of a rectangle (see
+    /// [`CpuVoxelMap::column_states`]): a top-down picture's pixels.
+    fn column_states(&self, lo: (i32, i32), size: (u32, u32), z_range: (i32, i32)) -> Vec<u8>;
     /// The smallest voxel range (inclusive) that holds every allocated block,
     /// `None` for an empty map.
     fn allocated_voxel_range(&self) -> Option<(IVec3, IVec3)>;
@@ -104,6 +107,10 @@ impl MapView for CpuVoxelMap {
 
     fn visit_observed_in_block(&self, block: IVec3, visit: &mut dyn FnMut(IVec3)) {
         CpuVoxelMap::visit_observed_in_block(self, block, visit)
+    }
+
+    fn column_states(&self, lo: (i32, i32), size: (u32, u32), z_range: (i32, i32)) -> Vec<u8> {
+        CpuVoxelMap::column_states(self, lo, size, z_range)
     }
 
     fn allocated_voxel_range(&self) -> Option<(IVec3, IVec3)> {

@@ -6,6 +6,7 @@
 //! answers planners' questions (through [`super::MapView`]) and lists
 //! frontiers. The GPU map's mirror is one of these.
 
+use rayon::prelude::*;
 use rustc_hash::FxHashMap as HashMap;
 
 use glam::{IVec3, Vec3};
@@ -228,6 +229,58 @@ impl CpuVoxelMap {
                 }
             }
         }
+    }
+
+    /// The strongest state (unknown < free < occupied, as `u8`) of each
+    /// voxel column of the `size.0 × size.1` rectangle whose first column
+    /// is `lo` (x, y voxel units), over heights `z_range` (half-open):
+    /// index `(y - lo.1) · size.0 + (x - lo.0)`. What a top-down picture
+    /// shows; blocks are visited on the rayon pool, each pass keeping a
+    /// maximum per column, so the result does not depend on the order.
+    pub fn column_states(&self, lo: (i32, i32), size: (u32, u32), z_range: (i32, i32)) -> Vec<u8> {
+        let (w, h) = (size.0 as i32, size.1 as i32);
+        let (z0, z1) = z_range;
+        let cells = size.0 as usize * size.1 as usize;
+        let blocks: Vec<(&IVec3, &Box<[u32; VOXELS_PER_BLOCK]>)> = self
+            .blocks
+            .iter()
+            .filter(|(b, _)| {
+                let (x0, y0, zb) = (b.x * 8 - lo.0, b.y * 8 - lo.1, b.z * 8);
+                zb + 8 > z0 && zb < z1 && x0 + 8 > 0 && x0 < w && y0 + 8 > 0 && y0 < h
+            })
+            .collect();
+        let l_occ = self.config.l_occ();
+        let per_chunk = blocks
+            .len()
+            .div_ceil(4 * rayon::current_num_threads())
+            .max(64);
+        blocks
+            .par_chunks(per_chunk)
+            .map(|chunk| {
+                let mut state = vec![0u8; cells];
+                for (b, words) in chunk {
+                    for (i, &word) in words.iter().enumerate() {
+                        if word & VOXEL_OBSERVED == 0 {
+                            continue;
+                        }
+                        let v = voxel_of_local(**b, i);
+                        let (x, y) = (v.x - lo.0, v.y - lo.1);
+                        if v.z < z0 || v.z >= z1 || x < 0 || y < 0 || x >= w || y >= h {
+                            continue;
+                        }
+                        let cell = &mut state[(y * w + x) as usize];
+                        *cell = (*cell).max(voxel_state(word, l_occ) as u8);
+                    }
+                }
+                state
+            })
+            .reduce_with(|mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    *x = (*x).max(y);
+                }
+                a
+            })
+            .unwrap_or_else(|| vec![0u8; cells])
     }
 
     /// Calls `visit` for each observed voxel of block `block`.

@@ -201,18 +201,6 @@ impl Judge {
     }
 }
 
-/// Sets the calling thread's nice value to 19 (Linux; elsewhere nothing).
-/// A failure leaves the priority as it was: only the timing would differ.
-fn lower_this_threads_priority() {
-    #[cfg(target_os = "linux")]
-    // SAFETY: gettid and setpriority take and return plain integers; on
-    // Linux PRIO_PROCESS with a thread id sets that thread's nice value.
-    unsafe {
-        let tid = libc::gettid();
-        libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, 19);
-    }
-}
-
 /// A value computed on its own thread (inside a one-thread rayon pool, so
 /// its parallel iterators run serially there), joined on first use. A panic
 /// in the computation resumes on the thread that asks for the value.
@@ -228,7 +216,7 @@ impl<T: Send + 'static> Background<T> {
     /// leave a core idle. Only the timing depends on the priority.
     pub fn spawn(f: impl FnOnce() -> T + Send + 'static) -> Self {
         let handle = std::thread::spawn(move || {
-            lower_this_threads_priority();
+            crate::priority::lower_this_threads_priority();
             match rayon::ThreadPoolBuilder::new().num_threads(1).build() {
                 Ok(pool) => pool.install(f),
                 // No pool (threads exhausted): compute on this thread anyway.
