@@ -15,8 +15,9 @@
 # Gogh room is cut open, so `scage` samples no start in it: it starts at
 # the bounds' centre, 1.2 m up, where the spin's views are too).
 #
-#   scripts/prior_eval.sh OUT NAME=WEIGHTS [NAME=WEIGHTS ...]
-#   (WEIGHTS "default" is the embedded shipped model)
+#   scripts/prior_eval.sh OUT NAME=WEIGHTS[,FLAG,VALUE...] [NAME=WEIGHTS ...]
+#   (WEIGHTS "default" is the embedded shipped model; FLAGs after commas go
+#   to `scage anomalies`, e.g. smooth15=default,--smooth-radius-m,0.15)
 #   SCAGE=path/to/scage  NOISE=1  SCENES="proc:seed=30000 ..."  KINDS="spin4 frontier30"
 #
 # Writes OUT/<scene>/<kind>/<name>[-noise]/scores.json and OUT/table.md
@@ -56,12 +57,13 @@ for spec_scene in $scenes; do
       *) echo "prior_eval: unknown kind $kind" >&2; exit 2 ;;
     esac
     for spec in "$@"; do
-      name="${spec%%=*}"; weights="${spec#*=}"
+      name="${spec%%=*}"; IFS=, read -r -a wspec <<<"${spec#*=}"
+      weights="${wspec[0]}"; extra=("${wspec[@]:1}")
       dir="$out/$key/$kind/$name$noise_suffix"
       [ -f "$dir/scores.json" ] && continue
       wflag=(); [ "$weights" != default ] && wflag=(--weights "$weights")
       echo "prior_eval: $key $kind $name$noise_suffix" >&2
-      "$scage" anomalies --scene "$scene" "${poses[@]}" --evaluate "${noise_flag[@]}" "${wflag[@]}" --out "$dir" >/dev/null
+      "$scage" anomalies --scene "$scene" "${poses[@]}" --evaluate "${noise_flag[@]}" "${wflag[@]}" "${extra[@]}" --out "$dir" >/dev/null
     done
   done
 done

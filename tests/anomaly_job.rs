@@ -37,11 +37,19 @@ fn spin_job(
 }
 
 fn run(noise: Option<(DepthNoise, u64)>, out: &std::path::Path) -> AnomalySummary {
+    run_scored(noise, out, ScoreConfig::default())
+}
+
+fn run_scored(
+    noise: Option<(DepthNoise, u64)>,
+    out: &std::path::Path,
+    score: ScoreConfig,
+) -> AnomalySummary {
     let ctx = common::gpu();
     let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
     let device = choose_device(None, NnBackend::Flex).unwrap();
     let (model, meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
-    let mut scorer = AnomalyScorer::new(model, meta, device, ScoreConfig::default());
+    let mut scorer = AnomalyScorer::new(model, meta, device, score);
     let job = spin_job(2, 160, out, noise, 3);
     let summary = anomalies(&ctx, &scene, &mut scorer, &job).unwrap();
     for file in ["anomaly.ply", "anomaly_view_000.png", "scores.json"] {
@@ -67,6 +75,10 @@ fn anomaly_evaluation_runs_on_clean_and_noisy_depth() {
             assert!((0.0..=1.0).contains(&v), "{a:?}");
         }
     }
+    assert!(
+        clean.auroc.unwrap().smoothed.is_none(),
+        "no smoothing asked for"
+    );
     let d_clean = clean.auroc.unwrap().map_to_surface_mean_m;
     let d_noisy = noisy.auroc.unwrap().map_to_surface_mean_m;
     assert!(d_clean < 0.03, "clean P̃ lies on the surface: {d_clean} m");
@@ -169,4 +181,32 @@ fn the_default_model_beats_both_non_learned_scores_on_a_held_out_map() {
         a.delta_net > a.sparsity + 0.05 && a.delta_net > a.unknown_neighbourhood + 0.05,
         "{a:?}"
     );
+}
+
+/// With a smoothing radius the evaluation also reports the two non-learned
+/// scores smoothed the same way, beside the smoothed prior's AUROC, and the
+/// smoothing changes the prior's ranking.
+#[test]
+fn a_smoothed_score_is_evaluated_beside_smoothed_baselines() {
+    let (plain_dir, smooth_dir) = (common::tempdir(), common::tempdir());
+    let plain = run(None, plain_dir.path()).auroc.unwrap();
+    let score = ScoreConfig {
+        smooth_radius_m: Some(0.15),
+        ..Default::default()
+    };
+    let a = run_scored(None, smooth_dir.path(), score).auroc.unwrap();
+    let s = a.smoothed.expect("smoothed baselines reported");
+    assert_eq!(s.delta_net, a.delta_net);
+    assert_ne!(
+        a.delta_net, plain.delta_net,
+        "smoothing reorders the points"
+    );
+    assert_eq!(
+        (a.sparsity, a.unknown_neighbourhood),
+        (plain.sparsity, plain.unknown_neighbourhood)
+    );
+    for v in [s.sparsity, s.unknown_neighbourhood] {
+        assert!((0.0..=1.0).contains(&v) && v != 0.5, "{a:?}");
+    }
+    assert_ne!(s.sparsity, a.sparsity, "{a:?}");
 }

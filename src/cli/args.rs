@@ -160,6 +160,18 @@ pub struct ScoringArgs {
     /// complete map stays below τ = 0.5; needs weights with a calibration).
     #[arg(long, value_enum, default_value = "min-max")]
     pub normalisation: crate::anomaly::chunks::Normalisation,
+    /// Replace each point's |Δ| by its mean over the P̃ points within this
+    /// radius, metres, before normalising (beyond the paper; default: none).
+    #[arg(long, value_parser = positive_metres)]
+    pub smooth_radius_m: Option<f32>,
+}
+
+/// A finite length above zero, metres.
+fn positive_metres(s: &str) -> std::result::Result<f32, String> {
+    match s.parse::<f32>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("expected a length above 0 in metres, got {s:?}")),
+    }
 }
 
 impl ScoringArgs {
@@ -167,6 +179,7 @@ impl ScoringArgs {
         crate::anomaly::chunks::ScoreConfig {
             chunking: self.chunking,
             normalisation: self.normalisation,
+            smooth_radius_m: self.smooth_radius_m,
             ..Default::default()
         }
     }

@@ -8,7 +8,7 @@ use glam::{IVec3, Vec3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::Serialize;
 
-use crate::anomaly::chunks::{AnomalyScorer, ScoreConfig};
+use crate::anomaly::chunks::{AnomalyScorer, ScoreConfig, smooth_over_neighbours};
 use crate::anomaly::pca::{encoder_features, pca_rgb};
 use crate::error::Result;
 use crate::export::depth_png::turbo;
@@ -60,6 +60,11 @@ pub struct AurocReport {
     /// of points is the value a random score gets).
     #[serde(default)]
     pub average_precision: DetectorValues,
+    /// With `--smooth-radius-m R`: AUROC of the two non-learned scores
+    /// after the same smoothing as |Δ| (so a smoothed prior is also set
+    /// beside smoothed baselines); `delta_net` repeats the prior's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub smoothed: Option<DetectorValues>,
 }
 
 /// One value per detector.
@@ -308,10 +313,16 @@ pub fn anomalies(
         let labels = near_unobserved_labels(&gt, &observed, &positions);
         let unknown = unknown_neighbourhood(&map.mirror, &positions);
         let sparse = sparsity(&positions, 0.15);
+        let delta_net = auroc(&scores.score, &labels);
+        let smoothed = scorer.config.smooth_radius_m.map(|r| DetectorValues {
+            delta_net,
+            unknown_neighbourhood: auroc(&smooth_over_neighbours(&positions, &unknown, r), &labels),
+            sparsity: auroc(&smooth_over_neighbours(&positions, &sparse, r), &labels),
+        });
         Some(AurocReport {
             positives: labels.iter().filter(|l| **l).count(),
             negatives: labels.iter().filter(|l| !**l).count(),
-            delta_net: auroc(&scores.score, &labels),
+            delta_net,
             unknown_neighbourhood: auroc(&unknown, &labels),
             sparsity: auroc(&sparse, &labels),
             map_to_surface_mean_m: mean_distance_to(&gt.surface_points, &positions),
@@ -320,6 +331,7 @@ pub fn anomalies(
                 unknown_neighbourhood: average_precision(&unknown, &labels),
                 sparsity: average_precision(&sparse, &labels),
             },
+            smoothed,
         })
     } else {
         None
