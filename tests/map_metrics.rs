@@ -237,12 +237,13 @@ fn octomap_bt_round_trips_and_top_down_shows_states() {
     assert_eq!(px.len(), 3, "unknown, free and occupied all appear");
 }
 
-#[test]
-fn unsorted_visit_of_observed_voxels_equals_the_sorted_list_in_a_height_band() {
+/// A map of one frame of `rays` random hits 0.5–2.5 m around a sensor at
+/// 1 m height (seeded).
+fn map_of_random_hits(seed: u64, rays: usize) -> scage::map::CpuVoxelMap {
     let mut map = scage::map::CpuVoxelMap::new(MapConfig::default()).unwrap();
     let o = Vec3::new(0.02, 0.02, 1.02);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-    let ends: Vec<_> = (0..400)
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let ends: Vec<_> = (0..rays)
         .map(|_| {
             let d = Vec3::new(
                 rng.random_range(-1.0..1.0),
@@ -253,6 +254,12 @@ fn unsorted_visit_of_observed_voxels_equals_the_sorted_list_in_a_height_band() {
         })
         .collect();
     map.integrate_frame(&ends, o).unwrap();
+    map
+}
+
+#[test]
+fn unsorted_visit_of_observed_voxels_equals_the_sorted_list_in_a_height_band() {
+    let map = map_of_random_hits(5, 400);
     // A band that cuts through blocks (blocks are 8 voxels tall).
     let (z0, z1) = (13, 27);
     let mut want: Vec<(IVec3, VoxelState)> = map
@@ -273,20 +280,7 @@ fn unsorted_visit_of_observed_voxels_equals_the_sorted_list_in_a_height_band() {
 /// list, on a rectangle that cuts through blocks on every side.
 #[test]
 fn column_states_are_the_strongest_state_of_each_column_in_the_band() {
-    let mut map = scage::map::CpuVoxelMap::new(MapConfig::default()).unwrap();
-    let o = Vec3::new(0.02, 0.02, 1.02);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
-    let ends: Vec<_> = (0..600)
-        .map(|_| {
-            let d = Vec3::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-0.6..0.6),
-            );
-            (o + d.normalize() * rng.random_range(0.5..2.5)).extend(1.0)
-        })
-        .collect();
-    map.integrate_frame(&ends, o).unwrap();
+    let map = map_of_random_hits(6, 600);
     let (z0, z1) = (13, 27);
     let (lo, size) = ((-37, -29), (61u32, 53u32));
     let mut want = vec![0u8; (size.0 * size.1) as usize];
