@@ -210,3 +210,34 @@ fn a_smoothed_score_is_evaluated_beside_smoothed_baselines() {
     }
     assert_ne!(s.sparsity, a.sparsity, "{a:?}");
 }
+
+/// `--pca-level` writes the encoder features' principal components as
+/// images of the same views as the anomaly images (the paper's figure),
+/// beside the PLY, and they are coloured, not blank.
+#[test]
+fn the_feature_pca_is_written_as_images_of_the_anomaly_views() {
+    let ctx = common::gpu();
+    let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
+    let device = choose_device(None, NnBackend::Flex).unwrap();
+    let (model, meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
+    let mut scorer = AnomalyScorer::new(model, meta, device, ScoreConfig::default());
+    let out = common::tempdir();
+    let job = AnomalyJob {
+        evaluate: false,
+        pca_level: Some(1),
+        ..spin_job(2, 120, out.path(), None, 0)
+    };
+    anomalies(&ctx, &scene, &mut scorer, &job).unwrap();
+    assert!(out.path().join("features_pca.ply").exists());
+    for view in 0..2 {
+        let anomaly = image::open(out.path().join(format!("anomaly_view_{view:03}.png")))
+            .unwrap()
+            .to_rgb8();
+        let pca = image::open(out.path().join(format!("features_pca_view_{view:03}.png")))
+            .unwrap()
+            .to_rgb8();
+        assert_eq!(pca.dimensions(), anomaly.dimensions());
+        let colours: std::collections::HashSet<[u8; 3]> = pca.pixels().map(|p| p.0).collect();
+        assert!(colours.len() > 20, "view {view}: {} colours", colours.len());
+    }
+}

@@ -55,6 +55,7 @@ fn samples() -> Vec<Sample> {
                 .collect();
             Sample {
                 input,
+                view_dirs: Vec::new(),
                 target,
                 target_shift: None,
             }

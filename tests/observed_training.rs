@@ -89,6 +89,7 @@ fn partial_maps_round_trip_through_the_cache() {
     let second = data(&scene, recipe(0.5), Some(&dir));
     for (a, b) in first.maps.iter().zip(&second.maps) {
         assert_eq!(a.points, b.points);
+        assert_eq!(a.seen_from, b.seen_from);
     }
     // Another recipe is another cache entry.
     let other = ObservationRecipe {
@@ -102,7 +103,7 @@ fn partial_maps_round_trip_through_the_cache() {
     let mut d = ObservedData::new(recipe(0.5), score(), 0.05).unwrap();
     let err = d.add_scene(&scene, 7, Some(&dir)).unwrap_err().to_string();
     assert!(
-        err.contains(&files[0].display().to_string()) && err.contains("f32 triples"),
+        err.contains(&files[0].display().to_string()) && err.contains("seen-from"),
         "{err}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
@@ -297,4 +298,53 @@ fn a_shift_sample_carries_one_shift_per_input_point_turned_with_the_chunk() {
     // quarter-turned copies, so lengths agree point by point.
     let map = &d.maps[0];
     assert_eq!(map.shift.len(), map.points.len());
+}
+
+/// The point nearest to every line `p + t·v` (least squares).
+fn nearest_to_lines(lines: &[(Vec3, Vec3)]) -> Vec3 {
+    let (mut a, mut b) = (glam::Mat3::ZERO, Vec3::ZERO);
+    for (p, v) in lines {
+        let m = glam::Mat3::IDENTITY - glam::Mat3::from_cols(*v * v.x, *v * v.y, *v * v.z);
+        a += m;
+        b += m * *p;
+    }
+    a.inverse() * b
+}
+
+#[test]
+fn view_directions_point_at_the_sensor_in_the_chunk_frame() {
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    // Spins only: every point of a map was seen from one position.
+    let r = ObservationRecipe {
+        spin_fraction: 1.0,
+        ..recipe(0.0)
+    };
+    let d = data(&scene, r, None);
+    for map in &d.maps {
+        assert_eq!(map.seen_from.len(), map.points.len());
+        let first = map.seen_from[0];
+        assert!(
+            map.seen_from.iter().all(|s| s.distance(first) < 1e-4),
+            "a spin's points are all seen from the spin's position"
+        );
+        assert!(map.points.iter().all(|p| p.distance(first) > 0.05));
+    }
+    // In a sample (turned and mirrored at random) the directions are unit
+    // and still meet in one point: the sensor, moved into the chunk frame
+    // with the same turn and mirror as the positions.
+    for index in 0..8 {
+        let s = d.sample(5, index).unwrap();
+        assert_eq!(s.view_dirs.len(), s.input.len());
+        assert!(s.view_dirs.iter().all(|v| (v.length() - 1.0).abs() < 1e-4));
+        let lines: Vec<(Vec3, Vec3)> = s.input.iter().copied().zip(s.view_dirs.clone()).collect();
+        let sensor = nearest_to_lines(&lines);
+        for (p, v) in &lines {
+            let to_sensor = (sensor - *p).normalize();
+            assert!(
+                to_sensor.dot(*v) > 0.999,
+                "sample {index}: a view direction misses the sensor ({})",
+                to_sensor.dot(*v)
+            );
+        }
+    }
 }

@@ -169,3 +169,90 @@ fn training_on_partial_maps_from_the_pipeline_is_deterministic() {
     assert_eq!(first, losses(dirs[1].path()), "same seed, same losses");
     assert_eq!(first.len(), 4);
 }
+
+#[test]
+fn a_view_direction_model_trains_on_partial_maps_and_scores_with_directions() {
+    use glam::Vec3;
+    use scage::anomaly::chunks::{AnomalyScorer, ScoreConfig};
+    use scage::map::SurfacePoint;
+    use scage::train::observed::ObservedTarget;
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let md = choose_device(None, NnBackend::Flex).unwrap();
+    let base = config(3);
+    let cfg = TrainConfig {
+        model: base.model.clone().with_view_dir_input(true),
+        source: TrainingSource::Observed,
+        observation: ObservationRecipe {
+            maps_per_scene: 2,
+            frames: [1, 3],
+            min_chunk_points: 64,
+            target: ObservedTarget::Shift,
+            ..Default::default()
+        },
+        ..base
+    };
+    // Corrupted complete surface has no sensor: refused, naming the flag.
+    let corrupted = TrainConfig {
+        source: TrainingSource::Corrupted,
+        ..cfg.clone()
+    };
+    let dir = common::tempdir();
+    let e = train(&corrupted, dir.path(), false, &md)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--view-dir-input"), "{e}");
+
+    let report = train(&cfg, dir.path(), false, &md).unwrap();
+    assert!(report.final_loss.is_finite());
+    let (model, meta) = weights::load(&dir.path().join("delta_net.bpk"), &md.device).unwrap();
+    assert!(meta.model.view_dir_input);
+    assert_eq!(meta.model.in_features(), 6);
+    assert_eq!(model.stem.weight.dims(), [6, meta.model.channels[0]]);
+
+    // A sidecar written before the field existed (the embedded default's)
+    // reads as positions only.
+    let sidecar = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/delta_net_fast_shift.json"),
+    )
+    .unwrap();
+    assert!(!sidecar.contains("view_dir_input"));
+    let (_, old) = scage::anomaly::default_weights::load(&md.device).unwrap();
+    assert!(!old.model.view_dir_input);
+    assert_eq!(old.model.in_features(), 3);
+
+    // The scorer feeds the directions: the same positions seen from the
+    // other side score differently.
+    let voxel = 0.05;
+    let floor: Vec<Vec3> = (0..30)
+        .flat_map(|i| (0..30).map(move |j| Vec3::new(i as f32 * voxel, j as f32 * voxel, 0.0)))
+        .collect();
+    let seen_from = |z: f32| -> Vec<SurfacePoint> {
+        floor
+            .iter()
+            .map(|p| SurfacePoint {
+                voxel: scage::geom::floor_ivec3(*p / voxel),
+                position: *p,
+                seen_from: Vec3::new(0.7, 0.7, z),
+                count: 1,
+            })
+            .collect()
+    };
+    let config = ScoreConfig {
+        chunk_points: 256,
+        ..Default::default()
+    };
+    let mut scorer = AnomalyScorer::new(model, meta, md, config);
+    let above = scorer.score(&seen_from(1.2)).unwrap().raw;
+    scorer.reset();
+    let below = scorer.score(&seen_from(-1.2)).unwrap().raw;
+    let differ = above
+        .iter()
+        .zip(&below)
+        .filter(|(a, b)| (*a - *b).abs() > 1e-6)
+        .count();
+    assert!(
+        differ > above.len() / 2,
+        "only {differ} of {} points change with the view direction",
+        above.len()
+    );
+}

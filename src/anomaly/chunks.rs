@@ -31,18 +31,20 @@
 //! computed on (re-observation drift); or if only its outer part changed
 //! (same core: identical positions for an overlapping chunk's nearest
 //! `core_fraction`, within the tolerance for a tile) and its largest |Δ| was
-//! below `reuse_below` × the previous call's largest |Δ|.
+//! below `reuse_below` × the previous call's largest |Δ|. Reuse looks at
+//! positions only: for a model with view-direction input a re-observation
+//! that moves a point's mean sensor position but not the point itself keeps
+//! the cached result (the direction drifts slowly as returns average).
 
 use rustc_hash::FxHashMap as HashMap;
 use std::hash::{Hash, Hasher};
 
-use burn::prelude::*;
 use glam::{IVec3, Vec3};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
 use super::backend::ModelDevice;
-use super::delta_net::{DeltaNet, GeometryTensors};
-use super::geometry::{build_geometry, grid_coords, to_chunk_frame};
+use super::delta_net::{ChunkInput, DeltaNet, GeometryTensors, input_tensor};
+use super::geometry::{ChunkFrame, build_geometry, grid_coords};
 use super::serialize::Order;
 use super::weights::ModelMeta;
 use crate::error::Result;
@@ -662,7 +664,7 @@ impl AnomalyScorer {
     /// up to `config.parallel_calls` network calls at once.
     fn deltas_of_batches(
         &self,
-        batches: &[Vec<Vec<Vec3>>],
+        batches: &[Vec<ChunkInput>],
         bar: &indicatif::ProgressBar,
     ) -> Vec<Vec<Vec<Vec3>>> {
         let workers = self.config.parallel_calls.clamp(1, batches.len().max(1));
@@ -775,15 +777,13 @@ impl AnomalyScorer {
         }
         let bar = crate::progress::progress(to_run.len() as u64, "Δ-Net chunks");
         let batches: Vec<&[(&Chunk, [u64; 3])]> = to_run.chunks(self.config.batch.max(1)).collect();
-        let inputs: Vec<Vec<Vec<Vec3>>> = batches
+        let view_dirs = self.meta.model.view_dir_input;
+        let inputs: Vec<Vec<ChunkInput>> = batches
             .iter()
             .map(|batch| {
                 batch
                     .iter()
-                    .map(|(ch, _)| {
-                        let world: Vec<Vec3> = ch.members.iter().map(|&m| positions[m]).collect();
-                        to_chunk_frame(&world, positions[ch.center], voxel, 0, false)
-                    })
+                    .map(|(ch, _)| chunk_input(points, ch, voxel, view_dirs))
                     .collect()
             })
             .collect();
@@ -842,26 +842,45 @@ impl AnomalyScorer {
     }
 }
 
+/// The network input of chunk `ch` of P̃ `points` in its scoring frame (no
+/// turn, no mirror): positions and, when `view_dirs`, each point's
+/// [`SurfacePoint::view_dir`].
+pub fn chunk_input(
+    points: &[SurfacePoint],
+    ch: &Chunk,
+    voxel_m: f32,
+    view_dirs: bool,
+) -> ChunkInput {
+    let frame = ChunkFrame::new(points[ch.center].position, voxel_m, 0, false);
+    let world: Vec<Vec3> = ch.members.iter().map(|&m| points[m].position).collect();
+    ChunkInput {
+        positions: frame.points(&world),
+        view_dirs: if view_dirs {
+            ch.members
+                .iter()
+                .map(|&m| frame.direction(points[m].view_dir()))
+                .collect()
+        } else {
+            Vec::new()
+        },
+    }
+}
+
 /// Δ for each chunk (chunk-frame input) in one batched call of `model`.
 fn chunk_deltas(
     model: &DeltaNet,
     meta: &ModelMeta,
     device: &burn::prelude::Device,
-    inputs: &[Vec<Vec3>],
+    inputs: &[ChunkInput],
 ) -> Vec<Vec<Vec3>> {
     let cfg = &meta.model;
     let grids: Vec<_> = inputs
         .iter()
-        .map(|p| grid_coords(p, cfg.grid_size_m))
+        .map(|c| grid_coords(&c.positions, cfg.grid_size_m))
         .collect();
     let geo = build_geometry(&grids, cfg.levels(), cfg.patch_size, &Order::ALL);
     let tensors = GeometryTensors::new(&geo, device);
-    let flat: Vec<f32> = inputs
-        .iter()
-        .flat_map(|c| c.iter().flat_map(|p| p.to_array()))
-        .collect();
-    let n = flat.len() / 3;
-    let x = Tensor::<2>::from_data(TensorData::new(flat, [n, 3]), device);
+    let x = input_tensor(cfg, inputs.iter().map(ChunkInput::as_slices), device);
     let d: Vec<f32> = model
         .forward(x, &tensors)
         .to_data()
@@ -871,12 +890,13 @@ fn chunk_deltas(
     let mut out = Vec::with_capacity(inputs.len());
     let mut k = 0;
     for c in inputs {
+        let len = c.positions.len();
         out.push(
-            (0..c.len())
+            (0..len)
                 .map(|i| Vec3::new(d[3 * (k + i)], d[3 * (k + i) + 1], d[3 * (k + i) + 2]))
                 .collect(),
         );
-        k += c.len();
+        k += len;
     }
     out
 }

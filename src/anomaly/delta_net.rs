@@ -15,6 +15,8 @@ use burn::prelude::*;
 use burn::tensor::IndexingUpdateOp;
 use burn::tensor::activation::{gelu, softmax};
 
+use glam::Vec3;
+
 use super::geometry::BatchGeometry;
 use super::serialize::Order;
 
@@ -38,6 +40,15 @@ pub struct DeltaNetConfig {
     /// Level-0 grid cell, metres (about one point per cell).
     #[config(default = 0.05)]
     pub grid_size_m: f32,
+    /// Beyond the paper (issue 13): besides its position, each point's
+    /// input carries the unit direction from it towards where the sensor
+    /// saw it from (`SurfacePoint::view_dir`, in the chunk frame), so the
+    /// network can tell on which side of a surface the sensor was and so
+    /// where its occlusion shadows lie. Sidecars written before this field
+    /// existed read as `false` (positions only, the paper's input;
+    /// `weights::parse_meta`).
+    #[config(default = false)]
+    pub view_dir_input: bool,
 }
 
 /// Named sizes.
@@ -97,6 +108,12 @@ impl DeltaNetConfig {
 
     pub fn levels(&self) -> usize {
         self.channels.len()
+    }
+
+    /// Input features per point: the chunk-frame position (3), then the
+    /// unit view direction (3) when [`Self::view_dir_input`] is set.
+    pub fn in_features(&self) -> usize {
+        if self.view_dir_input { 6 } else { 3 }
     }
 
     /// Checks the lists agree and sizes are positive, naming the field.
@@ -164,7 +181,7 @@ impl DeltaNetConfig {
         let enc = (0..l).map(|i| stage(i, self.enc_depths[i])).collect();
         let dec = (0..l - 1).map(|i| stage(i, self.dec_depths[i])).collect();
         DeltaNet {
-            stem: LinearConfig::new(IN_FEATURES, c[0]).init(device),
+            stem: LinearConfig::new(self.in_features(), c[0]).init(device),
             stem_norm: LayerNormConfig::new(c[0]).init(device),
             enc,
             down: (0..l - 1)
@@ -188,8 +205,62 @@ impl DeltaNetConfig {
     }
 }
 
-/// Input features per point: chunk-local position, metres.
-pub const IN_FEATURES: usize = 3;
+/// One chunk's input in the chunk frame
+/// ([`super::geometry::ChunkFrame`]): positions, metres, and per point the
+/// unit direction towards the sensor that saw it (empty when the source has
+/// no sensor, e.g. corrupted complete surface; read as zero vectors, "seen
+/// from nowhere in particular").
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ChunkInput {
+    pub positions: Vec<Vec3>,
+    pub view_dirs: Vec<Vec3>,
+}
+
+impl ChunkInput {
+    /// Positions only.
+    pub fn positions(positions: Vec<Vec3>) -> Self {
+        Self {
+            positions,
+            view_dirs: Vec::new(),
+        }
+    }
+}
+
+/// The network input `[N, cfg.in_features()]` of a batch of chunks, rows in
+/// chunk order: position, then (for a model with view-direction input) the
+/// view direction. Each chunk is (positions, view directions); its view
+/// directions must be empty (read as zero) or one per position.
+pub fn input_tensor<'a>(
+    cfg: &DeltaNetConfig,
+    chunks: impl IntoIterator<Item = (&'a [Vec3], &'a [Vec3])>,
+    device: &Device,
+) -> Tensor<2> {
+    let width = cfg.in_features();
+    let mut flat = Vec::new();
+    for (positions, view_dirs) in chunks {
+        assert!(
+            view_dirs.is_empty() || view_dirs.len() == positions.len(),
+            "a chunk has {} view directions for {} points",
+            view_dirs.len(),
+            positions.len()
+        );
+        for (i, p) in positions.iter().enumerate() {
+            flat.extend(p.to_array());
+            if cfg.view_dir_input {
+                flat.extend(view_dirs.get(i).copied().unwrap_or(Vec3::ZERO).to_array());
+            }
+        }
+    }
+    let n = flat.len() / width;
+    Tensor::<2>::from_data(TensorData::new(flat, [n, width]), device)
+}
+
+impl ChunkInput {
+    /// As [`input_tensor`] takes it.
+    pub fn as_slices(&self) -> (&[Vec3], &[Vec3]) {
+        (&self.positions, &self.view_dirs)
+    }
+}
 
 /// The batch geometry as index tensors on the model's device.
 pub struct GeometryTensors {
@@ -467,13 +538,14 @@ pub struct DeltaNet {
 }
 
 impl DeltaNet {
-    /// `points: [N, 3]` chunk-local positions → `Δ: [N, 3]`, metres.
+    /// `points: [N, in_features]` chunk-local inputs ([`input_tensor`]) →
+    /// `Δ: [N, 3]`, metres.
     pub fn forward(&self, points: Tensor<2>, geo: &GeometryTensors) -> Tensor<2> {
         let latent = self.encode(points, geo, None);
         self.decode(latent, geo)
     }
 
-    /// Encoder: `[N, 3]` → latent `[M_{L-1}, 512]`. With `taps`, also returns
+    /// Encoder: `[N, in_features]` → latent `[M_{L-1}, 512]`. With `taps`, also returns
     /// each level's output (before pooling) for inspection.
     pub fn encode(
         &self,

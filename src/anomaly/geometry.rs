@@ -234,6 +234,52 @@ fn pool(grid: &[UVec3], chunk: &[u32]) -> (PoolGeometry, Vec<UVec3>, Vec<u32>) {
     )
 }
 
+/// A chunk's frame: origin at the centre of the voxel of the chunk's
+/// centre point, then `quarter_turns` turns about +Z and, when `mirror`, x
+/// negated (the training augmentation; scoring uses no turn or mirror).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChunkFrame {
+    /// World frame, metres.
+    pub origin: Vec3,
+    pub quarter_turns: u32,
+    pub mirror: bool,
+}
+
+impl ChunkFrame {
+    pub fn new(center: Vec3, voxel_m: f32, quarter_turns: u32, mirror: bool) -> Self {
+        Self {
+            origin: ((center / voxel_m).floor() + 0.5) * voxel_m,
+            quarter_turns,
+            mirror,
+        }
+    }
+
+    /// A world direction (or difference of points) in the chunk frame.
+    pub fn direction(&self, world: Vec3) -> Vec3 {
+        let mut d = world;
+        for _ in 0..self.quarter_turns % 4 {
+            d = Vec3::new(-d.y, d.x, d.z);
+        }
+        if self.mirror {
+            d.x = -d.x;
+        }
+        d
+    }
+
+    /// World points in the chunk frame.
+    pub fn points(&self, world: &[Vec3]) -> Vec<Vec3> {
+        world
+            .iter()
+            .map(|p| self.direction(*p - self.origin))
+            .collect()
+    }
+
+    /// World directions in the chunk frame.
+    pub fn directions(&self, world: &[Vec3]) -> Vec<Vec3> {
+        world.iter().map(|d| self.direction(*d)).collect()
+    }
+}
+
 /// Moves world points into a chunk frame centred on `center`'s voxel centre.
 pub fn to_chunk_frame(
     points: &[Vec3],
@@ -242,20 +288,7 @@ pub fn to_chunk_frame(
     quarter_turns: u32,
     mirror: bool,
 ) -> Vec<Vec3> {
-    let origin = ((center / voxel_m).floor() + 0.5) * voxel_m;
-    points
-        .iter()
-        .map(|p| {
-            let mut d = *p - origin;
-            for _ in 0..quarter_turns % 4 {
-                d = Vec3::new(-d.y, d.x, d.z);
-            }
-            if mirror {
-                d.x = -d.x;
-            }
-            d
-        })
-        .collect()
+    ChunkFrame::new(center, voxel_m, quarter_turns, mirror).points(points)
 }
 
 #[cfg(test)]
@@ -339,6 +372,29 @@ mod tests {
         }
         // 100 + 37 + 5 points → 7 + 3 + 1 patches of 16.
         assert_eq!(lvl.orders[0].patches, 7 + 3 + 1);
+    }
+
+    #[test]
+    fn directions_turn_and_mirror_as_differences_of_points_do() {
+        let a = Vec3::new(1.3, -0.4, 2.0);
+        let b = Vec3::new(-0.2, 0.9, 1.1);
+        for turns in 0..5 {
+            for mirror in [false, true] {
+                let f = ChunkFrame::new(Vec3::new(0.7, 0.3, 1.0), 0.05, turns, mirror);
+                let p = f.points(&[a, b]);
+                let d = f.direction(a - b);
+                assert!((p[0] - p[1] - d).length() < 1e-5, "{turns} {mirror}");
+                assert!((d.length() - (a - b).length()).abs() < 1e-5);
+            }
+        }
+        // A mirror flips handedness; turns alone do not.
+        let f = ChunkFrame::new(Vec3::ZERO, 0.05, 1, true);
+        let (x, y, z) = (
+            f.direction(Vec3::X),
+            f.direction(Vec3::Y),
+            f.direction(Vec3::Z),
+        );
+        assert!(x.cross(y).dot(z) < 0.0);
     }
 
     #[test]

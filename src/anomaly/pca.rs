@@ -4,19 +4,19 @@
 //! three principal components, each stretched between its 2nd and 98th
 //! percentile, become red, green and blue.
 
-use burn::prelude::*;
 use glam::Vec3;
 
-use super::chunks::{AnomalyScorer, tiled_chunks};
-use super::delta_net::GeometryTensors;
-use super::geometry::{build_geometry, grid_coords, to_chunk_frame};
+use super::chunks::{AnomalyScorer, chunk_input, tiled_chunks};
+use super::delta_net::{GeometryTensors, input_tensor};
+use super::geometry::{build_geometry, grid_coords};
 use super::serialize::Order;
 use crate::error::{Error, Result};
+use crate::map::SurfacePoint;
 
 /// Per-point encoder features at `level` (0 = finest, L-1 = the latent).
 pub fn encoder_features(
     scorer: &AnomalyScorer,
-    positions: &[Vec3],
+    points: &[SurfacePoint],
     level: usize,
 ) -> Result<Vec<Vec<f32>>> {
     let cfg = &scorer.meta.model;
@@ -27,28 +27,21 @@ pub fn encoder_features(
         ));
     }
     let device = &scorer.device.device;
-    let chunks = tiled_chunks(positions, scorer.config.chunk_points, scorer.config.cell_m);
+    let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
+    let chunks = tiled_chunks(&positions, scorer.config.chunk_points, scorer.config.cell_m);
     // Each point takes its features from the chunk whose core holds it, as
     // its anomaly score does.
     let mut out: Vec<Option<Vec<f32>>> = vec![None; positions.len()];
     for ch in &chunks {
-        let world: Vec<Vec3> = ch.members.iter().map(|&m| positions[m]).collect();
-        let local = to_chunk_frame(
-            &world,
-            positions[ch.center],
-            scorer.meta.data.voxel_m,
-            0,
-            false,
-        );
+        let input = chunk_input(points, ch, scorer.meta.data.voxel_m, cfg.view_dir_input);
         let geo = build_geometry(
-            &[grid_coords(&local, cfg.grid_size_m)],
+            &[grid_coords(&input.positions, cfg.grid_size_m)],
             cfg.levels(),
             cfg.patch_size,
             &Order::ALL,
         );
         let tensors = GeometryTensors::new(&geo, device);
-        let flat: Vec<f32> = local.iter().flat_map(|p| p.to_array()).collect();
-        let x = Tensor::<2>::from_data(TensorData::new(flat, [local.len(), 3]), device);
+        let x = input_tensor(cfg, [input.as_slices()], device);
         let mut taps = Vec::new();
         scorer.model.encode(x, &tensors, Some(&mut taps));
         let c = cfg.channels[level];

@@ -48,8 +48,18 @@ pub fn save(model: &DeltaNet, meta: &ModelMeta, path: &Path) -> Result<()> {
 }
 
 pub(crate) fn parse_meta(text: &str, origin: &str) -> Result<ModelMeta> {
-    let meta: ModelMeta =
+    let mut json: serde_json::Value =
         serde_json::from_str(text).map_err(|e| Error::decode(origin, "not a Δ-Net sidecar", e))?;
+    // Sidecars written before `model.view_dir_input` existed are models of
+    // positions only. (Burn's `Config` derive does not default a missing
+    // field when reading, so the default is filled in here.)
+    if let Some(model) = json.get_mut("model").and_then(|m| m.as_object_mut()) {
+        model
+            .entry("view_dir_input")
+            .or_insert(serde_json::Value::Bool(false));
+    }
+    let meta: ModelMeta = serde_json::from_value(json)
+        .map_err(|e| Error::decode(origin, "not a Δ-Net sidecar", e))?;
     meta.model.validate()?;
     Ok(meta)
 }

@@ -479,6 +479,11 @@ pub struct TrainArgs {
     /// Shift target: reach of the shift, metres (|Δ*| = radius − distance).
     #[arg(long, default_value_t = 0.3)]
     pub shift_radius: f32,
+    /// Beyond the paper: feed each point's unit direction towards the
+    /// sensor that saw it to the network beside its position (observed
+    /// data only; complete surface has no sensor).
+    #[arg(long)]
+    pub view_dir_input: bool,
     /// Folder caching the partial maps under a hash of their recipe, so a
     /// rerun or --resume does not regenerate them.
     #[arg(long, default_value = "out/train_cache")]
@@ -1029,7 +1034,8 @@ impl ExploreArgs {
 impl TrainArgs {
     pub fn config(&self) -> crate::train::TrainConfig {
         crate::train::TrainConfig {
-            model: crate::anomaly::delta_net::DeltaNetConfig::preset(self.preset),
+            model: crate::anomaly::delta_net::DeltaNetConfig::preset(self.preset)
+                .with_view_dir_input(self.view_dir_input),
             data: crate::train::data::DataConfig {
                 chunk_points: self.chunk_points,
                 ..Default::default()

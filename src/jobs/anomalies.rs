@@ -15,7 +15,7 @@ use crate::export::depth_png::turbo;
 use crate::export::ply::write_points_ply;
 use crate::export::splat::write_splat_png;
 use crate::gpu::GpuContext;
-use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, VoxelState};
+use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, SurfacePoint, VoxelState};
 use crate::scene::Scene;
 use crate::sensor::camera::{Intrinsics, Pose};
 use crate::sim::SimCamera;
@@ -272,7 +272,8 @@ fn observe(
 }
 
 /// Runs the job; writes `anomaly.ply`, `anomaly_view_NNN.png`, optionally
-/// `features_pca.ply`, and `scores.json` into `out_dir`.
+/// `features_pca.ply` and `features_pca_view_NNN.png`, and `scores.json`
+/// into `out_dir`.
 pub fn anomalies(
     ctx: &GpuContext,
     scene: &Scene,
@@ -287,12 +288,11 @@ pub fn anomalies(
     let matrices: Vec<_> = poses.iter().map(|p| p.world_from_camera()).collect();
     let map = observe(ctx, scene, job, job.noise, &matrices)?;
     let points = job.surface.apply(map.mirror.surface_points(), &map.mirror);
-    let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
     let scores = scorer.score(&points)?;
     let views: Vec<_> = matrices.iter().map(|m| (*m, job.intrinsics)).collect();
     write_anomaly_outputs(
         scorer,
-        &positions,
+        &points,
         &scores.score,
         &views,
         job.pca_level,
@@ -300,6 +300,7 @@ pub fn anomalies(
         &job.out_dir,
     )?;
     let auroc = if job.evaluate {
+        let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
         let gt = GroundTruth::build(scene, job.map.voxel_size_m, job.seed)?;
         let observed = match job.noise {
             None => positions.clone(),
@@ -376,36 +377,41 @@ impl AnomalySummary {
 
 /// Writes `anomaly.ply` (P̃ coloured by score), `anomaly_view_NNN.png`
 /// (P̃ splatted into each of `views`: `world_from_camera` and intrinsics)
-/// and, with `pca_level`, `features_pca.ply`.
+/// and, with `pca_level`, `features_pca.ply` and `features_pca_view_NNN.png`
+/// (the same views coloured by the encoder features' principal components,
+/// as the paper's figure shows them).
 pub fn write_anomaly_outputs(
     scorer: &mut AnomalyScorer,
-    positions: &[Vec3],
+    points: &[SurfacePoint],
     score: &[f32],
     views: &[(glam::Mat4, Intrinsics)],
     pca_level: Option<usize>,
     voxel_size_m: f32,
     out_dir: &std::path::Path,
 ) -> Result<()> {
+    let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
+    let splat_views = |name: &str, colors: &[[u8; 3]]| -> Result<()> {
+        for (i, (world_from_camera, k)) in views.iter().enumerate() {
+            let path = out_dir.join(format!("{name}_view_{i:03}.png"));
+            write_splat_png(
+                &path,
+                &positions,
+                colors,
+                world_from_camera,
+                k,
+                voxel_size_m,
+            )?;
+        }
+        Ok(())
+    };
     let colors: Vec<[u8; 3]> = score.iter().map(|s| turbo(*s)).collect();
-    write_points_ply(&out_dir.join("anomaly.ply"), positions, Some(&colors))?;
-    for (i, (world_from_camera, k)) in views.iter().enumerate() {
-        let path = out_dir.join(format!("anomaly_view_{i:03}.png"));
-        write_splat_png(
-            &path,
-            positions,
-            &colors,
-            world_from_camera,
-            k,
-            voxel_size_m,
-        )?;
-    }
+    write_points_ply(&out_dir.join("anomaly.ply"), &positions, Some(&colors))?;
+    splat_views("anomaly", &colors)?;
     if let Some(level) = pca_level {
-        let feats = encoder_features(scorer, positions, level)?;
-        write_points_ply(
-            &out_dir.join("features_pca.ply"),
-            positions,
-            Some(&pca_rgb(&feats)),
-        )?;
+        let feats = encoder_features(scorer, points, level)?;
+        let rgb = pca_rgb(&feats);
+        write_points_ply(&out_dir.join("features_pca.ply"), &positions, Some(&rgb))?;
+        splat_views("features_pca", &rgb)?;
     }
     Ok(())
 }
@@ -423,7 +429,6 @@ pub fn log_anomalies(
     out_dir: &std::path::Path,
 ) -> Result<AnomalySummary> {
     let points = surface.apply(map.mirror.surface_points(), &map.mirror);
-    let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
     let scores = scorer.score(&points)?;
     let views = view_frames
         .iter()
@@ -435,7 +440,7 @@ pub fn log_anomalies(
     let voxel = map.mirror.voxel_size();
     write_anomaly_outputs(
         scorer,
-        &positions,
+        &points,
         &scores.score,
         &views,
         pca_level,

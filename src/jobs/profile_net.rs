@@ -9,7 +9,7 @@ use burn::prelude::*;
 use serde::Serialize;
 
 use crate::anomaly::backend::{ModelDevice, NnBackend, choose_device};
-use crate::anomaly::delta_net::{DeltaNet, DeltaNetConfig, GeometryTensors, Preset};
+use crate::anomaly::delta_net::{DeltaNet, DeltaNetConfig, GeometryTensors, Preset, input_tensor};
 use crate::anomaly::geometry::{build_geometry, grid_coords};
 use crate::anomaly::serialize::Order;
 use crate::anomaly::weights::copy_to_device;
@@ -58,12 +58,13 @@ pub fn delta_for_samples(
         .collect();
     let geo = build_geometry(&grids, cfg.levels(), cfg.patch_size, &Order::ALL);
     let tensors = GeometryTensors::new(&geo, device);
-    let flat: Vec<f32> = samples
-        .iter()
-        .flat_map(|s| s.input.iter().flat_map(|p| p.to_array()))
-        .collect();
-    let n = flat.len() / 3;
-    let x = Tensor::<2>::from_data(TensorData::new(flat, [n, 3]), device);
+    let x = input_tensor(
+        cfg,
+        samples
+            .iter()
+            .map(|s| (s.input.as_slice(), s.view_dirs.as_slice())),
+        device,
+    );
     model
         .forward(x, &tensors)
         .to_data()

@@ -18,7 +18,7 @@ use crate::geom::floor_ivec3;
 use crate::map::SurfacePoint;
 
 /// P̃-like points at `positions`: one return each, seen from where it lies
-/// (scoring reads only positions and voxels).
+/// (no sensor: a model with view-direction input reads a zero direction).
 pub fn as_surface(positions: &[Vec3], voxel_m: f32) -> Vec<SurfacePoint> {
     positions
         .iter()

@@ -106,6 +106,10 @@ impl SurfaceCloud {
 /// A training pair in the chunk frame.
 pub struct Sample {
     pub input: Vec<Vec3>,
+    /// Per input point, the unit direction towards the sensor that saw it
+    /// (chunk frame); empty where the source has no sensor (corrupted
+    /// complete surface).
+    pub view_dirs: Vec<Vec3>,
     /// The Chamfer target (unused when `target_shift` is set).
     pub target: Vec<Vec3>,
     /// A per-point target shift, one per input point (chunk frame, metres):
@@ -174,6 +178,7 @@ impl TrainingData {
         let input = corrupt(&target, &self.config.corruption, &mut rng);
         Sample {
             input,
+            view_dirs: Vec::new(),
             target,
             target_shift: None,
         }

@@ -19,7 +19,9 @@ pub mod observed;
 
 use crate::anomaly::backend::ModelDevice;
 use crate::anomaly::chamfer::chamfer_loss;
-use crate::anomaly::delta_net::{DeltaNet, DeltaNetConfig, GeometryTensors, shuffled_orders};
+use crate::anomaly::delta_net::{
+    DeltaNet, DeltaNetConfig, GeometryTensors, input_tensor, shuffled_orders,
+};
 use crate::anomaly::geometry::{build_geometry, grid_coords};
 use crate::anomaly::weights::{self, ModelMeta};
 use crate::error::{Error, Result};
@@ -140,12 +142,15 @@ pub fn batch_loss(
         &shuffled_orders(step_seed),
     );
     let tensors = GeometryTensors::new(&geo, device);
-    let input: Vec<Vec3> = samples
-        .iter()
-        .flat_map(|s| s.input.iter().copied())
-        .collect();
-    let x = tensor_of(&input, device);
-    let pred = x.clone() + model.forward(x.clone(), &tensors); // pred = noisy + Δ
+    let x = input_tensor(
+        cfg,
+        samples
+            .iter()
+            .map(|s| (s.input.as_slice(), s.view_dirs.as_slice())),
+        device,
+    );
+    let positions = x.clone().narrow(1, 0, 3);
+    let pred = positions.clone() + model.forward(x, &tensors); // pred = noisy + Δ
     let mut start = 0;
     let mut total: Option<Tensor<1>> = None;
     for s in samples {
@@ -154,7 +159,7 @@ pub fn batch_loss(
         let l = match &s.target_shift {
             // Mean over points of |Δ − Δ*|², m².
             Some(shift) => {
-                let target = x.clone().narrow(0, start, n) + tensor_of(shift, device);
+                let target = positions.clone().narrow(0, start, n) + tensor_of(shift, device);
                 (p - target).powf_scalar(2.0).sum_dim(1).mean()
             }
             None => chamfer_loss(p, tensor_of(&s.target, device)),
@@ -189,6 +194,12 @@ pub fn train(
 ) -> Result<TrainReport> {
     cfg.model.validate()?;
     cfg.data.corruption.validate()?;
+    if cfg.model.view_dir_input && cfg.source != TrainingSource::Observed {
+        return Err(Error::invalid(
+            "--view-dir-input",
+            "needs --data observed: corrupted complete surface has no sensor to point at",
+        ));
+    }
     if cfg.batch == 0 || cfg.steps == 0 || cfg.checkpoint_every == 0 {
         return Err(Error::invalid(
             "train",

@@ -24,7 +24,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::data::{Sample, SurfaceCloud};
 use crate::anomaly::chunks::{Chunk, ScoreConfig, make_chunks};
-use crate::anomaly::geometry::to_chunk_frame;
+use crate::anomaly::geometry::ChunkFrame;
 use crate::error::{Error, Result};
 use crate::map::{CpuVoxelMap, MapConfig};
 use crate::scene::Scene;
@@ -202,7 +202,16 @@ fn trajectory(
     out
 }
 
-/// The P̃ positions (voxel order) of one partial map of `scene` seen along
+/// P̃ positions and where each was seen from.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ObservedPoints {
+    /// World frame, metres, voxel order.
+    pub positions: Vec<Vec3>,
+    /// Mean sensor position of each point's returns, world frame, metres.
+    pub seen_from: Vec<Vec3>,
+}
+
+/// The P̃ (voxel order) of one partial map of `scene` seen along
 /// `poses`: rendered, optionally noised, back-projected and integrated by
 /// the CPU twins of the episode's kernels.
 pub fn observe(
@@ -210,7 +219,7 @@ pub fn observe(
     poses: &[Pose],
     map_config: MapConfig,
     noise: Option<(DepthNoise, u64)>,
-) -> Result<Vec<Vec3>> {
+) -> Result<ObservedPoints> {
     let intrinsics = Intrinsics::default();
     let mut map = CpuVoxelMap::new(map_config)?;
     for (i, pose) in poses.iter().enumerate() {
@@ -224,11 +233,11 @@ pub fn observe(
         let ends = back_project_cpu(std::slice::from_ref(&frame), true)?;
         map.integrate_frame(&ends, pose.position)?;
     }
-    Ok(map
-        .surface_points()
-        .into_iter()
-        .map(|p| p.position)
-        .collect())
+    let surface = map.surface_points();
+    Ok(ObservedPoints {
+        positions: surface.iter().map(|p| p.position).collect(),
+        seen_from: surface.iter().map(|p| p.seen_from).collect(),
+    })
 }
 
 /// FNV-1a: a hash that stays the same across Rust versions (cache keys).
@@ -244,6 +253,9 @@ pub struct PartialMap {
     pub scene: usize,
     pub noisy: bool,
     pub points: Vec<Vec3>,
+    /// Per point, the mean sensor position its returns came from (world
+    /// frame, metres; `SurfacePoint::seen_from`).
+    pub seen_from: Vec<Vec3>,
     /// Chunks with at least `min_chunk_points` members.
     pub chunks: Vec<Chunk>,
     /// Per point, the target shift of [`ObservedTarget::Shift`] (world
@@ -331,46 +343,50 @@ fn cache_path(
         "noise_fraction": noise_fraction,
         "voxel_m": voxel_m,
         "scene": scene_key,
-        "format": 1,
+        // 2: position and seen-from per point (1 held positions only).
+        "format": 2,
     });
     let h = stable_hash(key.to_string().as_bytes());
     dir.join(format!("{h:016x}"))
         .join(format!("map_{k:03}.f32"))
 }
 
-fn read_points(path: &Path) -> Result<Option<Vec<Vec3>>> {
+/// Bytes per cached point: position, then seen-from, little-endian f32.
+const CACHED_POINT_BYTES: usize = 24;
+
+fn read_points(path: &Path) -> Result<Option<ObservedPoints>> {
     let bytes = match std::fs::read(path) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(Error::io(path, e)),
     };
-    if bytes.len() % 12 != 0 {
+    if bytes.len() % CACHED_POINT_BYTES != 0 {
         return Err(Error::invalid(
             path.display().to_string(),
             format!(
-                "{} bytes: expected x, y, z little-endian f32 triples (delete the file to regenerate it)",
+                "{} bytes: expected x, y, z and seen-from x, y, z little-endian f32 per point (delete the file to regenerate it)",
                 bytes.len()
             ),
         ));
     }
-    Ok(Some(
-        bytes
-            .chunks_exact(12)
-            .map(|c| {
-                let f = |i: usize| f32::from_le_bytes(c[i..i + 4].try_into().expect("4 bytes"));
-                Vec3::new(f(0), f(4), f(8))
-            })
-            .collect(),
-    ))
+    let f = |c: &[u8], i: usize| f32::from_le_bytes(c[i..i + 4].try_into().expect("4 bytes"));
+    let mut out = ObservedPoints::default();
+    for c in bytes.chunks_exact(CACHED_POINT_BYTES) {
+        out.positions.push(Vec3::new(f(c, 0), f(c, 4), f(c, 8)));
+        out.seen_from.push(Vec3::new(f(c, 12), f(c, 16), f(c, 20)));
+    }
+    Ok(Some(out))
 }
 
-fn write_points(path: &Path, points: &[Vec3]) -> Result<()> {
+fn write_points(path: &Path, points: &ObservedPoints) -> Result<()> {
     if let Some(parent) = path.parent() {
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
     }
     let bytes: Vec<u8> = points
+        .positions
         .iter()
-        .flat_map(|p| p.to_array())
+        .zip(&points.seen_from)
+        .flat_map(|(p, s)| p.to_array().into_iter().chain(s.to_array()))
         .flat_map(f32::to_le_bytes)
         .collect();
     crate::export::write_atomic(path, &bytes)
@@ -412,8 +428,8 @@ impl ObservedData {
                 Some(p) => read_points(p)?,
                 None => None,
             };
-            let points = match cached {
-                Some(points) => points,
+            let observed = match cached {
+                Some(observed) => observed,
                 None => {
                     let starts = match &mut starts {
                         Some(s) => s,
@@ -429,13 +445,17 @@ impl ObservedData {
                     let spin = rng.random_bool(r.spin_fraction as f64);
                     let poses = trajectory(&bvh, starts[k], frames, spin, &r, &mut rng);
                     let noise = noisy.then(|| (DepthNoise::default(), rng.random::<u64>()));
-                    let points = observe(&bvh, &poses, map_config, noise)?;
+                    let observed = observe(&bvh, &poses, map_config, noise)?;
                     if let Some(p) = &path {
-                        write_points(p, &points)?;
+                        write_points(p, &observed)?;
                     }
-                    points
+                    observed
                 }
             };
+            let ObservedPoints {
+                positions: points,
+                seen_from,
+            } = observed;
             let chunks = make_chunks(&points, &self.score)
                 .into_iter()
                 .filter(|c| c.members.len() >= r.min_chunk_points)
@@ -453,6 +473,7 @@ impl ObservedData {
                 scene: scene_index,
                 noisy,
                 points,
+                seen_from,
                 chunks,
                 shift,
             });
@@ -540,7 +561,14 @@ impl ObservedData {
         let center = map.points[chunk.center];
         let world: Vec<Vec3> = chunk.members.iter().map(|&m| map.points[m]).collect();
         let (turns, mirror) = (rng.random_range(0..4), rng.random_bool(0.5));
-        let input = to_chunk_frame(&world, center, self.voxel_m, turns, mirror);
+        let frame = ChunkFrame::new(center, self.voxel_m, turns, mirror);
+        let input = frame.points(&world);
+        // Unit directions towards the sensor, as `SurfacePoint::view_dir`.
+        let view_dirs: Vec<Vec3> = chunk
+            .members
+            .iter()
+            .map(|&m| frame.direction((map.seen_from[m] - map.points[m]).normalize_or_zero()))
+            .collect();
         if self.recipe.target == ObservedTarget::Shift {
             // The shift turns and mirrors with the chunk: move the shifted
             // points into the chunk frame and subtract.
@@ -549,10 +577,11 @@ impl ObservedData {
                 .iter()
                 .map(|&m| map.points[m] + map.shift[m])
                 .collect();
-            let moved = to_chunk_frame(&moved, center, self.voxel_m, turns, mirror);
+            let moved = frame.points(&moved);
             let shift = moved.iter().zip(&input).map(|(m, i)| *m - *i).collect();
             return Ok(Sample {
                 input,
+                view_dirs,
                 target: Vec::new(),
                 target_shift: Some(shift),
             });
@@ -573,7 +602,8 @@ impl ObservedData {
         }
         Ok(Sample {
             input,
-            target: to_chunk_frame(&target_world, center, self.voxel_m, turns, mirror),
+            view_dirs,
+            target: frame.points(&target_world),
             target_shift: None,
         })
     }
