@@ -370,3 +370,56 @@ fn smoothing_lowers_a_lone_spike_below_a_coherent_patch() {
     let expected = (12.0 * 0.01 + 0.3) / 13.0;
     assert!((s[spike] - expected).abs() < 1e-6, "{}", s[spike]);
 }
+
+/// Test-time augmentation: one frame is the plain score; eight frames
+/// average |Δ| over the quarter turns and mirrors, a different, finite
+/// score; outside 1..=8 is an error naming the field.
+#[test]
+fn augmented_scoring_averages_frames_and_checks_its_count() {
+    let md = choose_device(None, NnBackend::Flex).unwrap();
+    let (model, meta) = scage::anomaly::default_weights::load(&Device::flex()).unwrap();
+    let voxel = meta.data.voxel_m;
+    let pts = surface_points(
+        &open_box(Vec3::ZERO, Vec3::new(2.0, 1.5, 1.0), voxel),
+        voxel,
+    );
+    let score = |augmentations: usize| {
+        let config = ScoreConfig {
+            chunk_points: 1024,
+            augmentations,
+            ..Default::default()
+        };
+        AnomalyScorer::new(model.clone(), meta.clone(), md.clone(), config).score(&pts)
+    };
+    let plain = score(1).unwrap();
+    let default = AnomalyScorer::new(
+        model.clone(),
+        meta.clone(),
+        md.clone(),
+        ScoreConfig {
+            chunk_points: 1024,
+            ..Default::default()
+        },
+    )
+    .score(&pts)
+    .unwrap();
+    assert_same(&plain.raw, &default.raw, "one augmentation is the default");
+    let eight = score(8).unwrap();
+    assert_eq!(eight.raw.len(), plain.raw.len());
+    assert!(eight.raw.iter().all(|r| r.is_finite() && *r >= 0.0));
+    let changed = eight
+        .raw
+        .iter()
+        .zip(&plain.raw)
+        .filter(|(a, b)| (*a - *b).abs() > 1e-5)
+        .count();
+    assert!(
+        changed > plain.raw.len() / 2,
+        "{changed} of {} changed",
+        plain.raw.len()
+    );
+    for bad in [0, 9] {
+        let e = score(bad).unwrap_err().to_string();
+        assert!(e.contains("score.augmentations"), "{e}");
+    }
+}

@@ -92,6 +92,20 @@ pub struct ScoreConfig {
     pub smooth_radius_m: Option<f32>,
     /// How |Δ| becomes the score that τ thresholds.
     pub normalisation: Normalisation,
+    /// Test-time augmentation (beyond the paper): run each chunk in this
+    /// many of the 8 frames training draws from (quarter turns about +Z,
+    /// then the same mirrored; [`augmentation_frame`]) and take a point's
+    /// |Δ| as the mean over them. 1 (the default) is the paper's single
+    /// pass; k costs k times the network work.
+    pub augmentations: usize,
+}
+
+/// Most test-time augmentations: 4 quarter turns × mirror or not.
+pub const MAX_AUGMENTATIONS: usize = 8;
+
+/// Quarter turns and mirror of test-time augmentation `i` (0: the identity).
+pub fn augmentation_frame(i: usize) -> (u32, bool) {
+    ((i % 4) as u32, i >= 4)
 }
 
 /// How raw |Δ| (metres) becomes the score s ∈ [0, 1] that τ thresholds.
@@ -168,6 +182,7 @@ impl Default for ScoreConfig {
             reuse_tolerance_m: Some(REUSE_TOLERANCE_M),
             smooth_radius_m: None,
             normalisation: Normalisation::MinMax,
+            augmentations: 1,
         }
     }
 }
@@ -778,25 +793,39 @@ impl AnomalyScorer {
         let bar = crate::progress::progress(to_run.len() as u64, "Δ-Net chunks");
         let batches: Vec<&[(&Chunk, [u64; 3])]> = to_run.chunks(self.config.batch.max(1)).collect();
         let view_dirs = self.meta.model.view_dir_input;
+        let augmentations = self.config.augmentations;
+        if !(1..=MAX_AUGMENTATIONS).contains(&augmentations) {
+            return Err(crate::error::Error::invalid(
+                "score.augmentations",
+                format!("{augmentations}: expected 1..={MAX_AUGMENTATIONS}"),
+            ));
+        }
+        // Each chunk's augmented copies are consecutive in its batch.
         let inputs: Vec<Vec<ChunkInput>> = batches
             .iter()
             .map(|batch| {
                 batch
                     .iter()
-                    .map(|(ch, _)| chunk_input(points, ch, voxel, view_dirs))
+                    .flat_map(|(ch, _)| {
+                        (0..augmentations).map(move |a| {
+                            let (turns, mirror) = augmentation_frame(a);
+                            chunk_input(points, ch, voxel, view_dirs, turns, mirror)
+                        })
+                    })
                     .collect()
             })
             .collect();
         let deltas = self.deltas_of_batches(&inputs, &bar);
         for (batch, batch_deltas) in batches.iter().zip(deltas) {
             for ((ch, [signature, voxel_signature, core_voxel_signature]), d) in
-                batch.iter().zip(batch_deltas)
+                batch.iter().zip(batch_deltas.chunks(augmentations))
             {
+                let magnitude = mean_magnitudes(d);
                 let range = scored(ch);
                 let values: Vec<(IVec3, f32)> = ch.members[range.clone()]
                     .iter()
-                    .zip(&d[range.clone()])
-                    .map(|(&m, v)| (points[m].voxel, v.length()))
+                    .zip(&magnitude[range.clone()])
+                    .map(|(&m, v)| (points[m].voxel, *v))
                     .collect();
                 for (&m, &(_, r)) in ch.members[range].iter().zip(&values) {
                     raw[m] = raw[m].max(r);
@@ -842,16 +871,26 @@ impl AnomalyScorer {
     }
 }
 
-/// The network input of chunk `ch` of P̃ `points` in its scoring frame (no
-/// turn, no mirror): positions and, when `view_dirs`, each point's
-/// [`SurfacePoint::view_dir`].
+/// Per point, the mean |Δ| over a chunk's augmented copies (one Δ list each).
+fn mean_magnitudes(copies: &[Vec<Vec3>]) -> Vec<f32> {
+    let n = copies.first().map_or(0, Vec::len);
+    (0..n)
+        .map(|i| copies.iter().map(|d| d[i].length()).sum::<f32>() / copies.len() as f32)
+        .collect()
+}
+
+/// The network input of chunk `ch` of P̃ `points` in its frame turned and
+/// mirrored as given (scoring without augmentation: 0, `false`): positions
+/// and, when `view_dirs`, each point's [`SurfacePoint::view_dir`].
 pub fn chunk_input(
     points: &[SurfacePoint],
     ch: &Chunk,
     voxel_m: f32,
     view_dirs: bool,
+    quarter_turns: u32,
+    mirror: bool,
 ) -> ChunkInput {
-    let frame = ChunkFrame::new(points[ch.center].position, voxel_m, 0, false);
+    let frame = ChunkFrame::new(points[ch.center].position, voxel_m, quarter_turns, mirror);
     let world: Vec<Vec3> = ch.members.iter().map(|&m| points[m].position).collect();
     ChunkInput {
         positions: frame.points(&world),

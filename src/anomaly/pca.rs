@@ -33,7 +33,14 @@ pub fn encoder_features(
     // its anomaly score does.
     let mut out: Vec<Option<Vec<f32>>> = vec![None; positions.len()];
     for ch in &chunks {
-        let input = chunk_input(points, ch, scorer.meta.data.voxel_m, cfg.view_dir_input);
+        let input = chunk_input(
+            points,
+            ch,
+            scorer.meta.data.voxel_m,
+            cfg.view_dir_input,
+            0,
+            false,
+        );
         let geo = build_geometry(
             &[grid_coords(&input.positions, cfg.grid_size_m)],
             cfg.levels(),

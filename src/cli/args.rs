@@ -164,6 +164,11 @@ pub struct ScoringArgs {
     /// radius, metres, before normalising (beyond the paper; default: none).
     #[arg(long, value_parser = positive_metres)]
     pub smooth_radius_m: Option<f32>,
+    /// Test-time augmentation (beyond the paper): score each chunk in K of
+    /// the 8 quarter-turn/mirror frames training uses and average |Δ|
+    /// (1: the paper's single pass; K costs K times the network work).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=8))]
+    pub augmentations: u8,
 }
 
 /// A finite length above zero, metres.
@@ -180,6 +185,7 @@ impl ScoringArgs {
             chunking: self.chunking,
             normalisation: self.normalisation,
             smooth_radius_m: self.smooth_radius_m,
+            augmentations: self.augmentations as usize,
             ..Default::default()
         }
     }
