@@ -36,6 +36,13 @@ fn spin_job(
     }
 }
 
+/// The embedded default model on Burn flex, scoring as `score` says.
+fn default_scorer(score: ScoreConfig) -> AnomalyScorer {
+    let device = choose_device(None, NnBackend::Flex).unwrap();
+    let (model, meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
+    AnomalyScorer::new(model, meta, device, score)
+}
+
 fn run(noise: Option<(DepthNoise, u64)>, out: &std::path::Path) -> AnomalySummary {
     run_scored(noise, out, ScoreConfig::default())
 }
@@ -47,9 +54,7 @@ fn run_scored(
 ) -> AnomalySummary {
     let ctx = common::gpu();
     let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
-    let device = choose_device(None, NnBackend::Flex).unwrap();
-    let (model, meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
-    let mut scorer = AnomalyScorer::new(model, meta, device, score);
+    let mut scorer = default_scorer(score);
     let job = spin_job(2, 160, out, noise, 3);
     let summary = anomalies(&ctx, &scene, &mut scorer, &job).unwrap();
     for file in ["anomaly.ply", "anomaly_view_000.png", "scores.json"] {
@@ -218,9 +223,7 @@ fn a_smoothed_score_is_evaluated_beside_smoothed_baselines() {
 fn the_feature_pca_is_written_as_images_of_the_anomaly_views() {
     let ctx = common::gpu();
     let scene = Scene::load("proc:tiny", &Default::default()).unwrap();
-    let device = choose_device(None, NnBackend::Flex).unwrap();
-    let (model, meta) = scage::anomaly::default_weights::load(&device.device).unwrap();
-    let mut scorer = AnomalyScorer::new(model, meta, device, ScoreConfig::default());
+    let mut scorer = default_scorer(ScoreConfig::default());
     let out = common::tempdir();
     let job = AnomalyJob {
         evaluate: false,

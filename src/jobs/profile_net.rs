@@ -9,7 +9,7 @@ use burn::prelude::*;
 use serde::Serialize;
 
 use crate::anomaly::backend::{ModelDevice, NnBackend, choose_device};
-use crate::anomaly::delta_net::{DeltaNet, DeltaNetConfig, GeometryTensors, Preset, input_tensor};
+use crate::anomaly::delta_net::{DeltaNet, DeltaNetConfig, GeometryTensors, Preset};
 use crate::anomaly::geometry::{build_geometry, grid_coords};
 use crate::anomaly::serialize::Order;
 use crate::anomaly::weights::copy_to_device;
@@ -58,13 +58,7 @@ pub fn delta_for_samples(
         .collect();
     let geo = build_geometry(&grids, cfg.levels(), cfg.patch_size, &Order::ALL);
     let tensors = GeometryTensors::new(&geo, device);
-    let x = input_tensor(
-        cfg,
-        samples
-            .iter()
-            .map(|s| (s.input.as_slice(), s.view_dirs.as_slice())),
-        device,
-    );
+    let x = crate::train::samples_input(cfg, samples, device);
     model
         .forward(x, &tensors)
         .to_data()

@@ -122,6 +122,17 @@ fn tensor_of(points: &[Vec3], device: &Device) -> Tensor<2> {
     Tensor::<2>::from_data(TensorData::new(flat, [points.len(), 3]), device)
 }
 
+/// The network input of `samples`' inputs, in order ([`input_tensor`]).
+pub fn samples_input(cfg: &DeltaNetConfig, samples: &[Sample], device: &Device) -> Tensor<2> {
+    input_tensor(
+        cfg,
+        samples
+            .iter()
+            .map(|s| (s.input.as_slice(), s.view_dirs.as_slice())),
+        device,
+    )
+}
+
 /// The mean loss of one batch: Chamfer to each sample's target, or the
 /// mean squared error to its per-point target shift where it has one.
 pub fn batch_loss(
@@ -142,13 +153,7 @@ pub fn batch_loss(
         &shuffled_orders(step_seed),
     );
     let tensors = GeometryTensors::new(&geo, device);
-    let x = input_tensor(
-        cfg,
-        samples
-            .iter()
-            .map(|s| (s.input.as_slice(), s.view_dirs.as_slice())),
-        device,
-    );
+    let x = samples_input(cfg, samples, device);
     let positions = x.clone().narrow(1, 0, 3);
     let pred = positions.clone() + model.forward(x, &tensors); // pred = noisy + Δ
     let mut start = 0;
