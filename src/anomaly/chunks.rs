@@ -717,6 +717,13 @@ impl AnomalyScorer {
 
     /// Anomaly scores of `points` (P̃ in voxel order, as the map returns it).
     pub fn score(&mut self, points: &[SurfacePoint]) -> Result<AnomalyScores> {
+        let augmentations = self.config.augmentations;
+        if !(1..=MAX_AUGMENTATIONS).contains(&augmentations) {
+            return Err(crate::error::Error::invalid(
+                "score.augmentations",
+                format!("{augmentations}: expected 1..={MAX_AUGMENTATIONS}"),
+            ));
+        }
         let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
         let chunks = make_chunks(&positions, &self.config);
         let tiled = self.config.chunking == Chunking::Tiled;
@@ -793,13 +800,6 @@ impl AnomalyScorer {
         let bar = crate::progress::progress(to_run.len() as u64, "Δ-Net chunks");
         let batches: Vec<&[(&Chunk, [u64; 3])]> = to_run.chunks(self.config.batch.max(1)).collect();
         let view_dirs = self.meta.model.view_dir_input;
-        let augmentations = self.config.augmentations;
-        if !(1..=MAX_AUGMENTATIONS).contains(&augmentations) {
-            return Err(crate::error::Error::invalid(
-                "score.augmentations",
-                format!("{augmentations}: expected 1..={MAX_AUGMENTATIONS}"),
-            ));
-        }
         // Each chunk's augmented copies are consecutive in its batch.
         let inputs: Vec<Vec<ChunkInput>> = batches
             .iter()

@@ -216,16 +216,6 @@ pub struct ChunkInput {
     pub view_dirs: Vec<Vec3>,
 }
 
-impl ChunkInput {
-    /// Positions only.
-    pub fn positions(positions: Vec<Vec3>) -> Self {
-        Self {
-            positions,
-            view_dirs: Vec::new(),
-        }
-    }
-}
-
 /// The network input `[N, cfg.in_features()]` of a batch of chunks, rows in
 /// chunk order: position, then (for a model with view-direction input) the
 /// view direction. Each chunk is (positions, view directions); its view

@@ -236,7 +236,8 @@ fn pool(grid: &[UVec3], chunk: &[u32]) -> (PoolGeometry, Vec<UVec3>, Vec<u32>) {
 
 /// A chunk's frame: origin at the centre of the voxel of the chunk's
 /// centre point, then `quarter_turns` turns about +Z and, when `mirror`, x
-/// negated (the training augmentation; scoring uses no turn or mirror).
+/// negated (the training augmentation; scoring uses none unless asked for
+/// test-time augmentation).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ChunkFrame {
     /// World frame, metres.
@@ -272,11 +273,6 @@ impl ChunkFrame {
             .iter()
             .map(|p| self.direction(*p - self.origin))
             .collect()
-    }
-
-    /// World directions in the chunk frame.
-    pub fn directions(&self, world: &[Vec3]) -> Vec<Vec3> {
-        world.iter().map(|d| self.direction(*d)).collect()
     }
 }
 

@@ -24,4 +24,4 @@ pub use robot_map::{MapChoice, RobotMap};
 pub use view::MapView;
 pub use voxel::VoxelState;
 pub use voxel_map::GpuVoxelMap;
-pub use voxel_map_cpu::{CpuVoxelMap, SurfacePoint};
+pub use voxel_map_cpu::{CpuVoxelMap, SurfacePoint, view_dir};

@@ -44,8 +44,14 @@ pub struct SurfacePoint {
 impl SurfacePoint {
     /// Unit direction from the point toward where it was seen from.
     pub fn view_dir(&self) -> Vec3 {
-        (self.seen_from - self.position).normalize_or_zero()
+        view_dir(self.position, self.seen_from)
     }
+}
+
+/// Unit direction from a point at `position` toward `seen_from` (zero when
+/// they coincide).
+pub fn view_dir(position: Vec3, seen_from: Vec3) -> Vec3 {
+    (seen_from - position).normalize_or_zero()
 }
 
 /// Counts of one integrated frame.

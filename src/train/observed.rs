@@ -26,7 +26,7 @@ use super::data::{Sample, SurfaceCloud};
 use crate::anomaly::chunks::{Chunk, ScoreConfig, make_chunks};
 use crate::anomaly::geometry::ChunkFrame;
 use crate::error::{Error, Result};
-use crate::map::{CpuVoxelMap, MapConfig};
+use crate::map::{CpuVoxelMap, MapConfig, view_dir};
 use crate::scene::Scene;
 use crate::scene::bvh::FlatBvh;
 use crate::scene::procedural::ApartmentSpec;
@@ -563,11 +563,10 @@ impl ObservedData {
         let (turns, mirror) = (rng.random_range(0..4), rng.random_bool(0.5));
         let frame = ChunkFrame::new(center, self.voxel_m, turns, mirror);
         let input = frame.points(&world);
-        // Unit directions towards the sensor, as `SurfacePoint::view_dir`.
         let view_dirs: Vec<Vec3> = chunk
             .members
             .iter()
-            .map(|&m| frame.direction((map.seen_from[m] - map.points[m]).normalize_or_zero()))
+            .map(|&m| frame.direction(view_dir(map.points[m], map.seen_from[m])))
             .collect();
         if self.recipe.target == ObservedTarget::Shift {
             // The shift turns and mirrors with the chunk: move the shifted
