@@ -7,8 +7,8 @@ use burn::prelude::Device;
 use glam::Vec3;
 use scage::anomaly::backend::{NnBackend, choose_device};
 use scage::anomaly::chunks::{
-    AnomalyScorer, Chunking, ScoreConfig, make_chunks, overlapping_chunks, smooth_over_neighbours,
-    tiled_chunks,
+    AnomalyScorer, Chunking, Combine, Combiner, ScoreConfig, make_chunks, overlapping_chunks,
+    smooth_over_neighbours, tiled_chunks,
 };
 use scage::map::SurfacePoint;
 
@@ -421,5 +421,86 @@ fn augmented_scoring_averages_frames_and_checks_its_count() {
     for bad in [0, 9] {
         let e = score(bad).unwrap_err().to_string();
         assert!(e.contains("score.augmentations"), "{e}");
+    }
+}
+
+/// The three rules on values set by hand: max is the largest, interior the
+/// value at the smallest depth (ties: the largest), weighted the mean with
+/// weights 1 − depth; none depends on the order chunks are added in.
+#[test]
+fn chunk_values_combine_by_max_depth_or_weight_in_any_order() {
+    // Point 0: 0.2 at depth 0.9 (a chunk edge), 0.05 at depth 0.1.
+    // Point 1: 0.1 and 0.3 at the same depth 0.4. Point 2: in no chunk.
+    let entries = [(0, 0.2, 0.9), (1, 0.1, 0.4), (0, 0.05, 0.1), (1, 0.3, 0.4)];
+    let combine = |rule: Combine, reversed: bool| {
+        let mut c = Combiner::new(rule, 3);
+        let mut order: Vec<_> = entries.to_vec();
+        if reversed {
+            order.reverse();
+        }
+        for (m, raw, depth) in order {
+            c.add(m, raw, depth);
+        }
+        c.finish()
+    };
+    for reversed in [false, true] {
+        assert_eq!(combine(Combine::Max, reversed), vec![0.2, 0.3, 0.0]);
+        assert_eq!(combine(Combine::Interior, reversed), vec![0.05, 0.3, 0.0]);
+        let w = combine(Combine::Weighted, reversed);
+        let want0 = (0.1 * 0.2 + 0.9 * 0.05) / (0.1 + 0.9);
+        assert!((w[0] - want0).abs() < 1e-6, "{} vs {want0}", w[0]);
+        assert!((w[1] - 0.2).abs() < 1e-6, "{}", w[1]);
+        assert_eq!(w[2], 0.0);
+    }
+}
+
+/// On a real map of overlapping chunks, interior and weighted values are
+/// each some combination of the same per-chunk |Δ| as max: never above it,
+/// below it where an edge value won (seams), and reused exactly on a
+/// second call.
+#[test]
+fn interior_and_weighted_combination_stay_below_the_largest_and_reuse_exactly() {
+    let md = choose_device(None, NnBackend::Flex).unwrap();
+    let (model, meta) = scage::anomaly::default_weights::load(&Device::flex()).unwrap();
+    let voxel = meta.data.voxel_m;
+    let pts = surface_points(
+        &open_box(Vec3::ZERO, Vec3::new(2.0, 1.5, 1.0), voxel),
+        voxel,
+    );
+    let scorer = |combine| {
+        let config = ScoreConfig {
+            chunk_points: 512,
+            combine,
+            ..Default::default()
+        };
+        AnomalyScorer::new(model.clone(), meta.clone(), md.clone(), config)
+    };
+    let max = scorer(Combine::Max).score(&pts).unwrap();
+    assert!(max.chunks >= 4, "{} chunks", max.chunks);
+    for rule in [Combine::Interior, Combine::Weighted] {
+        let mut s = scorer(rule);
+        let got = s.score(&pts).unwrap();
+        assert_eq!(got.raw.len(), max.raw.len());
+        assert!(
+            got.raw
+                .iter()
+                .zip(&max.raw)
+                .all(|(g, m)| g.is_finite() && *g >= 0.0 && *g <= m + 1e-6),
+            "{rule:?} is never above the largest |Δ|"
+        );
+        let lower = got
+            .raw
+            .iter()
+            .zip(&max.raw)
+            .filter(|(g, m)| **g < **m - 1e-4)
+            .count();
+        assert!(
+            lower > max.raw.len() / 20,
+            "{rule:?}: only {lower} of {} points lower than max",
+            max.raw.len()
+        );
+        let again = s.score(&pts).unwrap();
+        assert_eq!(again.chunks_run, 0);
+        assert_same(&again.raw, &got.raw, "second call");
     }
 }

@@ -58,6 +58,7 @@ fn samples() -> Vec<Sample> {
                 view_dirs: Vec::new(),
                 target,
                 target_shift: None,
+                point_weights: Vec::new(),
             }
         })
         .collect()

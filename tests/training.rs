@@ -256,3 +256,100 @@ fn a_view_direction_model_trains_on_partial_maps_and_scores_with_directions() {
         above.len()
     );
 }
+
+/// A shift sample's point weights make its loss the weighted mean of the
+/// per-point squared errors: weights all equal give the unweighted loss,
+/// and a loss with weights 1 on one half and 3 on the other is the
+/// weighted combination of the two halves' losses. `--depth-weighted-loss`
+/// samples weigh a point by 1 − its rank over the chunk's size, and the
+/// flag is refused without the shift target.
+#[test]
+fn a_weighted_shift_loss_is_the_weighted_mean_of_per_point_errors() {
+    use burn::prelude::Device;
+    use glam::Vec3;
+    use scage::train::batch_loss;
+    use scage::train::data::Sample;
+    let cfg = DeltaNetConfig::new(vec![16, 32, 512], vec![1, 1, 1], vec![1, 1], vec![2, 4, 8])
+        .with_patch_size(16);
+    let flex = Device::flex();
+    let mut model = cfg.init_seeded(3, &flex);
+    let hidden = model.head_out.weight.dims()[0];
+    model.head_out = burn::nn::LinearConfig::new(hidden, 3).init(&flex);
+    let n = 200;
+    let input: Vec<Vec3> = (0..n)
+        .map(|i| {
+            Vec3::new(
+                (i % 20) as f32 * 0.05 - 0.5,
+                (i / 20) as f32 * 0.05 - 0.25,
+                0.0,
+            )
+        })
+        .collect();
+    let shift: Vec<Vec3> = (0..n)
+        .map(|i| Vec3::new(0.0, 0.0, if i < n / 2 { 0.2 } else { 0.01 }))
+        .collect();
+    let loss = |point_weights: Vec<f32>| -> f64 {
+        let s = Sample {
+            input: input.clone(),
+            view_dirs: Vec::new(),
+            target: Vec::new(),
+            target_shift: Some(shift.clone()),
+            point_weights,
+        };
+        f64::from(batch_loss(&model, &cfg, &[s], 0, &flex).into_scalar::<f32>())
+    };
+    let halves =
+        |a: f32, b: f32| -> Vec<f32> { (0..n).map(|i| if i < n / 2 { a } else { b }).collect() };
+    let uniform = loss(Vec::new());
+    let first = loss(halves(1.0, 0.0));
+    let second = loss(halves(0.0, 1.0));
+    assert!(
+        (first - second).abs() > 1e-3 * uniform,
+        "the halves' errors differ"
+    );
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-5 * a.abs().max(1e-6);
+    assert!(close(loss(vec![2.0; n]), uniform));
+    assert!(
+        close((first + second) / 2.0, uniform),
+        "{first} {second} {uniform}"
+    );
+    let weighted = loss(halves(1.0, 3.0));
+    assert!(close(weighted, (first + 3.0 * second) / 4.0), "{weighted}");
+
+    // The recipe's depth weights, and the flag's check.
+    use scage::anomaly::chunks::{Chunking, ScoreConfig};
+    use scage::scene::{Scene, load::LoadOptions};
+    use scage::train::observed::{ObservedData, ObservedTarget};
+    let recipe = ObservationRecipe {
+        maps_per_scene: 1,
+        frames: [2, 3],
+        noise_fraction: 0.0,
+        min_chunk_points: 64,
+        target: ObservedTarget::Shift,
+        depth_weighted_loss: true,
+        ..Default::default()
+    };
+    let score = ScoreConfig {
+        chunk_points: 512,
+        chunking: Chunking::Overlapping,
+        ..Default::default()
+    };
+    let mut d = ObservedData::new(recipe, score, 0.05).unwrap();
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    d.add_scene(&scene, 7, None).unwrap();
+    let s = d.sample(1, 0).unwrap();
+    let m = s.input.len();
+    assert_eq!(s.point_weights.len(), m);
+    for (i, w) in s.point_weights.iter().enumerate() {
+        assert!((w - (1.0 - i as f32 / m as f32)).abs() < 1e-6);
+    }
+    let md = choose_device(None, NnBackend::Flex).unwrap();
+    let mut surface = config(1);
+    surface.source = TrainingSource::Observed;
+    surface.observation.depth_weighted_loss = true;
+    let dir = common::tempdir();
+    let err = train(&surface, dir.path(), false, &md)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("--depth-weighted-loss"), "{err}");
+}

@@ -98,6 +98,93 @@ pub struct ScoreConfig {
     /// |Δ| as the mean over them. 1 (the default) is the paper's single
     /// pass; k costs k times the network work.
     pub augmentations: usize,
+    /// Overlapping chunks: how a point's |Δ| from the chunks it is in
+    /// becomes one value (tiled chunks score each point once).
+    pub combine: Combine,
+}
+
+/// How an overlapping chunking combines a point's |Δ| over the chunks it is
+/// a member of. A member's *depth* in a chunk is its rank among the chunk's
+/// members (nearest the centre first) over their number, in [0, 1): near 0
+/// in the middle, near 1 at the outer edge, where the point has lost its
+/// neighbours and Δ-Net moves it (chunk seams).
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Combine {
+    /// The largest |Δ| (the paper's rule; seams where chunks are cut).
+    #[default]
+    Max,
+    /// The |Δ| from the chunk in which the point lies deepest (ties: the
+    /// largest of them), so an edge value never wins over an interior one.
+    Interior,
+    /// The mean weighted by 1 − depth: edge values count little.
+    Weighted,
+}
+
+/// Per point, the running combination of its |Δ| over chunks ([`Combine`]).
+/// Order independent: the result does not depend on the order chunks are
+/// added in (up to float rounding of the weighted sum).
+pub struct Combiner {
+    combine: Combine,
+    value: Vec<f32>,
+    /// Interior: the smallest depth so far. Weighted: the sum of weights.
+    key: Vec<f32>,
+}
+
+impl Combiner {
+    /// A combination for `n` points, none scored yet.
+    pub fn new(combine: Combine, n: usize) -> Self {
+        let key = match combine {
+            Combine::Interior => f32::INFINITY,
+            Combine::Max | Combine::Weighted => 0.0,
+        };
+        Self {
+            combine,
+            value: vec![0.0; n],
+            key: vec![key; n],
+        }
+    }
+
+    /// Adds `raw` |Δ| of point `m` at `depth` in one chunk.
+    pub fn add(&mut self, m: usize, raw: f32, depth: f32) {
+        let (v, k) = (&mut self.value[m], &mut self.key[m]);
+        match self.combine {
+            Combine::Max => *v = v.max(raw),
+            Combine::Interior => {
+                if depth < *k || (depth == *k && raw > *v) {
+                    (*v, *k) = (raw, depth);
+                }
+            }
+            Combine::Weighted => {
+                let w = 1.0 - depth;
+                *v += w * raw;
+                *k += w;
+            }
+        }
+    }
+
+    /// The combined |Δ| per point (0 for a point no chunk scored).
+    pub fn finish(self) -> Vec<f32> {
+        match self.combine {
+            Combine::Max | Combine::Interior => self.value,
+            Combine::Weighted => self
+                .value
+                .iter()
+                .zip(&self.key)
+                .map(|(v, w)| if *w > 0.0 { v / w } else { 0.0 })
+                .collect(),
+        }
+    }
 }
 
 /// Most test-time augmentations: 4 quarter turns × mirror or not.
@@ -183,6 +270,7 @@ impl Default for ScoreConfig {
             smooth_radius_m: None,
             normalisation: Normalisation::MinMax,
             augmentations: 1,
+            combine: Combine::Max,
         }
     }
 }
@@ -245,7 +333,7 @@ pub const REUSE_TOLERANCE_M: f32 = 0.005;
 /// Scores of one call, aligned with the input points.
 #[derive(Clone, Debug, Default)]
 pub struct AnomalyScores {
-    /// |Δ| from the chunk whose core holds the point, metres.
+    /// |Δ| per point, combined over its chunks (`ScoreConfig::combine`), metres.
     pub raw: Vec<f32>,
     /// `raw` normalised ([`ScoreConfig::normalisation`]), in [0, 1].
     pub score: Vec<f32>,
@@ -277,8 +365,8 @@ struct CachedChunk {
     core_len: usize,
     /// Member positions the values were computed from.
     positions: Vec<Vec3>,
-    /// Scored members' voxels and their |Δ|, metres.
-    values: Vec<(IVec3, f32)>,
+    /// Scored members' voxels, their |Δ| (metres) and depth ([`Combine`]).
+    values: Vec<(IVec3, f32, f32)>,
     max_raw: f32,
 }
 
@@ -747,7 +835,7 @@ impl AnomalyScorer {
             .enumerate()
             .map(|(i, p)| (p.voxel, i))
             .collect();
-        let mut raw = vec![0.0f32; points.len()];
+        let mut combined = Combiner::new(self.config.combine, points.len());
         let mut fresh: HashMap<ChunkKey, CachedChunk> = HashMap::default();
         let mut to_run: Vec<(&Chunk, [u64; 3])> = Vec::new();
         let mut reused = 0;
@@ -783,9 +871,9 @@ impl AnomalyScorer {
             });
             match reuse {
                 Some(c) => {
-                    for (v, r) in &c.values {
+                    for (v, r, depth) in &c.values {
                         if let Some(&m) = index.get(v) {
-                            raw[m] = raw[m].max(*r);
+                            combined.add(m, *r, *depth);
                         }
                     }
                     fresh.insert(k, c.clone());
@@ -822,13 +910,13 @@ impl AnomalyScorer {
             {
                 let magnitude = mean_magnitudes(d);
                 let range = scored(ch);
-                let values: Vec<(IVec3, f32)> = ch.members[range.clone()]
-                    .iter()
-                    .zip(&magnitude[range.clone()])
-                    .map(|(&m, v)| (points[m].voxel, *v))
+                let len = ch.members.len() as f32;
+                let values: Vec<(IVec3, f32, f32)> = range
+                    .clone()
+                    .map(|i| (points[ch.members[i]].voxel, magnitude[i], i as f32 / len))
                     .collect();
-                for (&m, &(_, r)) in ch.members[range].iter().zip(&values) {
-                    raw[m] = raw[m].max(r);
+                for (&m, &(_, r, depth)) in ch.members[range].iter().zip(&values) {
+                    combined.add(m, r, depth);
                 }
                 let max_raw = values.iter().map(|v| v.1).fold(0.0, f32::max);
                 fresh.insert(
@@ -846,6 +934,7 @@ impl AnomalyScorer {
             }
         }
         bar.finish_and_clear();
+        let raw = combined.finish();
         let smoothed = self
             .config
             .smooth_radius_m

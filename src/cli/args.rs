@@ -94,9 +94,11 @@ pub struct BenchRunArgs {
     #[arg(long, default_value = "proc-10")]
     pub suite: String,
     /// Comma-separated policies: scage, frontier, nbvp, scage[s], scage[s/d], scage[g/d],
-    /// scage+lookahead, SCAGE's with +cal (calibrated score) and/or +blind (the
-    /// blind cones of the driven path left out; both beyond the paper); a
-    /// trailing * runs it on noisy depth (e.g. scage*, scage+blind*).
+    /// scage+lookahead, SCAGE's with, in this order, +cal (calibrated score),
+    /// +blend (a point's |Δ| blended over its chunks by depth instead of the
+    /// largest) and +blind (the blind cones of the driven path left out), all
+    /// beyond the paper; a trailing * runs it on noisy depth (e.g. scage*,
+    /// scage+blend+blind*).
     #[arg(long, default_value = "scage,frontier,nbvp")]
     pub policies: String,
     /// Also run the utility ablations (scage[s], scage[s/d], scage[g/d], scage+lookahead).
@@ -169,6 +171,11 @@ pub struct ScoringArgs {
     /// (1: the paper's single pass; K costs K times the network work).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=8))]
     pub augmentations: u8,
+    /// Overlapping chunks: a point's |Δ| over the chunks it is in, as the
+    /// largest (max, the paper's), from the chunk it lies deepest in
+    /// (interior: no seams), or weighted towards chunk middles (weighted).
+    #[arg(long, value_enum, default_value = "max")]
+    pub combine: crate::anomaly::chunks::Combine,
 }
 
 /// A finite length above zero, metres.
@@ -186,6 +193,7 @@ impl ScoringArgs {
             normalisation: self.normalisation,
             smooth_radius_m: self.smooth_radius_m,
             augmentations: self.augmentations as usize,
+            combine: self.combine,
             ..Default::default()
         }
     }
@@ -406,6 +414,7 @@ impl NextViewArgs {
                 lookahead: None,
                 noisy: false,
                 calibrated: false,
+                blend_chunks: false,
                 blind_cones: false,
             },
             configs: self.policy_configs()?,
@@ -490,6 +499,11 @@ pub struct TrainArgs {
     /// data only; complete surface has no sensor).
     #[arg(long)]
     pub view_dir_input: bool,
+    /// Shift target, beyond the paper: weigh each point's squared error by
+    /// 1 − its depth in the chunk (rank from the centre over the chunk's
+    /// size), as `--combine weighted` weighs |Δ| at scoring.
+    #[arg(long)]
+    pub depth_weighted_loss: bool,
     /// Folder caching the partial maps under a hash of their recipe, so a
     /// rerun or --resume does not regenerate them.
     #[arg(long, default_value = "out/train_cache")]
@@ -1004,6 +1018,7 @@ impl ExploreArgs {
             noisy: self.noise,
             calibrated: self.scoring.normalisation
                 == crate::anomaly::chunks::Normalisation::Calibrated,
+            blend_chunks: self.scoring.combine == crate::anomaly::chunks::Combine::Weighted,
             blind_cones: self.blind_cones,
         }
     }
@@ -1062,6 +1077,7 @@ impl TrainArgs {
                 target_margin_m: self.target_margin,
                 target: self.target,
                 shift_radius_m: self.shift_radius,
+                depth_weighted_loss: self.depth_weighted_loss,
                 ..Default::default()
             },
             observation_cache: Some(self.data_cache.clone()),

@@ -8,7 +8,7 @@ use super::frontier::{FrontierConfig, FrontierPolicy};
 use super::nbvp::{NbvpConfig, NbvpPolicy};
 use super::scage::{ScageConfig, ScagePolicy};
 use crate::anomaly::backend::{ModelDevice, NnBackend, choose_device};
-use crate::anomaly::chunks::{AnomalyScorer, Normalisation, normalise};
+use crate::anomaly::chunks::{AnomalyScorer, Combine, Normalisation, normalise};
 use crate::anomaly::delta_net::DeltaNet;
 use crate::anomaly::weights::ModelMeta;
 use crate::error::{Error, Result};
@@ -56,6 +56,10 @@ pub struct PolicySpec {
     /// |Δ| over the weights' complete-surface scale instead of min-max over
     /// P̃ ([`Normalisation::Calibrated`]).
     pub calibrated: bool,
+    /// SCAGE blending a point's |Δ| over its overlapping chunks by depth
+    /// (`scage+blend`, beyond the paper; [`Combine::Weighted`]) instead of
+    /// taking the largest, which lets chunk-edge values draw seams.
+    pub blend_chunks: bool,
     /// SCAGE leaving the sensor's blind cones along the driven path out of
     /// the anomalies (`scage+blind`, beyond the paper;
     /// [`crate::plan::blind_cone`]).
@@ -78,20 +82,22 @@ impl PolicySpec {
             lookahead: None,
             noisy: false,
             calibrated: false,
+            blend_chunks: false,
             blind_cones: false,
         }
     }
 
     /// Parses a label: `scage`, `frontier`, `nbvp`, `scage[s]`, `scage[s/d]`,
     /// `scage[g/d]`, `scage+lookahead`, SCAGE's then optionally with `+cal`
-    /// (the calibrated score) and then `+blind` (blind cones left out), each
+    /// (the calibrated score), then `+blend` (chunk values blended by depth)
+    /// and then `+blind` (blind cones left out), each
     /// optionally ending in `*` (noisy depth).
     pub fn parse(label: &str) -> Result<Self> {
         let bad = || {
             Error::invalid(
                 "--policies",
                 format!(
-                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score) then +blind (blind cones left out), any with a trailing * for noisy depth"
+                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +blind (blind cones left out), any with a trailing * for noisy depth"
                 ),
             )
         };
@@ -100,6 +106,8 @@ impl PolicySpec {
         s = s.trim_end_matches('*');
         let blind_cones = s.ends_with("+blind");
         s = s.trim_end_matches("+blind");
+        let blend_chunks = s.ends_with("+blend");
+        s = s.trim_end_matches("+blend");
         let calibrated = s.ends_with("+cal");
         s = s.trim_end_matches("+cal");
         let lookahead = s.ends_with("+lookahead");
@@ -122,7 +130,11 @@ impl PolicySpec {
         };
         let kind = PolicyKind::parse(base).ok_or_else(bad)?;
         if kind != PolicyKind::Scage
-            && (lookahead || calibrated || blind_cones || utility != UtilityKind::GSOverD)
+            && (lookahead
+                || calibrated
+                || blend_chunks
+                || blind_cones
+                || utility != UtilityKind::GSOverD)
         {
             return Err(bad());
         }
@@ -132,6 +144,7 @@ impl PolicySpec {
             lookahead: lookahead.then_some(DEFAULT_LOOKAHEAD_GAMMA),
             noisy,
             calibrated,
+            blend_chunks,
             blind_cones,
         })
     }
@@ -163,6 +176,9 @@ impl PolicySpec {
                 }
                 if self.calibrated {
                     s.push_str("+cal");
+                }
+                if self.blend_chunks {
+                    s.push_str("+blend");
                 }
                 if self.blind_cones {
                     s.push_str("+blind");
@@ -226,6 +242,9 @@ pub fn make_policy(
             if spec.calibrated {
                 score.normalisation = Normalisation::Calibrated;
             }
+            if spec.blend_chunks {
+                score.combine = Combine::Weighted;
+            }
             // Refuse weights without a calibration now, not at the first
             // scoring call some steps into the episode.
             normalise(&[], score.normalisation, m.meta.complete_q99_m)?;
@@ -280,5 +299,10 @@ mod tests {
         assert_eq!(cal.label(), "scage[g/d]+lookahead+cal*");
         assert!(!ablation("scage+cal") && !ablation("scage+cal+blind*"));
         assert!(PolicySpec::parse("nbvp+blind").is_err());
+        let blend = PolicySpec::parse("scage+cal+blend+blind*").unwrap();
+        assert!(blend.blend_chunks && blend.calibrated && blend.blind_cones && blend.noisy);
+        assert_eq!(blend.label(), "scage+cal+blend+blind*");
+        assert!(!ablation("scage+blend") && PolicySpec::parse("frontier+blend").is_err());
+        assert!(PolicySpec::parse("scage+blind+blend").is_err());
     }
 }

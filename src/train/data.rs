@@ -116,6 +116,9 @@ pub struct Sample {
     /// trained by mean squared error instead of Chamfer
     /// ([`crate::train::observed::ObservedTarget::Shift`]).
     pub target_shift: Option<Vec<Vec3>>,
+    /// Per input point, the weight of its error in a shift target's loss
+    /// (empty: all 1).
+    pub point_weights: Vec<f32>,
 }
 
 /// The training scenes and the deterministic sample stream over them.
@@ -181,6 +184,7 @@ impl TrainingData {
             view_dirs: Vec::new(),
             target,
             target_shift: None,
+            point_weights: Vec::new(),
         }
     }
 }

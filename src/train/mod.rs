@@ -162,10 +162,21 @@ pub fn batch_loss(
         let n = s.input.len();
         let p = pred.clone().narrow(0, start, n);
         let l = match &s.target_shift {
-            // Mean over points of |Δ − Δ*|², m².
+            // Mean over points of |Δ − Δ*|², m² (weighted when the sample
+            // has point weights).
             Some(shift) => {
                 let target = positions.clone().narrow(0, start, n) + tensor_of(shift, device);
-                (p - target).powf_scalar(2.0).sum_dim(1).mean()
+                let squared = (p - target).powf_scalar(2.0).sum_dim(1);
+                if s.point_weights.is_empty() {
+                    squared.mean()
+                } else {
+                    let total: f32 = s.point_weights.iter().sum();
+                    let w = Tensor::<2>::from_data(
+                        TensorData::new(s.point_weights.clone(), [n, 1]),
+                        device,
+                    );
+                    (squared * w).sum().div_scalar(total)
+                }
             }
             None => chamfer_loss(p, tensor_of(&s.target, device)),
         };
@@ -203,6 +214,15 @@ pub fn train(
         return Err(Error::invalid(
             "--view-dir-input",
             "needs --data observed: corrupted complete surface has no sensor to point at",
+        ));
+    }
+    if cfg.observation.depth_weighted_loss
+        && (cfg.source != TrainingSource::Observed
+            || cfg.observation.target != observed::ObservedTarget::Shift)
+    {
+        return Err(Error::invalid(
+            "--depth-weighted-loss",
+            "needs --data observed --target shift: it weighs the shift target's per-point error",
         ));
     }
     if cfg.batch == 0 || cfg.steps == 0 || cfg.checkpoint_every == 0 {

@@ -71,6 +71,12 @@ pub struct ObservationRecipe {
     /// `shift_radius_m − d` for a sample `d` metres away (0 beyond), so |Δ|
     /// rises monotonically as unseen surface gets closer.
     pub shift_radius_m: f32,
+    /// [`ObservedTarget::Shift`], beyond the paper: weigh a point's squared
+    /// error by 1 − its depth in the chunk (its rank from the centre over
+    /// the chunk's size), as `--combine weighted` weighs its |Δ| at scoring:
+    /// the network's capacity goes where the scores come from, not to chunk
+    /// edges whose neighbourhood is cut away.
+    pub depth_weighted_loss: bool,
 }
 
 /// The training target of an observed chunk.
@@ -119,6 +125,7 @@ impl Default for ObservationRecipe {
             target_margin_m: 0.0,
             target: ObservedTarget::Surface,
             shift_radius_m: 0.3,
+            depth_weighted_loss: false,
         }
     }
 }
@@ -332,6 +339,7 @@ fn cache_path(
         target_margin_m: _,
         target: _,
         shift_radius_m: _,
+        depth_weighted_loss: _,
     } = *recipe;
     let key = serde_json::json!({
         "maps_per_scene": maps_per_scene,
@@ -578,11 +586,18 @@ impl ObservedData {
                 .collect();
             let moved = frame.points(&moved);
             let shift = moved.iter().zip(&input).map(|(m, i)| *m - *i).collect();
+            let n = input.len() as f32;
+            let point_weights = if self.recipe.depth_weighted_loss {
+                (0..input.len()).map(|i| 1.0 - i as f32 / n).collect()
+            } else {
+                Vec::new()
+            };
             return Ok(Sample {
                 input,
                 view_dirs,
                 target: Vec::new(),
                 target_shift: Some(shift),
+                point_weights,
             });
         }
         let radius = world.iter().map(|p| p.distance(center)).fold(0.0, f32::max) + self.voxel_m;
@@ -604,6 +619,7 @@ impl ObservedData {
             view_dirs,
             target: frame.points(&target_world),
             target_shift: None,
+            point_weights: Vec::new(),
         })
     }
 }
