@@ -236,6 +236,23 @@ fn chunks_of_an_unchanged_region_survive_growth_elsewhere() {
 }
 
 /// Bitwise-equal value lists; on failure says how many differ, not all values.
+/// The shipped weights on flex, and P̃ of a 2 × 1.5 × 1 m open box at their voxel size.
+fn shipped_model_and_box() -> (
+    scage::anomaly::backend::ModelDevice,
+    scage::anomaly::delta_net::DeltaNet,
+    scage::anomaly::weights::ModelMeta,
+    Vec<SurfacePoint>,
+) {
+    let md = choose_device(None, NnBackend::Flex).unwrap();
+    let (model, meta) = scage::anomaly::default_weights::load(&Device::flex()).unwrap();
+    let voxel = meta.data.voxel_m;
+    let pts = surface_points(
+        &open_box(Vec3::ZERO, Vec3::new(2.0, 1.5, 1.0), voxel),
+        voxel,
+    );
+    (md, model, meta, pts)
+}
+
 fn assert_same(got: &[f32], want: &[f32], what: &str) {
     assert_eq!(got.len(), want.len(), "{what}: length");
     let differ: Vec<usize> = (0..got.len())
@@ -376,13 +393,7 @@ fn smoothing_lowers_a_lone_spike_below_a_coherent_patch() {
 /// score; outside 1..=8 is an error naming the field.
 #[test]
 fn augmented_scoring_averages_frames_and_checks_its_count() {
-    let md = choose_device(None, NnBackend::Flex).unwrap();
-    let (model, meta) = scage::anomaly::default_weights::load(&Device::flex()).unwrap();
-    let voxel = meta.data.voxel_m;
-    let pts = surface_points(
-        &open_box(Vec3::ZERO, Vec3::new(2.0, 1.5, 1.0), voxel),
-        voxel,
-    );
+    let (md, model, meta, pts) = shipped_model_and_box();
     let score = |augmentations: usize| {
         let config = ScoreConfig {
             chunk_points: 1024,
@@ -460,13 +471,7 @@ fn chunk_values_combine_by_max_depth_or_weight_in_any_order() {
 /// second call.
 #[test]
 fn interior_and_weighted_combination_stay_below_the_largest_and_reuse_exactly() {
-    let md = choose_device(None, NnBackend::Flex).unwrap();
-    let (model, meta) = scage::anomaly::default_weights::load(&Device::flex()).unwrap();
-    let voxel = meta.data.voxel_m;
-    let pts = surface_points(
-        &open_box(Vec3::ZERO, Vec3::new(2.0, 1.5, 1.0), voxel),
-        voxel,
-    );
+    let (md, model, meta, pts) = shipped_model_and_box();
     let scorer = |combine| {
         let config = ScoreConfig {
             chunk_points: 512,

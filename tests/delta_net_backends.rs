@@ -7,23 +7,10 @@ mod common;
 use burn::prelude::*;
 use glam::Vec3;
 use rand::{Rng, SeedableRng};
-use scage::anomaly::delta_net::{DeltaNet, DeltaNetConfig};
 use scage::anomaly::weights::copy_to_device;
 use scage::jobs::profile_net::delta_for_samples;
 use scage::train::batch_loss;
 use scage::train::data::Sample;
-
-/// A small model with every stage (serialization, xCPE, attention, pooling,
-/// latent, unpooling, head) and a non-zero head, so Δ is not trivially 0.
-fn model_on_flex() -> (DeltaNet, DeltaNetConfig) {
-    let cfg = DeltaNetConfig::new(vec![16, 32, 512], vec![1, 1, 1], vec![1, 1], vec![2, 4, 8])
-        .with_patch_size(16);
-    let flex = Device::flex();
-    let mut model = cfg.init_seeded(3, &flex);
-    let hidden = model.head_out.weight.dims()[0];
-    model.head_out = burn::nn::LinearConfig::new(hidden, 3).init(&flex);
-    (model, cfg)
-}
 
 /// Two noisy wall corners (metres), as corrupted input and clean target.
 fn samples() -> Vec<Sample> {
@@ -73,7 +60,7 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
 fn wgpu_backend_matches_flex_delta_and_loss() {
     let ctx = common::gpu();
     let wgpu = ctx.burn_device();
-    let (model, cfg) = model_on_flex();
+    let (model, cfg) = common::small_model_on_flex();
     let flex = Device::flex();
     let batch = samples();
 

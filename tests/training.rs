@@ -269,12 +269,8 @@ fn a_weighted_shift_loss_is_the_weighted_mean_of_per_point_errors() {
     use glam::Vec3;
     use scage::train::batch_loss;
     use scage::train::data::Sample;
-    let cfg = DeltaNetConfig::new(vec![16, 32, 512], vec![1, 1, 1], vec![1, 1], vec![2, 4, 8])
-        .with_patch_size(16);
+    let (model, cfg) = common::small_model_on_flex();
     let flex = Device::flex();
-    let mut model = cfg.init_seeded(3, &flex);
-    let hidden = model.head_out.weight.dims()[0];
-    model.head_out = burn::nn::LinearConfig::new(hidden, 3).init(&flex);
     let n = 200;
     let input: Vec<Vec3> = (0..n)
         .map(|i| {

@@ -35,6 +35,27 @@ pub fn shared_real(rel: &str) -> Option<PathBuf> {
     }
 }
 
+/// A small Δ-Net on flex with every stage (serialization, xCPE, attention,
+/// pooling, latent, unpooling, head) and a non-zero head, so Δ is not
+/// trivially 0 (the shipped initialisation zeroes the head).
+pub fn small_model_on_flex() -> (
+    scage::anomaly::delta_net::DeltaNet,
+    scage::anomaly::delta_net::DeltaNetConfig,
+) {
+    let cfg = scage::anomaly::delta_net::DeltaNetConfig::new(
+        vec![16, 32, 512],
+        vec![1, 1, 1],
+        vec![1, 1],
+        vec![2, 4, 8],
+    )
+    .with_patch_size(16);
+    let flex = burn::prelude::Device::flex();
+    let mut model = cfg.init_seeded(3, &flex);
+    let hidden = model.head_out.weight.dims()[0];
+    model.head_out = burn::nn::LinearConfig::new(hidden, 3).init(&flex);
+    (model, cfg)
+}
+
 /// A temporary folder removed on drop.
 pub fn tempdir() -> tempfile::TempDir {
     tempfile::tempdir().expect("temp dir")
