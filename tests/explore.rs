@@ -396,6 +396,9 @@ fn policy_labels_parse_and_round_trip() {
         "scage+cal*",
         "scage+blind",
         "scage+cal+blind*",
+        "scage+blend",
+        "scage+blend+blind*",
+        "scage+cal+blend+blind",
     ] {
         assert_eq!(PolicySpec::parse(label).unwrap().label(), label);
     }
@@ -407,6 +410,8 @@ fn policy_labels_parse_and_round_trip() {
         "nbvp[s]",
         "frontier+lookahead",
         "frontier+cal",
+        "nbvp+blend",
+        "scage+blind+blend",
         "scage+cal+lookahead",
         "scage+blind+cal",
         "frontier+blind",
