@@ -131,6 +131,13 @@ pub enum Combine {
     Weighted,
 }
 
+/// The depth ([`Combine`]) of the member at `rank` (nearest the centre
+/// first) among a chunk's `members`: scoring and the depth-weighted
+/// training loss share this one definition.
+pub fn member_depth(rank: usize, members: usize) -> f32 {
+    rank as f32 / members as f32
+}
+
 /// Per point, the running combination of its |Δ| over chunks ([`Combine`]).
 /// Order independent: the result does not depend on the order chunks are
 /// added in (up to float rounding of the weighted sum).
@@ -910,10 +917,13 @@ impl AnomalyScorer {
             {
                 let magnitude = mean_magnitudes(d);
                 let range = scored(ch);
-                let len = ch.members.len() as f32;
+                let len = ch.members.len();
                 let values: Vec<(IVec3, f32, f32)> = range
                     .clone()
-                    .map(|i| (points[ch.members[i]].voxel, magnitude[i], i as f32 / len))
+                    .map(|i| {
+                        let depth = member_depth(i, len);
+                        (points[ch.members[i]].voxel, magnitude[i], depth)
+                    })
                     .collect();
                 for (&m, &(_, r, depth)) in ch.members[range].iter().zip(&values) {
                     combined.add(m, r, depth);

@@ -23,7 +23,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::data::{Sample, SurfaceCloud};
-use crate::anomaly::chunks::{Chunk, ScoreConfig, make_chunks};
+use crate::anomaly::chunks::{Chunk, ScoreConfig, make_chunks, member_depth};
 use crate::anomaly::geometry::ChunkFrame;
 use crate::error::{Error, Result};
 use crate::map::{CpuVoxelMap, MapConfig, view_dir};
@@ -586,9 +586,10 @@ impl ObservedData {
                 .collect();
             let moved = frame.points(&moved);
             let shift = moved.iter().zip(&input).map(|(m, i)| *m - *i).collect();
-            let n = input.len() as f32;
             let point_weights = if self.recipe.depth_weighted_loss {
-                (0..input.len()).map(|i| 1.0 - i as f32 / n).collect()
+                (0..input.len())
+                    .map(|i| 1.0 - member_depth(i, input.len()))
+                    .collect()
             } else {
                 Vec::new()
             };
