@@ -3,6 +3,8 @@
 //! min-max normalised; the reuse rule skips exactly the unchanged chunks and
 //! never changes their values.
 
+mod common;
+
 use burn::prelude::Device;
 use glam::Vec3;
 use scage::anomaly::backend::{NnBackend, choose_device};
@@ -508,4 +510,93 @@ fn interior_and_weighted_combination_stay_below_the_largest_and_reuse_exactly() 
         assert_eq!(again.chunks_run, 0);
         assert_same(&again.raw, &got.raw, "second call");
     }
+}
+
+/// An ensemble averages the networks' |Δ| per chunk member: the shipped
+/// network paired with itself scores exactly as alone; paired with another
+/// network of its architecture, on tiled chunks (one chunk per point) each
+/// point's |Δ| is the mean of the two networks' own, and a second call
+/// reuses every chunk with the same values.
+#[test]
+fn an_ensemble_averages_its_networks_and_reuses_exactly() {
+    let (md, model, meta, pts) = shipped_model_and_box();
+    let other = meta.model.init_seeded(7, &Device::flex());
+    let config = |chunking| ScoreConfig {
+        chunk_points: 512,
+        chunking,
+        ..Default::default()
+    };
+    let scorer = |net: &scage::anomaly::delta_net::DeltaNet, chunking| {
+        AnomalyScorer::new(net.clone(), meta.clone(), md.clone(), config(chunking))
+    };
+    let alone = scorer(&model, Chunking::Overlapping).score(&pts).unwrap();
+    let mut twice = scorer(&model, Chunking::Overlapping).with_ensemble(vec![model.clone()]);
+    assert_eq!(twice.networks(), 2);
+    assert_same(
+        &twice.score(&pts).unwrap().raw,
+        &alone.raw,
+        "a network paired with itself",
+    );
+
+    let a = scorer(&model, Chunking::Tiled).score(&pts).unwrap();
+    let b = scorer(&other, Chunking::Tiled).score(&pts).unwrap();
+    let mut pair = scorer(&model, Chunking::Tiled).with_ensemble(vec![other.clone()]);
+    let ens = pair.score(&pts).unwrap();
+    let mean: Vec<f32> = a
+        .raw
+        .iter()
+        .zip(&b.raw)
+        .map(|(x, y)| (x + y) / 2.0)
+        .collect();
+    assert_same(
+        &ens.raw,
+        &mean,
+        "the pair's |Δ| is the mean of its networks'",
+    );
+    let differ = a.raw.iter().zip(&b.raw).filter(|(x, y)| x != y).count();
+    assert!(
+        differ > a.raw.len() / 2,
+        "the networks differ on {differ} points"
+    );
+    let again = pair.score(&pts).unwrap();
+    assert_eq!(again.chunks_run, 0);
+    assert_same(&again.raw, &ens.raw, "second call");
+}
+
+/// `--ensemble-weights` takes networks of the first one's architecture
+/// only, naming the file it refuses; an ensemble drops the calibration,
+/// which belongs to one network.
+#[test]
+fn ensemble_weights_of_another_architecture_are_refused_by_name() {
+    use scage::policy::registry::LoadedModel;
+    let dir = common::tempdir();
+    let (small, small_cfg) = common::small_model_on_flex();
+    let shipped = LoadedModel::load(None, NnBackend::Flex, None).unwrap();
+    assert!(shipped.meta.complete_q99_m.is_some());
+    let small_path = dir.path().join("small.bpk");
+    let small_meta = scage::anomaly::weights::ModelMeta {
+        model: small_cfg,
+        ..shipped.meta.clone()
+    };
+    scage::anomaly::weights::save(&small, &small_meta, &small_path).unwrap();
+    let e = LoadedModel::load(None, NnBackend::Flex, None)
+        .unwrap()
+        .with_ensemble_files(std::slice::from_ref(&small_path))
+        .err()
+        .expect("another architecture is refused")
+        .to_string();
+    assert!(
+        e.contains("--ensemble-weights") && e.contains("small.bpk"),
+        "{e}"
+    );
+
+    let same_path = dir.path().join("same.bpk");
+    scage::anomaly::weights::save(&shipped.model, &shipped.meta, &same_path).unwrap();
+    let pair = LoadedModel::load(None, NnBackend::Flex, None)
+        .unwrap()
+        .with_ensemble_files(&[same_path])
+        .unwrap();
+    assert_eq!(pair.ensemble.len(), 1);
+    assert_eq!(pair.meta.complete_q99_m, None);
+    assert_eq!(pair.scorer(ScoreConfig::default()).networks(), 2);
 }

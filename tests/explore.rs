@@ -26,6 +26,7 @@ fn model() -> LoadedModel {
         model,
         meta,
         device,
+        ensemble: Vec::new(),
     }
 }
 

@@ -748,6 +748,11 @@ pub struct AnomalyScorer {
     pub meta: ModelMeta,
     pub device: ModelDevice,
     pub config: ScoreConfig,
+    /// Further Δ-Nets of `meta`'s architecture (beyond the paper: an
+    /// ensemble, e.g. the same recipe trained with other seeds). A point's
+    /// |Δ| in a chunk is the mean over `model` and these, before chunks are
+    /// combined; empty (the default) is the paper's single network.
+    ensemble: Vec<DeltaNet>,
     cache: HashMap<ChunkKey, CachedChunk>,
     last_max: f32,
 }
@@ -759,9 +764,23 @@ impl AnomalyScorer {
             meta,
             device,
             config,
+            ensemble: Vec::new(),
             cache: HashMap::default(),
             last_max: 0.0,
         }
+    }
+
+    /// The same scorer averaging |Δ| over `model` and `ensemble` (networks
+    /// of the same architecture as `model`, [`ModelMeta::model`]).
+    pub fn with_ensemble(mut self, ensemble: Vec<DeltaNet>) -> Self {
+        self.ensemble = ensemble;
+        self.cache.clear();
+        self
+    }
+
+    /// Networks whose |Δ| a chunk's value averages: 1 + the ensemble's.
+    pub fn networks(&self) -> usize {
+        1 + self.ensemble.len()
     }
 
     /// Forgets cached chunks (e.g. between episodes).
@@ -771,7 +790,9 @@ impl AnomalyScorer {
     }
 
     /// Δ for each chunk of every batch (chunk-frame inputs), in order, with
-    /// up to `config.parallel_calls` network calls at once.
+    /// up to `config.parallel_calls` network calls at once. With an
+    /// ensemble, each input yields one Δ list per network, consecutive
+    /// (`model`'s first).
     fn deltas_of_batches(
         &self,
         batches: &[Vec<ChunkInput>],
@@ -784,14 +805,28 @@ impl AnomalyScorer {
             let handles: Vec<_> = (0..workers)
                 .map(|_| {
                     // A module clone shares the weight tensors; each thread needs its own handle.
-                    let (model, device) = (self.model.clone(), self.device.device.clone());
+                    let networks: Vec<DeltaNet> = std::iter::once(&self.model)
+                        .chain(&self.ensemble)
+                        .cloned()
+                        .collect();
+                    let device = self.device.device.clone();
                     let (next, meta) = (&next, &self.meta);
                     scope.spawn(move || {
                         let mut done = Vec::new();
                         loop {
                             let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                             let Some(b) = batches.get(i) else { break };
-                            done.push((i, chunk_deltas(&model, meta, &device, b)));
+                            let per_network: Vec<Vec<Vec<Vec3>>> = networks
+                                .iter()
+                                .map(|net| chunk_deltas(net, meta, &device, b))
+                                .collect();
+                            let mut lists: Vec<_> =
+                                per_network.into_iter().map(Vec::into_iter).collect();
+                            let mut interleaved = Vec::with_capacity(b.len() * networks.len());
+                            for _ in 0..b.len() {
+                                interleaved.extend(lists.iter_mut().filter_map(Iterator::next));
+                            }
+                            done.push((i, interleaved));
                             bar.inc(b.len() as u64);
                         }
                         done
@@ -912,8 +947,9 @@ impl AnomalyScorer {
             .collect();
         let deltas = self.deltas_of_batches(&inputs, &bar);
         for (batch, batch_deltas) in batches.iter().zip(deltas) {
-            for ((ch, [signature, voxel_signature, core_voxel_signature]), d) in
-                batch.iter().zip(batch_deltas.chunks(augmentations))
+            for ((ch, [signature, voxel_signature, core_voxel_signature]), d) in batch
+                .iter()
+                .zip(batch_deltas.chunks(augmentations * self.networks()))
             {
                 let magnitude = mean_magnitudes(d);
                 let range = scored(ch);
@@ -970,7 +1006,8 @@ impl AnomalyScorer {
     }
 }
 
-/// Per point, the mean |Δ| over a chunk's augmented copies (one Δ list each).
+/// Per point, the mean |Δ| over a chunk's augmented copies and networks
+/// (one Δ list each).
 fn mean_magnitudes(copies: &[Vec<Vec3>]) -> Vec<f32> {
     let n = copies.first().map_or(0, Vec::len);
     (0..n)

@@ -132,6 +132,12 @@ pub struct ModelArgs {
     /// Δ-Net weights (.bpk with its .json sidecar); default: the embedded shipped weights.
     #[arg(long)]
     pub weights: Option<PathBuf>,
+    /// Further Δ-Net weights (.bpk, comma-separated) of the same preset and
+    /// data recipe as --weights; a point's |Δ| in a chunk is the mean over
+    /// all the networks (beyond the paper: an ensemble, e.g. of training
+    /// seeds; default: none, the paper's single network).
+    #[arg(long, value_delimiter = ',')]
+    pub ensemble_weights: Vec<PathBuf>,
     /// Burn backend for Δ-Net: auto (wgpu on a hardware GPU, else flex), flex or wgpu.
     #[arg(long, value_enum, default_value = "auto")]
     pub nn_backend: crate::anomaly::backend::NnBackend,
@@ -890,8 +896,16 @@ impl ModelArgs {
             self.weights.as_deref(),
             self.nn_backend,
             ctx,
-        )?;
-        eprintln!("scage: Δ-Net on {}", m.device.description);
+        )?
+        .with_ensemble_files(&self.ensemble_weights)?;
+        match m.ensemble.len() {
+            0 => eprintln!("scage: Δ-Net on {}", m.device.description),
+            n => eprintln!(
+                "scage: Δ-Net ensemble of {} networks on {}",
+                n + 1,
+                m.device.description
+            ),
+        }
         Ok(m)
     }
 }

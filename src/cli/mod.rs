@@ -8,7 +8,6 @@ use std::process::ExitCode;
 use clap::Parser;
 
 use crate::anomaly::backend::NnBackend;
-use crate::anomaly::chunks::AnomalyScorer;
 use crate::gpu::{GpuContext, GpuOptions, context};
 use crate::jobs;
 use crate::{Error, Result};
@@ -147,7 +146,7 @@ pub fn run(cli: &Cli) -> Result<()> {
                 .collect();
             let m = args.model.load(Some(&ctx))?;
             let score = args.scoring.config();
-            let mut scorer = AnomalyScorer::new(m.model, m.meta, m.device, score);
+            let mut scorer = m.scorer(score);
             print_json(&jobs::anomalies::log_anomalies(
                 &map,
                 source.as_ref(),
@@ -201,7 +200,7 @@ pub fn run(cli: &Cli) -> Result<()> {
             let job = args.job()?;
             let ctx = gpu(cli)?;
             let m = args.model.load(Some(&ctx))?;
-            let mut scorer = AnomalyScorer::new(m.model, m.meta, m.device, job.score);
+            let mut scorer = m.scorer(job.score);
             print_json(&jobs::anomalies::anomalies(
                 &ctx,
                 &scene,

@@ -88,6 +88,9 @@ pub struct AnomalySummary {
     pub anomalous_fraction: f32,
     pub auroc: Option<AurocReport>,
     pub model: String,
+    /// Networks whose |Δ| was averaged (1: the paper's single Δ-Net; more
+    /// with `--ensemble-weights`, `model` is the first one's recipe).
+    pub networks: usize,
 }
 
 /// Views for a partial map: `spin` yaw steps covering half a turn at the first start pose.
@@ -371,6 +374,7 @@ impl AnomalySummary {
             anomalous_fraction: scores.score.iter().filter(|s| **s > 0.5).count() as f32 / n,
             auroc,
             model: scorer.meta.recipe.clone(),
+            networks: scorer.networks(),
         }
     }
 }

@@ -1,14 +1,14 @@
 //! The one place that names policies: their kinds, the labels the CLI and
 //! the bench use (`scage[s/d]`, `nbvp*`, ...), and how each is built.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use super::Policy;
 use super::frontier::{FrontierConfig, FrontierPolicy};
 use super::nbvp::{NbvpConfig, NbvpPolicy};
 use super::scage::{ScageConfig, ScagePolicy};
 use crate::anomaly::backend::{ModelDevice, NnBackend, choose_device};
-use crate::anomaly::chunks::{AnomalyScorer, Combine, Normalisation, normalise};
+use crate::anomaly::chunks::{AnomalyScorer, Combine, Normalisation, ScoreConfig, normalise};
 use crate::anomaly::delta_net::DeltaNet;
 use crate::anomaly::weights::ModelMeta;
 use crate::error::{Error, Result};
@@ -195,6 +195,9 @@ pub struct LoadedModel {
     pub model: DeltaNet,
     pub meta: ModelMeta,
     pub device: ModelDevice,
+    /// Further networks of `meta`'s architecture whose |Δ| is averaged with
+    /// `model`'s (beyond the paper; empty: the paper's single network).
+    pub ensemble: Vec<DeltaNet>,
 }
 
 impl LoadedModel {
@@ -214,7 +217,47 @@ impl LoadedModel {
             model,
             meta,
             device,
+            ensemble: Vec::new(),
         })
+    }
+
+    /// Adds the weight files `paths` as ensemble members. Each must have the
+    /// architecture and chunk/voxel settings of the first network (they
+    /// score the same chunk inputs). An ensemble has no calibration
+    /// (`complete_q99_m` is per network), so `--normalisation calibrated`
+    /// is refused with it.
+    pub fn with_ensemble_files(mut self, paths: &[PathBuf]) -> Result<Self> {
+        for p in paths {
+            let (net, meta) = crate::anomaly::weights::load(p, &self.device.device)?;
+            let same_input = meta.data.voxel_m == self.meta.data.voxel_m
+                && meta.data.chunk_points == self.meta.data.chunk_points;
+            if meta.model != self.meta.model || !same_input {
+                return Err(Error::invalid(
+                    "--ensemble-weights",
+                    format!(
+                        "{}: expected the architecture, voxel and chunk size of the first \
+                         weights (the same preset and data recipe)",
+                        p.display()
+                    ),
+                ));
+            }
+            self.ensemble.push(net);
+        }
+        if !paths.is_empty() {
+            self.meta.complete_q99_m = None;
+        }
+        Ok(self)
+    }
+
+    /// An anomaly scorer of these networks with `score`.
+    pub fn scorer(&self, score: ScoreConfig) -> AnomalyScorer {
+        AnomalyScorer::new(
+            self.model.clone(),
+            self.meta.clone(),
+            self.device.clone(),
+            score,
+        )
+        .with_ensemble(self.ensemble.clone())
     }
 }
 
@@ -248,8 +291,7 @@ pub fn make_policy(
             // Refuse weights without a calibration now, not at the first
             // scoring call some steps into the episode.
             normalise(&[], score.normalisation, m.meta.complete_q99_m)?;
-            let scorer =
-                AnomalyScorer::new(m.model.clone(), m.meta.clone(), m.device.clone(), score);
+            let scorer = m.scorer(score);
             let blind_cone_margin_m = configs
                 .scage
                 .blind_cone_margin_m
