@@ -57,10 +57,80 @@ fn run_scored(
     let mut scorer = default_scorer(score);
     let job = spin_job(2, 160, out, noise, 3);
     let summary = anomalies(&ctx, &scene, &mut scorer, &job).unwrap();
-    for file in ["anomaly.ply", "anomaly_view_000.png", "scores.json"] {
+    for file in [
+        "anomaly.ply",
+        "anomaly_view_000.png",
+        "evaluation.ply",
+        "evaluation_view_000.png",
+        "scores.json",
+    ] {
         assert!(out.join(file).exists(), "{file}");
     }
     summary
+}
+
+/// The evaluation picture flags the highest scores, as many as there are
+/// positives (ties: the earlier point), and colours each point by outcome;
+/// a missed positive that is so only through surface behind it has its own
+/// colour.
+#[test]
+fn outcome_colours_flag_as_many_top_scores_as_there_are_positives() {
+    use scage::jobs::anomalies::{
+        FALSE_ALARM, FOUND, MISSED, MISSED_BEHIND, QUIET, outcome_colors,
+    };
+    let score = [0.9, 0.1, 0.8, 0.3, 0.5, 0.2];
+    let labels = [true, false, false, true, false, true];
+    let behind = [false, false, false, false, false, true];
+    assert_eq!(
+        outcome_colors(&score, &labels, &behind),
+        vec![
+            FOUND,
+            QUIET,
+            FALSE_ALARM,
+            MISSED,
+            FALSE_ALARM,
+            MISSED_BEHIND
+        ]
+    );
+    assert_eq!(
+        outcome_colors(&[0.5, 0.5], &[false, true], &[false; 2]),
+        vec![FALSE_ALARM, MISSED]
+    );
+    assert_eq!(
+        outcome_colors(&[0.2, 0.7], &[false, false], &[false; 2]),
+        vec![QUIET; 2]
+    );
+}
+
+/// A positive is "behind" when its nearest unseen surface lies more than
+/// 3 cm on the far side of the point from where it was seen (the far face
+/// of a thin wall); unseen surface beside it or in front, or a negative,
+/// is not.
+#[test]
+fn behind_surface_positives_are_those_whose_unseen_surface_is_on_the_far_side() {
+    use glam::{IVec3, Vec3};
+    use scage::jobs::anomalies::behind_surface;
+    use scage::map::SurfacePoint;
+    // A wall point at x = 0 seen from x = −2: "behind" is +x.
+    let p = SurfacePoint {
+        voxel: IVec3::ZERO,
+        position: Vec3::ZERO,
+        seen_from: Vec3::new(-2.0, 0.0, 0.0),
+        count: 1,
+    };
+    let near = |q: Vec3| Some((q.length_squared(), q));
+    let nearest = [
+        near(Vec3::new(0.1, 0.0, 0.0)),   // the far face of a 10 cm wall
+        near(Vec3::new(0.02, 0.1, 0.0)),  // beside, 2 cm behind the plane
+        near(Vec3::new(-0.05, 0.0, 0.1)), // in front
+        near(Vec3::new(0.1, 0.0, 0.0)),   // behind, but a negative
+        None,
+    ];
+    let labels = [true, true, true, false, false];
+    assert_eq!(
+        behind_surface(&[p; 5], &labels, &nearest),
+        vec![true, false, false, false, false]
+    );
 }
 
 #[test]
@@ -77,6 +147,11 @@ fn anomaly_evaluation_runs_on_clean_and_noisy_depth() {
             assert!((0.0..=1.0).contains(&v), "{a:?}");
         }
         for v in [ap.delta_net, ap.sparsity, ap.unknown_neighbourhood] {
+            assert!((0.0..=1.0).contains(&v), "{a:?}");
+        }
+        assert!(a.positives_behind_surface < a.positives, "{a:?}");
+        let wb = a.without_behind;
+        for v in [wb.delta_net, wb.sparsity, wb.unknown_neighbourhood] {
             assert!((0.0..=1.0).contains(&v), "{a:?}");
         }
     }

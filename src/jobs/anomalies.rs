@@ -56,6 +56,15 @@ pub struct AurocReport {
     /// Mean distance from a P̃ point to the nearest GT surface sample,
     /// metres: how far depth noise moved the map off the surface.
     pub map_to_surface_mean_m: f64,
+    /// Positives only through unseen surface behind them ([`behind_surface`]:
+    /// the far face of a thin wall or panel), a diagnostic of the label.
+    #[serde(default)]
+    pub positives_behind_surface: usize,
+    /// AUROC of the three scores with those positives left out (a
+    /// diagnostic of what a shape prior could find; issue 13's bar is on
+    /// the full labels).
+    #[serde(default)]
+    pub without_behind: DetectorValues,
     /// Average precision of the same three scores (the positives' share
     /// of points is the value a random score gets).
     #[serde(default)]
@@ -229,29 +238,65 @@ pub fn mean_distance_to(targets: &[Vec3], points: &[Vec3]) -> f64 {
     sum / points.len() as f64
 }
 
-/// Labels `positions` (P̃) within 0.15 m of GT surface samples that no point
-/// of `observed` covers (within 5 cm). `observed` is P̃ itself on clean
-/// depth; on noisy depth it is the P̃ of clean frames from the same poses,
-/// so that "unseen" means no ray hit it, not that noise moved its points
-/// more than 5 cm.
-pub fn near_unobserved_labels(
+/// Labels P̃ points within 0.15 m of GT surface samples that no point of
+/// the observed map covers, from their [`nearest_unobserved`]. The observed
+/// map is P̃ itself on clean depth; on noisy depth it is the P̃ of clean
+/// frames from the same poses, so that "unseen" means no ray hit it, not
+/// that noise moved its points more than 5 cm.
+pub fn near_unobserved_labels(nearest: &[Option<(f32, Vec3)>]) -> Vec<bool> {
+    nearest
+        .iter()
+        .map(|q| q.is_some_and(|(d2, _)| d2 <= 0.15 * 0.15))
+        .collect()
+}
+
+/// Per point of `positions`, the squared distance (m²) and the offset
+/// (metres) to the nearest GT surface sample that no point of `observed`
+/// covers (within 5 cm) (`None`: the map has seen all of the ground truth).
+pub fn nearest_unobserved(
     gt: &GroundTruth,
     observed: &[Vec3],
     positions: &[Vec3],
-) -> Vec<bool> {
-    let rec: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
+) -> Vec<Option<(f32, Vec3)>> {
     let unobserved = crate::sim::ground_truth::unseen_samples(&gt.surface_points, observed, 0.05);
     if unobserved.is_empty() {
-        return vec![false; positions.len()];
+        return vec![None; positions.len()];
     }
     let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&unobserved).expect("non-empty");
-    rec.iter()
+    positions
+        .iter()
         .map(|p| {
-            tree.query(p)
+            let nn = tree
+                .query(&p.to_array())
                 .nearest_one::<SquaredEuclidean<f32>>()
-                .execute()
-                .distance
-                <= 0.15 * 0.15
+                .execute();
+            let q = Vec3::from_array(unobserved[nn.item as usize]);
+            Some((nn.distance, q - *p))
+        })
+        .collect()
+}
+
+/// How far behind the seen side a positive's nearest unseen surface must
+/// lie to count as behind it, metres (more than the 5 cm voxel's half).
+pub const BEHIND_SURFACE_M: f32 = 0.03;
+
+/// Which positives are positive only through surface *behind* them: the
+/// nearest unseen GT sample lies more than [`BEHIND_SURFACE_M`] behind the
+/// point as seen from where it was observed (the far face of a 10 cm
+/// interior wall or of a cabinet panel). No view of this side shows that
+/// surface, and nothing in the local shape of the seen side says whether
+/// it has been seen, so a shape prior cannot be expected to find these.
+pub fn behind_surface(
+    points: &[SurfacePoint],
+    labels: &[bool],
+    nearest: &[Option<(f32, Vec3)>],
+) -> Vec<bool> {
+    points
+        .iter()
+        .zip(labels)
+        .zip(nearest)
+        .map(|((p, &label), q)| {
+            label && q.is_some_and(|(_, q)| q.dot(p.view_dir()) < -BEHIND_SURFACE_M)
         })
         .collect()
 }
@@ -274,7 +319,9 @@ fn observe(
     Ok(map)
 }
 
-/// Runs the job; writes `anomaly.ply`, `anomaly_view_NNN.png`, optionally
+/// Runs the job; writes `anomaly.ply`, `anomaly_view_NNN.png`, with
+/// `evaluate` `evaluation.ply` and `evaluation_view_NNN.png`
+/// ([`outcome_colors`]), optionally
 /// `features_pca.ply` and `features_pca_view_NNN.png`, and `scores.json`
 /// into `out_dir`.
 pub fn anomalies(
@@ -314,7 +361,23 @@ pub fn anomalies(
                 .map(|p| p.position)
                 .collect(),
         };
-        let labels = near_unobserved_labels(&gt, &observed, &positions);
+        let nearest = nearest_unobserved(&gt, &observed, &positions);
+        let labels = near_unobserved_labels(&nearest);
+        let behind = behind_surface(&points, &labels, &nearest);
+        let outcome = outcome_colors(&scores.score, &labels, &behind);
+        write_points_ply(
+            &job.out_dir.join("evaluation.ply"),
+            &positions,
+            Some(&outcome),
+        )?;
+        splat_into_views(
+            "evaluation",
+            &positions,
+            &outcome,
+            &views,
+            job.map.voxel_size_m,
+            &job.out_dir,
+        )?;
         let unknown = unknown_neighbourhood(&map.mirror, &positions);
         let sparse = sparsity(&positions, 0.15);
         let delta_net = auroc(&scores.score, &labels);
@@ -330,6 +393,27 @@ pub fn anomalies(
             unknown_neighbourhood: auroc(&unknown, &labels),
             sparsity: auroc(&sparse, &labels),
             map_to_surface_mean_m: mean_distance_to(&gt.surface_points, &positions),
+            positives_behind_surface: behind.iter().filter(|b| **b).count(),
+            without_behind: {
+                let keep = |v: &[f32]| -> Vec<f32> {
+                    v.iter()
+                        .zip(&behind)
+                        .filter(|(_, b)| !**b)
+                        .map(|(x, _)| *x)
+                        .collect()
+                };
+                let kept_labels: Vec<bool> = labels
+                    .iter()
+                    .zip(&behind)
+                    .filter(|(_, b)| !**b)
+                    .map(|(l, _)| *l)
+                    .collect();
+                DetectorValues {
+                    delta_net: auroc(&keep(&scores.score), &kept_labels),
+                    unknown_neighbourhood: auroc(&keep(&unknown), &kept_labels),
+                    sparsity: auroc(&keep(&sparse), &kept_labels),
+                }
+            },
             average_precision: DetectorValues {
                 delta_net: average_precision(&scores.score, &labels),
                 unknown_neighbourhood: average_precision(&unknown, &labels),
@@ -379,6 +463,63 @@ impl AnomalySummary {
     }
 }
 
+/// Writes `NAME_view_NNN.png`: `positions` coloured `colors`, splatted into
+/// each of `views` (`world_from_camera` and intrinsics).
+fn splat_into_views(
+    name: &str,
+    positions: &[Vec3],
+    colors: &[[u8; 3]],
+    views: &[(glam::Mat4, Intrinsics)],
+    voxel_size_m: f32,
+    out_dir: &std::path::Path,
+) -> Result<()> {
+    for (i, (world_from_camera, k)) in views.iter().enumerate() {
+        let path = out_dir.join(format!("{name}_view_{i:03}.png"));
+        write_splat_png(&path, positions, colors, world_from_camera, k, voxel_size_m)?;
+    }
+    Ok(())
+}
+
+/// Colour of a point the evaluation got right as unseen-adjacent (green).
+pub const FOUND: [u8; 3] = [40, 200, 60];
+/// Colour of a positive the score missed (red).
+pub const MISSED: [u8; 3] = [230, 30, 30];
+/// Colour of a missed positive that is positive only through surface
+/// behind it ([`behind_surface`], purple).
+pub const MISSED_BEHIND: [u8; 3] = [150, 60, 220];
+/// Colour of a negative the score flagged (orange).
+pub const FALSE_ALARM: [u8; 3] = [255, 170, 0];
+/// Colour of a negative left unflagged (grey).
+pub const QUIET: [u8; 3] = [150, 150, 150];
+
+/// What the evaluation's detector gets right and wrong, per point: the
+/// points with the largest scores, as many as there are positives, count
+/// as flagged (the threshold at which recall equals precision; ties broken
+/// by point order), and each point is coloured [`FOUND`], [`MISSED`]
+/// ([`MISSED_BEHIND`] where `behind`), [`FALSE_ALARM`] or [`QUIET`]. Shows
+/// where a detector's AUROC is lost.
+pub fn outcome_colors(score: &[f32], labels: &[bool], behind: &[bool]) -> Vec<[u8; 3]> {
+    let positives = labels.iter().filter(|l| **l).count();
+    let mut order: Vec<usize> = (0..score.len()).collect();
+    order.sort_by(|&a, &b| score[b].total_cmp(&score[a]).then(a.cmp(&b)));
+    let mut flagged = vec![false; score.len()];
+    for &i in &order[..positives] {
+        flagged[i] = true;
+    }
+    labels
+        .iter()
+        .zip(&flagged)
+        .zip(behind)
+        .map(|((&label, &flag), &behind)| match (label, flag) {
+            (true, true) => FOUND,
+            (true, false) if behind => MISSED_BEHIND,
+            (true, false) => MISSED,
+            (false, true) => FALSE_ALARM,
+            (false, false) => QUIET,
+        })
+        .collect()
+}
+
 /// Writes `anomaly.ply` (P̃ coloured by score), `anomaly_view_NNN.png`
 /// (P̃ splatted into each of `views`: `world_from_camera` and intrinsics)
 /// and, with `pca_level`, `features_pca.ply` and `features_pca_view_NNN.png`
@@ -394,19 +535,8 @@ pub fn write_anomaly_outputs(
     out_dir: &std::path::Path,
 ) -> Result<()> {
     let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
-    let splat_views = |name: &str, colors: &[[u8; 3]]| -> Result<()> {
-        for (i, (world_from_camera, k)) in views.iter().enumerate() {
-            let path = out_dir.join(format!("{name}_view_{i:03}.png"));
-            write_splat_png(
-                &path,
-                &positions,
-                colors,
-                world_from_camera,
-                k,
-                voxel_size_m,
-            )?;
-        }
-        Ok(())
+    let splat_views = |name: &str, colors: &[[u8; 3]]| {
+        splat_into_views(name, &positions, colors, views, voxel_size_m, out_dir)
     };
     let colors: Vec<[u8; 3]> = score.iter().map(|s| turbo(*s)).collect();
     write_points_ply(&out_dir.join("anomaly.ply"), &positions, Some(&colors))?;
