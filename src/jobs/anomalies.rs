@@ -319,6 +319,15 @@ fn observe(
     Ok(map)
 }
 
+/// The values of `v` whose `dropped` flag is not set, in order.
+fn without<T: Copy>(v: &[T], dropped: &[bool]) -> Vec<T> {
+    v.iter()
+        .zip(dropped)
+        .filter(|(_, d)| !**d)
+        .map(|(x, _)| *x)
+        .collect()
+}
+
 /// Runs the job; writes `anomaly.ply`, `anomaly_view_NNN.png`, with
 /// `evaluate` `evaluation.ply` and `evaluation_view_NNN.png`
 /// ([`outcome_colors`]), optionally
@@ -395,23 +404,11 @@ pub fn anomalies(
             map_to_surface_mean_m: mean_distance_to(&gt.surface_points, &positions),
             positives_behind_surface: behind.iter().filter(|b| **b).count(),
             without_behind: {
-                let keep = |v: &[f32]| -> Vec<f32> {
-                    v.iter()
-                        .zip(&behind)
-                        .filter(|(_, b)| !**b)
-                        .map(|(x, _)| *x)
-                        .collect()
-                };
-                let kept_labels: Vec<bool> = labels
-                    .iter()
-                    .zip(&behind)
-                    .filter(|(_, b)| !**b)
-                    .map(|(l, _)| *l)
-                    .collect();
+                let kept_labels = without(&labels, &behind);
                 DetectorValues {
-                    delta_net: auroc(&keep(&scores.score), &kept_labels),
-                    unknown_neighbourhood: auroc(&keep(&unknown), &kept_labels),
-                    sparsity: auroc(&keep(&sparse), &kept_labels),
+                    delta_net: auroc(&without(&scores.score, &behind), &kept_labels),
+                    unknown_neighbourhood: auroc(&without(&unknown, &behind), &kept_labels),
+                    sparsity: auroc(&without(&sparse, &behind), &kept_labels),
                 }
             },
             average_precision: DetectorValues {
