@@ -8,7 +8,9 @@ use glam::Vec3;
 use scage::anomaly::chunks::{Chunking, ScoreConfig};
 use scage::scene::Scene;
 use scage::scene::load::LoadOptions;
-use scage::train::observed::{ObservationRecipe, ObservedData};
+use scage::train::observed::{MapTrajectory, ObservationRecipe, ObservedData};
+
+mod common;
 
 fn recipe(noise_fraction: f32) -> ObservationRecipe {
     ObservationRecipe {
@@ -30,7 +32,7 @@ fn score() -> ScoreConfig {
 
 fn data(scene: &Scene, recipe: ObservationRecipe, cache: Option<&std::path::Path>) -> ObservedData {
     let mut d = ObservedData::new(recipe, score(), 0.05).unwrap();
-    d.add_scene(scene, 7, cache).unwrap();
+    d.add_scene(scene, 7, cache, None).unwrap();
     d
 }
 
@@ -101,7 +103,10 @@ fn partial_maps_round_trip_through_the_cache() {
     // A damaged file is named, not read as garbage.
     std::fs::write(&files[0], [0u8; 5]).unwrap();
     let mut d = ObservedData::new(recipe(0.5), score(), 0.05).unwrap();
-    let err = d.add_scene(&scene, 7, Some(&dir)).unwrap_err().to_string();
+    let err = d
+        .add_scene(&scene, 7, Some(&dir), None)
+        .unwrap_err()
+        .to_string();
     assert!(
         err.contains(&files[0].display().to_string()) && err.contains("seen-from"),
         "{err}"
@@ -172,7 +177,11 @@ fn a_folder_of_meshes_is_observed_too() {
     scage::scene::write_ply::write_mesh_ply(&dir.join("tiny.ply"), &scene.mesh).unwrap();
     std::fs::write(dir.join("notes.txt"), "not a mesh").unwrap();
     let mut d = ObservedData::new(recipe(0.0), score(), 0.05).unwrap();
-    assert_eq!(d.add_folder(&dir, None).unwrap(), 1, "only the mesh file");
+    assert_eq!(
+        d.add_folder(&dir, None, None).unwrap(),
+        1,
+        "only the mesh file"
+    );
     assert_eq!(d.clouds.len(), 1);
     assert_eq!(d.maps.len(), 2);
     assert!(d.chunk_count() > 0);
@@ -346,5 +355,59 @@ fn view_directions_point_at_the_sensor_in_the_chunk_frame() {
                 to_sensor.dot(*v)
             );
         }
+    }
+}
+
+#[test]
+fn frontier_maps_are_made_from_the_frontier_policys_episode() {
+    use scage::map::MapConfig;
+    use scage::scene::bvh::FlatBvh;
+    use scage::scene::starts::sample_starts;
+    use scage::train::observed::{frontier_poses, observe};
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    let frontier = ObservationRecipe {
+        trajectory: MapTrajectory::Frontier,
+        ..recipe(0.0)
+    };
+    // Without a GPU context: one line naming the flag.
+    let mut d = ObservedData::new(frontier, score(), 0.05).unwrap();
+    let err = d.add_scene(&scene, 7, None, None).unwrap_err().to_string();
+    assert!(
+        err.contains("--map-trajectory") && err.contains("GPU context"),
+        "{err}"
+    );
+    let ctx = common::gpu();
+    let dir = common::tempdir();
+    let mut d = ObservedData::new(frontier, score(), 0.05).unwrap();
+    d.add_scene(&scene, 7, Some(dir.path()), Some(&ctx))
+        .unwrap();
+    let walked = data(&scene, recipe(0.0), Some(dir.path()));
+    assert_eq!(
+        walk(dir.path()).len(),
+        4,
+        "frontier maps have their own cache entry"
+    );
+    // Map k is the map of the frontier episode's poses from start k, for
+    // one of the recipe's frame counts.
+    let bvh = FlatBvh::build(&scene.mesh).unwrap();
+    let starts = sample_starts(&scene, &bvh, 2, 7, &Default::default()).unwrap();
+    let config = MapConfig {
+        voxel_size_m: 0.05,
+        ..Default::default()
+    };
+    for (k, map) in d.maps.iter().enumerate() {
+        assert_ne!(map.points, walked.maps[k].points);
+        let matches = (2..=4).any(|n| {
+            let poses = frontier_poses(&ctx, &scene, starts[k], n, 7 ^ k as u64).unwrap();
+            assert!(poses.len() <= n, "{} poses for {n} steps", poses.len());
+            observe(&bvh, &poses, config, None).unwrap().positions == map.points
+        });
+        assert!(matches, "map {k} is not the frontier episode's map");
+    }
+    // From the cache, the same maps.
+    let mut again = ObservedData::new(frontier, score(), 0.05).unwrap();
+    again.add_scene(&scene, 7, Some(dir.path()), None).unwrap();
+    for (a, b) in d.maps.iter().zip(&again.maps) {
+        assert_eq!(a.points, b.points);
     }
 }

@@ -52,16 +52,16 @@ fn same_seed_same_losses_and_resume_matches_an_uninterrupted_run() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let md = choose_device(None, NnBackend::Flex).unwrap();
     let (a, b, c) = (common::tempdir(), common::tempdir(), common::tempdir());
-    train(&config(4), a.path(), false, &md).unwrap();
-    train(&config(4), b.path(), false, &md).unwrap();
+    train(&config(4), a.path(), false, &md, None).unwrap();
+    train(&config(4), b.path(), false, &md, None).unwrap();
     assert_eq!(
         losses(a.path()),
         losses(b.path()),
         "same seed, different losses"
     );
     // Interrupted after 2 steps, then resumed to 4.
-    train(&config(2), c.path(), false, &md).unwrap();
-    train(&config(4), c.path(), true, &md).unwrap();
+    train(&config(2), c.path(), false, &md, None).unwrap();
+    train(&config(4), c.path(), true, &md, None).unwrap();
     assert_eq!(losses(c.path()), losses(a.path()), "resume diverged");
     for f in [
         "delta_net.bpk",
@@ -80,7 +80,7 @@ fn weights_round_trip_and_bad_files_are_clear_errors() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let md = choose_device(None, NnBackend::Flex).unwrap();
     let dir = common::tempdir();
-    train(&config(2), dir.path(), false, &md).unwrap();
+    train(&config(2), dir.path(), false, &md, None).unwrap();
     let path = dir.path().join("delta_net.bpk");
     let (model, meta) = weights::load(&path, &md.device).unwrap();
     let (again, _) = weights::load(&path, &md.device).unwrap();
@@ -162,7 +162,7 @@ fn training_on_partial_maps_from_the_pipeline_is_deterministic() {
     let dirs = [common::tempdir(), common::tempdir()];
     let reports: Vec<_> = dirs
         .iter()
-        .map(|d| train(&cfg, d.path(), false, &md).unwrap())
+        .map(|d| train(&cfg, d.path(), false, &md, None).unwrap())
         .collect();
     assert!(reports[0].final_loss.is_finite());
     let first = losses(dirs[0].path());
@@ -197,12 +197,12 @@ fn a_view_direction_model_trains_on_partial_maps_and_scores_with_directions() {
         ..cfg.clone()
     };
     let dir = common::tempdir();
-    let e = train(&corrupted, dir.path(), false, &md)
+    let e = train(&corrupted, dir.path(), false, &md, None)
         .unwrap_err()
         .to_string();
     assert!(e.contains("--view-dir-input"), "{e}");
 
-    let report = train(&cfg, dir.path(), false, &md).unwrap();
+    let report = train(&cfg, dir.path(), false, &md, None).unwrap();
     assert!(report.final_loss.is_finite());
     let (model, meta) = weights::load(&dir.path().join("delta_net.bpk"), &md.device).unwrap();
     assert!(meta.model.view_dir_input);
@@ -332,7 +332,7 @@ fn a_weighted_shift_loss_is_the_weighted_mean_of_per_point_errors() {
     };
     let mut d = ObservedData::new(recipe, score, 0.05).unwrap();
     let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
-    d.add_scene(&scene, 7, None).unwrap();
+    d.add_scene(&scene, 7, None, None).unwrap();
     let s = d.sample(1, 0).unwrap();
     let m = s.input.len();
     assert_eq!(s.point_weights.len(), m);
@@ -344,7 +344,7 @@ fn a_weighted_shift_loss_is_the_weighted_mean_of_per_point_errors() {
     surface.source = TrainingSource::Observed;
     surface.observation.depth_weighted_loss = true;
     let dir = common::tempdir();
-    let err = train(&surface, dir.path(), false, &md)
+    let err = train(&surface, dir.path(), false, &md, None)
         .unwrap_err()
         .to_string();
     assert!(err.contains("--depth-weighted-loss"), "{err}");

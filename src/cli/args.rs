@@ -488,6 +488,18 @@ pub struct TrainArgs {
     /// Partial maps per training scene (observed and mixed data).
     #[arg(long, default_value_t = 6)]
     pub maps_per_scene: usize,
+    /// Frames per partial map, uniform in MIN,MAX (observed and mixed data;
+    /// the evaluation's frontier maps have 30 and 100).
+    #[arg(long, value_parser = parse_frame_range, default_value = "1,24")]
+    pub map_frames: [usize; 2],
+    /// Random walks: metres moved between frames (observed and mixed data).
+    #[arg(long, default_value_t = 0.25)]
+    pub map_step: f32,
+    /// Where a partial map's poses come from: walk (spins and random walks)
+    /// or frontier (the frontier policy's episode from the map's start, one
+    /// frame per step; needs a GPU context, llvmpipe will do).
+    #[arg(long, value_enum, default_value = "walk")]
+    pub map_trajectory: crate::train::observed::MapTrajectory,
     /// Observed data: keep only target surface within this many metres of
     /// an observed point (0: the whole complete surface in the chunk's radius).
     #[arg(long, default_value_t = 0.0)]
@@ -960,6 +972,18 @@ impl AnomalyArgs {
     }
 }
 
+/// Parses `MIN,MAX` for `--map-frames`: two counts with 1 <= MIN <= MAX.
+fn parse_frame_range(s: &str) -> std::result::Result<[usize; 2], String> {
+    let bad = || format!("{s:?}: expected MIN,MAX frames with 1 <= MIN <= MAX, e.g. 1,24");
+    match s.split_once(',') {
+        Some((a, b)) => match (a.trim().parse::<usize>(), b.trim().parse::<usize>()) {
+            (Ok(a), Ok(b)) if 1 <= a && a <= b => Ok([a, b]),
+            _ => Err(bad()),
+        },
+        None => Err(bad()),
+    }
+}
+
 /// Parses `x,y,z` (metres) for `--sensor-origin`.
 fn parse_point(s: &str) -> Result<glam::Vec3> {
     let v: Vec<f32> = s
@@ -1088,6 +1112,9 @@ impl TrainArgs {
             source: self.data,
             observation: crate::train::observed::ObservationRecipe {
                 maps_per_scene: self.maps_per_scene,
+                frames: self.map_frames,
+                step_m: self.map_step,
+                trajectory: self.map_trajectory,
                 target_margin_m: self.target_margin,
                 target: self.target,
                 shift_radius_m: self.shift_radius,
@@ -1132,4 +1159,41 @@ pub fn profile_matrices(scene: &Scene, pose: &[String], n: usize) -> Result<Vec<
         .iter()
         .map(|p| p.world_from_camera())
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn train_args(extra: &[&str]) -> std::result::Result<TrainArgs, clap::Error> {
+        let mut argv = vec!["scage", "train"];
+        argv.extend_from_slice(extra);
+        match Cli::try_parse_from(argv)?.command {
+            Command::Train(t) => Ok(t),
+            _ => unreachable!("parsed `train`"),
+        }
+    }
+
+    #[test]
+    fn map_frames_and_step_reach_the_observation_recipe() {
+        let defaults = train_args(&[]).unwrap().config().observation;
+        assert_eq!(defaults.frames, [1, 24]);
+        assert_eq!(defaults.step_m, 0.25);
+        let r = train_args(&["--map-frames", "30,100", "--map-step", "0.5"])
+            .unwrap()
+            .config()
+            .observation;
+        assert_eq!(r.frames, [30, 100]);
+        assert_eq!(r.step_m, 0.5);
+        for bad in ["0,10", "10,5", "7", "a,b"] {
+            let e = train_args(&["--map-frames", bad])
+                .err()
+                .expect(bad)
+                .to_string();
+            assert!(
+                e.contains("--map-frames") && e.contains("MIN,MAX"),
+                "{bad}: {e}"
+            );
+        }
+    }
 }

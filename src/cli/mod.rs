@@ -262,8 +262,11 @@ pub fn run(cli: &Cli) -> Result<()> {
             );
         }
         Command::Train(args) => {
+            // The frontier trajectories run episodes, which need the GPU
+            // context whatever backend trains.
+            let frontier = args.map_trajectory == crate::train::observed::MapTrajectory::Frontier;
             let ctx = match args.nn_backend {
-                NnBackend::Flex => None,
+                NnBackend::Flex if !frontier => None,
                 _ => Some(gpu(cli)?),
             };
             let md = crate::anomaly::backend::choose_device(ctx.as_ref(), args.nn_backend)?;
@@ -273,6 +276,7 @@ pub fn run(cli: &Cli) -> Result<()> {
                 &args.out,
                 args.resume,
                 &md,
+                ctx.as_ref(),
             )?);
         }
         Command::Calibrate(args) => {

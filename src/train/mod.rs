@@ -201,12 +201,15 @@ fn checkpoint_paths(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
 
 /// Trains (or resumes) into `out_dir`: `checkpoint.bpk` + `.json` (latest
 /// weights), `optimizer.bpk`, `state.json`, `loss.png`, `metrics.json`, and at
-/// the end `delta_net.bpk` + `delta_net.json`.
+/// the end `delta_net.bpk` + `delta_net.json`. `episodes` runs the
+/// frontier episodes of [`observed::MapTrajectory::Frontier`] (`None`
+/// otherwise is fine).
 pub fn train(
     cfg: &TrainConfig,
     out_dir: &Path,
     resume: bool,
     md: &ModelDevice,
+    episodes: Option<&crate::gpu::GpuContext>,
 ) -> Result<TrainReport> {
     cfg.model.validate()?;
     cfg.data.corruption.validate()?;
@@ -254,9 +257,10 @@ pub fn train(
             },
             cfg.data.voxel_m,
             cfg.observation_cache.as_deref(),
+            episodes,
         )?;
         for dir in &cfg.mesh_dirs {
-            data.add_folder(dir, cfg.observation_cache.as_deref())?;
+            data.add_folder(dir, cfg.observation_cache.as_deref(), episodes)?;
         }
         Some(data)
     };

@@ -25,8 +25,12 @@ use rand_chacha::ChaCha8Rng;
 use super::data::{Sample, SurfaceCloud};
 use crate::anomaly::chunks::{Chunk, ScoreConfig, make_chunks, member_depth};
 use crate::anomaly::geometry::ChunkFrame;
+use crate::episode::{EpisodeConfig, Start, run_episode};
 use crate::error::{Error, Result};
+use crate::gpu::GpuContext;
 use crate::map::{CpuVoxelMap, MapConfig, view_dir};
+use crate::policy::registry::make_policy;
+use crate::policy::{PolicyKind, PolicySpec};
 use crate::scene::Scene;
 use crate::scene::bvh::FlatBvh;
 use crate::scene::procedural::ApartmentSpec;
@@ -77,6 +81,35 @@ pub struct ObservationRecipe {
     /// the network's capacity goes where the scores come from, not to chunk
     /// edges whose neighbourhood is cut away.
     pub depth_weighted_loss: bool,
+    /// Where a map's poses come from.
+    pub trajectory: MapTrajectory,
+}
+
+/// Where the poses of a training partial map come from.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum MapTrajectory {
+    /// Spins in place (`spin_fraction` of the maps) and random walks
+    /// (`step_m`, `turn_deg`), with camera pitch (`pitch_deg`).
+    #[default]
+    Walk,
+    /// The frontier policy's episode from the map's start pose, one frame
+    /// per step, as `scripts/prior_eval.sh` builds its frontier maps: what
+    /// exploration sees early on. On the validation apartments it mostly
+    /// turns in place (about 16° a step) and travels 2–5 m in 100 steps.
+    /// Needs a GPU context (llvmpipe will do): the episode runs the real
+    /// loop. The map itself is then made from those poses like a walk's.
+    Frontier,
 }
 
 /// The training target of an observed chunk.
@@ -126,6 +159,7 @@ impl Default for ObservationRecipe {
             target: ObservedTarget::Surface,
             shift_radius_m: 0.3,
             depth_weighted_loss: false,
+            trajectory: MapTrajectory::Walk,
         }
     }
 }
@@ -207,6 +241,40 @@ fn trajectory(
         pose = Pose::new(moved, yaw, 0.0);
     }
     out
+}
+
+/// The poses of the frontier policy's episode of `frames` steps from
+/// `start` on clean depth, one per step (the episode may stop sooner when
+/// it finds no frontier).
+pub fn frontier_poses(
+    ctx: &GpuContext,
+    scene: &Scene,
+    start: Pose,
+    frames: usize,
+    seed: u64,
+) -> Result<Vec<Pose>> {
+    let cfg = EpisodeConfig {
+        step_budget: Some(frames as u32),
+        seed,
+        ..Default::default()
+    };
+    let mut policy = make_policy(&PolicySpec::new(PolicyKind::Frontier), None, &cfg.policies)?;
+    let (result, _) = run_episode(
+        ctx,
+        scene,
+        Start::Pose {
+            pose: start,
+            label: 0,
+        },
+        &cfg,
+        policy.as_mut(),
+        None,
+    )?;
+    Ok(result
+        .records
+        .iter()
+        .map(|r| Pose::new(r.position, r.yaw_rad, r.pitch_rad))
+        .collect())
 }
 
 /// P̃ positions and where each was seen from.
@@ -340,8 +408,9 @@ fn cache_path(
         target: _,
         shift_radius_m: _,
         depth_weighted_loss: _,
+        trajectory,
     } = *recipe;
-    let key = serde_json::json!({
+    let mut key = serde_json::json!({
         "maps_per_scene": maps_per_scene,
         "frames": frames,
         "spin_fraction": spin_fraction,
@@ -354,6 +423,11 @@ fn cache_path(
         // 2: position and seen-from per point (1 held positions only).
         "format": 2,
     });
+    // Walks keep the key they had before trajectories had a name, so
+    // existing caches stay valid.
+    if trajectory != MapTrajectory::Walk {
+        key["trajectory"] = serde_json::to_value(trajectory).expect("enum serialises");
+    }
     let h = stable_hash(key.to_string().as_bytes());
     dir.join(format!("{h:016x}"))
         .join(format!("map_{k:03}.f32"))
@@ -414,8 +488,15 @@ impl ObservedData {
     }
 
     /// Observes `scene` `maps_per_scene` times (seeded by `seed`), reading
-    /// and writing the partial maps in `cache` when given.
-    pub fn add_scene(&mut self, scene: &Scene, seed: u64, cache: Option<&Path>) -> Result<()> {
+    /// and writing the partial maps in `cache` when given. `episodes` runs
+    /// the frontier episodes of [`MapTrajectory::Frontier`].
+    pub fn add_scene(
+        &mut self,
+        scene: &Scene,
+        seed: u64,
+        cache: Option<&Path>,
+        episodes: Option<&GpuContext>,
+    ) -> Result<()> {
         let cloud = SurfaceCloud::from_scene(scene, self.voxel_m, seed)?;
         let bvh = FlatBvh::build(&scene.mesh)?;
         let r = self.recipe;
@@ -451,7 +532,20 @@ impl ObservedData {
                     };
                     let frames = rng.random_range(r.frames[0]..=r.frames[1]);
                     let spin = rng.random_bool(r.spin_fraction as f64);
-                    let poses = trajectory(&bvh, starts[k], frames, spin, &r, &mut rng);
+                    let poses = match r.trajectory {
+                        MapTrajectory::Walk => {
+                            trajectory(&bvh, starts[k], frames, spin, &r, &mut rng)
+                        }
+                        MapTrajectory::Frontier => {
+                            let ctx = episodes.ok_or_else(|| {
+                                Error::invalid(
+                                    "--map-trajectory",
+                                    "frontier runs the frontier policy's episodes and needs a GPU context (a CPU rasteriser such as llvmpipe will do)",
+                                )
+                            })?;
+                            frontier_poses(ctx, scene, starts[k], frames, seed ^ k as u64)?
+                        }
+                    };
                     let noise = noisy.then(|| (DepthNoise::default(), rng.random::<u64>()));
                     let observed = observe(&bvh, &poses, map_config, noise)?;
                     if let Some(p) = &path {
@@ -498,6 +592,7 @@ impl ObservedData {
         score: ScoreConfig,
         voxel_m: f32,
         cache: Option<&Path>,
+        episodes: Option<&GpuContext>,
     ) -> Result<Self> {
         let mut data = Self::new(recipe, score, voxel_m)?;
         let bar = crate::progress::progress(n as u64, "observing training scenes");
@@ -508,7 +603,7 @@ impl ObservedData {
                 &ApartmentSpec::random(seed),
                 0,
             )?;
-            data.add_scene(&scene, seed, cache)?;
+            data.add_scene(&scene, seed, cache, episodes)?;
             bar.inc(1);
             crate::progress::log_if_hidden(&bar, || {
                 format!(
@@ -525,11 +620,16 @@ impl ObservedData {
 
     /// Observes every mesh file (.glb/.gltf/.ply/.obj) in `dir`; a mesh
     /// without start poses gets sampled ones (`scage scene starts`).
-    pub fn add_folder(&mut self, dir: &Path, cache: Option<&Path>) -> Result<usize> {
+    pub fn add_folder(
+        &mut self,
+        dir: &Path,
+        cache: Option<&Path>,
+        episodes: Option<&GpuContext>,
+    ) -> Result<usize> {
         let files = crate::scene::load::mesh_files(dir)?;
         for (i, f) in files.iter().enumerate() {
             let scene = Scene::from_file(f, &Default::default())?;
-            self.add_scene(&scene, i as u64, cache)?;
+            self.add_scene(&scene, i as u64, cache, episodes)?;
         }
         Ok(files.len())
     }
