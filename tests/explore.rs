@@ -537,3 +537,42 @@ fn the_declared_explore_box_is_what_planners_see() {
     let boxed = run_with(Some(small));
     assert_ne!(trajectory(&default), trajectory(&boxed));
 }
+
+#[test]
+fn a_resumed_bench_refuses_scage_episodes_of_other_weights() {
+    use scage::jobs::bench::{BenchRequest, run as run_bench_job};
+    let ctx = common::gpu();
+    let dir = common::tempdir();
+    let file = dir.path().join("suite.json");
+    std::fs::write(
+        &file,
+        r#"{"name": "t", "scenes": [{"scene": "proc:tiny", "step_budget": 3}]}"#,
+    )
+    .unwrap();
+    let req = BenchRequest {
+        suite: file.to_str().unwrap().into(),
+        policies: "scage".into(),
+        ablations: false,
+        starts: 1,
+        runs: 1,
+        steps: Some(3),
+        shard: Some("0/1".into()),
+        out: dir.path().join("bench"),
+        mixed_versions: false,
+    };
+    assert_eq!(run_bench_job(&ctx, &req, || Ok(model())).unwrap().ran, 1);
+    // The same weights resume: nothing left to run.
+    let again = run_bench_job(&ctx, &req, || Ok(model())).unwrap();
+    assert_eq!((again.ran, again.already_done), (0, 1));
+    // The same network as a two-member ensemble is other weights: refused,
+    // naming the finished episode's file.
+    let mut ensemble = model();
+    ensemble.ensemble.push(ensemble.model.clone());
+    let err = run_bench_job(&ctx, &req, || Ok(ensemble))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("episodes") && err.contains(".json") && err.contains("other Δ-Net weights"),
+        "{err}"
+    );
+}

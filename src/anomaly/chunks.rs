@@ -1097,12 +1097,20 @@ impl PointScorer for AnomalyScorer {
     }
 
     fn describe(&self) -> serde_json::Value {
-        serde_json::json!({
-            "recipe": self.meta.recipe,
-            "steps": self.meta.steps,
-            "final_loss": self.meta.final_loss,
-            "complete_q99_m": self.meta.complete_q99_m,
-            "channels": self.meta.model.channels,
-        })
+        describe_weights(&self.meta, self.networks())
     }
+}
+
+/// Which model scores: the weights' recipe, steps, final loss, calibration
+/// and channels, and how many networks are averaged (`--ensemble-weights`).
+/// An episode records it, and a resumed bench compares it.
+pub fn describe_weights(meta: &ModelMeta, networks: usize) -> serde_json::Value {
+    serde_json::json!({
+        "recipe": meta.recipe,
+        "steps": meta.steps,
+        "final_loss": meta.final_loss,
+        "complete_q99_m": meta.complete_q99_m,
+        "channels": meta.model.channels,
+        "networks": networks,
+    })
 }

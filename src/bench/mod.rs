@@ -25,6 +25,7 @@ use crate::episode::{EpisodeConfig, EpisodeResult, run_spec};
 use crate::error::{Error, Result};
 use crate::export::write_atomic;
 use crate::gpu::GpuContext;
+use crate::policy::PolicyKind;
 use crate::policy::registry::{LoadedModel, PolicySpec};
 use crate::scene::Scene;
 use crate::scene::load::{LoadOptions, UpAxis};
@@ -442,6 +443,36 @@ fn read_json_files<T: serde::de::DeserializeOwned>(files: &[PathBuf]) -> Result<
         .collect()
 }
 
+/// What a resumed bench compares in a finished episode.
+#[derive(Deserialize)]
+struct Provenance {
+    #[serde(default)]
+    code_version: String,
+    #[serde(default)]
+    policy_config: serde_json::Value,
+}
+
+/// The finished episodes of `episodes` (this shard's share) in `out_dir`
+/// and what made them.
+fn finished_provenance<'e>(
+    episodes: &'e [EpisodeId],
+    out_dir: &Path,
+    shard: (usize, usize),
+) -> Result<Vec<(PathBuf, &'e EpisodeId, Provenance)>> {
+    let mut out = Vec::new();
+    for (i, id) in episodes.iter().enumerate() {
+        let path = out_dir.join("episodes").join(format!("{}.json", id.key()));
+        if i % shard.1 != shard.0 || !path.exists() {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        let p: Provenance = serde_json::from_str(&text)
+            .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
+        out.push((path, id, p));
+    }
+    Ok(out)
+}
+
 /// Finished episodes of `episodes` (this shard's share) in `out_dir` that
 /// another version of the code produced, as `(file, its version)`; an
 /// episode written before versions were recorded reads as "not recorded".
@@ -452,30 +483,43 @@ pub fn episodes_of_other_versions(
     out_dir: &Path,
     shard: (usize, usize),
 ) -> Result<Vec<(PathBuf, String)>> {
-    #[derive(Deserialize)]
-    struct Version {
-        #[serde(default)]
-        code_version: String,
-    }
-    let mut other = Vec::new();
-    for (i, id) in episodes.iter().enumerate() {
-        let path = out_dir.join("episodes").join(format!("{}.json", id.key()));
-        if i % shard.1 != shard.0 || !path.exists() {
-            continue;
-        }
-        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        let v: Version = serde_json::from_str(&text)
-            .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
-        if v.code_version != crate::episode::CODE_VERSION {
-            let version = if v.code_version.is_empty() {
-                "not recorded".to_string()
-            } else {
-                v.code_version
+    Ok(finished_provenance(episodes, out_dir, shard)?
+        .into_iter()
+        .filter(|(_, _, p)| p.code_version != crate::episode::CODE_VERSION)
+        .map(|(path, _, p)| {
+            let version = match p.code_version.is_empty() {
+                true => "not recorded".to_string(),
+                false => p.code_version,
             };
-            other.push((path, version));
-        }
-    }
-    Ok(other)
+            (path, version)
+        })
+        .collect())
+}
+
+/// Finished SCAGE episodes of `episodes` (this shard's share) in `out_dir`
+/// scored with other Δ-Net weights than `weights`
+/// ([`crate::policy::registry::LoadedModel::describe`]), as `(file, their
+/// weights' recipe)`: a resumed bench with another `--weights` or
+/// `--ensemble-weights` must not report them under one label.
+pub fn episodes_of_other_weights(
+    episodes: &[EpisodeId],
+    out_dir: &Path,
+    shard: (usize, usize),
+    weights: &serde_json::Value,
+) -> Result<Vec<(PathBuf, String)>> {
+    Ok(finished_provenance(episodes, out_dir, shard)?
+        .into_iter()
+        .filter(|(_, id, p)| {
+            id.policy.kind == PolicyKind::Scage && p.policy_config["weights"] != *weights
+        })
+        .map(|(path, _, p)| {
+            let recipe = p.policy_config["weights"]["recipe"]
+                .as_str()
+                .unwrap_or("not recorded")
+                .to_string();
+            (path, recipe)
+        })
+        .collect())
 }
 
 /// Reads every finished episode of `out_dir`.
@@ -536,6 +580,50 @@ mod tests {
         // Another shard's episodes are not this process's concern.
         let shard_1 = episodes_of_other_versions(&episodes, &out, (0, 2)).unwrap();
         assert_eq!(shard_1.len(), 1, "{shard_1:?}");
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn finished_scage_episodes_of_other_weights_are_found() {
+        let suite = Suite::of_scenes("t".into(), ["proc:tiny".to_string()].into_iter());
+        let policies = vec![
+            PolicySpec::parse("scage").unwrap(),
+            PolicySpec::parse("frontier").unwrap(),
+        ];
+        let episodes = plan_episodes(&suite, &policies, 1, 2);
+        let (scage, frontier): (Vec<_>, Vec<_>) = episodes
+            .iter()
+            .partition(|e| e.policy.kind == PolicyKind::Scage);
+        let out = std::env::temp_dir().join(format!("scage-weights-{}", std::process::id()));
+        let dir = out.join("episodes");
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |id: &EpisodeId, body: serde_json::Value| {
+            std::fs::write(dir.join(format!("{}.json", id.key())), body.to_string()).unwrap()
+        };
+        let ours = serde_json::json!({"recipe": "scage train --seed 0", "networks": 1});
+        let theirs = serde_json::json!({"recipe": "scage train --seed 1", "networks": 1});
+        write(
+            scage[0],
+            serde_json::json!({"policy_config": {"weights": ours}}),
+        );
+        write(
+            scage[1],
+            serde_json::json!({"policy_config": {"weights": theirs}}),
+        );
+        // Frontier episodes have no weights and are never "other weights".
+        write(frontier[0], serde_json::json!({"policy_config": {}}));
+        let other = episodes_of_other_weights(&episodes, &out, (0, 1), &ours).unwrap();
+        assert_eq!(
+            other,
+            vec![(
+                dir.join(format!("{}.json", scage[1].key())),
+                "scage train --seed 1".to_string()
+            )]
+        );
+        // The same recipe with an ensemble is other weights too.
+        let ensemble = serde_json::json!({"recipe": "scage train --seed 0", "networks": 2});
+        let other = episodes_of_other_weights(&episodes, &out, (0, 1), &ensemble).unwrap();
+        assert_eq!(other.len(), 2, "{other:?}");
         std::fs::remove_dir_all(&out).unwrap();
     }
 }

@@ -119,6 +119,21 @@ pub fn run(
             ),
         ));
     }
+    if let Some(model) = &model {
+        let other =
+            bench::episodes_of_other_weights(&episodes, &req.out, shard, &model.describe())?;
+        if let Some((first, recipe)) = other.first() {
+            return Err(Error::invalid(
+                first.display().to_string(),
+                format!(
+                    "was scored with other Δ-Net weights (recipe: {recipe}) than this bench's \
+                     ({} finished SCAGE episode(s) of this bench differ); a resumed bench would \
+                     mix them under one label: use a new --out or delete those episodes",
+                    other.len()
+                ),
+            ));
+        }
+    }
     let template = EpisodeConfig {
         step_budget: req.steps,
         ..Default::default()

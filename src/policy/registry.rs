@@ -249,6 +249,12 @@ impl LoadedModel {
         Ok(self)
     }
 
+    /// What an episode scored with this model records
+    /// ([`crate::anomaly::chunks::describe_weights`]).
+    pub fn describe(&self) -> serde_json::Value {
+        crate::anomaly::chunks::describe_weights(&self.meta, 1 + self.ensemble.len())
+    }
+
     /// An anomaly scorer of these networks with `score`.
     pub fn scorer(&self, score: ScoreConfig) -> AnomalyScorer {
         AnomalyScorer::new(
