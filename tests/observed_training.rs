@@ -69,6 +69,8 @@ fn partial_maps_come_from_the_sensor_and_map_pipeline() {
     // With the depth-noise model the maps are different and leave the surface.
     let noisy = data(&scene, recipe(1.0), None);
     assert!(noisy.maps.iter().all(|m| m.noisy));
+    assert_eq!(clean.chunk_counts_by_noise(), [clean.chunk_count(), 0]);
+    assert_eq!(noisy.chunk_counts_by_noise(), [0, noisy.chunk_count()]);
     let off_surface = noisy.maps[0]
         .points
         .iter()
@@ -410,4 +412,50 @@ fn frontier_maps_are_made_from_the_frontier_policys_episode() {
     for (a, b) in d.maps.iter().zip(&again.maps) {
         assert_eq!(a.points, b.points);
     }
+}
+
+#[test]
+fn balanced_noise_draws_noisy_maps_by_the_noise_fraction_not_by_their_chunks() {
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    let uniform = ObservationRecipe {
+        maps_per_scene: 8,
+        noise_fraction: 0.25,
+        ..recipe(0.25)
+    };
+    let balanced = ObservationRecipe {
+        balance_noise: true,
+        ..uniform
+    };
+    let (u, b) = (data(&scene, uniform, None), data(&scene, balanced, None));
+    let [clean, noisy] = u.chunk_counts_by_noise();
+    assert!(
+        clean > 0 && noisy > 0,
+        "{clean} clean and {noisy} noisy chunks"
+    );
+    let chunk_share = noisy as f64 / (clean + noisy) as f64;
+    assert!(
+        (chunk_share - 0.25).abs() > 0.1,
+        "the test needs a chunk share away from the noise fraction: {chunk_share}"
+    );
+    let noisy_share = |d: &ObservedData| {
+        let n = 4000;
+        let hits = (0..n).filter(|&i| d.maps[d.picked(5, i).0].noisy).count();
+        hits as f64 / n as f64
+    };
+    let (su, sb) = (noisy_share(&u), noisy_share(&b));
+    assert!(
+        (su - chunk_share).abs() < 0.03,
+        "uniform: {su} vs chunk share {chunk_share}"
+    );
+    assert!((sb - 0.25).abs() < 0.03, "balanced: {sb} vs 0.25");
+    // Within a class, every chunk can be drawn, and a pick names a real chunk.
+    for i in 0..200 {
+        let (m, c) = b.picked(5, i);
+        assert!(c < b.maps[m].chunks.len());
+    }
+    // Sampling stays deterministic.
+    assert_eq!(
+        b.sample(5, 17).unwrap().input,
+        b.sample(5, 17).unwrap().input
+    );
 }

@@ -500,6 +500,12 @@ pub struct TrainArgs {
     /// frame per step; needs a GPU context, llvmpipe will do).
     #[arg(long, value_enum, default_value = "walk")]
     pub map_trajectory: crate::train::observed::MapTrajectory,
+    /// Draw samples from noisy maps in the proportion the recipe's noise
+    /// fraction (0.5) sets, and from clean ones otherwise (without it chunks
+    /// are drawn uniformly, and noisy maps, with about three times the
+    /// chunks, give 76 % of them).
+    #[arg(long)]
+    pub balance_noise: bool,
     /// Observed data: keep only target surface within this many metres of
     /// an observed point (0: the whole complete surface in the chunk's radius).
     #[arg(long, default_value_t = 0.0)]
@@ -1115,6 +1121,7 @@ impl TrainArgs {
                 frames: self.map_frames,
                 step_m: self.map_step,
                 trajectory: self.map_trajectory,
+                balance_noise: self.balance_noise,
                 target_margin_m: self.target_margin,
                 target: self.target,
                 shift_radius_m: self.shift_radius,

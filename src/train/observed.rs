@@ -83,6 +83,12 @@ pub struct ObservationRecipe {
     pub depth_weighted_loss: bool,
     /// Where a map's poses come from.
     pub trajectory: MapTrajectory,
+    /// Draw a sample from a noisy map with probability `noise_fraction` and
+    /// from a clean one otherwise, then a chunk uniformly within the class.
+    /// Off (the shipped recipe), chunks are drawn uniformly over all maps,
+    /// and noisy maps, whose speckle adds P̃ points, hold about three times
+    /// the chunks of clean ones: 76 % of the shipped recipe's chunks.
+    pub balance_noise: bool,
 }
 
 /// Where the poses of a training partial map come from.
@@ -160,6 +166,7 @@ impl Default for ObservationRecipe {
             shift_radius_m: 0.3,
             depth_weighted_loss: false,
             trajectory: MapTrajectory::Walk,
+            balance_noise: false,
         }
     }
 }
@@ -315,6 +322,11 @@ pub fn observe(
     })
 }
 
+/// The generator of sample `index` of the stream seeded `seed`.
+fn stream_rng(seed: u64, index: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
 /// FNV-1a: a hash that stays the same across Rust versions (cache keys).
 fn stable_hash(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
@@ -408,6 +420,7 @@ fn cache_path(
         target: _,
         shift_radius_m: _,
         depth_weighted_loss: _,
+        balance_noise: _,
         trajectory,
     } = *recipe;
     let mut key = serde_json::json!({
@@ -615,7 +628,49 @@ impl ObservedData {
             });
         }
         bar.finish_and_clear();
+        let [clean, noisy] = data.chunk_counts_by_noise();
+        eprintln!(
+            "scage: observed {n} training apartments: {clean} chunks from clean maps, {noisy} from noisy ones (chunks are drawn uniformly)"
+        );
         Ok(data)
+    }
+
+    /// The (map, chunk) indices sample `index` of the stream is cut from.
+    pub fn picked(&self, seed: u64, index: u64) -> (usize, usize) {
+        self.pick(&mut stream_rng(seed, index))
+    }
+
+    /// Draws a (map, chunk) pair: uniformly over all chunks, or with
+    /// [`ObservationRecipe::balance_noise`] first clean or noisy by
+    /// `noise_fraction` (when both classes have chunks). Needs a chunk.
+    fn pick(&self, rng: &mut ChaCha8Rng) -> (usize, usize) {
+        let counts = self.chunk_counts_by_noise();
+        let class = match self.recipe.balance_noise && counts.iter().all(|&c| c > 0) {
+            true => Some(rng.random_bool(self.recipe.noise_fraction as f64)),
+            false => None,
+        };
+        let total = class.map_or(counts[0] + counts[1], |noisy| counts[noisy as usize]);
+        let mut pick = rng.random_range(0..total);
+        for (i, m) in self.maps.iter().enumerate() {
+            if class.is_some_and(|noisy| m.noisy != noisy) {
+                continue;
+            }
+            if pick < m.chunks.len() {
+                return (i, pick);
+            }
+            pick -= m.chunks.len();
+        }
+        unreachable!("pick < total")
+    }
+
+    /// Chunks over the clean maps and over the noisy ones: the stream draws
+    /// chunks uniformly, so this is the mix training sees.
+    pub fn chunk_counts_by_noise(&self) -> [usize; 2] {
+        let mut out = [0; 2];
+        for m in &self.maps {
+            out[m.noisy as usize] += m.chunks.len();
+        }
+        out
     }
 
     /// Observes every mesh file (.glb/.gltf/.ply/.obj) in `dir`; a mesh
@@ -652,20 +707,9 @@ impl ObservedData {
                 "no partial map has a chunk of at least min_chunk_points points",
             ));
         }
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ index.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let mut pick = rng.random_range(0..total);
-        let (map, chunk) = self
-            .maps
-            .iter()
-            .find_map(|m| {
-                if pick < m.chunks.len() {
-                    Some((m, &m.chunks[pick]))
-                } else {
-                    pick -= m.chunks.len();
-                    None
-                }
-            })
-            .expect("pick < total");
+        let mut rng = stream_rng(seed, index);
+        let (m, c) = self.pick(&mut rng);
+        let (map, chunk) = (&self.maps[m], &self.maps[m].chunks[c]);
         let center = map.points[chunk.center];
         let world: Vec<Vec3> = chunk.members.iter().map(|&m| map.points[m]).collect();
         let (turns, mirror) = (rng.random_range(0..4), rng.random_bool(0.5));
