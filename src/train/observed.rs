@@ -629,8 +629,15 @@ impl ObservedData {
         }
         bar.finish_and_clear();
         let [clean, noisy] = data.chunk_counts_by_noise();
+        let drawn = match recipe.balance_noise {
+            true => format!(
+                "a noisy map's chunk is drawn with probability {}",
+                recipe.noise_fraction
+            ),
+            false => "chunks are drawn uniformly".to_string(),
+        };
         eprintln!(
-            "scage: observed {n} training apartments: {clean} chunks from clean maps, {noisy} from noisy ones (chunks are drawn uniformly)"
+            "scage: observed {n} training apartments: {clean} chunks from clean maps, {noisy} from noisy ones ({drawn})"
         );
         Ok(data)
     }
