@@ -1182,16 +1182,34 @@ mod tests {
     }
 
     #[test]
-    fn map_frames_and_step_reach_the_observation_recipe() {
+    fn map_flags_reach_the_observation_recipe() {
         let defaults = train_args(&[]).unwrap().config().observation;
         assert_eq!(defaults.frames, [1, 24]);
         assert_eq!(defaults.step_m, 0.25);
-        let r = train_args(&["--map-frames", "30,100", "--map-step", "0.5"])
-            .unwrap()
-            .config()
-            .observation;
+        assert!(!defaults.balance_noise);
+        assert_eq!(
+            defaults.trajectory,
+            crate::train::observed::MapTrajectory::Walk
+        );
+        let r = train_args(&[
+            "--map-frames",
+            "30,100",
+            "--map-step",
+            "0.5",
+            "--map-trajectory",
+            "frontier",
+            "--balance-noise",
+        ])
+        .unwrap()
+        .config()
+        .observation;
         assert_eq!(r.frames, [30, 100]);
         assert_eq!(r.step_m, 0.5);
+        assert_eq!(
+            r.trajectory,
+            crate::train::observed::MapTrajectory::Frontier
+        );
+        assert!(r.balance_noise);
         for bad in ["0,10", "10,5", "7", "a,b"] {
             let e = train_args(&["--map-frames", bad])
                 .err()
