@@ -916,11 +916,10 @@ impl ModelArgs {
             ctx,
         )?
         .with_ensemble_files(&self.ensemble_weights)?;
-        match m.ensemble.len() {
-            0 => eprintln!("scage: Δ-Net on {}", m.device.description),
+        match m.networks() {
+            1 => eprintln!("scage: Δ-Net on {}", m.device.description),
             n => eprintln!(
-                "scage: Δ-Net ensemble of {} networks on {}",
-                n + 1,
+                "scage: Δ-Net ensemble of {n} networks on {}",
                 m.device.description
             ),
         }

@@ -249,10 +249,16 @@ impl LoadedModel {
         Ok(self)
     }
 
+    /// Networks whose |Δ| is averaged: 1 + the ensemble's (as the
+    /// scorer's [`AnomalyScorer::networks`]).
+    pub fn networks(&self) -> usize {
+        1 + self.ensemble.len()
+    }
+
     /// What an episode scored with this model records
     /// ([`crate::anomaly::chunks::describe_weights`]).
     pub fn describe(&self) -> serde_json::Value {
-        crate::anomaly::chunks::describe_weights(&self.meta, 1 + self.ensemble.len())
+        crate::anomaly::chunks::describe_weights(&self.meta, self.networks())
     }
 
     /// An anomaly scorer of these networks with `score`.

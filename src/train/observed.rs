@@ -670,8 +670,9 @@ impl ObservedData {
         unreachable!("pick < total")
     }
 
-    /// Chunks over the clean maps and over the noisy ones: the stream draws
-    /// chunks uniformly, so this is the mix training sees.
+    /// Chunks over the clean maps and over the noisy ones: without
+    /// [`ObservationRecipe::balance_noise`] the stream draws chunks
+    /// uniformly, so this is the mix training sees.
     pub fn chunk_counts_by_noise(&self) -> [usize; 2] {
         let mut out = [0; 2];
         for m in &self.maps {
