@@ -400,6 +400,8 @@ fn policy_labels_parse_and_round_trip() {
         "scage+blend",
         "scage+blend+blind*",
         "scage+cal+blend+blind",
+        "scage+split",
+        "scage+cal+blend+split+blind*",
     ] {
         assert_eq!(PolicySpec::parse(label).unwrap().label(), label);
     }
@@ -416,6 +418,8 @@ fn policy_labels_parse_and_round_trip() {
         "scage+cal+lookahead",
         "scage+blind+cal",
         "frontier+blind",
+        "nbvp+split",
+        "scage+blind+split",
         "scage[x]",
         "scage[s",
     ] {
@@ -459,6 +463,10 @@ fn scage_cal_scores_with_the_calibrated_normalisation_under_its_own_name() {
     let blind = policy("scage+cal+blind").unwrap();
     assert_eq!(blind.name(), "scage+cal+blind");
     assert_eq!(blind.config_json()["blind_cone_margin_m"], 0.3f32 as f64);
+    assert!(paper.config_json()["cluster"]["max_radius_m"].is_null());
+    let split = policy("scage+split").unwrap();
+    assert_eq!(split.name(), "scage+split");
+    assert_eq!(split.config_json()["cluster"]["max_radius_m"], 1.0);
     // Weights without a calibration (the paper-recipe `tiny` file) are
     // refused when the policy is built, before the episode starts.
     let tiny = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/delta_net_tiny.bpk");

@@ -96,7 +96,8 @@ pub struct BenchRunArgs {
     /// Comma-separated policies: scage, frontier, nbvp, scage[s], scage[s/d], scage[g/d],
     /// scage+lookahead, SCAGE's with, in this order, +cal (calibrated score),
     /// +blend (a point's |Δ| blended over its chunks by depth instead of the
-    /// largest) and +blind (the blind cones of the driven path left out), all
+    /// largest), +split (anomaly clusters wider than 1 m split into balls)
+    /// and +blind (the blind cones of the driven path left out), all
     /// beyond the paper; a trailing * runs it on noisy depth (e.g. scage*,
     /// scage+blend+blind*).
     #[arg(long, default_value = "scage,frontier,nbvp")]
@@ -274,6 +275,11 @@ pub struct ExploreArgs {
     /// out of the anomalies: policy scage+blind, beyond the paper.
     #[arg(long)]
     pub blind_cones: bool,
+    /// SCAGE splits anomaly clusters wider than 1 m into balls around their
+    /// strongest points, so each view looks at a local anomaly from about
+    /// 1.25 m: policy scage+split, beyond the paper.
+    #[arg(long)]
+    pub split_clusters: bool,
     /// Index of the scene's start pose (a mesh without listed starts gets
     /// 3 sampled ones, as `scage scene starts` prints them).
     #[arg(long, default_value_t = 0)]
@@ -421,6 +427,7 @@ impl NextViewArgs {
                 noisy: false,
                 calibrated: false,
                 blend_chunks: false,
+                split_clusters: false,
                 blind_cones: false,
             },
             configs: self.policy_configs()?,
@@ -1062,6 +1069,7 @@ impl ExploreArgs {
             calibrated: self.scoring.normalisation
                 == crate::anomaly::chunks::Normalisation::Calibrated,
             blend_chunks: self.scoring.combine == crate::anomaly::chunks::Combine::Weighted,
+            split_clusters: self.split_clusters,
             blind_cones: self.blind_cones,
         }
     }

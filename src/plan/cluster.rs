@@ -1,7 +1,9 @@
 //! clusters: ball-query clustering of the anomalous points A = {s > τ}. Two
 //! points of A closer than `radius_m` belong to the same cluster (connected
 //! components, union–find over k-d tree range queries); clusters smaller
-//! than `min_points` are dropped.
+//! than `min_points` are dropped. Optionally (beyond the paper), a component
+//! wider than `max_radius_m` is split into balls around its strongest
+//! points ([`split_wide`]).
 
 use glam::Vec3;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -15,6 +17,15 @@ pub struct ClusterConfig {
     /// Ball-query radius, metres.
     pub radius_m: f32,
     pub min_points: usize,
+    /// Beyond the paper (None, the default: off). A connected component
+    /// whose radius exceeds this, metres, is split by a greedy ball cover:
+    /// its strongest unassigned point becomes a centre and takes every
+    /// unassigned member within this distance, until none is left. With
+    /// 5 cm points and a 15 cm linkage, A chains along wall bases and floor
+    /// rims into components metres wide (on proc-dev, circles of 2–4 m in
+    /// `episode.gif`); their centroid lies in seen space and the paper's
+    /// standoff `r/tan(FOV/2)` puts the view metres away, looking at it.
+    pub max_radius_m: Option<f32>,
 }
 
 impl Default for ClusterConfig {
@@ -23,6 +34,7 @@ impl Default for ClusterConfig {
             tau: 0.5,
             radius_m: 0.15,
             min_points: 15,
+            max_radius_m: None,
         }
     }
 }
@@ -81,20 +93,12 @@ pub fn cluster_anomalies(positions: &[Vec3], scores: &[f32], cfg: &ClusterConfig
     let mut out: Vec<Cluster> = groups
         .into_values()
         .filter(|m| m.len() >= cfg.min_points)
-        .map(|members| {
-            let anchor = members.iter().map(|&i| positions[i]).sum::<Vec3>() / members.len() as f32;
-            let mean_score = members.iter().map(|&i| scores[i]).sum::<f32>() / members.len() as f32;
-            let radius_m = members
-                .iter()
-                .map(|&i| positions[i].distance(anchor))
-                .fold(0.0, f32::max);
-            Cluster {
-                members,
-                anchor,
-                mean_score,
-                radius_m,
-            }
+        .map(|members| cluster_of(members, positions, scores))
+        .flat_map(|c| match cfg.max_radius_m {
+            Some(max) if c.radius_m > max => split_wide(c, positions, scores, max),
+            _ => vec![c],
         })
+        .filter(|c| c.members.len() >= cfg.min_points)
         .collect();
     out.sort_by(|a, b| {
         b.members
@@ -103,6 +107,69 @@ pub fn cluster_anomalies(positions: &[Vec3], scores: &[f32], cfg: &ClusterConfig
             .then(a.members[0].cmp(&b.members[0]))
     });
     out
+}
+
+/// The cluster of `members`: centroid, mean score and radius.
+fn cluster_of(members: Vec<usize>, positions: &[Vec3], scores: &[f32]) -> Cluster {
+    let anchor = members.iter().map(|&i| positions[i]).sum::<Vec3>() / members.len() as f32;
+    let mean_score = members.iter().map(|&i| scores[i]).sum::<f32>() / members.len() as f32;
+    let radius_m = members
+        .iter()
+        .map(|&i| positions[i].distance(anchor))
+        .fold(0.0, f32::max);
+    Cluster {
+        members,
+        anchor,
+        mean_score,
+        radius_m,
+    }
+}
+
+/// Splits `wide` by a greedy ball cover ([`ClusterConfig::max_radius_m`]):
+/// in order of decreasing score (ties: lower index), an unassigned member
+/// becomes a centre and takes every unassigned member within `max_radius_m`
+/// of it. Deterministic; members keep their index order within a ball.
+pub fn split_wide(
+    wide: Cluster,
+    positions: &[Vec3],
+    scores: &[f32],
+    max_radius_m: f32,
+) -> Vec<Cluster> {
+    let members = wide.members;
+    let arr: Vec<[f32; 3]> = members.iter().map(|&i| positions[i].to_array()).collect();
+    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&arr).expect("a cluster has members");
+    let mut order: Vec<usize> = (0..members.len()).collect();
+    order.sort_by(|&a, &b| {
+        scores[members[b]]
+            .total_cmp(&scores[members[a]])
+            .then(members[a].cmp(&members[b]))
+    });
+    let mut assigned = vec![false; members.len()];
+    let mut balls = Vec::new();
+    for centre in order {
+        if assigned[centre] {
+            continue;
+        }
+        let mut ball: Vec<usize> = tree
+            .query(&arr[centre])
+            .within::<SquaredEuclidean<f32>>(max_radius_m * max_radius_m)
+            .unsorted()
+            .execute()
+            .into_iter()
+            .map(|nb| nb.item as usize)
+            .filter(|&k| !assigned[k])
+            .collect();
+        ball.sort_unstable();
+        for &k in &ball {
+            assigned[k] = true;
+        }
+        balls.push(cluster_of(
+            ball.into_iter().map(|k| members[k]).collect(),
+            positions,
+            scores,
+        ));
+    }
+    balls
 }
 
 #[cfg(test)]
@@ -126,11 +193,58 @@ mod tests {
                 tau: 0.5,
                 radius_m: 0.05,
                 min_points: 5,
+                max_radius_m: None,
             },
         );
         assert_eq!(c.len(), 2);
         assert_eq!(c[0].members.len(), 30);
         assert_eq!(c[1].members.len(), 29);
         assert!(c.iter().all(|k| k.mean_score > 0.89));
+    }
+
+    #[test]
+    fn a_wide_component_is_split_into_balls_around_its_strongest_points() {
+        // A 4 m line of points 5 cm apart: one component under the 15 cm
+        // linkage. Its strongest point is at x = 3 m.
+        let pts: Vec<Vec3> = (0..81)
+            .map(|i| Vec3::new(0.05 * i as f32, 0.0, 0.0))
+            .collect();
+        let scores: Vec<f32> = pts.iter().map(|p| 1.0 - 0.1 * (p.x - 3.0).abs()).collect();
+        let paper = ClusterConfig {
+            tau: 0.5,
+            radius_m: 0.15,
+            min_points: 5,
+            max_radius_m: None,
+        };
+        let whole = cluster_anomalies(&pts, &scores, &paper);
+        assert_eq!(whole.len(), 1);
+        assert!(whole[0].radius_m > 1.9);
+
+        let split = cluster_anomalies(
+            &pts,
+            &scores,
+            &ClusterConfig {
+                max_radius_m: Some(0.5),
+                ..paper
+            },
+        );
+        // Each ball spans at most 1 m of the line, so at least 4 balls; the
+        // balls partition the line (none is under min_points here).
+        assert!(split.len() >= 4, "{} balls", split.len());
+        let mut members: Vec<usize> = split.iter().flat_map(|c| c.members.clone()).collect();
+        members.sort_unstable();
+        assert_eq!(members, (0..81).collect::<Vec<_>>());
+        for c in &split {
+            assert!(c.radius_m <= 0.5 + 1e-4, "radius {}", c.radius_m);
+            let xs = c.members.iter().map(|&i| pts[i].x);
+            let (lo, hi) = xs.fold((f32::MAX, f32::MIN), |(l, h), x| (l.min(x), h.max(x)));
+            assert!(hi - lo <= 1.0 + 1e-4);
+        }
+        // The first ball is centred on the strongest point: x in 2.5..3.5.
+        let first = split
+            .iter()
+            .find(|c| c.members.contains(&60))
+            .expect("a ball holds x = 3 m");
+        assert!((first.anchor.x - 3.0).abs() < 0.05, "{}", first.anchor.x);
     }
 }

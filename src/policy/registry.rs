@@ -60,6 +60,10 @@ pub struct PolicySpec {
     /// (`scage+blend`, beyond the paper; [`Combine::Weighted`]) instead of
     /// taking the largest, which lets chunk-edge values draw seams.
     pub blend_chunks: bool,
+    /// SCAGE splitting anomaly clusters wider than
+    /// [`DEFAULT_SPLIT_RADIUS_M`] into balls (`scage+split`, beyond the
+    /// paper; [`crate::plan::cluster::ClusterConfig::max_radius_m`]).
+    pub split_clusters: bool,
     /// SCAGE leaving the sensor's blind cones along the driven path out of
     /// the anomalies (`scage+blind`, beyond the paper;
     /// [`crate::plan::blind_cone`]).
@@ -74,6 +78,12 @@ pub const DEFAULT_LOOKAHEAD_GAMMA: f64 = 0.5;
 /// (set by that reasoning, not tuned on any suite).
 pub const DEFAULT_BLIND_CONE_MARGIN_M: f32 = 0.3;
 
+/// Largest cluster radius when a label names `+split` and the suite's
+/// `policy_config` sets none, metres: a ball of 1 m radius is seen whole
+/// from the standoff `r / tan(FOV/2)` = 1.25 m, just above `d_min` (set by
+/// that reasoning and not varied; proc-dev, docs/benchmarks.md).
+pub const DEFAULT_SPLIT_RADIUS_M: f32 = 1.0;
+
 impl PolicySpec {
     pub fn new(kind: PolicyKind) -> Self {
         Self {
@@ -83,21 +93,22 @@ impl PolicySpec {
             noisy: false,
             calibrated: false,
             blend_chunks: false,
+            split_clusters: false,
             blind_cones: false,
         }
     }
 
     /// Parses a label: `scage`, `frontier`, `nbvp`, `scage[s]`, `scage[s/d]`,
     /// `scage[g/d]`, `scage+lookahead`, SCAGE's then optionally with `+cal`
-    /// (the calibrated score), then `+blend` (chunk values blended by depth)
-    /// and then `+blind` (blind cones left out), each
-    /// optionally ending in `*` (noisy depth).
+    /// (the calibrated score), then `+blend` (chunk values blended by depth),
+    /// then `+split` (wide clusters split) and then `+blind` (blind cones
+    /// left out), each optionally ending in `*` (noisy depth).
     pub fn parse(label: &str) -> Result<Self> {
         let bad = || {
             Error::invalid(
                 "--policies",
                 format!(
-                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +blind (blind cones left out), any with a trailing * for noisy depth"
+                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out), any with a trailing * for noisy depth"
                 ),
             )
         };
@@ -106,6 +117,8 @@ impl PolicySpec {
         s = s.trim_end_matches('*');
         let blind_cones = s.ends_with("+blind");
         s = s.trim_end_matches("+blind");
+        let split_clusters = s.ends_with("+split");
+        s = s.trim_end_matches("+split");
         let blend_chunks = s.ends_with("+blend");
         s = s.trim_end_matches("+blend");
         let calibrated = s.ends_with("+cal");
@@ -133,6 +146,7 @@ impl PolicySpec {
             && (lookahead
                 || calibrated
                 || blend_chunks
+                || split_clusters
                 || blind_cones
                 || utility != UtilityKind::GSOverD)
         {
@@ -145,6 +159,7 @@ impl PolicySpec {
             noisy,
             calibrated,
             blend_chunks,
+            split_clusters,
             blind_cones,
         })
     }
@@ -179,6 +194,9 @@ impl PolicySpec {
                 }
                 if self.blend_chunks {
                     s.push_str("+blend");
+                }
+                if self.split_clusters {
+                    s.push_str("+split");
                 }
                 if self.blind_cones {
                     s.push_str("+blind");
@@ -308,7 +326,12 @@ pub fn make_policy(
                 .scage
                 .blind_cone_margin_m
                 .or(spec.blind_cones.then_some(DEFAULT_BLIND_CONE_MARGIN_M));
+            let mut cluster = configs.scage.cluster;
+            cluster.max_radius_m = cluster
+                .max_radius_m
+                .or(spec.split_clusters.then_some(DEFAULT_SPLIT_RADIUS_M));
             let cfg = ScageConfig {
+                cluster,
                 utility: spec.utility,
                 lookahead: spec.lookahead,
                 score,
@@ -358,5 +381,10 @@ mod tests {
         assert_eq!(blend.label(), "scage+cal+blend+blind*");
         assert!(!ablation("scage+blend") && PolicySpec::parse("frontier+blend").is_err());
         assert!(PolicySpec::parse("scage+blind+blend").is_err());
+        let split = PolicySpec::parse("scage+blend+split+blind*").unwrap();
+        assert!(split.split_clusters && split.blend_chunks && split.blind_cones);
+        assert_eq!(split.label(), "scage+blend+split+blind*");
+        assert!(!ablation("scage+split") && PolicySpec::parse("nbvp+split").is_err());
+        assert!(PolicySpec::parse("scage+split+blend").is_err());
     }
 }

@@ -187,6 +187,12 @@ impl ScagePolicy {
         if cfg.score.normalisation == Normalisation::Calibrated {
             name.push_str("+cal");
         }
+        if cfg.score.combine == crate::anomaly::chunks::Combine::Weighted {
+            name.push_str("+blend");
+        }
+        if cfg.cluster.max_radius_m.is_some() {
+            name.push_str("+split");
+        }
         if cfg.blind_cone_margin_m.is_some() {
             name.push_str("+blind");
         }
