@@ -70,6 +70,17 @@ impl GainOracle for CpuGain<'_> {
 
 /// Asks `policy` for a target on `map` as the episode loop would.
 fn choose(policy: &mut dyn Policy, map: &CpuVoxelMap, seed: u64) -> Option<Target> {
+    choose_dumping(policy, map, seed, None)
+}
+
+/// [`choose`], writing the policy's per-iteration diagnostics into `dump_dir`
+/// (what `--dump-anomalies` does).
+fn choose_dumping(
+    policy: &mut dyn Policy,
+    map: &CpuVoxelMap,
+    seed: u64,
+    dump_dir: Option<&std::path::Path>,
+) -> Option<Target> {
     let clearance = ClearanceGrid::build(map, 0.3, Some(&room()));
     let mut gain = CpuGain(map);
     let mut clock = StageClock::default();
@@ -87,7 +98,7 @@ fn choose(policy: &mut dyn Policy, map: &CpuVoxelMap, seed: u64) -> Option<Targe
         seed,
         iteration: 1,
         clock: &mut clock,
-        dump_dir: None,
+        dump_dir,
     };
     policy.next_target(&mut ctx).unwrap()
 }
@@ -221,6 +232,54 @@ fn scage_goes_to_look_at_the_anomalous_patch() {
         json["funnel"].as_array().map(Vec::len),
         Some(policy.funnel.len())
     );
+}
+
+#[test]
+fn dumped_anomalies_list_the_scored_points_clusters_and_the_chosen_view() {
+    let map = room_map(false);
+    let dir = tempfile::tempdir().unwrap();
+    let mut policy = ScagePolicy::new(Box::new(WallPatch), ScageConfig::default());
+    let t = choose_dumping(&mut policy, &map, 5, Some(dir.path())).expect("a SCAGE target");
+    // The scored P̃, one vertex per surface point.
+    let ply = std::fs::read(dir.path().join("anomaly_001.ply")).unwrap();
+    let header = String::from_utf8_lossy(&ply[..ply.len().min(400)]).to_string();
+    let vertices = format!("element vertex {}", map.surface_points().len());
+    assert!(header.contains(&vertices), "{header}");
+    // The plan: the wall patch's one cluster at τ, and the view chosen.
+    let plan: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("plan_001.json")).unwrap()).unwrap();
+    assert_eq!(plan["iteration"], 1);
+    assert_eq!(plan["tau"].as_f64(), Some(0.5));
+    let clusters = plan["clusters"].as_array().unwrap();
+    assert_eq!(clusters.len(), 1, "{plan}");
+    let anchor = &clusters[0]["anchor"];
+    assert!(
+        anchor[1].as_f64().unwrap() < -1.9,
+        "on the −Y wall: {anchor}"
+    );
+    assert!(clusters[0]["points"].as_u64().unwrap() >= 15);
+    assert!(clusters[0]["mean_score"].as_f64() == Some(1.0));
+    let ranked = plan["ranked"].as_array().unwrap();
+    assert_eq!(ranked.len(), 1, "{plan}");
+    assert_eq!(ranked[0]["path_found"], true);
+    let p = &ranked[0]["pose"]["position"];
+    let chosen = Vec3::new(
+        p[0].as_f64().unwrap() as f32,
+        p[1].as_f64().unwrap() as f32,
+        p[2].as_f64().unwrap() as f32,
+    );
+    assert_eq!(chosen, t.pose.position);
+    assert!(ranked[0]["gain_m3"].as_f64().unwrap() >= 0.0);
+    // Looked at once, the next iteration has nothing left: its plan ends at
+    // the last relaxed threshold with no candidate view. (This helper
+    // numbers every call iteration 1, so it rewrites plan_001.json.)
+    assert!(choose_dumping(&mut policy, &map, 6, Some(dir.path())).is_none());
+    let again: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("plan_001.json")).unwrap()).unwrap();
+    let last_tau = *ScageConfig::default().relaxed_taus.last().unwrap();
+    let tau = again["tau"].as_f64().unwrap();
+    assert!((tau - last_tau as f64).abs() < 1e-6, "{again}");
+    assert_eq!(again["ranked"].as_array().map(Vec::len), Some(0));
 }
 
 /// Raw scores set by hand: 1 on the floor within 1 m of the robot (the disk

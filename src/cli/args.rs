@@ -306,7 +306,8 @@ pub struct ExploreArgs {
     /// at the end (each costs a nearest-neighbour pass over the whole map).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     pub chamfer_every: Option<u32>,
-    /// Write the scored P̃ of every SCAGE iteration to anomalies/.
+    /// Write the scored P̃ of every SCAGE iteration to anomalies/
+    /// (anomaly_NNN.ply), with its clusters and ranked views (plan_NNN.json).
     #[arg(long)]
     pub dump_anomalies: bool,
     /// Depth renderer: auto (the CPU twin on a CPU rasteriser such as

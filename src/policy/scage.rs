@@ -12,9 +12,10 @@ use crate::anomaly::chunks::{Normalisation, PointScorer, ScoreConfig, normalise}
 use crate::error::Result;
 use crate::export::depth_png::turbo;
 use crate::export::ply::write_points_ply;
+use crate::export::write_atomic;
 use crate::map::surface_filter::SurfaceFilter;
 use crate::plan::blind_cone::{DrivenPath, in_blind_cones};
-use crate::plan::cluster::{ClusterConfig, cluster_anomalies};
+use crate::plan::cluster::{Cluster, ClusterConfig, cluster_anomalies};
 use crate::plan::rrt_star::{RrtConfig, plan_path};
 use crate::plan::utility::{Scored, UtilityKind, rank};
 use crate::plan::views::{
@@ -160,6 +161,52 @@ pub struct FunnelRow {
     pub chosen: bool,
 }
 
+/// One anomaly cluster as `plan_NNN.json` lists it (`--dump-anomalies`);
+/// world frame, metres.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+struct PlanCluster {
+    /// Centroid a_k.
+    anchor: Vec3,
+    /// Largest distance of a member to the anchor, r_k.
+    radius_m: f32,
+    /// P̃ points in the cluster.
+    points: usize,
+    /// Mean anomaly score s̄_k, in [0, 1].
+    mean_score: f32,
+}
+
+/// Writes `plan_NNN.json` beside `anomaly_NNN.ply`: the threshold the
+/// iteration ended at, its clusters (largest first) and every valid
+/// candidate view, best utility first, with its gain, distance and whether
+/// RRT* reached it (`path_found`; the chosen view is the one with `true`).
+fn write_plan_dump(
+    dir: &std::path::Path,
+    iteration: u32,
+    tau: f32,
+    clusters: &[Cluster],
+    ranked: &[RankedView],
+) -> Result<()> {
+    let clusters: Vec<PlanCluster> = clusters
+        .iter()
+        .map(|c| PlanCluster {
+            anchor: c.anchor,
+            radius_m: c.radius_m,
+            points: c.members.len(),
+            mean_score: c.mean_score,
+        })
+        .collect();
+    let plan = serde_json::json!({
+        "iteration": iteration,
+        "tau": tau,
+        "clusters": clusters,
+        "ranked": ranked,
+    });
+    write_atomic(
+        &dir.join(format!("plan_{iteration:03}.json")),
+        &serde_json::to_vec_pretty(&plan).expect("plans serialise"),
+    )
+}
+
 pub struct ScagePolicy {
     pub scorer: Box<dyn PointScorer>,
     pub cfg: ScageConfig,
@@ -274,7 +321,8 @@ impl Policy for ScagePolicy {
 
         let floor = ctx.floor_z();
         let mut views = Vec::new();
-        let mut clusters_seen = Vec::new();
+        let mut clusters_used = Vec::new();
+        let mut tau_used = self.cfg.cluster.tau;
         // τ first; only when every view of A = {s > τ} is visited, unreachable
         // or invalid, the relaxed thresholds (lower anomaly, still ranked by s̄).
         for tau in
@@ -285,7 +333,6 @@ impl Policy for ScagePolicy {
                 ..self.cfg.cluster
             };
             let clusters = cluster_anomalies(&positions, &scores.score, &cluster_cfg);
-            clusters_seen = clusters.iter().map(|c| (c.anchor, c.radius_m)).collect();
             let candidates = views_for_clusters(&clusters, &points, &self.cfg.views, floor);
             let candidates = merge_views(candidates, &self.cfg.views);
             let merged_views = candidates.len();
@@ -313,12 +360,18 @@ impl Policy for ScagePolicy {
                 candidates: views.len(),
                 ..FunnelRow::default()
             });
+            clusters_used = clusters;
+            tau_used = tau;
             if !views.is_empty() {
                 break;
             }
         }
         ctx.clock.lap(Stage::Views);
         if views.is_empty() {
+            if let Some(dir) = ctx.dump_dir {
+                write_plan_dump(dir, ctx.iteration, tau_used, &clusters_used, &[])?;
+                ctx.clock.restart();
+            }
             return Ok(None);
         }
 
@@ -391,8 +444,15 @@ impl Policy for ScagePolicy {
             row.chosen = chosen.is_some();
         }
         ctx.clock.lap(Stage::Planning);
+        if let Some(dir) = ctx.dump_dir {
+            write_plan_dump(dir, ctx.iteration, tau_used, &clusters_used, &ranked)?;
+            ctx.clock.restart();
+        }
         let overlay = PlanOverlay {
-            clusters: clusters_seen,
+            clusters: clusters_used
+                .iter()
+                .map(|c| (c.anchor, c.radius_m))
+                .collect(),
             candidates: views.iter().map(|v| v.pose.position).collect(),
             branch: Vec::new(),
             ranked,
