@@ -402,6 +402,8 @@ fn policy_labels_parse_and_round_trip() {
         "scage+cal+blend+blind",
         "scage+split",
         "scage+cal+blend+split+blind*",
+        "scage+split+blind+relocate",
+        "scage+relocate*",
     ] {
         assert_eq!(PolicySpec::parse(label).unwrap().label(), label);
     }
@@ -420,6 +422,8 @@ fn policy_labels_parse_and_round_trip() {
         "frontier+blind",
         "nbvp+split",
         "scage+blind+split",
+        "scage+relocate+split",
+        "nbvp+relocate",
         "scage[x]",
         "scage[s",
     ] {
@@ -467,6 +471,10 @@ fn scage_cal_scores_with_the_calibrated_normalisation_under_its_own_name() {
     let split = policy("scage+split").unwrap();
     assert_eq!(split.name(), "scage+split");
     assert_eq!(split.config_json()["cluster"]["max_radius_m"], 1.0);
+    assert_eq!(paper.config_json()["views"]["relocate"], false);
+    let relocate = policy("scage+split+blind+relocate*").unwrap();
+    assert_eq!(relocate.name(), "scage+split+blind+relocate");
+    assert_eq!(relocate.config_json()["views"]["relocate"], true);
     // Weights without a calibration (the paper-recipe `tiny` file) are
     // refused when the policy is built, before the episode starts.
     let tiny = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/delta_net_tiny.bpk");

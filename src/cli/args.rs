@@ -195,14 +195,34 @@ fn positive_metres(s: &str) -> std::result::Result<f32, String> {
 
 impl ScoringArgs {
     pub fn config(&self) -> crate::anomaly::chunks::ScoreConfig {
-        crate::anomaly::chunks::ScoreConfig {
-            chunking: self.chunking,
-            normalisation: self.normalisation,
-            smooth_radius_m: self.smooth_radius_m,
-            augmentations: self.augmentations as usize,
-            combine: self.combine,
-            ..Default::default()
+        self.apply_to(Default::default())
+    }
+
+    /// `base` with every flag that differs from its default put in (the
+    /// flags' defaults are `ScoreConfig`'s), so flags given on the command
+    /// line win over a `--policy-config` field by field.
+    pub fn apply_to(
+        &self,
+        base: crate::anomaly::chunks::ScoreConfig,
+    ) -> crate::anomaly::chunks::ScoreConfig {
+        let d = crate::anomaly::chunks::ScoreConfig::default();
+        let mut c = base;
+        if self.chunking != d.chunking {
+            c.chunking = self.chunking;
         }
+        if self.normalisation != d.normalisation {
+            c.normalisation = self.normalisation;
+        }
+        if self.smooth_radius_m.is_some() {
+            c.smooth_radius_m = self.smooth_radius_m;
+        }
+        if self.augmentations as usize != d.augmentations {
+            c.augmentations = self.augmentations as usize;
+        }
+        if self.combine != d.combine {
+            c.combine = self.combine;
+        }
+        c
     }
 }
 
@@ -280,6 +300,13 @@ pub struct ExploreArgs {
     /// 1.25 m: policy scage+split, beyond the paper.
     #[arg(long)]
     pub split_clusters: bool,
+    /// SCAGE moves a view that fails validation (robot not in known-free
+    /// space, or no line of sight) to the first fallback position on the
+    /// same anchor that passes: the standoff ×1–2 along the normal, halfway
+    /// to, or along where the anchor was seen from. Policy scage+relocate,
+    /// beyond the paper (which drops such views).
+    #[arg(long)]
+    pub relocate_views: bool,
     /// Index of the scene's start pose (a mesh without listed starts gets
     /// 3 sampled ones, as `scage scene starts` prints them).
     #[arg(long, default_value_t = 0)]
@@ -310,6 +337,12 @@ pub struct ExploreArgs {
     /// (anomaly_NNN.ply), with its clusters and ranked views (plan_NNN.json).
     #[arg(long)]
     pub dump_anomalies: bool,
+    /// Policy settings as a suite file's `policy_config` (any subset of the
+    /// fields of `scage`, `frontier`, `nbvp`): a JSON file or inline JSON,
+    /// e.g. '{"scage": {"views": {"relocate": true}}}'. The scoring and P̃
+    /// filter flags apply on top of it when they differ from their defaults.
+    #[arg(long)]
+    pub policy_config: Option<String>,
     /// Depth renderer: auto (the CPU twin on a CPU rasteriser such as
     /// llvmpipe, where it is faster; the GPU kernel on a hardware GPU), gpu or cpu.
     #[arg(long, value_enum, default_value = "auto")]
@@ -373,23 +406,26 @@ pub struct NextViewArgs {
     pub out: PathBuf,
 }
 
+/// Reads `--policy-config`: a JSON file, or inline JSON when it starts
+/// with `{` (a suite file's `policy_config`: any subset of the fields of
+/// `scage`, `frontier`, `nbvp`). None gives the defaults.
+fn read_policy_configs(arg: Option<&str>) -> Result<crate::policy::registry::PolicyConfigs> {
+    let Some(s) = arg else {
+        return Ok(Default::default());
+    };
+    let (origin, text) = if s.trim_start().starts_with('{') {
+        ("--policy-config".to_string(), s.to_string())
+    } else {
+        let text = std::fs::read_to_string(s).map_err(|e| Error::io(s, e))?;
+        (s.to_string(), text)
+    };
+    serde_json::from_str(&text).map_err(|e| Error::decode(origin, "reading the policy settings", e))
+}
+
 impl NextViewArgs {
-    /// `--policy-config` (a file, or inline JSON when it starts with `{`),
-    /// with the P̃ filter flags applied to SCAGE when given.
+    /// `--policy-config`, with the P̃ filter flags applied to SCAGE when given.
     fn policy_configs(&self) -> Result<crate::policy::registry::PolicyConfigs> {
-        let mut c: crate::policy::registry::PolicyConfigs = match &self.policy_config {
-            None => Default::default(),
-            Some(s) => {
-                let (origin, text) = if s.trim_start().starts_with('{') {
-                    ("--policy-config".to_string(), s.clone())
-                } else {
-                    let text = std::fs::read_to_string(s).map_err(|e| Error::io(s, e))?;
-                    (s.clone(), text)
-                };
-                serde_json::from_str(&text)
-                    .map_err(|e| Error::decode(origin, "reading the policy settings", e))?
-            }
-        };
+        let mut c = read_policy_configs(self.policy_config.as_deref())?;
         if !self.surface.filter().keeps_all() {
             c.scage.surface = self.surface.filter();
         }
@@ -430,6 +466,7 @@ impl NextViewArgs {
                 blend_chunks: false,
                 split_clusters: false,
                 blind_cones: false,
+                relocate_views: false,
             },
             configs: self.policy_configs()?,
             robot: episode.robot,
@@ -1072,6 +1109,7 @@ impl ExploreArgs {
             blend_chunks: self.scoring.combine == crate::anomaly::chunks::Combine::Weighted,
             split_clusters: self.split_clusters,
             blind_cones: self.blind_cones,
+            relocate_views: self.relocate_views,
         }
     }
 
@@ -1091,16 +1129,21 @@ impl ExploreArgs {
             chamfer_every: self.chamfer_every,
             renderer: self.renderer,
             map_choice: self.map_on,
-            policies: crate::policy::registry::PolicyConfigs {
-                scage: crate::policy::scage::ScageConfig {
-                    score: self.scoring.config(),
-                    surface: self.surface.filter(),
-                    ..Default::default()
-                },
-                ..Default::default()
-            },
+            policies: self.policy_configs()?,
             ..Default::default()
         })
+    }
+
+    /// `--policy-config`, with the scoring flags on top field by field and
+    /// the P̃ filter flags when given (without the file, the flags are the
+    /// settings).
+    fn policy_configs(&self) -> Result<crate::policy::registry::PolicyConfigs> {
+        let mut c = read_policy_configs(self.policy_config.as_deref())?;
+        c.scage.score = self.scoring.apply_to(c.scage.score);
+        if !self.surface.filter().keeps_all() {
+            c.scage.surface = self.surface.filter();
+        }
+        Ok(c)
     }
 }
 
@@ -1187,6 +1230,59 @@ mod tests {
             Command::Train(t) => Ok(t),
             _ => unreachable!("parsed `train`"),
         }
+    }
+
+    fn explore_args(extra: &[&str]) -> std::result::Result<ExploreArgs, clap::Error> {
+        let mut argv = vec!["scage", "explore"];
+        argv.extend_from_slice(extra);
+        match Cli::try_parse_from(argv)?.command {
+            Command::Explore(e) => Ok(e),
+            _ => unreachable!("parsed `explore`"),
+        }
+    }
+
+    #[test]
+    fn explore_policy_config_reaches_the_episode_and_flags_apply_on_top() {
+        let policies = |extra: &[&str]| {
+            explore_args(extra)
+                .unwrap()
+                .episode_config()
+                .unwrap()
+                .policies
+        };
+        let defaults = policies(&[]);
+        assert!(!defaults.scage.views.relocate);
+        let inline =
+            r#"{"scage": {"views": {"relocate": true}, "score": {"combine": "weighted"}}}"#;
+        let c = policies(&["--policy-config", inline]);
+        assert!(c.scage.views.relocate);
+        assert_eq!(
+            c.scage.score.combine,
+            crate::anomaly::chunks::Combine::Weighted
+        );
+        // A scoring flag given wins over the file's field; the others stay.
+        let c = policies(&["--policy-config", inline, "--chunking", "tiled"]);
+        assert!(c.scage.views.relocate);
+        assert_eq!(
+            c.scage.score.chunking,
+            crate::anomaly::chunks::Chunking::Tiled
+        );
+        assert_eq!(
+            c.scage.score.combine,
+            crate::anomaly::chunks::Combine::Weighted
+        );
+        let typo = r#"{"scage": {"views": {"relocat": true}}}"#;
+        let Err(bad) = explore_args(&["--policy-config", typo])
+            .unwrap()
+            .episode_config()
+        else {
+            panic!("an unknown field is refused");
+        };
+        let bad = bad.to_string();
+        assert!(
+            bad.contains("--policy-config") && bad.contains("relocat"),
+            "{bad}"
+        );
     }
 
     #[test]

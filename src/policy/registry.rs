@@ -68,6 +68,10 @@ pub struct PolicySpec {
     /// the anomalies (`scage+blind`, beyond the paper;
     /// [`crate::plan::blind_cone`]).
     pub blind_cones: bool,
+    /// SCAGE moving a view that fails validation to a fallback position on
+    /// the same anchor (`scage+relocate`, beyond the paper, which drops
+    /// it; [`crate::plan::views::ViewConfig::relocate`]).
+    pub relocate_views: bool,
 }
 
 /// Discount of the second target when a bench names `scage+lookahead`.
@@ -95,26 +99,30 @@ impl PolicySpec {
             blend_chunks: false,
             split_clusters: false,
             blind_cones: false,
+            relocate_views: false,
         }
     }
 
     /// Parses a label: `scage`, `frontier`, `nbvp`, `scage[s]`, `scage[s/d]`,
     /// `scage[g/d]`, `scage+lookahead`, SCAGE's then optionally with `+cal`
     /// (the calibrated score), then `+blend` (chunk values blended by depth),
-    /// then `+split` (wide clusters split) and then `+blind` (blind cones
-    /// left out), each optionally ending in `*` (noisy depth).
+    /// then `+split` (wide clusters split), then `+blind` (blind cones
+    /// left out) and then `+relocate` (invalid views moved), each
+    /// optionally ending in `*` (noisy depth).
     pub fn parse(label: &str) -> Result<Self> {
         let bad = || {
             Error::invalid(
                 "--policies",
                 format!(
-                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out), any with a trailing * for noisy depth"
+                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out), then +relocate (invalid views moved), any with a trailing * for noisy depth"
                 ),
             )
         };
         let mut s = label.trim();
         let noisy = s.ends_with('*');
         s = s.trim_end_matches('*');
+        let relocate_views = s.ends_with("+relocate");
+        s = s.trim_end_matches("+relocate");
         let blind_cones = s.ends_with("+blind");
         s = s.trim_end_matches("+blind");
         let split_clusters = s.ends_with("+split");
@@ -148,6 +156,7 @@ impl PolicySpec {
                 || blend_chunks
                 || split_clusters
                 || blind_cones
+                || relocate_views
                 || utility != UtilityKind::GSOverD)
         {
             return Err(bad());
@@ -161,6 +170,7 @@ impl PolicySpec {
             blend_chunks,
             split_clusters,
             blind_cones,
+            relocate_views,
         })
     }
 
@@ -200,6 +210,9 @@ impl PolicySpec {
                 }
                 if self.blind_cones {
                     s.push_str("+blind");
+                }
+                if self.relocate_views {
+                    s.push_str("+relocate");
                 }
                 s
             }
@@ -330,8 +343,11 @@ pub fn make_policy(
             cluster.max_radius_m = cluster
                 .max_radius_m
                 .or(spec.split_clusters.then_some(DEFAULT_SPLIT_RADIUS_M));
+            let mut views = configs.scage.views;
+            views.relocate |= spec.relocate_views;
             let cfg = ScageConfig {
                 cluster,
+                views,
                 utility: spec.utility,
                 lookahead: spec.lookahead,
                 score,
@@ -386,5 +402,15 @@ mod tests {
         assert_eq!(split.label(), "scage+blend+split+blind*");
         assert!(!ablation("scage+split") && PolicySpec::parse("nbvp+split").is_err());
         assert!(PolicySpec::parse("scage+split+blend").is_err());
+        let relocate = PolicySpec::parse("scage+split+blind+relocate*").unwrap();
+        assert!(relocate.relocate_views && relocate.split_clusters && relocate.blind_cones);
+        assert!(
+            relocate.noisy
+                && !PolicySpec::parse("scage+split+blind*")
+                    .unwrap()
+                    .relocate_views
+        );
+        assert!(PolicySpec::parse("scage+relocate+blind").is_err());
+        assert!(PolicySpec::parse("frontier+relocate").is_err());
     }
 }

@@ -243,6 +243,9 @@ impl ScagePolicy {
         if cfg.blind_cone_margin_m.is_some() {
             name.push_str("+blind");
         }
+        if cfg.views.relocate {
+            name.push_str("+relocate");
+        }
         let driven = cfg
             .blind_cone_margin_m
             .map(|_| DrivenPath::new(DRIVEN_PATH_SPACING_M));
