@@ -1223,19 +1223,23 @@ pub fn profile_matrices(scene: &Scene, pose: &[String], n: usize) -> Result<Vec<
 mod tests {
     use super::*;
 
+    /// `scage SUBCOMMAND EXTRA…`, parsed.
+    fn command(subcommand: &str, extra: &[&str]) -> std::result::Result<Command, clap::Error> {
+        let argv = ["scage", subcommand]
+            .into_iter()
+            .chain(extra.iter().copied());
+        Ok(Cli::try_parse_from(argv)?.command)
+    }
+
     fn train_args(extra: &[&str]) -> std::result::Result<TrainArgs, clap::Error> {
-        let mut argv = vec!["scage", "train"];
-        argv.extend_from_slice(extra);
-        match Cli::try_parse_from(argv)?.command {
+        match command("train", extra)? {
             Command::Train(t) => Ok(t),
             _ => unreachable!("parsed `train`"),
         }
     }
 
     fn explore_args(extra: &[&str]) -> std::result::Result<ExploreArgs, clap::Error> {
-        let mut argv = vec!["scage", "explore"];
-        argv.extend_from_slice(extra);
-        match Cli::try_parse_from(argv)?.command {
+        match command("explore", extra)? {
             Command::Explore(e) => Ok(e),
             _ => unreachable!("parsed `explore`"),
         }
