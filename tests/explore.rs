@@ -404,6 +404,8 @@ fn policy_labels_parse_and_round_trip() {
         "scage+cal+blend+split+blind*",
         "scage+split+blind+relocate",
         "scage+relocate*",
+        "nbvp+align*",
+        "scage+split+blind+align*",
     ] {
         assert_eq!(PolicySpec::parse(label).unwrap().label(), label);
     }
@@ -424,6 +426,8 @@ fn policy_labels_parse_and_round_trip() {
         "scage+blind+split",
         "scage+relocate+split",
         "nbvp+relocate",
+        "scage+align+split",
+        "frontier*+align",
         "scage[x]",
         "scage[s",
     ] {
@@ -434,6 +438,54 @@ fn policy_labels_parse_and_round_trip() {
     for bad in ["3/3", "1", "a/b", "0/0"] {
         assert!(bench::parse_shard(bad).is_err(), "{bad}");
     }
+}
+
+#[test]
+fn aligned_noisy_frames_are_scaled_onto_the_map_and_named_so() {
+    let ctx = common::gpu();
+    let cfg = EpisodeConfig {
+        step_budget: Some(30),
+        seed: 5,
+        ..Default::default()
+    };
+    let episode = |label: &str| {
+        let spec = PolicySpec::parse(label).unwrap();
+        run_spec(&ctx, &tiny(), 0, &spec, None, &cfg, None)
+            .unwrap()
+            .0
+    };
+    let plain = episode("frontier*");
+    let aligned = episode("frontier+align*");
+    assert_eq!(aligned.policy, "frontier+align*");
+    assert!(plain.depth_align.is_none());
+    let summary = aligned.depth_align.expect("an alignment summary");
+    let (a, p) = (&aligned.surface, &plain.surface);
+    eprintln!("{summary:?}\naligned {a:?}\nas measured {p:?}");
+    // The first frame has no map to align to; every later one sees the
+    // walls the turn has mapped.
+    assert_eq!(summary.frames_aligned + summary.frames_left, 30);
+    assert!(
+        summary.frames_left >= 1 && summary.frames_aligned >= 25,
+        "{summary:?}"
+    );
+    // The noise model's frame-wide scale error is 3 % (one sigma) and
+    // half of each measured correction is applied: corrections of about a
+    // per cent, not zero and not wild.
+    assert!(
+        (0.005..0.08).contains(&summary.mean_abs_correction),
+        "{summary:?}"
+    );
+    // Frames that agree put each surface in fewer voxels, nearer to where
+    // it is: fewer P̃ points, closer to the ground truth, more of them
+    // within 5 cm of it.
+    assert!(a.reconstruction_points < p.reconstruction_points);
+    assert!(a.accuracy_m2 < p.accuracy_m2);
+    assert!(a.precision_5cm > p.precision_5cm);
+    // Same seed, same episode.
+    assert_eq!(
+        trajectory(&episode("frontier+align*")),
+        trajectory(&aligned)
+    );
 }
 
 #[test]

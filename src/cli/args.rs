@@ -323,6 +323,23 @@ pub struct ExploreArgs {
     /// Noisy depth (monocular-estimate model), the paper's SCAGE* variant.
     #[arg(long)]
     pub noise: bool,
+    /// Scale each frame onto the map before integrating it: the median
+    /// ratio of the map's P̃ points to the frame's depths where both see
+    /// the same surface (label suffix +align, beyond the paper; for depth
+    /// whose frame-wide scale is off, such as --noise).
+    #[arg(long)]
+    pub align_depth: bool,
+    /// With --align-depth: tiles per image side, each with its own median
+    /// where it has enough samples (1: one factor per frame).
+    #[arg(long, default_value_t = crate::map::depth_align::DepthAlignConfig::default().tiles)]
+    pub align_tiles: u32,
+    /// With --align-depth: fraction of the measured correction applied (in
+    /// log space; 1 = make the frame agree with the map).
+    #[arg(long, default_value_t = crate::map::depth_align::DepthAlignConfig::default().strength)]
+    pub align_strength: f32,
+    /// With --align-depth: largest |z_map / z_frame − 1| of a sample.
+    #[arg(long, default_value_t = crate::map::depth_align::DepthAlignConfig::default().max_rel_error)]
+    pub align_gate: f32,
     /// The box the robot is told to explore, xmin,ymin,zmin,xmax,ymax,zmax
     /// in metres (default: the scene's explorable bounds). Planners take the
     /// floor height and their grid's extent from it.
@@ -467,6 +484,7 @@ impl NextViewArgs {
                 split_clusters: false,
                 blind_cones: false,
                 relocate_views: false,
+                align_depth: false,
             },
             configs: self.policy_configs()?,
             robot: episode.robot,
@@ -1110,6 +1128,7 @@ impl ExploreArgs {
             split_clusters: self.split_clusters,
             blind_cones: self.blind_cones,
             relocate_views: self.relocate_views,
+            align_depth: self.align_depth,
         }
     }
 
@@ -1123,6 +1142,14 @@ impl ExploreArgs {
             step_budget: self.steps,
             seed: self.seed,
             noise: self.noise.then(crate::sim::noise::DepthNoise::default),
+            depth_align: self
+                .align_depth
+                .then(|| crate::map::depth_align::DepthAlignConfig {
+                    tiles: self.align_tiles,
+                    strength: self.align_strength,
+                    max_rel_error: self.align_gate,
+                    ..Default::default()
+                }),
             intrinsics: self.camera.intrinsics()?,
             dump_dir: self.dump_anomalies.then(|| self.out.join("anomalies")),
             explore_box: self.explore_box.as_deref().map(parse_box).transpose()?,

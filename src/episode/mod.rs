@@ -18,6 +18,7 @@ use rand::{Rng, SeedableRng};
 
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
+use crate::map::depth_align::{DepthAlignConfig, ScaleEstimate, estimate_scale, scaled};
 use crate::map::voxel_map::{MapStats, TableGrowth};
 use crate::map::{CpuVoxelMap, MapChoice, MapConfig, MapView, RobotMap};
 pub use crate::policy::StageTimes;
@@ -59,6 +60,10 @@ pub struct EpisodeConfig {
     pub step_budget: Option<u32>,
     pub seed: u64,
     pub noise: Option<DepthNoise>,
+    /// Scale each frame onto the map before integrating it (`+align`,
+    /// beyond the paper; [`crate::map::depth_align`]); `None`: integrate
+    /// frames as measured.
+    pub depth_align: Option<DepthAlignConfig>,
     pub intrinsics: Intrinsics,
     pub map: MapConfig,
     pub robot: RobotConfig,
@@ -95,6 +100,7 @@ impl Default for EpisodeConfig {
             step_budget: None,
             seed: 0,
             noise: None,
+            depth_align: None,
             intrinsics: Intrinsics::default(),
             map: MapConfig::default(),
             robot: RobotConfig::default(),
@@ -122,6 +128,9 @@ pub struct StepRecord {
     /// Chamfer ×10⁻³ m² when computed at this step.
     pub chamfer_e3: Option<f64>,
     pub path_length_m: f32,
+    /// The depth alignment's frame-wide factor (`None`: alignment off, or
+    /// too few samples to align this frame).
+    pub depth_scale: Option<f32>,
 }
 
 /// What an episode produced.
@@ -164,6 +173,9 @@ pub struct EpisodeResult {
     /// twin, [`MapChoice`]); empty in episodes written before the choice.
     #[serde(default)]
     pub map_integrated_on: String,
+    /// What the depth alignment did (`None` when it was off).
+    #[serde(default)]
+    pub depth_align: Option<AlignSummary>,
     /// Coverage (fraction) after each step: the report's curves, AUC and milestones.
     #[serde(default)]
     pub coverage_curve: Vec<f32>,
@@ -175,6 +187,33 @@ pub struct EpisodeResult {
     /// Every table growth of the episode (`map_growth.csv`).
     #[serde(skip)]
     pub growth_log: Vec<TableGrowth>,
+}
+
+/// What the depth alignment did over an episode.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AlignSummary {
+    /// Frames whose depths were scaled.
+    pub frames_aligned: u32,
+    /// Frames left as measured (too few samples).
+    pub frames_left: u32,
+    /// Mean |scale − 1| over the aligned frames.
+    pub mean_abs_correction: f64,
+    /// Largest |scale − 1|.
+    pub max_abs_correction: f64,
+}
+
+impl AlignSummary {
+    fn add(&mut self, est: &ScaleEstimate) {
+        if !est.aligned {
+            self.frames_left += 1;
+            return;
+        }
+        let c = (est.scale as f64 - 1.0).abs();
+        let n = self.frames_aligned as f64;
+        self.mean_abs_correction = (self.mean_abs_correction * n + c) / (n + 1.0);
+        self.max_abs_correction = self.max_abs_correction.max(c);
+        self.frames_aligned += 1;
+    }
 }
 
 /// What an [`EpisodeObserver`] sees after each captured frame.
@@ -225,6 +264,8 @@ struct Episode<'a> {
     /// The target being followed.
     target: Option<Target>,
     observer: Option<&'a mut dyn EpisodeObserver>,
+    /// Counts of the depth alignment, when it is on.
+    align_summary: Option<AlignSummary>,
 }
 
 /// Checks a start pose: finite, within bounds and height band, not inside an obstacle.
@@ -319,6 +360,7 @@ impl<'a> Episode<'a> {
             pending_surface: Vec::new(),
             target: None,
             observer: None,
+            align_summary: None,
         })
     }
 
@@ -340,6 +382,20 @@ impl<'a> Episode<'a> {
             self.steps() as u64,
         )?;
         self.clock.lap(Stage::Render);
+        let mut depth_scale = None;
+        let frame = match &self.cfg.depth_align {
+            Some(align) => {
+                let est = estimate_scale(&frame, self.map.mirror(), align)?;
+                self.align_summary.get_or_insert_default().add(&est);
+                if est.aligned {
+                    depth_scale = Some(est.scale);
+                    scaled(&frame, &est)
+                } else {
+                    frame
+                }
+            }
+            None => frame,
+        };
         self.map
             .integrate_frames(self.ctx, std::slice::from_ref(&frame), true)?;
         self.clock.lap(Stage::Integrate);
@@ -365,6 +421,7 @@ impl<'a> Episode<'a> {
             // Filled in when the background computation is joined.
             chamfer_e3: None,
             path_length_m: self.path_length_m,
+            depth_scale,
         });
         self.clock.lap(Stage::Metrics);
         if let Some(observer) = self.observer.as_deref_mut() {
@@ -669,6 +726,7 @@ pub fn run_episode(
         timing: ep.clock.times(),
         map: Some(ep.map.stats()),
         map_integrated_on: ep.map.kind().to_string(),
+        depth_align: ep.align_summary,
         coverage_curve: ep.records.iter().map(|r| r.coverage as f32).collect(),
         chamfer_curve: ep
             .records
@@ -696,6 +754,9 @@ pub fn run_spec(
     let mut cfg = cfg.clone();
     if spec.noisy && cfg.noise.is_none() {
         cfg.noise = Some(DepthNoise::default());
+    }
+    if spec.align_depth && cfg.depth_align.is_none() {
+        cfg.depth_align = Some(DepthAlignConfig::default());
     }
     let mut policy = make_policy(spec, model, &cfg.policies)?;
     let (mut result, map) = run_episode(

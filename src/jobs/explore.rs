@@ -20,13 +20,15 @@ use crate::scene::Scene;
 /// Frames of `episode.gif` over the step budget (about).
 const GIF_FRAMES: u32 = 100;
 
-/// Writes `steps.csv`: step, coverage, Chamfer (when computed), position, yaw, pitch, path length.
+/// Writes `steps.csv`: step, coverage, Chamfer (when computed), position,
+/// yaw, pitch, path length, the depth alignment's factor (when aligned).
 pub fn write_steps_csv(path: &Path, records: &[StepRecord]) -> Result<()> {
-    let mut s =
-        String::from("step,coverage,chamfer_e3,x_m,y_m,z_m,yaw_rad,pitch_rad,path_length_m\n");
+    let mut s = String::from(
+        "step,coverage,chamfer_e3,x_m,y_m,z_m,yaw_rad,pitch_rad,path_length_m,depth_scale\n",
+    );
     for r in records {
         s.push_str(&format!(
-            "{},{:.6},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3}\n",
+            "{},{:.6},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{}\n",
             r.step,
             r.coverage,
             r.chamfer_e3.map(|c| format!("{c:.4}")).unwrap_or_default(),
@@ -35,7 +37,8 @@ pub fn write_steps_csv(path: &Path, records: &[StepRecord]) -> Result<()> {
             r.position.z,
             r.yaw_rad,
             r.pitch_rad,
-            r.path_length_m
+            r.path_length_m,
+            r.depth_scale.map(|c| format!("{c:.5}")).unwrap_or_default()
         ));
     }
     write_atomic(path, s.as_bytes())

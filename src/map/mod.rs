@@ -6,6 +6,7 @@ pub mod config;
 pub mod cpu_integrate;
 pub mod cpu_query;
 pub mod dda;
+pub mod depth_align;
 pub mod export;
 mod gpu_integrate;
 mod gpu_mirror;

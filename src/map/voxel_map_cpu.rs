@@ -29,6 +29,21 @@ pub struct PointEntry {
     pub origin_sum: [i32; 3],
 }
 
+impl PointEntry {
+    /// Mean of the returns in voxel `v` (edge `voxel_size_m`), world frame,
+    /// metres; only meaningful when `count > 0`.
+    pub fn mean_return(&self, v: IVec3, voxel_size_m: f32) -> Vec3 {
+        let n = self.count.max(1) as f32;
+        let off = Vec3::new(
+            self.offset_sum[0] as f32,
+            self.offset_sum[1] as f32,
+            self.offset_sum[2] as f32,
+        );
+        // +0.5: centre of the fixed-point cell the returns fell in.
+        v.as_vec3() * voxel_size_m + (off / n + 0.5) * (voxel_size_m / FIXED_PER_VOXEL as f32)
+    }
+}
+
 /// A point of P̃: the mean return in one voxel.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct SurfacePoint {
@@ -163,11 +178,6 @@ impl CpuVoxelMap {
             .map(|(v, p)| {
                 let n = p.count as f32;
                 let corner = v.as_vec3() * s;
-                let off = Vec3::new(
-                    p.offset_sum[0] as f32,
-                    p.offset_sum[1] as f32,
-                    p.offset_sum[2] as f32,
-                );
                 let org = Vec3::new(
                     p.origin_sum[0] as f32,
                     p.origin_sum[1] as f32,
@@ -176,8 +186,8 @@ impl CpuVoxelMap {
                 let unit = s / FIXED_PER_VOXEL as f32;
                 SurfacePoint {
                     voxel: *v,
-                    // +0.5: centre of the fixed-point cell the returns fell in.
-                    position: corner + (off / n + 0.5) * unit,
+                    position: p.mean_return(*v, s),
+                    // +0.5: centre of the fixed-point cell the origins fell in.
                     seen_from: corner + (org / n + 0.5) * unit,
                     count: p.count,
                 }

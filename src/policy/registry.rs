@@ -72,6 +72,10 @@ pub struct PolicySpec {
     /// the same anchor (`scage+relocate`, beyond the paper, which drops
     /// it; [`crate::plan::views::ViewConfig::relocate`]).
     pub relocate_views: bool,
+    /// Any policy with each frame scaled onto the map before it is
+    /// integrated (`+align`, last before `*`; beyond the paper,
+    /// [`crate::map::depth_align`]).
+    pub align_depth: bool,
 }
 
 /// Discount of the second target when a bench names `scage+lookahead`.
@@ -100,6 +104,7 @@ impl PolicySpec {
             split_clusters: false,
             blind_cones: false,
             relocate_views: false,
+            align_depth: false,
         }
     }
 
@@ -107,20 +112,23 @@ impl PolicySpec {
     /// `scage[g/d]`, `scage+lookahead`, SCAGE's then optionally with `+cal`
     /// (the calibrated score), then `+blend` (chunk values blended by depth),
     /// then `+split` (wide clusters split), then `+blind` (blind cones
-    /// left out) and then `+relocate` (invalid views moved), each
-    /// optionally ending in `*` (noisy depth).
+    /// left out) and then `+relocate` (invalid views moved); any policy
+    /// then optionally with `+align` (frames scaled onto the map) and a
+    /// trailing `*` (noisy depth).
     pub fn parse(label: &str) -> Result<Self> {
         let bad = || {
             Error::invalid(
                 "--policies",
                 format!(
-                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out), then +relocate (invalid views moved), any with a trailing * for noisy depth"
+                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out), then +relocate (invalid views moved), any policy then with +align (frames scaled onto the map) and a trailing * for noisy depth"
                 ),
             )
         };
         let mut s = label.trim();
         let noisy = s.ends_with('*');
         s = s.trim_end_matches('*');
+        let align_depth = s.ends_with("+align");
+        s = s.trim_end_matches("+align");
         let relocate_views = s.ends_with("+relocate");
         s = s.trim_end_matches("+relocate");
         let blind_cones = s.ends_with("+blind");
@@ -171,6 +179,7 @@ impl PolicySpec {
             split_clusters,
             blind_cones,
             relocate_views,
+            align_depth,
         })
     }
 
@@ -183,6 +192,9 @@ impl PolicySpec {
 
     pub fn label(&self) -> String {
         let mut s = self.base_label();
+        if self.align_depth {
+            s.push_str("+align");
+        }
         if self.noisy {
             s.push('*');
         }
@@ -412,5 +424,20 @@ mod tests {
         );
         assert!(PolicySpec::parse("scage+relocate+blind").is_err());
         assert!(PolicySpec::parse("frontier+relocate").is_err());
+        // +align is a mapping option: every policy takes it, last before *.
+        for label in [
+            "scage+split+blind+align*",
+            "nbvp+align*",
+            "frontier+align",
+            "scage+align",
+        ] {
+            let spec = PolicySpec::parse(label).unwrap();
+            assert!(spec.align_depth, "{label}");
+            assert_eq!(spec.noisy, label.ends_with('*'), "{label}");
+            assert_eq!(spec.label(), label);
+        }
+        assert!(!PolicySpec::parse("nbvp*").unwrap().align_depth);
+        assert!(PolicySpec::parse("scage+align+blind").is_err());
+        assert!(PolicySpec::parse("nbvp*+align").is_err());
     }
 }
