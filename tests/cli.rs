@@ -154,6 +154,16 @@ fn bad_input_is_a_one_line_error() {
             "--start-pose",
             "-50,0,1.2,0",
         ],
+        vec![
+            "explore",
+            "--scene",
+            "proc:tiny",
+            "--policy",
+            "frontier",
+            "--align-depth",
+            "--align-strength",
+            "2",
+        ],
         vec!["scene", "starts", "--scene", "proc:tiny", "-n", "0"],
         vec![
             "--adapter",

@@ -30,6 +30,7 @@ fn map_job(out: &Path) -> LogMapJob {
         stride: 1,
         max_frames: None,
         out_dir: out.to_path_buf(),
+        depth_align: None,
     }
 }
 
@@ -305,6 +306,43 @@ fn the_redwood_sequence_maps_on_the_gpu_as_its_cpu_twin_does() {
     // The camera looks roughly horizontally: the world's up is the log's +Y.
     let down = (source.frame(0).unwrap().world_from_sensor() * glam::Vec4::Y).truncate();
     assert!(down.z < -0.99, "camera down is world -Z: {down}");
+}
+
+#[test]
+fn frames_of_a_metric_depth_camera_need_almost_no_alignment() {
+    let Some(dir) = common::shared_real("redwood_livingroom_rgbd") else {
+        return;
+    };
+    let source = logs::open(&dir, None, &y_up()).unwrap();
+    let out = common::tempdir();
+    let job = LogMapJob {
+        depth_align: Some(scage::map::depth_align::DepthAlignConfig::default()),
+        ..map_job(out.path())
+    };
+    let ctx = common::gpu();
+    let (_, summary) = map_log(&ctx, source.as_ref(), &job).unwrap();
+    let scales = &summary.depth_scales;
+    eprintln!("alignment factors: {scales:?}");
+    assert_eq!(scales.len(), 5);
+    // The first frame has no map to align to.
+    assert_eq!(scales[0], None);
+    // The later ones see the room the first mapped; a depth camera's
+    // scale is right, so each moves by a fraction of a per cent.
+    let aligned: Vec<f32> = scales.iter().flatten().copied().collect();
+    assert!(aligned.len() >= 3, "{scales:?}");
+    assert!(
+        aligned.iter().all(|f| (f - 1.0).abs() < 0.005),
+        "{scales:?}"
+    );
+    let on_disk: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.path().join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(on_disk["depth_scales"].as_array().map(Vec::len), Some(5));
+    // Without the flag the field is not written.
+    let plain = common::tempdir();
+    map_log(&ctx, source.as_ref(), &map_job(plain.path())).unwrap();
+    let on_disk: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(plain.path().join("metrics.json")).unwrap()).unwrap();
+    assert!(on_disk.get("depth_scales").is_none());
 }
 
 #[test]

@@ -719,6 +719,12 @@ pub struct LogArgs {
     /// Integrate at most this many frames.
     #[arg(long)]
     pub max_frames: Option<usize>,
+    /// Scale each depth frame onto the map before integrating it (the
+    /// median ratio of the map's P̃ to the frame where both see the same
+    /// surface, half of it applied): for monocular depth estimates, whose
+    /// frame-wide scale is off. The factors are in metrics.json.
+    #[arg(long, requires = "frames")]
+    pub align_depth: bool,
 }
 
 impl LogArgs {
@@ -768,6 +774,9 @@ impl LogArgs {
             stride: self.stride as usize,
             max_frames: self.max_frames,
             out_dir: out.to_path_buf(),
+            depth_align: self
+                .align_depth
+                .then(crate::map::depth_align::DepthAlignConfig::default),
         }
     }
 }

@@ -337,6 +337,9 @@ impl<'a> Episode<'a> {
             SimCamera::with_renderer(ctx, scene, cfg.noise.map(|n| (n, cfg.seed)), cfg.renderer)?;
         check_start(scene, &camera.bvh, &start, &cfg.robot)?;
         cfg.map.check_range(cfg.intrinsics.max_depth_m)?;
+        if let Some(align) = &cfg.depth_align {
+            align.validate()?;
+        }
         let judge = Judge::new(scene, cfg.map.voxel_size_m, cfg.seed)?;
         // The robot is told the box to explore; its floor is the box's bottom.
         let explore_box = cfg.explore_box.unwrap_or(scene.explore_bounds);

@@ -12,6 +12,7 @@ use crate::export::write_atomic;
 use crate::geom::Aabb;
 use crate::gpu::GpuContext;
 use crate::logs::{FrameData, FrameSource};
+use crate::map::depth_align::{DepthAlignConfig, estimate_scale, scaled};
 use crate::map::export::{
     write_occupied_ply, write_octomap_bt, write_point_store_ply, write_top_down_png,
 };
@@ -28,6 +29,10 @@ pub struct LogMapJob {
     /// Stop after this many integrated frames (`None`: all).
     pub max_frames: Option<usize>,
     pub out_dir: PathBuf,
+    /// Scale each depth frame onto the map before integrating it
+    /// (`--align-depth`; [`crate::map::depth_align`]): for monocular depth
+    /// estimates. Point clouds are integrated as they are.
+    pub depth_align: Option<DepthAlignConfig>,
 }
 
 /// What `scage map --frames` writes to `metrics.json`.
@@ -55,6 +60,11 @@ pub struct LogMapSummary {
     pub bounds_min: [f32; 3],
     pub bounds_max: [f32; 3],
     pub map: MapStats,
+    /// With `--align-depth`, per integrated frame: the factor its depths
+    /// were multiplied by (`null`: too little of the map in view, or not a
+    /// depth frame).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub depth_scales: Vec<Option<f32>>,
 }
 
 /// The indices of `source` the job integrates.
@@ -74,12 +84,23 @@ pub struct LogMapper {
     decode_ms: Vec<f64>,
     positions: Vec<[f32; 3]>,
     span: (f64, f64),
+    depth_align: Option<DepthAlignConfig>,
+    depth_scales: Vec<Option<f32>>,
 }
 
 impl LogMapper {
-    pub fn new(ctx: &GpuContext, config: MapConfig) -> Result<Self> {
+    pub fn new(
+        ctx: &GpuContext,
+        config: MapConfig,
+        depth_align: Option<DepthAlignConfig>,
+    ) -> Result<Self> {
+        if let Some(a) = &depth_align {
+            a.validate()?;
+        }
         Ok(Self {
             map: GpuVoxelMap::new(ctx, config)?,
+            depth_align,
+            depth_scales: Vec::new(),
             integrated: Vec::new(),
             integrate_ms: Vec::new(),
             decode_ms: Vec::new(),
@@ -94,7 +115,21 @@ impl LogMapper {
         let frame = source.frame(i)?;
         let decoded = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = Instant::now();
-        integrate(ctx, &mut self.map, &frame.data)?;
+        let aligned;
+        let data = match (&frame.data, &self.depth_align) {
+            (FrameData::Depth(d), Some(cfg)) => {
+                let est = estimate_scale(d, &self.map.mirror, cfg)?;
+                self.depth_scales.push(est.aligned.then_some(est.scale));
+                aligned = FrameData::Depth(scaled(d, &est));
+                &aligned
+            }
+            (_, Some(_)) => {
+                self.depth_scales.push(None);
+                &frame.data
+            }
+            (_, None) => &frame.data,
+        };
+        integrate(ctx, &mut self.map, data)?;
         self.integrate_ms.push(t1.elapsed().as_secs_f64() * 1e3);
         self.decode_ms.push(decoded);
         self.span = (
@@ -135,6 +170,7 @@ impl LogMapper {
             bounds_min: b.min.to_array(),
             bounds_max: b.max.to_array(),
             map: self.map.stats(),
+            depth_scales: self.depth_scales.clone(),
         };
         write_atomic(
             &out_dir.join("metrics.json"),
@@ -152,7 +188,7 @@ pub fn map_log(
     source: &dyn FrameSource,
     job: &LogMapJob,
 ) -> Result<(GpuVoxelMap, LogMapSummary)> {
-    let mut mapper = LogMapper::new(ctx, job.map)?;
+    let mut mapper = LogMapper::new(ctx, job.map, job.depth_align)?;
     let indices = selected(source, job);
     let bar = crate::progress::progress(indices.len() as u64, "integrating");
     for &i in &indices {
@@ -188,7 +224,7 @@ pub fn follow_log(
     follow: &FollowOptions,
     on_update: &mut dyn FnMut(&LogMapSummary),
 ) -> Result<LogMapSummary> {
-    let mut mapper = LogMapper::new(ctx, job.map)?;
+    let mut mapper = LogMapper::new(ctx, job.map, job.depth_align)?;
     let mut last_new = Instant::now();
     let mut last_summary: Option<LogMapSummary> = None;
     let stride = job.stride.max(1);
