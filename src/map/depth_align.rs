@@ -84,31 +84,39 @@ impl Default for DepthAlignConfig {
 impl DepthAlignConfig {
     /// Rejects a gate outside (0, 1) and a sample floor of 0, naming the field.
     pub fn validate(&self) -> Result<()> {
-        if !(self.max_rel_error > 0.0 && self.max_rel_error < 1.0) {
-            return Err(Error::invalid(
-                "depth_align.max_rel_error",
-                format!("{}; expected a fraction in (0, 1)", self.max_rel_error),
-            ));
+        let checks = [
+            (
+                "max_rel_error",
+                self.max_rel_error > 0.0 && self.max_rel_error < 1.0,
+                self.max_rel_error.to_string(),
+                "a fraction in (0, 1)",
+            ),
+            (
+                "min_samples",
+                self.min_samples > 0,
+                self.min_samples.to_string(),
+                "at least 1",
+            ),
+            (
+                "strength",
+                self.strength > 0.0 && self.strength <= 1.0,
+                self.strength.to_string(),
+                "a fraction in (0, 1]",
+            ),
+            (
+                "tiles",
+                (1..=64).contains(&self.tiles),
+                self.tiles.to_string(),
+                "1..=64",
+            ),
+        ];
+        match checks.into_iter().find(|c| !c.1) {
+            Some((field, _, value, expected)) => Err(Error::invalid(
+                format!("depth_align.{field}"),
+                format!("{value}; expected {expected}"),
+            )),
+            None => Ok(()),
         }
-        if self.min_samples == 0 {
-            return Err(Error::invalid(
-                "depth_align.min_samples",
-                "0; expected at least 1",
-            ));
-        }
-        if !(self.strength > 0.0 && self.strength <= 1.0) {
-            return Err(Error::invalid(
-                "depth_align.strength",
-                format!("{}; expected a fraction in (0, 1]", self.strength),
-            ));
-        }
-        if !(1..=64).contains(&self.tiles) {
-            return Err(Error::invalid(
-                "depth_align.tiles",
-                format!("{}; expected 1..=64", self.tiles),
-            ));
-        }
-        Ok(())
     }
 }
 
@@ -433,35 +441,16 @@ mod tests {
     fn bad_settings_are_one_error_naming_the_field() {
         let frame = wall_frame(1.0, 0.0);
         let map = map_of(&frame);
+        let with = |set: fn(&mut DepthAlignConfig)| {
+            let mut cfg = DepthAlignConfig::default();
+            set(&mut cfg);
+            cfg
+        };
         for (cfg, field) in [
-            (
-                DepthAlignConfig {
-                    max_rel_error: 0.0,
-                    ..Default::default()
-                },
-                "max_rel_error",
-            ),
-            (
-                DepthAlignConfig {
-                    min_samples: 0,
-                    ..Default::default()
-                },
-                "min_samples",
-            ),
-            (
-                DepthAlignConfig {
-                    tiles: 0,
-                    ..Default::default()
-                },
-                "tiles",
-            ),
-            (
-                DepthAlignConfig {
-                    strength: 1.5,
-                    ..Default::default()
-                },
-                "strength",
-            ),
+            (with(|c| c.max_rel_error = 0.0), "max_rel_error"),
+            (with(|c| c.min_samples = 0), "min_samples"),
+            (with(|c| c.tiles = 0), "tiles"),
+            (with(|c| c.strength = 1.5), "strength"),
         ] {
             let err = estimate_scale(&frame, &map, &cfg).unwrap_err().to_string();
             assert!(err.contains(field), "{err}");
