@@ -120,8 +120,12 @@ impl LogMapper {
             (FrameData::Depth(d), Some(cfg)) => {
                 let est = estimate_scale(d, &self.map.mirror, cfg)?;
                 self.depth_scales.push(est.aligned.then_some(est.scale));
-                aligned = FrameData::Depth(scaled(d, &est));
-                &aligned
+                if est.aligned {
+                    aligned = FrameData::Depth(scaled(d, &est));
+                    &aligned
+                } else {
+                    &frame.data
+                }
             }
             (_, Some(_)) => {
                 self.depth_scales.push(None);
