@@ -20,7 +20,9 @@
 //! seen at a grazing angle: several centimetres), while a mean return lies
 //! on the surface. A point the frame cannot see (behind the pixel's
 //! surface) is rejected by the same gate as long as it lies farther than
-//! `max_rel_error` behind it.
+//! `max_rel_error` behind it; those within the gate push the median up on
+//! noisy maps, where a wall's samples spread over several per cent, which
+//! is why the gate is narrow and only part of the correction is applied.
 //!
 //! The map's scale is that of the frames before, so a frame is made to
 //! agree with the map, not with the world: only part of the correction is
@@ -188,13 +190,8 @@ pub fn estimate_scale(
             aligned: false,
         });
     }
-    let damp = |m: f32| {
-        if cfg.strength == 1.0 {
-            m
-        } else {
-            m.powf(cfg.strength)
-        }
-    };
+    // powf(m, 1) is m exactly, so strength 1 applies the median as it is.
+    let damp = |m: f32| m.powf(cfg.strength);
     let mut all: Vec<f32> = samples.iter().map(|s| s.1).collect();
     let scale = damp(median(&mut all));
     let mut per_tile: Vec<Vec<f32>> = vec![Vec::new(); tile_count];
