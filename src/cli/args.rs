@@ -323,10 +323,11 @@ pub struct ExploreArgs {
     /// Noisy depth (monocular-estimate model), the paper's SCAGE* variant.
     #[arg(long)]
     pub noise: bool,
-    /// Scale each frame onto the map before integrating it: the median
+    /// Scale each frame onto the map before integrating it by the median
     /// ratio of the map's P̃ points to the frame's depths where both see
-    /// the same surface (label suffix +align, beyond the paper; for depth
-    /// whose frame-wide scale is off, such as --noise).
+    /// the same surface, --align-strength of it applied (label suffix
+    /// +align, beyond the paper; for depth whose frame-wide scale is off,
+    /// such as --noise).
     #[arg(long)]
     pub align_depth: bool,
     /// With --align-depth: tiles per image side, each with its own median
