@@ -426,28 +426,35 @@ pub struct NextViewArgs {
 
 /// Reads `--policy-config`: a JSON file, or inline JSON when it starts
 /// with `{` (a suite file's `policy_config`: any subset of the fields of
-/// `scage`, `frontier`, `nbvp`). None gives the defaults.
-fn read_policy_configs(arg: Option<&str>) -> Result<crate::policy::registry::PolicyConfigs> {
-    let Some(s) = arg else {
-        return Ok(Default::default());
+/// `scage`, `frontier`, `nbvp`; none gives the defaults), with the P̃
+/// filter flags applied to SCAGE when given.
+fn read_policy_configs(
+    arg: Option<&str>,
+    surface: &SurfaceFilterArgs,
+) -> Result<crate::policy::registry::PolicyConfigs> {
+    let mut c: crate::policy::registry::PolicyConfigs = match arg {
+        None => Default::default(),
+        Some(s) => {
+            let (origin, text) = if s.trim_start().starts_with('{') {
+                ("--policy-config".to_string(), s.to_string())
+            } else {
+                let text = std::fs::read_to_string(s).map_err(|e| Error::io(s, e))?;
+                (s.to_string(), text)
+            };
+            serde_json::from_str(&text)
+                .map_err(|e| Error::decode(origin, "reading the policy settings", e))?
+        }
     };
-    let (origin, text) = if s.trim_start().starts_with('{') {
-        ("--policy-config".to_string(), s.to_string())
-    } else {
-        let text = std::fs::read_to_string(s).map_err(|e| Error::io(s, e))?;
-        (s.to_string(), text)
-    };
-    serde_json::from_str(&text).map_err(|e| Error::decode(origin, "reading the policy settings", e))
+    if !surface.filter().keeps_all() {
+        c.scage.surface = surface.filter();
+    }
+    Ok(c)
 }
 
 impl NextViewArgs {
     /// `--policy-config`, with the P̃ filter flags applied to SCAGE when given.
     fn policy_configs(&self) -> Result<crate::policy::registry::PolicyConfigs> {
-        let mut c = read_policy_configs(self.policy_config.as_deref())?;
-        if !self.surface.filter().keeps_all() {
-            c.scage.surface = self.surface.filter();
-        }
-        Ok(c)
+        read_policy_configs(self.policy_config.as_deref(), &self.surface)
     }
 
     pub fn job(&self) -> Result<crate::jobs::next_view::NextViewJob> {
@@ -1175,11 +1182,8 @@ impl ExploreArgs {
     /// the P̃ filter flags when given (without the file, the flags are the
     /// settings).
     fn policy_configs(&self) -> Result<crate::policy::registry::PolicyConfigs> {
-        let mut c = read_policy_configs(self.policy_config.as_deref())?;
+        let mut c = read_policy_configs(self.policy_config.as_deref(), &self.surface)?;
         c.scage.score = self.scoring.apply_to(c.scage.score);
-        if !self.surface.filter().keeps_all() {
-            c.scage.surface = self.surface.filter();
-        }
         Ok(c)
     }
 }
