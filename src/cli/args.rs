@@ -151,38 +151,45 @@ pub struct SurfaceFilterArgs {
     /// later rays carved as free).
     #[arg(long)]
     pub occupied_only: bool,
-    /// Score only P̃ points built from at least this many returns.
-    #[arg(long, default_value_t = 0)]
-    pub min_returns: u32,
+    /// Score only P̃ points built from at least this many returns (default
+    /// 0: all; given, it wins over a `--policy-config` field).
+    #[arg(long)]
+    pub min_returns: Option<u32>,
 }
 
-/// How Δ-Net scores P̃ (`anomaly::chunks::ScoreConfig`).
+/// How Δ-Net scores P̃ (`anomaly::chunks::ScoreConfig`). Every flag is
+/// optional: one given on the command line, even at its default value, wins
+/// over the same field of a `--policy-config`; one left out keeps the
+/// file's field (or `ScoreConfig`'s default without a file).
 #[derive(Args)]
 pub struct ScoringArgs {
     /// How SCAGE cuts P̃ into Δ-Net chunks: overlapping (a point's |Δ| is
     /// its largest over the chunks it is in; the default) or tiled (from
     /// the one chunk whose core holds it: no chunk seams).
-    #[arg(long, value_enum, default_value = "overlapping")]
-    pub chunking: crate::anomaly::chunks::Chunking,
-    /// |Δ| to score: min-max over P̃ (the paper's), or calibrated (|Δ|
-    /// over twice the weights' 99th percentile on complete surface, so a
-    /// complete map stays below τ = 0.5; needs weights with a calibration).
-    #[arg(long, value_enum, default_value = "min-max")]
-    pub normalisation: crate::anomaly::chunks::Normalisation,
+    #[arg(long, value_enum)]
+    pub chunking: Option<crate::anomaly::chunks::Chunking>,
+    /// |Δ| to score: min-max over P̃ (the paper's; the default), or
+    /// calibrated (|Δ| over twice the weights' 99th percentile on complete
+    /// surface, so a complete map stays below τ = 0.5; needs weights with a
+    /// calibration).
+    #[arg(long, value_enum)]
+    pub normalisation: Option<crate::anomaly::chunks::Normalisation>,
     /// Replace each point's |Δ| by its mean over the P̃ points within this
     /// radius, metres, before normalising (beyond the paper; default: none).
     #[arg(long, value_parser = positive_metres)]
     pub smooth_radius_m: Option<f32>,
     /// Test-time augmentation (beyond the paper): score each chunk in K of
     /// the 8 quarter-turn/mirror frames training uses and average |Δ|
-    /// (1: the paper's single pass; K costs K times the network work).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=8))]
-    pub augmentations: u8,
+    /// (default 1: the paper's single pass; K costs K times the network
+    /// work).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=8))]
+    pub augmentations: Option<u8>,
     /// Overlapping chunks: a point's |Δ| over the chunks it is in, as the
-    /// largest (max, the paper's), from the chunk it lies deepest in
-    /// (interior: no seams), or weighted towards chunk middles (weighted).
-    #[arg(long, value_enum, default_value = "max")]
-    pub combine: crate::anomaly::chunks::Combine,
+    /// largest (max, the paper's; the default), from the chunk it lies
+    /// deepest in (interior: no seams), or weighted towards chunk middles
+    /// (weighted).
+    #[arg(long, value_enum)]
+    pub combine: Option<crate::anomaly::chunks::Combine>,
 }
 
 /// A finite length above zero, metres.
@@ -198,39 +205,35 @@ impl ScoringArgs {
         self.apply_to(Default::default())
     }
 
-    /// `base` with every flag that differs from its default put in (the
-    /// flags' defaults are `ScoreConfig`'s), so flags given on the command
-    /// line win over a `--policy-config` field by field.
+    /// `base` with every flag that was given put in, so flags on the
+    /// command line win over a `--policy-config` field by field.
     pub fn apply_to(
         &self,
         base: crate::anomaly::chunks::ScoreConfig,
     ) -> crate::anomaly::chunks::ScoreConfig {
-        let d = crate::anomaly::chunks::ScoreConfig::default();
         let mut c = base;
-        if self.chunking != d.chunking {
-            c.chunking = self.chunking;
-        }
-        if self.normalisation != d.normalisation {
-            c.normalisation = self.normalisation;
-        }
-        if self.smooth_radius_m.is_some() {
-            c.smooth_radius_m = self.smooth_radius_m;
-        }
-        if self.augmentations as usize != d.augmentations {
-            c.augmentations = self.augmentations as usize;
-        }
-        if self.combine != d.combine {
-            c.combine = self.combine;
-        }
+        c.chunking = self.chunking.unwrap_or(c.chunking);
+        c.normalisation = self.normalisation.unwrap_or(c.normalisation);
+        c.smooth_radius_m = self.smooth_radius_m.or(c.smooth_radius_m);
+        c.augmentations = self.augmentations.map_or(c.augmentations, usize::from);
+        c.combine = self.combine.unwrap_or(c.combine);
         c
     }
 }
 
 impl SurfaceFilterArgs {
     pub fn filter(&self) -> crate::map::surface_filter::SurfaceFilter {
+        self.apply_to(Default::default())
+    }
+
+    /// `base` with the flags that were given put in, field by field.
+    pub fn apply_to(
+        &self,
+        base: crate::map::surface_filter::SurfaceFilter,
+    ) -> crate::map::surface_filter::SurfaceFilter {
         crate::map::surface_filter::SurfaceFilter {
-            occupied_only: self.occupied_only,
-            min_returns: self.min_returns,
+            occupied_only: base.occupied_only || self.occupied_only,
+            min_returns: self.min_returns.unwrap_or(base.min_returns),
         }
     }
 }
@@ -358,7 +361,7 @@ pub struct ExploreArgs {
     /// Policy settings as a suite file's `policy_config` (any subset of the
     /// fields of `scage`, `frontier`, `nbvp`): a JSON file or inline JSON,
     /// e.g. '{"scage": {"views": {"relocate": true}}}'. The scoring and P̃
-    /// filter flags apply on top of it when they differ from their defaults.
+    /// filter flags given apply on top of it, field by field.
     #[arg(long)]
     pub policy_config: Option<String>,
     /// Depth renderer: auto (the CPU twin on a CPU rasteriser such as
@@ -445,9 +448,7 @@ fn read_policy_configs(
                 .map_err(|e| Error::decode(origin, "reading the policy settings", e))?
         }
     };
-    if !surface.filter().keeps_all() {
-        c.scage.surface = surface.filter();
-    }
+    c.scage.surface = surface.apply_to(c.scage.surface);
     Ok(c)
 }
 
@@ -1140,8 +1141,8 @@ impl ExploreArgs {
             lookahead: self.lookahead,
             noisy: self.noise,
             calibrated: self.scoring.normalisation
-                == crate::anomaly::chunks::Normalisation::Calibrated,
-            blend_chunks: self.scoring.combine == crate::anomaly::chunks::Combine::Weighted,
+                == Some(crate::anomaly::chunks::Normalisation::Calibrated),
+            blend_chunks: self.scoring.combine == Some(crate::anomaly::chunks::Combine::Weighted),
             split_clusters: self.split_clusters,
             blind_cones: self.blind_cones,
             relocate_views: self.relocate_views,
@@ -1316,6 +1317,23 @@ mod tests {
             c.scage.score.combine,
             crate::anomaly::chunks::Combine::Weighted
         );
+        // Typed out at its default value, a flag still wins over the file.
+        let c = policies(&["--policy-config", inline, "--combine", "max"]);
+        assert_eq!(c.scage.score.combine, crate::anomaly::chunks::Combine::Max);
+        // The P̃ filter flags apply field by field too.
+        let filtered = r#"{"scage": {"surface": {"min_returns": 3}}}"#;
+        let c = policies(&["--policy-config", filtered]);
+        assert_eq!(
+            (c.scage.surface.occupied_only, c.scage.surface.min_returns),
+            (false, 3)
+        );
+        let c = policies(&["--policy-config", filtered, "--occupied-only"]);
+        assert_eq!(
+            (c.scage.surface.occupied_only, c.scage.surface.min_returns),
+            (true, 3)
+        );
+        let c = policies(&["--policy-config", filtered, "--min-returns", "0"]);
+        assert_eq!(c.scage.surface.min_returns, 0);
         let typo = r#"{"scage": {"views": {"relocat": true}}}"#;
         let Err(bad) = explore_args(&["--policy-config", typo])
             .unwrap()
