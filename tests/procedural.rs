@@ -277,3 +277,57 @@ fn impossible_starts_are_a_clear_error() {
         .to_string();
     assert!(e.contains("at least 1"), "{e}");
 }
+
+#[test]
+fn a_cut_away_room_gets_starts_when_its_bounds_are_walls() {
+    use scage::scene::mesh::TriangleMesh;
+    use scage::scene::starts::{StartConfig, sample_starts};
+    let (tiny, _) = tiny_as_mesh();
+    // Floor, ceiling and three walls of a 6 × 4 × 3 m room; the +X wall is
+    // missing, as in the Van Gogh room of ../shared.
+    let (x, y, z) = (6.0, 4.0, 3.0);
+    let quad = |a: Vec3, b: Vec3, c: Vec3, d: Vec3| [a, b, c, a, c, d];
+    let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+    let positions: Vec<Vec3> = [
+        quad(v(0., 0., 0.), v(x, 0., 0.), v(x, y, 0.), v(0., y, 0.)),
+        quad(v(0., 0., z), v(x, 0., z), v(x, y, z), v(0., y, z)),
+        quad(v(0., 0., 0.), v(0., y, 0.), v(0., y, z), v(0., 0., z)),
+        quad(v(0., 0., 0.), v(x, 0., 0.), v(x, 0., z), v(0., 0., z)),
+        quad(v(0., y, 0.), v(x, y, 0.), v(x, y, z), v(0., y, z)),
+    ]
+    .concat();
+    let triangles = (0..positions.len() as u32 / 3)
+        .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
+        .collect();
+    let mut scene = tiny.clone();
+    scene.mesh = TriangleMesh {
+        positions,
+        triangles,
+    };
+    scene.explore_bounds = scage::geom::Aabb::new(Vec3::ZERO, v(x, y, z));
+    let bvh = scage::scene::bvh::FlatBvh::build(&scene.mesh).unwrap();
+    let closed = StartConfig {
+        candidates: 400,
+        ..Default::default()
+    };
+    let e = sample_starts(&scene, &bvh, 3, 0, &closed)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("--bounds-are-walls"), "{e}");
+    let open = StartConfig {
+        bounds_are_walls: true,
+        ..closed
+    };
+    let starts = sample_starts(&scene, &bvh, 3, 0, &open).unwrap();
+    assert_eq!(starts.len(), 3);
+    for p in &starts {
+        let q = p.position;
+        // 0.6 m from the walls and from the open side alike.
+        assert!(
+            q.x >= 0.6 && q.x <= x - 0.6 && q.y >= 0.6 && q.y <= y - 0.6,
+            "{p:?}"
+        );
+        assert!((q.z - 1.2).abs() < 1e-4, "{p:?}");
+    }
+    assert_eq!(starts, sample_starts(&scene, &bvh, 3, 0, &open).unwrap());
+}

@@ -848,6 +848,11 @@ pub enum SceneCommand {
         /// Seed of the sampler.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Count the scene's explorable bounds as walls, for a mesh open to
+        /// the outside (a cut-away room, a partial scan): a ray leaving them
+        /// counts as a hit, and a start keeps its clearance from them.
+        #[arg(long)]
+        bounds_are_walls: bool,
         /// Write a one-scene suite file (.json) with these starts.
         #[arg(long)]
         out: Option<PathBuf>,

@@ -328,10 +328,15 @@ fn scene(command: &SceneCommand) -> Result<()> {
             scene,
             n,
             seed,
+            bounds_are_walls,
             out,
         } => {
             let loaded = scene.load()?;
-            let starts = jobs::scene::scene_starts(&loaded, *n, *seed)?;
+            let cfg = crate::scene::starts::StartConfig {
+                bounds_are_walls: *bounds_are_walls,
+                ..Default::default()
+            };
+            let starts = jobs::scene::scene_starts(&loaded, *n, *seed, &cfg)?;
             if let Some(out) = out {
                 jobs::scene::write_starts_suite(out, &scene.scene, scene.up, scene.scale, &starts)?;
                 eprintln!(

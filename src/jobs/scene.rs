@@ -69,9 +69,14 @@ pub struct StartPose {
 }
 
 /// `n` valid start poses of `scene` ([`crate::scene::starts::sample_starts`]).
-pub fn scene_starts(scene: &Scene, n: usize, seed: u64) -> Result<Vec<StartPose>> {
+pub fn scene_starts(
+    scene: &Scene,
+    n: usize,
+    seed: u64,
+    cfg: &crate::scene::starts::StartConfig,
+) -> Result<Vec<StartPose>> {
     let bvh = crate::scene::bvh::FlatBvh::build(&scene.mesh)?;
-    let poses = crate::scene::starts::sample_starts(scene, &bvh, n, seed, &Default::default())?;
+    let poses = crate::scene::starts::sample_starts(scene, &bvh, n, seed, cfg)?;
     Ok(poses
         .iter()
         .map(|p| {

@@ -13,6 +13,13 @@
 //!    least `min_free_m2` of floor without touching the bounds' edge (a leak
 //!    to the edge means the region is open to the outside).
 //!
+//! A cut-away or partly scanned mesh (the Van Gogh room of `../shared` lacks
+//! one wall; a depth-camera scan ends where the scan ended) has no point that
+//! passes 2 and 3: it is open to the outside. With
+//! [`StartConfig::bounds_are_walls`] the explorable bounds close it instead,
+//! as they confine the robot's planners: a ray that leaves the bounds counts
+//! as a hit, and a flood fill that reaches their edge is not a leak.
+//!
 //! Candidates are drawn uniformly over the bounds from a seeded generator;
 //! the starts are picked from the valid ones by farthest-point sampling, so
 //! they spread over the building as the procedural ones spread over rooms.
@@ -42,6 +49,9 @@ pub struct StartConfig {
     pub min_free_m2: f32,
     /// Random candidates drawn before giving up.
     pub candidates: usize,
+    /// Count the explorable bounds as walls (for meshes open to the
+    /// outside: cut-aways, partial scans). Off: the mesh must close itself.
+    pub bounds_are_walls: bool,
 }
 
 impl Default for StartConfig {
@@ -52,6 +62,7 @@ impl Default for StartConfig {
             robot_radius_m: 0.2,
             min_free_m2: 4.0,
             candidates: 4000,
+            bounds_are_walls: false,
         }
     }
 }
@@ -83,6 +94,10 @@ impl Sampler<'_> {
     }
 
     fn enclosed(&self, p: Vec3) -> bool {
+        if self.cfg.bounds_are_walls {
+            // Every ray ends at a surface or at a face of the bounds.
+            return true;
+        }
         let horizontal = (0..16).all(|k| {
             let a = std::f32::consts::TAU * k as f32 / 16.0;
             self.bvh
@@ -93,7 +108,8 @@ impl Sampler<'_> {
     }
 
     /// Floor area of the free region around `p` (stops once it is large enough);
-    /// `None` when the region leaks to the bounds' edge.
+    /// `None` when the region leaks to the bounds' edge, unless the bounds
+    /// are walls.
     fn free_region_m2(&self, p: Vec3) -> Option<f32> {
         let b = self.scene.explore_bounds;
         let lo = IVec2::new(
@@ -124,6 +140,9 @@ impl Sampler<'_> {
             for d in [IVec2::X, -IVec2::X, IVec2::Y, -IVec2::Y] {
                 let n = c + d;
                 if n.x <= lo.x || n.y <= lo.y || n.x >= hi.x - 1 || n.y >= hi.y - 1 {
+                    if self.cfg.bounds_are_walls {
+                        continue;
+                    }
                     return None;
                 }
                 if seen.insert(n)
@@ -136,8 +155,16 @@ impl Sampler<'_> {
         Some(count as f32 * CELL_M * CELL_M)
     }
 
+    /// Within the clearance of a side face of the bounds, when they are walls.
+    fn near_bounds(&self, p: Vec3) -> bool {
+        let b = self.scene.explore_bounds;
+        let c = self.cfg.clearance_m;
+        self.cfg.bounds_are_walls
+            && (p.x - b.min.x < c || b.max.x - p.x < c || p.y - b.min.y < c || b.max.y - p.y < c)
+    }
+
     fn valid(&self, p: Vec3, why: &mut Rejections) -> bool {
-        if !self.clear(p, &self.sphere, self.cfg.clearance_m) {
+        if self.near_bounds(p) || !self.clear(p, &self.sphere, self.cfg.clearance_m) {
             why.near_surface += 1;
             return false;
         }
@@ -213,12 +240,19 @@ pub fn sample_starts(
         }
     }
     if valid.len() < n {
+        // Candidates outside may mean a mesh open to the outside rather
+        // than a unit or axis mistake.
+        let hint = if why.outside > 0 && !cfg.bounds_are_walls {
+            "; is the mesh open (a cut-away, a partial scan)? `scage scene starts --bounds-are-walls` closes it by its bounds"
+        } else {
+            ""
+        };
         return Err(Error::invalid(
             scene.name.clone(),
             format!(
                 "found {} valid start pose(s) of {n} in {} candidates at height {z:.2} m \
                  ({} within {:.2} m of a surface, {} outside the building or open to the bounds' edge, \
-                 {} in a free region under {:.1} m²); is the mesh Z-up (try --up y) and in metres (--scale)?",
+                 {} in a free region under {:.1} m²); is the mesh Z-up (try --up y) and in metres (--scale)?{hint}",
                 valid.len(),
                 cfg.candidates,
                 why.near_surface,
