@@ -194,10 +194,18 @@ pub fn top_down_rgb(map: &dyn MapView, bounds: &Aabb, z_band: (f32, f32)) -> (u3
     (w, h, rgb)
 }
 
+/// Highest a top-down view looks above the floor, metres: the robot's body
+/// (a 0.2 m sphere in a band up to 1.8 m) meets nothing higher, and a sloped
+/// or beamed ceiling (the Van Gogh room's comes down to about 3 m under a
+/// 3.8 m top) would otherwise cover every column.
+pub const TOP_DOWN_MAX_HEIGHT_M: f32 = 2.2;
+
 /// The height band a top-down view of an indoor scene shows: above the floor
-/// and below the ceiling (whose voxels would otherwise cover every column).
+/// and below the ceiling (whose voxels would otherwise cover every column),
+/// at most [`TOP_DOWN_MAX_HEIGHT_M`] above the floor.
 pub fn indoor_band(bounds: &Aabb) -> (f32, f32) {
-    let (lo, hi) = (bounds.min.z + 0.15, bounds.max.z - 0.25);
+    let lo = bounds.min.z + 0.15;
+    let hi = (bounds.max.z - 0.25).min(bounds.min.z + TOP_DOWN_MAX_HEIGHT_M);
     if hi > lo {
         (lo, hi)
     } else {
@@ -230,4 +238,28 @@ pub fn write_top_down_png(
     let (w, h, rgb) = top_down_rgb(map, bounds, z_band);
     let (w, h, rgb) = upscale_rgb(w, h, &rgb, scale);
     crate::export::write_rgb_png(path, w, h, &rgb)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_top_down_band_stays_under_high_and_low_ceilings() {
+        // A 2.5 m room: from above the floor to below the ceiling.
+        let room = Aabb::new(Vec3::ZERO, Vec3::new(4.0, 4.0, 2.5));
+        let (lo, hi) = indoor_band(&room);
+        assert!(
+            (lo - 0.15).abs() < 1e-6 && (hi - 2.25).abs() < 1e-6,
+            "{lo} {hi}"
+        );
+        // A 3.8 m top (the Van Gogh room): capped at robot height.
+        let tall = Aabb::new(Vec3::new(0.0, 0.0, -0.5), Vec3::new(4.0, 4.0, 3.3));
+        let (lo, hi) = indoor_band(&tall);
+        assert!((lo + 0.35).abs() < 1e-6, "{lo}");
+        assert!((hi - (TOP_DOWN_MAX_HEIGHT_M - 0.5)).abs() < 1e-6, "{hi}");
+        // Too flat for a band: the whole height.
+        let flat = Aabb::new(Vec3::ZERO, Vec3::new(4.0, 4.0, 0.3));
+        assert_eq!(indoor_band(&flat), (0.0, 0.3));
+    }
 }
