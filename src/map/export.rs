@@ -246,14 +246,14 @@ mod tests {
 
     #[test]
     fn the_top_down_band_stays_under_high_and_low_ceilings() {
-        // A 2.5 m room: from above the floor to below the ceiling.
-        let room = Aabb::new(Vec3::ZERO, Vec3::new(4.0, 4.0, 2.5));
+        // A 2.4 m room: from above the floor to below the ceiling.
+        let room = Aabb::new(Vec3::ZERO, Vec3::new(4.0, 4.0, 2.4));
         let (lo, hi) = indoor_band(&room);
         assert!(
-            (lo - 0.15).abs() < 1e-6 && (hi - 2.25).abs() < 1e-6,
+            (lo - 0.15).abs() < 1e-6 && (hi - 2.15).abs() < 1e-6,
             "{lo} {hi}"
         );
-        // A 3.8 m top (the Van Gogh room): capped at robot height.
+        // A 3.8 m top, as the Van Gogh room's: capped at robot height.
         let tall = Aabb::new(Vec3::new(0.0, 0.0, -0.5), Vec3::new(4.0, 4.0, 3.3));
         let (lo, hi) = indoor_band(&tall);
         assert!((lo + 0.35).abs() < 1e-6, "{lo}");
