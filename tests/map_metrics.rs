@@ -13,7 +13,7 @@ use scage::scene::bvh::FlatBvh;
 use scage::scene::mesh::TriangleMesh;
 use scage::sensor::camera::{Intrinsics, Pose};
 use scage::sim::ground_truth::{GroundTruth, triangle_box_overlap};
-use scage::sim::metrics::{coverage, surface_metrics};
+use scage::sim::metrics::{correct_coverage, coverage, surface_metrics};
 use scage::sim::render::DepthRenderer;
 
 #[test]
@@ -151,6 +151,47 @@ fn gt_free_space_of_a_box_room_is_its_interior() {
     assert!(
         (per_m2 / scage::sim::ground_truth::SURFACE_SAMPLES_PER_M2 - 1.0).abs() < 0.1,
         "{per_m2}"
+    );
+}
+
+#[test]
+fn correct_coverage_leaves_out_occupied_voxels_in_free_air() {
+    let room = box_room();
+    let gt = GroundTruth::build(&room, 0.05, 0).unwrap();
+    let mut map = scage::map::CpuVoxelMap::new(MapConfig::default()).unwrap();
+    let o = Vec3::new(1.02, 1.52, 1.22);
+    // Exact returns on the +X wall (x = 2.0): every occupied voxel is at the surface.
+    let wall: Vec<_> = (0..400)
+        .map(|i| Vec3::new(1.999, 0.3 + 0.006 * i as f32, 0.4 + 0.004 * i as f32).extend(1.0))
+        .collect();
+    map.integrate_frame(&wall, o).unwrap();
+    let (c, cc) = (coverage(&gt, &map), correct_coverage(&gt, &map));
+    assert!(c > 0.0 && (c - cc).abs() < 1e-12, "{c} {cc}");
+    // Speckle: returns 0.5 m from the sensor in mid-air, as depth noise
+    // scatters them; each marks a voxel occupied in GT free space.
+    let dirs = scage::geom::sphere_directions(24);
+    let speckle: Vec<_> = dirs.iter().map(|d| (o + *d * 0.5).extend(1.0)).collect();
+    map.integrate_frame(&speckle, o).unwrap();
+    let mut in_air: Vec<IVec3> = dirs
+        .iter()
+        .map(|d| scage::geom::floor_ivec3((o + *d * 0.5) / 0.05))
+        .collect();
+    in_air.sort_by_key(|v| v.to_array());
+    in_air.dedup();
+    assert!(
+        in_air.iter().all(|v| map.state(*v) == VoxelState::Occupied),
+        "every speckle voxel is occupied"
+    );
+    let (c2, cc2) = (coverage(&gt, &map), correct_coverage(&gt, &map));
+    let speckle_share = in_air.len() as f64 / gt.free_count as f64;
+    assert!(
+        c2 > c && cc2 > cc,
+        "the speckle's rays carve free space: {c2} {cc2}"
+    );
+    assert!(
+        ((c2 - cc2) - speckle_share).abs() < 1e-12,
+        "coverage − correct = {} against the speckle voxels' {speckle_share}",
+        c2 - cc2
     );
 }
 

@@ -143,7 +143,14 @@ pub struct EpisodeResult {
     pub steps: u32,
     pub step_budget: u32,
     pub iterations: u32,
+    /// Fraction of GT free space observed at the end (free or occupied).
     pub coverage: f64,
+    /// Fraction of GT free space held in a state ground truth agrees with
+    /// at the end ([`crate::sim::metrics::correct_coverage`]): without the
+    /// occupied voxels that depth noise scatters into free space. `None` in
+    /// episodes written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub correct_coverage: Option<f64>,
     pub surface: SurfaceMetrics,
     pub path_length_m: f32,
     pub stop_reason: String,
@@ -703,6 +710,7 @@ pub fn run_episode(
         Some((record, m)) if record + 1 == ep.records.len() => m,
         _ => ep.judge.surface_metrics(ep.map.mirror()),
     };
+    let correct_coverage = ep.judge.correct_coverage(ep.map.mirror());
     ep.clock.lap(Stage::Metrics);
     if let Some(last) = ep.records.last_mut() {
         last.chamfer_e3 = Some(surface.chamfer_e3);
@@ -717,6 +725,7 @@ pub fn run_episode(
         step_budget: ep.budget,
         iterations,
         coverage: ep.judge.coverage(),
+        correct_coverage: Some(correct_coverage),
         surface,
         path_length_m: ep.path_length_m,
         stop_reason,

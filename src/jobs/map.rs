@@ -17,7 +17,7 @@ use crate::scene::Scene;
 use crate::sensor::camera::{Intrinsics, Pose};
 use crate::sim::SimCamera;
 use crate::sim::ground_truth::GroundTruth;
-use crate::sim::metrics::{SurfaceMetrics, coverage, surface_metrics};
+use crate::sim::metrics::{SurfaceMetrics, correct_coverage, coverage, surface_metrics};
 use crate::sim::noise::DepthNoise;
 
 /// Options of `scage map`.
@@ -42,6 +42,9 @@ pub struct MapSummary {
     /// Coverage after each frame (fraction of GT free voxels observed).
     pub coverage_curve: Vec<f64>,
     pub coverage: f64,
+    /// Fraction of GT free voxels held in a state ground truth agrees with
+    /// ([`crate::sim::metrics::correct_coverage`]).
+    pub correct_coverage: f64,
     pub gt_free_volume_m3: f64,
     pub surface: SurfaceMetrics,
     pub free_voxels: usize,
@@ -112,6 +115,7 @@ pub fn map(ctx: &GpuContext, scene: &Scene, job: &MapJob) -> Result<MapSummary> 
         frames: poses.len(),
         coverage: curve.last().copied().unwrap_or(0.0),
         coverage_curve: curve,
+        correct_coverage: correct_coverage(&gt, &map.mirror),
         gt_free_volume_m3: gt.free_volume_m3(),
         surface: surface_metrics(&rec, &gt.surface_points),
         free_voxels: free,

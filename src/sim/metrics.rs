@@ -2,7 +2,9 @@
 //!
 //! - **Coverage** (FrontierNet protocol): the fraction of GT free-space
 //!   voxels (see [`GroundTruth`]) that the map has observed (free or
-//!   occupied), on the same voxel grid.
+//!   occupied), on the same voxel grid. Beside it, **correct coverage**
+//!   counts only voxels whose state agrees with ground truth
+//!   ([`correct_coverage`]): noisy depth marks occupied voxels in free space.
 //! - **Chamfer distance** between the reconstruction (P̃) and the observable
 //!   GT surface samples: accuracy = mean over reconstructed points of the
 //!   squared distance to the nearest GT sample, completeness = the same from
@@ -11,7 +13,7 @@
 //!   the reconstruction (recall) and of reconstructed points within 5 cm of
 //!   GT (precision).
 
-use glam::Vec3;
+use glam::{IVec3, Vec3};
 
 use super::ground_truth::GroundTruth;
 use crate::geom::floor_ivec3;
@@ -27,6 +29,44 @@ pub fn coverage(gt: &GroundTruth, map: &dyn MapView) -> f64 {
         .filter(|v| map.state(*v) != VoxelState::Unknown)
         .count();
     seen as f64 / gt.free_count as f64
+}
+
+/// Fraction of GT free voxels the map holds in a state ground truth agrees
+/// with: free, or occupied within one voxel (26-neighbourhood) of a GT
+/// surface voxel (a surface seen at the map's resolution). A neighbour
+/// outside the GT grid counts as surface: the grid ends at the explore
+/// bounds, and walls lie partly outside them (on clean `proc:dev-compact`
+/// all but 18 of the 10 019 occupied GT free voxels lie at that edge).
+///
+/// [`coverage`] counts every observed voxel. Noisy depth scatters returns
+/// into the air and behind surfaces, where each marks an occupied voxel in
+/// free space as seen: on the Van Gogh room a clean path replayed with the
+/// noise model scored 87 % coverage against 73 % clean (docs/benchmarks.md,
+/// 2026-12-23). Those voxels do not count here. On exact depth the two are
+/// equal up to a few voxels.
+pub fn correct_coverage(gt: &GroundTruth, map: &dyn MapView) -> f64 {
+    if gt.free_count == 0 {
+        return 0.0;
+    }
+    let near_surface = |v: IVec3| {
+        (-1..=1).any(|dz| {
+            (-1..=1).any(|dy| {
+                (-1..=1).any(|dx| {
+                    gt.index(v + IVec3::new(dx, dy, dz))
+                        .is_none_or(|k| gt.surface[k])
+                })
+            })
+        })
+    };
+    let correct = gt
+        .free_voxels()
+        .filter(|v| match map.state(*v) {
+            VoxelState::Free => true,
+            VoxelState::Occupied => near_surface(*v),
+            VoxelState::Unknown => false,
+        })
+        .count();
+    correct as f64 / gt.free_count as f64
 }
 
 /// Chamfer and related surface metrics.

@@ -183,6 +183,13 @@ impl Judge {
         self.coverage.coverage(&self.gt)
     }
 
+    /// Fraction of GT free space `map` holds in a state that agrees with
+    /// ground truth ([`metrics::correct_coverage`]; a full scan, for the
+    /// end of an episode).
+    pub fn correct_coverage(&self, map: &dyn MapView) -> f64 {
+        metrics::correct_coverage(&self.gt, map)
+    }
+
     /// Chamfer, accuracy and completeness of `map`'s P̃ against the GT surface.
     pub fn surface_metrics(&self, map: &dyn MapView) -> SurfaceMetrics {
         let rec: Vec<glam::Vec3> = map.surface_points().iter().map(|p| p.position).collect();
