@@ -69,6 +69,9 @@ pub struct Cell {
     /// when no episode recorded its curve.
     pub auc_pct_mean: f64,
     pub auc_pct_std: f64,
+    /// Final correct coverage, % ([`EpisodeResult::correct_coverage`]),
+    /// mean over the episodes that recorded it; NaN when none did.
+    pub correct_coverage_pct_mean: f64,
     pub milestones: Vec<Milestone>,
     pub path_length_m_mean: f64,
     pub steps_mean: f64,
@@ -90,6 +93,9 @@ pub struct Comparison {
     pub chamfer_e3: Option<PairedDiff>,
     /// Area under the coverage curve, percentage points.
     pub auc_pp: Option<PairedDiff>,
+    /// Final correct coverage, percentage points, over the pairs whose
+    /// episodes both recorded it.
+    pub correct_coverage_pp: Option<PairedDiff>,
 }
 
 /// The aggregated report: scene → policy → cell, plus "overall", and the
@@ -147,6 +153,12 @@ fn cell(results: &[&EpisodeResult]) -> Cell {
         chamfer_e3_std: hs,
         auc_pct_mean: am,
         auc_pct_std: asd,
+        correct_coverage_pct_mean: mean_of(
+            results
+                .iter()
+                .filter_map(|r| r.correct_coverage)
+                .map(|c| 100.0 * c),
+        ),
         milestones,
         path_length_m_mean: mean_of(results.iter().map(|r| r.path_length_m as f64)),
         steps_mean: mean_of(results.iter().map(|r| r.steps as f64)),
@@ -203,6 +215,15 @@ fn compare(
         coverage_pp: metric(|r| 100.0 * r.coverage, Better::Higher, TIE_PP)?,
         chamfer_e3: metric(|r| r.surface.chamfer_e3, Better::Lower, TIE_CHAMFER_E3),
         auc_pp: metric(auc_pct, Better::Higher, TIE_PP),
+        correct_coverage_pp: {
+            let (xa, xb): (Vec<f64>, Vec<f64>) = both
+                .iter()
+                .filter_map(|(x, y)| {
+                    Some((100.0 * x.correct_coverage?, 100.0 * y.correct_coverage?))
+                })
+                .unzip();
+            paired_bootstrap(&xa, &xb, Better::Higher, TIE_PP, seed)
+        },
     })
 }
 
@@ -460,6 +481,52 @@ pub fn pairs_markdown(report: &Report, keep: impl Fn(&Comparison) -> bool, title
     s
 }
 
+/// Correct coverage per scene and policy, and its paired differences
+/// overall; empty when no episode recorded it (episodes from before it was).
+fn correct_coverage_markdown(report: &Report, policies: &[String]) -> String {
+    let recorded = |c: &Cell| c.correct_coverage_pct_mean.is_finite();
+    if !report.cells.values().flat_map(|r| r.values()).any(recorded) {
+        return String::new();
+    }
+    let mut s = String::from(
+        "### Correct coverage (%: GT free space the map holds free, or occupied next to a GT surface)\n\n| scene |",
+    );
+    for p in policies {
+        s.push_str(&format!(" {p} |"));
+    }
+    s.push_str("\n|---|");
+    s.push_str(&"---|".repeat(policies.len()));
+    s.push('\n');
+    for scene in rows(report) {
+        let Some(row) = report.cells.get(scene) else {
+            continue;
+        };
+        s.push_str(&format!("| {} |", row_name(scene)));
+        for p in policies {
+            let v = row.get(p).map_or(f64::NAN, |c| c.correct_coverage_pct_mean);
+            s.push_str(&format!(" {} |", fmt_or_dash(v, 1)));
+        }
+        s.push('\n');
+    }
+    s.push_str(
+        "\nCoverage counts every observed voxel, so the occupied voxels that depth \
+         noise scatters into free space count as seen; correct coverage leaves them \
+         out. On exact depth the two are close.\n\n\
+         | A − B (overall) | n | Δ correct coverage pp [95 % CI] | W/T/L |\n|---|---|---|---|\n",
+    );
+    for c in report
+        .pairs
+        .iter()
+        .filter(|c| c.scene == "overall" && policies.contains(&c.a) && policies.contains(&c.b))
+    {
+        if let Some(d) = c.correct_coverage_pp {
+            let (v, w) = diff_cell(Some(d), Better::Higher, 1);
+            s.push_str(&format!("| {} − {} | {} | {v} | {w} |\n", c.a, c.b, d.n));
+        }
+    }
+    s
+}
+
 fn fmt_or_dash(v: f64, digits: usize) -> String {
     if v.is_finite() {
         format!("{v:.digits$}")
@@ -648,6 +715,11 @@ pub fn write_report(out_dir: &Path) -> Result<Report> {
     ));
     md.push('\n');
     md.push_str(&milestones_markdown(&rep, &main));
+    let correct = correct_coverage_markdown(&rep, &main);
+    if !correct.is_empty() {
+        md.push('\n');
+        md.push_str(&correct);
+    }
     if ablation.len() > 1 {
         md.push('\n');
         md.push_str(&markdown(
@@ -805,6 +877,31 @@ mod tests {
         assert_eq!(cell.milestones[0].reached, 3);
         assert_eq!(cell.milestones[3].reached, 0);
         assert!((cell.seconds_per_step.render - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn correct_coverage_is_reported_only_where_episodes_recorded_it() {
+        let old = suite();
+        assert!(correct_coverage_markdown(&report(&old), &["a".into(), "b".into()]).is_empty());
+        // Recorded: A holds 8 points of its coverage wrongly (speckle), B none.
+        let eps: Vec<EpisodeResult> = old
+            .into_iter()
+            .map(|mut e| {
+                let wrong = if e.policy == "a" { 0.08 } else { 0.0 };
+                e.correct_coverage = Some(e.coverage - wrong);
+                e
+            })
+            .collect();
+        let rep = report(&eps);
+        let d = rep
+            .diff("overall", "a", "b", |c| c.correct_coverage_pp)
+            .unwrap();
+        // +5 points of coverage, −3 points of correct coverage.
+        assert!((d.mean + 3.0).abs() < 1e-9 && d.significant(), "{d:?}");
+        assert!((rep.cells["s1"]["b"].correct_coverage_pct_mean - 70.0).abs() < 1e-9);
+        let md = correct_coverage_markdown(&rep, &["a".into(), "b".into()]);
+        assert!(md.contains("| a − b | 6 | **-3.0 ["), "{md}");
+        assert!(md.contains("| s1 | 67.0 | 70.0 |"), "{md}");
     }
 
     #[test]
