@@ -745,7 +745,7 @@ pub fn write_report(out_dir: &Path) -> Result<Report> {
     let mut csv = String::from(
         "scene,policy,episodes,coverage_pct_mean,coverage_pct_std,chamfer_e3_mean,chamfer_e3_std,\
          auc_pct_mean,auc_pct_std,steps_to_50,steps_to_75,steps_to_90,steps_to_95,path_length_m_mean,\
-         steps_mean,steps_per_s_mean\n",
+         steps_mean,steps_per_s_mean,correct_coverage_pct_mean\n",
     );
     for (scene, row) in &rep.cells {
         for (p, c) in row {
@@ -755,7 +755,7 @@ pub fn write_report(out_dir: &Path) -> Result<Report> {
                 .map(|m| fmt_or_dash(m.steps_mean, 1))
                 .collect();
             csv.push_str(&format!(
-                "{scene},{p},{},{:.3},{:.3},{:.4},{:.4},{:.3},{:.3},{},{:.2},{:.1},{:.3}\n",
+                "{scene},{p},{},{:.3},{:.3},{:.4},{:.4},{:.3},{:.3},{},{:.2},{:.1},{:.3},{}\n",
                 c.episodes,
                 c.coverage_pct_mean,
                 c.coverage_pct_std,
@@ -766,7 +766,8 @@ pub fn write_report(out_dir: &Path) -> Result<Report> {
                 m.join(",").replace('–', ""),
                 c.path_length_m_mean,
                 c.steps_mean,
-                c.steps_per_s_mean
+                c.steps_per_s_mean,
+                fmt_or_dash(c.correct_coverage_pct_mean, 3).replace('–', "")
             ));
         }
     }
@@ -774,18 +775,20 @@ pub fn write_report(out_dir: &Path) -> Result<Report> {
     let mut pairs = String::from(
         "scene,a,b,n,coverage_pp_mean,coverage_pp_ci_low,coverage_pp_ci_high,coverage_wins,coverage_ties,coverage_losses,coverage_significant,\
          chamfer_e3_mean,chamfer_e3_ci_low,chamfer_e3_ci_high,chamfer_wins,chamfer_ties,chamfer_losses,chamfer_significant,\
-         auc_pp_mean,auc_pp_ci_low,auc_pp_ci_high,auc_wins,auc_ties,auc_losses,auc_significant\n",
+         auc_pp_mean,auc_pp_ci_low,auc_pp_ci_high,auc_wins,auc_ties,auc_losses,auc_significant,\
+         correct_pp_mean,correct_pp_ci_low,correct_pp_ci_high,correct_wins,correct_ties,correct_losses,correct_significant\n",
     );
     for c in &rep.pairs {
         pairs.push_str(&format!(
-            "{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{}\n",
             c.scene,
             c.a,
             c.b,
             c.coverage_pp.n,
             pair_csv_fields(Some(c.coverage_pp)),
             pair_csv_fields(c.chamfer_e3),
-            pair_csv_fields(c.auc_pp)
+            pair_csv_fields(c.auc_pp),
+            pair_csv_fields(c.correct_coverage_pp)
         ));
     }
     write_atomic(&out_dir.join("pairs.csv"), pairs.as_bytes())?;
