@@ -235,6 +235,19 @@ fn starts_sampled_from_a_mesh_are_free_inside_and_spread() {
     );
 }
 
+/// `base` with another mesh and explore bounds, and the mesh's BVH.
+fn with_mesh(
+    base: &Scene,
+    mesh: scage::scene::mesh::TriangleMesh,
+    bounds: scage::geom::Aabb,
+) -> (Scene, scage::scene::bvh::FlatBvh) {
+    let mut scene = base.clone();
+    scene.mesh = mesh;
+    scene.explore_bounds = bounds;
+    let bvh = scage::scene::bvh::FlatBvh::build(&scene.mesh).unwrap();
+    (scene, bvh)
+}
+
 #[test]
 fn impossible_starts_are_a_clear_error() {
     use scage::scene::mesh::TriangleMesh;
@@ -251,10 +264,11 @@ fn impossible_starts_are_a_clear_error() {
         ],
         triangles: vec![[0, 1, 2], [0, 2, 3]],
     };
-    let mut scene = tiny.clone();
-    scene.mesh = floor;
-    scene.explore_bounds = scage::geom::Aabb::new(Vec3::ZERO, Vec3::new(6.0, 6.0, 3.0));
-    let bvh = scage::scene::bvh::FlatBvh::build(&scene.mesh).unwrap();
+    let (mut scene, bvh) = with_mesh(
+        &tiny,
+        floor,
+        scage::geom::Aabb::new(Vec3::ZERO, Vec3::new(6.0, 6.0, 3.0)),
+    );
     let cfg = StartConfig {
         candidates: 50,
         ..Default::default()
@@ -299,13 +313,14 @@ fn a_cut_away_room_gets_starts_when_its_bounds_are_walls() {
     let triangles = (0..positions.len() as u32 / 3)
         .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
         .collect();
-    let mut scene = tiny.clone();
-    scene.mesh = TriangleMesh {
-        positions,
-        triangles,
-    };
-    scene.explore_bounds = scage::geom::Aabb::new(Vec3::ZERO, v(x, y, z));
-    let bvh = scage::scene::bvh::FlatBvh::build(&scene.mesh).unwrap();
+    let (scene, bvh) = with_mesh(
+        &tiny,
+        TriangleMesh {
+            positions,
+            triangles,
+        },
+        scage::geom::Aabb::new(Vec3::ZERO, v(x, y, z)),
+    );
     let closed = StartConfig {
         candidates: 400,
         ..Default::default()
