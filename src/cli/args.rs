@@ -1325,6 +1325,18 @@ mod tests {
         // Typed out at its default value, a flag still wins over the file.
         let c = policies(&["--policy-config", inline, "--combine", "max"]);
         assert_eq!(c.scage.score.combine, crate::anomaly::chunks::Combine::Max);
+        // The episode's label names what the settings switch on.
+        let label = |extra: &[&str]| {
+            let args = explore_args(extra).unwrap();
+            let c = args.episode_config().unwrap().policies;
+            crate::policy::registry::effective_label(&args.spec(), &c)
+        };
+        assert_eq!(label(&["--policy-config", inline]), "scage+blend+relocate");
+        assert_eq!(
+            label(&["--policy-config", inline, "--combine", "max", "--noise"]),
+            "scage+relocate*"
+        );
+        assert_eq!(label(&[]), "scage");
         // The P̃ filter flags apply field by field too.
         let filtered = r#"{"scage": {"surface": {"min_returns": 3}}}"#;
         let c = policies(&["--policy-config", filtered]);

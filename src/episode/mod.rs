@@ -779,7 +779,9 @@ pub fn run_spec(
         policy.as_mut(),
         observer,
     )?;
-    result.policy = spec.label();
+    // What ran, not only what the label asked for: a `--policy-config`
+    // that switches on an option names it here (`scage` → `scage+blend`).
+    result.policy = crate::policy::registry::effective_label(spec, &cfg.policies);
     Ok((result, map))
 }
 

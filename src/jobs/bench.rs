@@ -8,7 +8,7 @@ use crate::episode::EpisodeConfig;
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::policy::PolicyKind;
-use crate::policy::registry::{LoadedModel, PolicySpec};
+use crate::policy::registry::{LoadedModel, PolicySpec, effective_label};
 
 /// The utility ablations `--ablations` adds (paper, Table III).
 pub const ABLATION_LABELS: [&str; 4] = ["scage[s]", "scage[s/d]", "scage[g/d]", "scage+lookahead"];
@@ -69,6 +69,27 @@ impl BenchRequest {
     }
 }
 
+/// Refuses a policy whose label does not name what the suite's
+/// `policy_config` makes it run (`scage` with `"combine": "weighted"` runs
+/// `scage+blend`): episodes are stored, resumed and paired by label, so a
+/// label must say which variant ran.
+fn check_labels_name_what_runs(policies: &[PolicySpec], suite: &Suite) -> Result<()> {
+    for p in policies {
+        let runs = effective_label(p, &suite.policy_config);
+        if runs != p.label() {
+            return Err(Error::invalid(
+                format!("--policies {}", p.label()),
+                format!(
+                    "the suite {}'s policy_config makes it run as {runs}; expected the label of \
+                     what runs (name it {runs}), since the bench pairs episodes by label",
+                    suite.name
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// What one bench process did.
 #[derive(Clone, Debug)]
 pub struct BenchOutcome {
@@ -89,6 +110,7 @@ pub fn run(
 ) -> Result<BenchOutcome> {
     let suite = Suite::load(&req.suite)?;
     let policies = req.policy_specs()?;
+    check_labels_name_what_runs(&policies, &suite)?;
     if req.starts == 0 || req.runs == 0 {
         return Err(Error::invalid("--starts/--runs", "expected at least 1"));
     }
@@ -159,4 +181,33 @@ pub fn run(
 /// Rewrites `report.md/csv/json` in `out` from its episodes.
 pub fn report(out: &Path) -> Result<Report> {
     bench::write_report(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_label_that_does_not_name_what_the_suite_runs_is_refused() {
+        let mut suite: Suite = serde_json::from_str(
+            r#"{"name": "blended", "scenes": [],
+                "policy_config": {"scage": {"score": {"combine": "weighted"}}}}"#,
+        )
+        .unwrap();
+        let specs = |l: &str| {
+            l.split(',')
+                .map(|p| PolicySpec::parse(p).unwrap())
+                .collect::<Vec<_>>()
+        };
+        let err = check_labels_name_what_runs(&specs("nbvp,scage*"), &suite)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("--policies scage*") && err.contains("scage+blend*"),
+            "{err}"
+        );
+        assert!(check_labels_name_what_runs(&specs("nbvp,scage+blend*"), &suite).is_ok());
+        suite.policy_config = Default::default();
+        assert!(check_labels_name_what_runs(&specs("scage,scage+blend"), &suite).is_ok());
+    }
 }

@@ -326,6 +326,57 @@ pub struct PolicyConfigs {
     pub nbvp: NbvpConfig,
 }
 
+/// The SCAGE settings `spec` runs with under `configs`: the file's or
+/// suite's settings with the label's options on top (a label's `+blend`
+/// sets the chunk combination, its `+split` and `+blind` the defaults of
+/// radius and margin where the settings name none, its utility and
+/// lookahead override the settings').
+pub fn scage_config(spec: &PolicySpec, configs: &PolicyConfigs) -> ScageConfig {
+    let mut score = configs.scage.score;
+    if spec.calibrated {
+        score.normalisation = Normalisation::Calibrated;
+    }
+    if spec.blend_chunks {
+        score.combine = Combine::Weighted;
+    }
+    let blind_cone_margin_m = configs
+        .scage
+        .blind_cone_margin_m
+        .or(spec.blind_cones.then_some(DEFAULT_BLIND_CONE_MARGIN_M));
+    let mut cluster = configs.scage.cluster;
+    cluster.max_radius_m = cluster
+        .max_radius_m
+        .or(spec.split_clusters.then_some(DEFAULT_SPLIT_RADIUS_M));
+    let mut views = configs.scage.views;
+    views.relocate |= spec.relocate_views;
+    ScageConfig {
+        cluster,
+        views,
+        utility: spec.utility,
+        lookahead: spec.lookahead,
+        score,
+        blind_cone_margin_m,
+        ..configs.scage.clone()
+    }
+}
+
+/// The label of what `spec` runs under `configs`. It differs from
+/// `spec.label()` where the settings switch on an option the label does
+/// not name: `scage` with `"combine": "weighted"` runs `scage+blend`.
+pub fn effective_label(spec: &PolicySpec, configs: &PolicyConfigs) -> String {
+    let mut label = match spec.kind {
+        PolicyKind::Scage => crate::policy::scage::scage_label(&scage_config(spec, configs)),
+        k => k.label().to_string(),
+    };
+    if spec.align_depth {
+        label.push_str("+align");
+    }
+    if spec.noisy {
+        label.push('*');
+    }
+    label
+}
+
 /// Builds the policy `spec` names with `configs` (SCAGE needs the model; a
 /// spec's utility and lookahead override the SCAGE config's).
 pub fn make_policy(
@@ -336,36 +387,11 @@ pub fn make_policy(
     Ok(match spec.kind {
         PolicyKind::Scage => {
             let m = model.ok_or_else(|| Error::invalid("--policy scage", "needs Δ-Net weights"))?;
-            let mut score = configs.scage.score;
-            if spec.calibrated {
-                score.normalisation = Normalisation::Calibrated;
-            }
-            if spec.blend_chunks {
-                score.combine = Combine::Weighted;
-            }
+            let cfg = scage_config(spec, configs);
             // Refuse weights without a calibration now, not at the first
             // scoring call some steps into the episode.
-            normalise(&[], score.normalisation, m.meta.complete_q99_m)?;
-            let scorer = m.scorer(score);
-            let blind_cone_margin_m = configs
-                .scage
-                .blind_cone_margin_m
-                .or(spec.blind_cones.then_some(DEFAULT_BLIND_CONE_MARGIN_M));
-            let mut cluster = configs.scage.cluster;
-            cluster.max_radius_m = cluster
-                .max_radius_m
-                .or(spec.split_clusters.then_some(DEFAULT_SPLIT_RADIUS_M));
-            let mut views = configs.scage.views;
-            views.relocate |= spec.relocate_views;
-            let cfg = ScageConfig {
-                cluster,
-                views,
-                utility: spec.utility,
-                lookahead: spec.lookahead,
-                score,
-                blind_cone_margin_m,
-                ..configs.scage.clone()
-            };
+            normalise(&[], cfg.score.normalisation, m.meta.complete_q99_m)?;
+            let scorer = m.scorer(cfg.score);
             Box::new(ScagePolicy::new(Box::new(scorer), cfg))
         }
         PolicyKind::Frontier => Box::new(FrontierPolicy::new(configs.frontier)),
@@ -388,6 +414,33 @@ mod tests {
         assert!(
             serde_json::from_str::<PolicyConfigs>(r#"{"scage": {"score": {"reuse": 1}}}"#).is_err()
         );
+    }
+
+    #[test]
+    fn an_effective_label_names_what_the_settings_switch_on() {
+        let defaults = PolicyConfigs::default();
+        for l in [
+            "scage",
+            "scage*",
+            "scage[s/d]+lookahead",
+            "scage+cal+blend+split+blind+relocate+align*",
+            "nbvp+align*",
+            "frontier",
+        ] {
+            let spec = PolicySpec::parse(l).unwrap();
+            assert_eq!(effective_label(&spec, &defaults), l);
+        }
+        let mut c = PolicyConfigs::default();
+        c.scage.score.combine = Combine::Weighted;
+        c.scage.cluster.max_radius_m = Some(0.7);
+        let scage = PolicySpec::parse("scage*").unwrap();
+        assert_eq!(effective_label(&scage, &c), "scage+blend+split*");
+        let named = PolicySpec::parse("scage+blend+split*").unwrap();
+        assert_eq!(effective_label(&named, &c), named.label());
+        // The settings' radius wins over the label's default.
+        assert_eq!(scage_config(&named, &c).cluster.max_radius_m, Some(0.7));
+        let nbvp = PolicySpec::parse("nbvp").unwrap();
+        assert_eq!(effective_label(&nbvp, &c), "nbvp");
     }
 
     #[test]

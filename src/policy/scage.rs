@@ -222,30 +222,37 @@ pub struct ScagePolicy {
     driven: Option<DrivenPath>,
 }
 
+/// The label of the SCAGE variant `cfg` runs (`scage`, `scage[s/d]`,
+/// `scage+blend+split`, ...; [`crate::policy::registry::PolicySpec`]'s
+/// grammar without `+align` and `*`, which are the episode's, not the
+/// policy's): what its settings do, whichever flag or file set them.
+pub fn scage_label(cfg: &ScageConfig) -> String {
+    let mut name = match cfg.utility {
+        UtilityKind::GSOverD => "scage".to_string(),
+        u => format!("scage[{}]", u.label()),
+    };
+    let parts = [
+        (cfg.lookahead.is_some(), "+lookahead"),
+        (cfg.score.normalisation == Normalisation::Calibrated, "+cal"),
+        (
+            cfg.score.combine == crate::anomaly::chunks::Combine::Weighted,
+            "+blend",
+        ),
+        (cfg.cluster.max_radius_m.is_some(), "+split"),
+        (cfg.blind_cone_margin_m.is_some(), "+blind"),
+        (cfg.views.relocate, "+relocate"),
+    ];
+    for (on, part) in parts {
+        if on {
+            name.push_str(part);
+        }
+    }
+    name
+}
+
 impl ScagePolicy {
     pub fn new(scorer: Box<dyn PointScorer>, cfg: ScageConfig) -> Self {
-        let mut name = match cfg.utility {
-            UtilityKind::GSOverD => "scage".to_string(),
-            u => format!("scage[{}]", u.label()),
-        };
-        if cfg.lookahead.is_some() {
-            name.push_str("+lookahead");
-        }
-        if cfg.score.normalisation == Normalisation::Calibrated {
-            name.push_str("+cal");
-        }
-        if cfg.score.combine == crate::anomaly::chunks::Combine::Weighted {
-            name.push_str("+blend");
-        }
-        if cfg.cluster.max_radius_m.is_some() {
-            name.push_str("+split");
-        }
-        if cfg.blind_cone_margin_m.is_some() {
-            name.push_str("+blind");
-        }
-        if cfg.views.relocate {
-            name.push_str("+relocate");
-        }
+        let name = scage_label(&cfg);
         let driven = cfg
             .blind_cone_margin_m
             .map(|_| DrivenPath::new(DRIVEN_PATH_SPACING_M));
