@@ -190,46 +190,10 @@ impl PolicySpec {
             && (self.utility != UtilityKind::GSOverD || self.lookahead.is_some())
     }
 
+    /// The label (`scage+blend+split*`, `nbvp+align`, ...): what this spec
+    /// runs with the default settings ([`effective_label`] writes both).
     pub fn label(&self) -> String {
-        let mut s = self.base_label();
-        if self.align_depth {
-            s.push_str("+align");
-        }
-        if self.noisy {
-            s.push('*');
-        }
-        s
-    }
-
-    fn base_label(&self) -> String {
-        match self.kind {
-            PolicyKind::Scage => {
-                let mut s = "scage".to_string();
-                if self.utility != UtilityKind::GSOverD {
-                    s = format!("scage[{}]", self.utility.label());
-                }
-                if self.lookahead.is_some() {
-                    s.push_str("+lookahead");
-                }
-                if self.calibrated {
-                    s.push_str("+cal");
-                }
-                if self.blend_chunks {
-                    s.push_str("+blend");
-                }
-                if self.split_clusters {
-                    s.push_str("+split");
-                }
-                if self.blind_cones {
-                    s.push_str("+blind");
-                }
-                if self.relocate_views {
-                    s.push_str("+relocate");
-                }
-                s
-            }
-            k => k.label().to_string(),
-        }
+        effective_label(self, &PolicyConfigs::default())
     }
 }
 
