@@ -102,6 +102,33 @@ fn scage_explores_the_tiny_scene_with_the_shipped_weights() {
     check_explores(&run(PolicyKind::Scage, 90, 1, Some(&m)), 0.9);
 }
 
+#[test]
+fn an_episode_records_the_free_space_rule_it_was_measured_under() {
+    let ctx = common::gpu();
+    let cfg = EpisodeConfig {
+        step_budget: Some(12),
+        seed: 3,
+        ..Default::default()
+    };
+    let spec = PolicySpec::new(PolicyKind::Frontier);
+    let mut scene = tiny();
+    let flood = run_spec(&ctx, &scene, 0, &spec, None, &cfg, None)
+        .unwrap()
+        .0;
+    scene.free_space = scage::scene::FreeSpaceRule::UnderRoof;
+    let roofed = run_spec(&ctx, &scene, 0, &spec, None, &cfg, None)
+        .unwrap()
+        .0;
+    let json = |r: &EpisodeResult| serde_json::to_value(r).unwrap();
+    assert!(json(&flood).get("free_space").is_none());
+    assert_eq!(json(&roofed)["free_space"], "under-roof");
+    // The policy never sees the ground truth: the same path under either rule.
+    assert_eq!(trajectory(&flood), trajectory(&roofed));
+    // A procedural apartment has a ceiling over all of its rooms: the same
+    // free space, so the same coverage.
+    assert_eq!(flood.coverage, roofed.coverage);
+}
+
 fn trajectory(r: &EpisodeResult) -> String {
     serde_json::to_string(&r.records).unwrap()
 }
@@ -131,6 +158,7 @@ fn tiny_suite() -> Suite {
             starts: vec![],
             up: None,
             scale: None,
+            free_space: None,
         }],
         policy_config: Default::default(),
         base: ".".into(),
@@ -212,6 +240,7 @@ fn a_failed_episode_is_recorded_the_others_run_and_a_rerun_retries_only_it() {
         ]],
         up: Some(scage::scene::load::UpAxis::Z),
         scale: None,
+        free_space: None,
     });
     // The mesh scene is listed first, so the failure comes before an episode that runs.
     suite.scenes.reverse();
@@ -607,7 +636,7 @@ fn the_declared_explore_box_is_what_planners_see() {
 }
 
 #[test]
-fn a_resumed_bench_refuses_scage_episodes_of_other_weights() {
+fn a_resumed_bench_refuses_episodes_of_other_weights_settings_or_ground_truth() {
     use scage::jobs::bench::{BenchRequest, run as run_bench_job};
     let ctx = common::gpu();
     let dir = common::tempdir();
@@ -641,6 +670,35 @@ fn a_resumed_bench_refuses_scage_episodes_of_other_weights() {
         .to_string();
     assert!(
         err.contains("episodes") && err.contains(".json") && err.contains("other Δ-Net weights"),
+        "{err}"
+    );
+    // The same label with a setting no label part names: refused, naming
+    // the setting, before anything runs.
+    std::fs::write(
+        &file,
+        r#"{"name": "t", "scenes": [{"scene": "proc:tiny", "step_budget": 3}],
+            "policy_config": {"scage": {"surface": {"occupied_only": true}}}}"#,
+    )
+    .unwrap();
+    let err = run_bench_job(&ctx, &req, || Ok(model()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains(".json") && err.contains("`surface.occupied_only`"),
+        "{err}"
+    );
+    // And the same settings with the GT free space of a cut-away room.
+    std::fs::write(
+        &file,
+        r#"{"name": "t", "scenes": [{"scene": "proc:tiny", "step_budget": 3,
+            "free_space": "under-roof"}]}"#,
+    )
+    .unwrap();
+    let err = run_bench_job(&ctx, &req, || Ok(model()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains(".json") && err.contains("flood free-space rule"),
         "{err}"
     );
 }

@@ -8,9 +8,9 @@ use glam::{IVec3, Vec3};
 use rand::{Rng, SeedableRng};
 use scage::map::export::{octomap_bt_bytes, parse_octomap_bt, top_down_rgb};
 use scage::map::{GpuVoxelMap, MapConfig, VoxelState};
-use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
 use scage::scene::mesh::TriangleMesh;
+use scage::scene::{FreeSpaceRule, Scene};
 use scage::sensor::camera::{Intrinsics, Pose};
 use scage::sim::ground_truth::{GroundTruth, triangle_box_overlap};
 use scage::sim::metrics::{correct_coverage, coverage, surface_metrics};
@@ -125,6 +125,7 @@ fn box_room() -> Scene {
         start_poses: vec![Pose::new(Vec3::new(1.0, 1.5, 1.2), 0.0, 0.0)],
         step_budget: 10,
         procedural: None,
+        free_space: FreeSpaceRule::Flood,
     }
 }
 
@@ -152,6 +153,109 @@ fn gt_free_space_of_a_box_room_is_its_interior() {
         (per_m2 / scage::sim::ground_truth::SURFACE_SAMPLES_PER_M2 - 1.0).abs() < 0.1,
         "{per_m2}"
     );
+}
+
+/// [`box_room`] without its +X wall (a room cut open at one side, as the
+/// Van Gogh room is), in bounds that reach 1.3 m past the opening and 0.2 m
+/// past the other walls, the floor and the ceiling.
+fn cut_away_room(free_space: FreeSpaceRule) -> Scene {
+    let mut mesh = TriangleMesh::default();
+    for (min, max) in [
+        (Vec3::new(-0.1, -0.1, -0.1), Vec3::new(2.0, 3.1, 0.0)),
+        (Vec3::new(-0.1, -0.1, 2.5), Vec3::new(2.0, 3.1, 2.6)),
+        (Vec3::new(-0.1, -0.1, 0.0), Vec3::new(0.0, 3.1, 2.5)),
+        (Vec3::new(0.0, -0.1, 0.0), Vec3::new(2.0, 0.0, 2.5)),
+        (Vec3::new(0.0, 3.0, 0.0), Vec3::new(2.0, 3.1, 2.5)),
+    ] {
+        scage::scene::solid::Solid::aabb(min, max).mesh_into(&mut mesh);
+    }
+    let (mesh, stats) = mesh.validated("cut-away").unwrap();
+    Scene {
+        name: "cut-away".into(),
+        mesh,
+        stats,
+        explore_bounds: scage::scene::mesh::Aabb::new(
+            Vec3::new(-0.3, -0.3, -0.3),
+            Vec3::new(3.3, 3.3, 2.8),
+        ),
+        start_poses: vec![Pose::new(Vec3::new(1.0, 1.5, 1.2), 0.0, 0.0)],
+        step_budget: 10,
+        procedural: None,
+        free_space,
+    }
+}
+
+#[test]
+fn under_roof_free_space_stays_inside_a_cut_away_room() {
+    let flood = GroundTruth::build(&cut_away_room(FreeSpaceRule::Flood), 0.05, 0).unwrap();
+    let roofed = GroundTruth::build(&cut_away_room(FreeSpaceRule::UnderRoof), 0.05, 0).unwrap();
+    // The flood leaves through the opening: it fills the space over the
+    // ceiling, under the floor and behind the walls.
+    let outside = |v: &IVec3| v.x < 0 || v.y < 0 || v.y >= 60 || v.z < 0 || v.z >= 50;
+    assert!(
+        flood.free_voxels().any(|v| v.z >= 52),
+        "flood over the ceiling"
+    );
+    assert!(
+        flood.free_voxels().any(|v| v.x < -2),
+        "flood behind the -X wall"
+    );
+    assert!(flood.free_voxels().filter(outside).count() > 20_000);
+    // Under the roof: the room up to the opening, nothing outside it.
+    assert_eq!(roofed.free_voxels().filter(outside).count(), 0);
+    assert!(roofed.free_voxels().all(|v| v.x <= 40));
+    // 2 m up to the opening, less the boundary voxels at the other faces.
+    let inner = 2.0 * (3.0 - 0.1) * (2.5 - 0.1);
+    let v = roofed.free_volume_m3();
+    assert!(
+        (v - inner).abs() < 0.03 * inner,
+        "under-roof free volume {v} vs {inner}"
+    );
+    assert!(
+        roofed
+            .free_voxels()
+            .all(|v| flood.index(v).is_some_and(|i| flood.free[i]))
+    );
+    // The rule changes the free space only: the GT surface is the plain
+    // flood's, outer faces included (a face seen through the opening
+    // borders only the flood outside the roof), about twice the room's
+    // 29.5 m² of inner faces.
+    assert_eq!(roofed.surface_points, flood.surface_points);
+    let per_m2 = roofed.surface_points.len() as f32 / 29.5;
+    assert!(per_m2 > 1.8 * scage::sim::ground_truth::SURFACE_SAMPLES_PER_M2);
+}
+
+#[test]
+fn under_roof_free_space_of_a_closed_room_is_the_flood() {
+    let mut room = box_room();
+    let flood = GroundTruth::build(&room, 0.05, 0).unwrap();
+    room.free_space = FreeSpaceRule::UnderRoof;
+    let roofed = GroundTruth::build(&room, 0.05, 0).unwrap();
+    assert_eq!(flood.free, roofed.free);
+    assert_eq!(flood.surface_points, roofed.surface_points);
+}
+
+#[test]
+fn under_roof_free_space_needs_a_roof_over_the_start() {
+    let mut room = cut_away_room(FreeSpaceRule::UnderRoof);
+    room.start_poses = vec![Pose::new(Vec3::new(2.8, 1.5, 1.2), 0.0, 0.0)];
+    let e = GroundTruth::build(&room, 0.05, 0).unwrap_err().to_string();
+    assert!(
+        e.contains("no mesh above it") && e.contains("under-roof"),
+        "{e}"
+    );
+    room.free_space = FreeSpaceRule::Flood;
+    assert!(GroundTruth::build(&room, 0.05, 0).is_ok());
+}
+
+#[test]
+fn free_space_rules_have_one_name_on_the_command_line_and_in_files() {
+    use clap::ValueEnum;
+    for rule in FreeSpaceRule::value_variants() {
+        let cli = rule.to_possible_value().unwrap();
+        assert_eq!(cli.get_name(), rule.name());
+        assert_eq!(serde_json::to_value(rule).unwrap(), rule.name());
+    }
 }
 
 #[test]

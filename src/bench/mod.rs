@@ -27,8 +27,8 @@ use crate::export::write_atomic;
 use crate::gpu::GpuContext;
 use crate::policy::PolicyKind;
 use crate::policy::registry::{LoadedModel, PolicySpec};
-use crate::scene::Scene;
 use crate::scene::load::{LoadOptions, UpAxis};
+use crate::scene::{FreeSpaceRule, Scene};
 use crate::sensor::camera::Pose;
 
 /// One scene of a suite file.
@@ -45,6 +45,10 @@ pub struct SuiteEntry {
     pub up: Option<UpAxis>,
     #[serde(default)]
     pub scale: Option<f32>,
+    /// Ground-truth free space rule (`flood` unless given; `under-roof` for
+    /// a room cut open at a side).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub free_space: Option<FreeSpaceRule>,
 }
 
 /// A suite: scenes with their budgets and start poses.
@@ -74,6 +78,7 @@ impl Suite {
                     starts: vec![],
                     up: None,
                     scale: None,
+                    free_space: None,
                 })
                 .collect(),
             policy_config: Default::default(),
@@ -136,6 +141,7 @@ impl Suite {
         if let Some(b) = e.step_budget {
             scene.step_budget = b;
         }
+        scene.free_space = e.free_space.unwrap_or_default();
         if !e.starts.is_empty() {
             scene.start_poses = e
                 .starts
@@ -450,6 +456,8 @@ struct Provenance {
     code_version: String,
     #[serde(default)]
     policy_config: serde_json::Value,
+    #[serde(default)]
+    free_space: FreeSpaceRule,
 }
 
 /// The finished episodes of `episodes` (this shard's share) in `out_dir`
@@ -520,6 +528,75 @@ pub fn episodes_of_other_weights(
             (path, recipe)
         })
         .collect())
+}
+
+/// Finished episodes of `episodes` (this shard's share) in `out_dir`
+/// measured under another ground-truth free-space rule than their suite
+/// entry's (`free_space`), as `(file, their rule)`: coverage under two
+/// rules is not comparable, so a resumed bench must not mix them.
+pub fn episodes_of_other_free_space(
+    suite: &Suite,
+    episodes: &[EpisodeId],
+    out_dir: &Path,
+    shard: (usize, usize),
+) -> Result<Vec<(PathBuf, FreeSpaceRule)>> {
+    Ok(finished_provenance(episodes, out_dir, shard)?
+        .into_iter()
+        .filter(|(_, id, p)| {
+            p.free_space != suite.scenes[id.scene_index].free_space.unwrap_or_default()
+        })
+        .map(|(path, _, p)| (path, p.free_space))
+        .collect())
+}
+
+/// Finished episodes of `episodes` (this shard's share) in `out_dir`
+/// whose recorded policy settings differ from those the suite's
+/// `policy_config` gives their label now, as `(file, the first field that
+/// differs)`. Labels do not name every setting (`smooth_radius_m`,
+/// `occupied_only`, ...), so a suite edited between sittings would
+/// otherwise mix two policies under one label. SCAGE's `weights` are
+/// checked on their own ([`episodes_of_other_weights`]); a field that only
+/// one side has (an episode from before the field existed) is no
+/// difference.
+pub fn episodes_of_other_settings(
+    suite: &Suite,
+    episodes: &[EpisodeId],
+    out_dir: &Path,
+    shard: (usize, usize),
+) -> Result<Vec<(PathBuf, String)>> {
+    Ok(finished_provenance(episodes, out_dir, shard)?
+        .into_iter()
+        .filter_map(|(path, id, mut p)| {
+            if let Some(o) = p.policy_config.as_object_mut() {
+                o.remove("weights");
+            }
+            let expected = crate::policy::registry::settings_json(&id.policy, &suite.policy_config);
+            first_difference(&p.policy_config, &expected, "").map(|field| (path, field))
+        })
+        .collect())
+}
+
+/// The first field (as `a.b.c`) in which `recorded` and `expected` hold
+/// different values, ignoring fields that only one of them has.
+fn first_difference(
+    recorded: &serde_json::Value,
+    expected: &serde_json::Value,
+    at: &str,
+) -> Option<String> {
+    match (recorded, expected) {
+        (serde_json::Value::Object(r), serde_json::Value::Object(e)) => {
+            r.iter().find_map(|(k, rv)| {
+                let path = if at.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{at}.{k}")
+                };
+                e.get(k).and_then(|ev| first_difference(rv, ev, &path))
+            })
+        }
+        (r, e) if r == e => None,
+        _ => Some(at.to_string()),
+    }
 }
 
 /// Reads every finished episode of `out_dir`.
@@ -625,5 +702,115 @@ mod tests {
         let other = episodes_of_other_weights(&episodes, &out, (0, 1), &ensemble).unwrap();
         assert_eq!(other.len(), 2, "{other:?}");
         std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn finished_episodes_of_other_policy_settings_are_found() {
+        let mut suite = Suite::of_scenes("t".into(), ["proc:tiny".to_string()].into_iter());
+        let policies = vec![
+            PolicySpec::parse("scage").unwrap(),
+            PolicySpec::parse("nbvp").unwrap(),
+        ];
+        let episodes = plan_episodes(&suite, &policies, 1, 1);
+        let out = std::env::temp_dir().join(format!("scage-settings-{}", std::process::id()));
+        let dir = out.join("episodes");
+        std::fs::create_dir_all(&dir).unwrap();
+        let settings = crate::policy::registry::settings_json;
+        for id in &episodes {
+            let mut recorded = settings(&id.policy, &suite.policy_config);
+            recorded["weights"] = serde_json::json!({"recipe": "any"});
+            let body = serde_json::json!({ "policy_config": recorded });
+            std::fs::write(dir.join(format!("{}.json", id.key())), body.to_string()).unwrap();
+        }
+        let other = |suite: &Suite| episodes_of_other_settings(suite, &episodes, &out, (0, 1));
+        assert_eq!(other(&suite).unwrap(), vec![]);
+        // The same label with smoothing on: no label part names it.
+        suite.policy_config =
+            serde_json::from_str(r#"{"scage": {"score": {"smooth_radius_m": 0.1}}}"#).unwrap();
+        let scage_file = dir.join(format!("{}.json", episodes[0].key()));
+        assert_eq!(
+            other(&suite).unwrap(),
+            vec![(scage_file.clone(), "score.smooth_radius_m".to_string())]
+        );
+        suite.policy_config = serde_json::from_str(r#"{"nbvp": {"nodes": 7}}"#).unwrap();
+        let nbvp_file = dir.join(format!("{}.json", episodes[1].key()));
+        assert_eq!(
+            other(&suite).unwrap(),
+            vec![(nbvp_file, "nodes".to_string())]
+        );
+        // An episode written before a field existed differs in no field.
+        suite.policy_config = Default::default();
+        let mut old = settings(&episodes[0].policy, &suite.policy_config);
+        old["score"]
+            .as_object_mut()
+            .unwrap()
+            .remove("smooth_radius_m");
+        let body = serde_json::json!({ "policy_config": old });
+        std::fs::write(&scage_file, body.to_string()).unwrap();
+        assert_eq!(other(&suite).unwrap(), vec![]);
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn finished_episodes_of_another_free_space_rule_are_found() {
+        let suite_text = r#"{"name": "t", "scenes": [
+            {"scene": "proc:tiny"},
+            {"scene": "proc:default", "free_space": "under-roof"}]}"#;
+        let mut suite: Suite = serde_json::from_str(suite_text).unwrap();
+        assert_eq!(suite.scenes[1].free_space, Some(FreeSpaceRule::UnderRoof));
+        let episodes = plan_episodes(&suite, &[PolicySpec::parse("frontier").unwrap()], 1, 2);
+        let (tiny, default): (Vec<_>, Vec<_>) = episodes.iter().partition(|e| e.scene_index == 0);
+        let out = std::env::temp_dir().join(format!("scage-free-space-{}", std::process::id()));
+        let dir = out.join("episodes");
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |id: &EpisodeId, body: &str| {
+            std::fs::write(dir.join(format!("{}.json", id.key())), body).unwrap()
+        };
+        // An episode without the field was measured under the default flood.
+        write(tiny[0], "{}");
+        write(tiny[1], r#"{"free_space": "under-roof"}"#);
+        write(default[0], r#"{"free_space": "under-roof"}"#);
+        write(default[1], "{}");
+        let other = episodes_of_other_free_space(&suite, &episodes, &out, (0, 1)).unwrap();
+        let key = |id: &EpisodeId| dir.join(format!("{}.json", id.key()));
+        assert_eq!(
+            other,
+            vec![
+                (key(tiny[1]), FreeSpaceRule::UnderRoof),
+                (key(default[1]), FreeSpaceRule::Flood),
+            ]
+        );
+        suite.scenes[1].free_space = None;
+        let other = episodes_of_other_free_space(&suite, &episodes, &out, (0, 1)).unwrap();
+        assert_eq!(other.len(), 2, "{other:?}");
+        assert!(other.iter().all(|(_, r)| *r == FreeSpaceRule::UnderRoof));
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn a_suite_entry_names_its_free_space_rule_or_gets_one_clear_line() {
+        let dir = std::env::temp_dir().join(format!("scage-suite-rule-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("suite.json");
+        std::fs::write(
+            &path,
+            r#"{"name": "t", "scenes": [{"scene": "proc:tiny", "free_space": "under-roof"}]}"#,
+        )
+        .unwrap();
+        let suite = Suite::load(path.to_str().unwrap()).unwrap();
+        let scene = suite.scene(&suite.scenes[0]).unwrap();
+        assert_eq!(scene.free_space, FreeSpaceRule::UnderRoof);
+        std::fs::write(
+            &path,
+            r#"{"name": "t", "scenes": [{"scene": "proc:tiny", "free_space": "roof"}]}"#,
+        )
+        .unwrap();
+        let e = Suite::load(path.to_str().unwrap()).unwrap_err().to_string();
+        assert!(
+            e.contains("suite.json") && e.contains("unknown variant") && e.contains("under-roof"),
+            "{e}"
+        );
+        assert!(!e.contains('\n'), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -596,6 +596,26 @@ fn ran_on_markdown(eps: &[EpisodeResult]) -> String {
     line("Episodes ran on", &|e| &e.ran_on) + &line("Code versions", &|e| &e.code_version)
 }
 
+/// The ground truth's free-space rules the episodes were measured under
+/// (`scage explore --free-space`, a suite entry's `free_space`), when any
+/// is not the default `flood`: coverage under two rules is not comparable.
+fn free_space_markdown(eps: &[EpisodeResult]) -> String {
+    if eps.iter().all(|e| e.free_space.is_flood()) {
+        return String::new();
+    }
+    let mut counts: BTreeMap<(&str, &str), usize> = BTreeMap::new();
+    for e in eps {
+        *counts
+            .entry((e.scene.as_str(), e.free_space.name()))
+            .or_default() += 1;
+    }
+    let parts: Vec<String> = counts
+        .iter()
+        .map(|((scene, rule), n)| format!("{scene}: {rule} ({n} episodes)"))
+        .collect();
+    format!("\nGround-truth free space: {}.\n", parts.join("; "))
+}
+
 /// Compute seconds per step per stage, per scene and policy.
 fn compute_markdown(report: &Report, policies: &[String]) -> String {
     let mut s = format!(
@@ -739,6 +759,7 @@ pub fn write_report(out_dir: &Path) -> Result<Report> {
     }
     md.push_str(&failures_markdown(&read_failures(out_dir)?));
     md.push_str(&ran_on_markdown(&eps));
+    md.push_str(&free_space_markdown(&eps));
     md.push('\n');
     md.push_str(&compute_markdown(&rep, &main));
     write_atomic(&out_dir.join("report.md"), md.as_bytes())?;
@@ -848,6 +869,19 @@ mod tests {
             }
         }
         eps
+    }
+
+    #[test]
+    fn the_report_names_a_free_space_rule_other_than_the_flood() {
+        let mut eps = suite();
+        assert_eq!(free_space_markdown(&eps), "");
+        eps[0].free_space = crate::scene::FreeSpaceRule::UnderRoof;
+        let md = free_space_markdown(&eps);
+        assert_eq!(
+            md,
+            "\nGround-truth free space: s1: flood (8 episodes); s1: under-roof (1 episodes); \
+             s2: flood (9 episodes).\n"
+        );
     }
 
     #[test]

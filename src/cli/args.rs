@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 use crate::gpu::context;
-use crate::scene::Scene;
 use crate::scene::load::{LoadOptions, UpAxis};
+use crate::scene::{FreeSpaceRule, Scene};
 use crate::sensor::camera::{self, Intrinsics};
 use crate::{Error, Result};
 
@@ -801,17 +801,24 @@ pub struct SceneArgs {
     /// Factor from file units to metres (e.g. 0.001 for millimetres).
     #[arg(long, default_value_t = 1.0)]
     pub scale: f32,
+    /// Ground-truth free space (coverage, the observable GT surface):
+    /// `flood` fills from the starts; `under-roof` keeps the flood under the
+    /// mesh, for a room cut open at a side (the Van Gogh room).
+    #[arg(long, value_enum, default_value_t = FreeSpaceRule::Flood)]
+    pub free_space: FreeSpaceRule,
 }
 
 impl SceneArgs {
     pub fn load(&self) -> Result<Scene> {
-        Scene::load(
+        let mut scene = Scene::load(
             &self.scene,
             &LoadOptions {
                 up: self.up,
                 scale: self.scale,
             },
-        )
+        )?;
+        scene.free_space = self.free_space;
+        Ok(scene)
     }
 }
 

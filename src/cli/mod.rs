@@ -338,7 +338,14 @@ fn scene(command: &SceneCommand) -> Result<()> {
             };
             let starts = jobs::scene::scene_starts(&loaded, *n, *seed, &cfg)?;
             if let Some(out) = out {
-                jobs::scene::write_starts_suite(out, &scene.scene, scene.up, scene.scale, &starts)?;
+                jobs::scene::write_starts_suite(
+                    out,
+                    &scene.scene,
+                    scene.up,
+                    scene.scale,
+                    scene.free_space,
+                    &starts,
+                )?;
                 eprintln!(
                     "scage: wrote {} with {} start pose(s)",
                     out.display(),

@@ -24,8 +24,8 @@ use crate::map::{CpuVoxelMap, MapChoice, MapConfig, MapView, RobotMap};
 pub use crate::policy::StageTimes;
 use crate::policy::registry::{LoadedModel, PolicyConfigs, PolicySpec, make_policy};
 use crate::policy::{Policy, RobotLimits, Stage, StageClock, Target};
-use crate::scene::Scene;
 use crate::scene::bvh::FlatBvh;
+use crate::scene::{FreeSpaceRule, Scene};
 use crate::sensor::camera::{Intrinsics, Pose};
 use crate::sim::metrics::SurfaceMetrics;
 use crate::sim::noise::DepthNoise;
@@ -151,6 +151,10 @@ pub struct EpisodeResult {
     /// episodes written before it was recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub correct_coverage: Option<f64>,
+    /// The ground truth's free-space rule that coverage and the GT surface
+    /// were measured under (recorded only when it is not `flood`).
+    #[serde(default, skip_serializing_if = "FreeSpaceRule::is_flood")]
+    pub free_space: FreeSpaceRule,
     pub surface: SurfaceMetrics,
     pub path_length_m: f32,
     pub stop_reason: String,
@@ -726,6 +730,7 @@ pub fn run_episode(
         iterations,
         coverage: ep.judge.coverage(),
         correct_coverage: Some(correct_coverage),
+        free_space: scene.free_space,
         surface,
         path_length_m: ep.path_length_m,
         stop_reason,

@@ -141,6 +141,32 @@ pub fn run(
             ),
         ));
     }
+    let other = bench::episodes_of_other_settings(&suite, &episodes, &req.out, shard)?;
+    if let Some((first, field)) = other.first() {
+        return Err(Error::invalid(
+            first.display().to_string(),
+            format!(
+                "was run with another policy setting `{field}` than the suite's policy_config \
+                 gives its label now ({} finished episode(s) of this bench differ); a resumed \
+                 bench would mix two policies under one label: use a new --out or delete those \
+                 episodes",
+                other.len()
+            ),
+        ));
+    }
+    let other = bench::episodes_of_other_free_space(&suite, &episodes, &req.out, shard)?;
+    if let Some((first, rule)) = other.first() {
+        return Err(Error::invalid(
+            first.display().to_string(),
+            format!(
+                "was measured under the {} free-space rule, not its suite entry's ({} finished \
+                 episode(s) of this bench differ); a resumed bench would mix coverages of two \
+                 ground truths: use a new --out or delete those episodes",
+                rule.name(),
+                other.len()
+            ),
+        ));
+    }
     if let Some(model) = &model {
         let other =
             bench::episodes_of_other_weights(&episodes, &req.out, shard, &model.describe())?;

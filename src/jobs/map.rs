@@ -13,7 +13,7 @@ use crate::map::export::{
 };
 use crate::map::voxel_map::MapStats;
 use crate::map::{GpuVoxelMap, MapConfig};
-use crate::scene::Scene;
+use crate::scene::{FreeSpaceRule, Scene};
 use crate::sensor::camera::{Intrinsics, Pose};
 use crate::sim::SimCamera;
 use crate::sim::ground_truth::GroundTruth;
@@ -45,6 +45,9 @@ pub struct MapSummary {
     /// Fraction of GT free voxels held in a state ground truth agrees with
     /// ([`crate::sim::metrics::correct_coverage`]).
     pub correct_coverage: f64,
+    /// The ground truth's free-space rule (recorded when it is not `flood`).
+    #[serde(skip_serializing_if = "FreeSpaceRule::is_flood")]
+    pub free_space: FreeSpaceRule,
     pub gt_free_volume_m3: f64,
     pub surface: SurfaceMetrics,
     pub free_voxels: usize,
@@ -116,6 +119,7 @@ pub fn map(ctx: &GpuContext, scene: &Scene, job: &MapJob) -> Result<MapSummary> 
         coverage: curve.last().copied().unwrap_or(0.0),
         coverage_curve: curve,
         correct_coverage: correct_coverage(&gt, &map.mirror),
+        free_space: scene.free_space,
         gt_free_volume_m3: gt.free_volume_m3(),
         surface: surface_metrics(&rec, &gt.surface_points),
         free_voxels: free,

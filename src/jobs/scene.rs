@@ -98,6 +98,7 @@ pub fn write_starts_suite(
     scene: &str,
     up: Option<crate::scene::load::UpAxis>,
     scale: f32,
+    free_space: crate::scene::FreeSpaceRule,
     starts: &[StartPose],
 ) -> Result<()> {
     let scene_ref = if scene.starts_with("proc:") {
@@ -123,6 +124,7 @@ pub fn write_starts_suite(
                 .collect(),
             up,
             scale: (scale != 1.0).then_some(scale),
+            free_space: (!free_space.is_flood()).then_some(free_space),
         }],
         policy_config: Default::default(),
         base: Default::default(),
@@ -186,4 +188,40 @@ pub fn parse_size(s: &str) -> Result<[f32; 2]> {
         parts[0].trim().parse().map_err(|_| bad())?,
         parts[1].trim().parse().map_err(|_| bad())?,
     ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::FreeSpaceRule;
+
+    #[test]
+    fn a_starts_suite_keeps_the_free_space_rule_it_was_given() {
+        let dir = std::env::temp_dir().join(format!("scage-starts-suite-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("suite.json");
+        let start = StartPose {
+            position_m: [1.0, 2.0, 1.2],
+            yaw_deg: 90.0,
+            start_pose_arg: "1,2,1.2,90".into(),
+        };
+        for rule in [FreeSpaceRule::Flood, FreeSpaceRule::UnderRoof] {
+            write_starts_suite(
+                &out,
+                "proc:tiny",
+                None,
+                1.0,
+                rule,
+                std::slice::from_ref(&start),
+            )
+            .unwrap();
+            let text = std::fs::read_to_string(&out).unwrap();
+            assert_eq!(text.contains("free_space"), !rule.is_flood(), "{text}");
+            let suite = crate::bench::Suite::load(out.to_str().unwrap()).unwrap();
+            let entry = &suite.scenes[0];
+            assert_eq!(entry.free_space.unwrap_or_default(), rule);
+            assert_eq!(entry.starts, vec![[1.0, 2.0, 1.2, 90.0]]);
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -324,6 +324,18 @@ pub fn scage_config(spec: &PolicySpec, configs: &PolicyConfigs) -> ScageConfig {
     }
 }
 
+/// The settings an episode of `spec` under `configs` records as its
+/// `policy_config` ([`Policy::config_json`]), without SCAGE's `weights`
+/// (the bench checks those on their own).
+pub fn settings_json(spec: &PolicySpec, configs: &PolicyConfigs) -> serde_json::Value {
+    let v = match spec.kind {
+        PolicyKind::Scage => serde_json::to_value(scage_config(spec, configs)),
+        PolicyKind::Frontier => serde_json::to_value(configs.frontier),
+        PolicyKind::Nbvp => serde_json::to_value(configs.nbvp),
+    };
+    v.expect("policy configs serialise")
+}
+
 /// The label of what `spec` runs under `configs`. It differs from
 /// `spec.label()` where the settings switch on an option the label does
 /// not name: `scage` with `"combine": "weighted"` runs `scage+blend`.
@@ -378,6 +390,32 @@ mod tests {
         assert!(
             serde_json::from_str::<PolicyConfigs>(r#"{"scage": {"score": {"reuse": 1}}}"#).is_err()
         );
+    }
+
+    #[test]
+    fn settings_json_is_what_the_policy_records() {
+        let model = LoadedModel::load(None, NnBackend::Flex, None).unwrap();
+        let configs: PolicyConfigs = serde_json::from_str(
+            r#"{"scage": {"score": {"smooth_radius_m": 0.1}, "surface": {"occupied_only": true}},
+                "nbvp": {"nodes": 60}}"#,
+        )
+        .unwrap();
+        for label in [
+            "scage",
+            "scage+split+blind*",
+            "scage+blend",
+            "frontier",
+            "nbvp",
+        ] {
+            let spec = PolicySpec::parse(label).unwrap();
+            for c in [&PolicyConfigs::default(), &configs] {
+                let mut recorded = make_policy(&spec, Some(&model), c).unwrap().config_json();
+                if let Some(o) = recorded.as_object_mut() {
+                    o.remove("weights");
+                }
+                assert_eq!(recorded, settings_json(&spec, c), "{label}");
+            }
+        }
     }
 
     #[test]

@@ -54,6 +54,53 @@ pub struct Scene {
     pub step_budget: u32,
     /// The generator's spec, for procedural scenes.
     pub procedural: Option<procedural::Apartment>,
+    /// How the ground truth's free space is found in this mesh
+    /// ([`crate::sim::ground_truth`]).
+    pub free_space: FreeSpaceRule,
+}
+
+/// Which voxels of the explore bounds count as ground-truth free space: the
+/// space coverage is measured in and the surface observable from it.
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    clap::ValueEnum,
+    serde::Serialize,
+    serde::Deserialize,
+)]
+#[serde(rename_all = "kebab-case")]
+pub enum FreeSpaceRule {
+    /// Every non-surface voxel 6-connected to a start pose. Right for a
+    /// closed building: the walls stop the flood.
+    #[default]
+    Flood,
+    /// The same flood, through only the voxels with mesh above them in their
+    /// vertical column (inside the explore bounds). For a mesh cut open at a
+    /// side, like the Van Gogh room (a room with one wall left out), where the
+    /// flood would leave through the opening and count the space behind the
+    /// walls and over the ceiling (30 % of that room's flood,
+    /// docs/benchmarks.md). Not for a scan without a ceiling. It changes the
+    /// free space only: the GT surface stays the plain flood's.
+    UnderRoof,
+}
+
+impl FreeSpaceRule {
+    /// True for the default rule (episodes record the rule only when it is not).
+    pub fn is_flood(&self) -> bool {
+        *self == FreeSpaceRule::Flood
+    }
+
+    /// The rule's name on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            FreeSpaceRule::Flood => "flood",
+            FreeSpaceRule::UnderRoof => "under-roof",
+        }
+    }
 }
 
 impl Scene {
@@ -107,6 +154,7 @@ impl Scene {
             start_poses,
             step_budget,
             procedural: Some(apartment),
+            free_space: FreeSpaceRule::Flood,
         })
     }
 
@@ -121,6 +169,7 @@ impl Scene {
             start_poses: Vec::new(),
             step_budget: DEFAULT_STEP_BUDGET,
             procedural: None,
+            free_space: FreeSpaceRule::Flood,
         })
     }
 

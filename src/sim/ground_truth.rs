@@ -5,10 +5,14 @@
 //!   intersected by a triangle (exact triangle–box overlap) are surface; the
 //!   free space is every non-surface voxel 6-connected to a start pose, so
 //!   the inside of walls and closed furniture and anything outside the
-//!   building never count.
+//!   building never count. Under [`FreeSpaceRule::UnderRoof`] the free
+//!   space is a second flood through only the voxels with a surface voxel
+//!   above them in their vertical column, so it cannot leave a cut-away room
+//!   through its open side.
 //! - **GT surface**: points sampled uniformly by area on the mesh, keeping
-//!   only those on the observable surface (a GT free voxel next to the
-//!   sample's voxel), so faces buried inside walls or under objects do not count.
+//!   only those on the observable surface (a voxel of the plain flood next
+//!   to the sample's voxel, under either rule), so faces buried inside walls
+//!   or under objects do not count.
 
 use std::collections::VecDeque;
 
@@ -16,7 +20,7 @@ use glam::{IVec3, UVec3, Vec3};
 
 use crate::error::{Error, Result};
 use crate::geom::{Aabb, floor_ivec3};
-use crate::scene::Scene;
+use crate::scene::{FreeSpaceRule, Scene};
 
 /// Surface samples per square metre of mesh before the observability filter.
 pub const SURFACE_SAMPLES_PER_M2: f32 = 2000.0;
@@ -68,7 +72,7 @@ impl GroundTruth {
         } else {
             scene.start_poses.iter().map(|p| p.position).collect()
         };
-        gt.flood(&seeds)?;
+        gt.flood(&seeds, None)?;
         let n = (scene.stats.surface_area_m2 as f32 * SURFACE_SAMPLES_PER_M2) as usize;
         gt.surface_points = scene
             .mesh
@@ -76,6 +80,16 @@ impl GroundTruth {
             .into_iter()
             .filter(|p| gt.is_observable(*p))
             .collect();
+        // The surface stays the plain flood's: a face seen from the room
+        // through its opening borders only the flood outside the roof, and
+        // leaving it out made every such return an accuracy error (the Van
+        // Gogh room's SCAGE Chamfer went from 8.3 to 23.9, precision at 5 cm
+        // from 1.00 to 0.96; docs/benchmarks.md).
+        if scene.free_space == FreeSpaceRule::UnderRoof {
+            let roofs = gt.roof_heights();
+            gt.free.fill(false);
+            gt.flood(&seeds, Some(&roofs))?;
+        }
         // Spatial order (by voxel, z then y then x; stable, so deterministic):
         // neighbouring Chamfer queries touch the same cells and tree nodes.
         // The key is computed once per point, not per comparison (the sort
@@ -145,7 +159,27 @@ impl GroundTruth {
         }
     }
 
-    fn flood(&mut self, seeds: &[Vec3]) -> Result<()> {
+    /// For each vertical column (x fastest, as the grid's cells), one more
+    /// than the local z index of its highest surface voxel (0 for a column
+    /// without surface): a voxel is under a roof when its local z is below.
+    fn roof_heights(&self) -> Vec<u32> {
+        let (nx, ny) = (self.dims.x as usize, self.dims.y as usize);
+        let mut roofs = vec![0u32; nx * ny];
+        for (i, _) in self.surface.iter().enumerate().filter(|(_, s)| **s) {
+            let column = i % (nx * ny);
+            let z = (i / (nx * ny)) as u32;
+            roofs[column] = roofs[column].max(z + 1);
+        }
+        roofs
+    }
+
+    /// Marks the free space: the non-surface voxels 6-connected to a seed,
+    /// through only voxels under a roof when `roofs` is given
+    /// ([`GroundTruth::roof_heights`]).
+    fn flood(&mut self, seeds: &[Vec3], roofs: Option<&[u32]>) -> Result<()> {
+        let column_cells = (self.dims.x * self.dims.y) as usize;
+        let under_roof =
+            |i: usize| roofs.is_none_or(|r| ((i / column_cells) as u32) < r[i % column_cells]);
         let mut queue = VecDeque::new();
         for p in seeds {
             let v = floor_ivec3(*p / self.voxel_size_m);
@@ -161,6 +195,15 @@ impl GroundTruth {
                     format!("start position {p} lies on the scene's surface"),
                 ));
             }
+            if !under_roof(i) {
+                return Err(Error::invalid(
+                    "ground truth",
+                    format!(
+                        "start position {p} has no mesh above it; the under-roof free-space \
+                         rule needs a ceiling over every start"
+                    ),
+                ));
+            }
             if !self.free[i] {
                 self.free[i] = true;
                 queue.push_back(v);
@@ -173,6 +216,7 @@ impl GroundTruth {
                 if let Some(i) = self.index(n)
                     && !self.free[i]
                     && !self.surface[i]
+                    && under_roof(i)
                 {
                     self.free[i] = true;
                     queue.push_back(n);
