@@ -100,33 +100,47 @@ fn chamfer_matches_brute_force() {
     assert!(surface_metrics(&[], &b).chamfer_m2.is_infinite());
 }
 
+/// A scene of axis-aligned solid boxes `(min, max)`, one start at
+/// (1.0, 1.5, 1.2), exploring `bounds_max` from (−0.3, −0.3, −0.3).
+fn room_of_boxes(
+    name: &str,
+    boxes: &[(Vec3, Vec3)],
+    bounds_max: Vec3,
+    free_space: FreeSpaceRule,
+) -> Scene {
+    let mut mesh = TriangleMesh::default();
+    for (min, max) in boxes {
+        scage::scene::solid::Solid::aabb(*min, *max).mesh_into(&mut mesh);
+    }
+    let (mesh, stats) = mesh.validated(name).unwrap();
+    Scene {
+        name: name.into(),
+        mesh,
+        stats,
+        explore_bounds: scage::scene::mesh::Aabb::new(Vec3::splat(-0.3), bounds_max),
+        start_poses: vec![Pose::new(Vec3::new(1.0, 1.5, 1.2), 0.0, 0.0)],
+        step_budget: 10,
+        procedural: None,
+        free_space,
+    }
+}
+
 /// A closed box room 2 x 3 x 2.5 m from two nested boxes' inner faces.
 fn box_room() -> Scene {
-    let mut mesh = TriangleMesh::default();
-    for (min, max) in [
+    let boxes = [
         (Vec3::new(-0.1, -0.1, -0.1), Vec3::new(2.1, 3.1, 0.0)),
         (Vec3::new(-0.1, -0.1, 2.5), Vec3::new(2.1, 3.1, 2.6)),
         (Vec3::new(-0.1, -0.1, 0.0), Vec3::new(0.0, 3.1, 2.5)),
         (Vec3::new(2.0, -0.1, 0.0), Vec3::new(2.1, 3.1, 2.5)),
         (Vec3::new(0.0, -0.1, 0.0), Vec3::new(2.0, 0.0, 2.5)),
         (Vec3::new(0.0, 3.0, 0.0), Vec3::new(2.0, 3.1, 2.5)),
-    ] {
-        scage::scene::solid::Solid::aabb(min, max).mesh_into(&mut mesh);
-    }
-    let (mesh, stats) = mesh.validated("box").unwrap();
-    Scene {
-        name: "box".into(),
-        mesh,
-        stats,
-        explore_bounds: scage::scene::mesh::Aabb::new(
-            Vec3::new(-0.3, -0.3, -0.3),
-            Vec3::new(2.3, 3.3, 2.8),
-        ),
-        start_poses: vec![Pose::new(Vec3::new(1.0, 1.5, 1.2), 0.0, 0.0)],
-        step_budget: 10,
-        procedural: None,
-        free_space: FreeSpaceRule::Flood,
-    }
+    ];
+    room_of_boxes(
+        "box",
+        &boxes,
+        Vec3::new(2.3, 3.3, 2.8),
+        FreeSpaceRule::Flood,
+    )
 }
 
 #[test]
@@ -159,30 +173,14 @@ fn gt_free_space_of_a_box_room_is_its_interior() {
 /// Van Gogh room is), in bounds that reach 1.3 m past the opening and 0.2 m
 /// past the other walls, the floor and the ceiling.
 fn cut_away_room(free_space: FreeSpaceRule) -> Scene {
-    let mut mesh = TriangleMesh::default();
-    for (min, max) in [
+    let boxes = [
         (Vec3::new(-0.1, -0.1, -0.1), Vec3::new(2.0, 3.1, 0.0)),
         (Vec3::new(-0.1, -0.1, 2.5), Vec3::new(2.0, 3.1, 2.6)),
         (Vec3::new(-0.1, -0.1, 0.0), Vec3::new(0.0, 3.1, 2.5)),
         (Vec3::new(0.0, -0.1, 0.0), Vec3::new(2.0, 0.0, 2.5)),
         (Vec3::new(0.0, 3.0, 0.0), Vec3::new(2.0, 3.1, 2.5)),
-    ] {
-        scage::scene::solid::Solid::aabb(min, max).mesh_into(&mut mesh);
-    }
-    let (mesh, stats) = mesh.validated("cut-away").unwrap();
-    Scene {
-        name: "cut-away".into(),
-        mesh,
-        stats,
-        explore_bounds: scage::scene::mesh::Aabb::new(
-            Vec3::new(-0.3, -0.3, -0.3),
-            Vec3::new(3.3, 3.3, 2.8),
-        ),
-        start_poses: vec![Pose::new(Vec3::new(1.0, 1.5, 1.2), 0.0, 0.0)],
-        step_budget: 10,
-        procedural: None,
-        free_space,
-    }
+    ];
+    room_of_boxes("cut-away", &boxes, Vec3::new(3.3, 3.3, 2.8), free_space)
 }
 
 #[test]
