@@ -801,9 +801,10 @@ pub struct SceneArgs {
     /// Factor from file units to metres (e.g. 0.001 for millimetres).
     #[arg(long, default_value_t = 1.0)]
     pub scale: f32,
-    /// Ground-truth free space (coverage, the observable GT surface):
-    /// `flood` fills from the starts; `under-roof` keeps the flood under the
-    /// mesh, for a room cut open at a side (the Van Gogh room).
+    /// Ground-truth free space, which coverage counts: `flood` fills from
+    /// the starts; `under-roof` keeps the flood under the mesh, for a room
+    /// cut open at a side (the Van Gogh room). The GT surface (Chamfer, the
+    /// prior's labels) is the same under both.
     #[arg(long, value_enum, default_value_t = FreeSpaceRule::Flood)]
     pub free_space: FreeSpaceRule,
 }

@@ -60,7 +60,7 @@ pub struct Scene {
 }
 
 /// Which voxels of the explore bounds count as ground-truth free space: the
-/// space coverage is measured in and the surface observable from it.
+/// space coverage is measured in.
 #[derive(
     Clone,
     Copy,
