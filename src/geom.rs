@@ -81,6 +81,24 @@ impl Aabb {
         (self.min - p).max(p - self.max).max(Vec3::ZERO).length()
     }
 
+    /// How far along `origin + t · dir` the ray leaves the box, in units of
+    /// `dir`'s length (0 when `origin` is outside; an axis the ray does not
+    /// move along never ends it).
+    pub fn exit_distance(&self, origin: Vec3, dir: Vec3) -> f32 {
+        if !self.contains(origin) {
+            return 0.0;
+        }
+        let mut t = f32::INFINITY;
+        for i in 0..3 {
+            if dir[i] > 0.0 {
+                t = t.min((self.max[i] - origin[i]) / dir[i]);
+            } else if dir[i] < 0.0 {
+                t = t.min((self.min[i] - origin[i]) / dir[i]);
+            }
+        }
+        t
+    }
+
     pub fn expanded(&self, margin: f32) -> Aabb {
         Aabb::new(
             self.min - Vec3::splat(margin),
@@ -106,6 +124,19 @@ pub fn sphere_directions(n: usize) -> Vec<Vec3> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_ray_leaves_a_box_through_the_nearest_face_ahead() {
+        let b = Aabb::new(Vec3::ZERO, Vec3::new(4.0, 2.0, 1.0));
+        let o = Vec3::new(1.0, 1.0, 0.5);
+        assert_eq!(b.exit_distance(o, Vec3::X), 3.0);
+        assert_eq!(b.exit_distance(o, -Vec3::X), 1.0);
+        assert_eq!(b.exit_distance(o, Vec3::new(0.0, 0.0, -2.0)), 0.25);
+        // Diagonal: y runs out (1 m) before x (3 m).
+        let d = Vec3::new(1.0, 1.0, 0.0).normalize();
+        assert!((b.exit_distance(o, d) - 2f32.sqrt()).abs() < 1e-6);
+        assert_eq!(b.exit_distance(Vec3::splat(-1.0), Vec3::X), 0.0);
+    }
 
     #[test]
     fn floor_i32_equals_f32_floor_everywhere_that_matters() {

@@ -168,6 +168,49 @@ fn anomaly_evaluation_runs_on_clean_and_noisy_depth() {
     );
 }
 
+/// The labels' free-space rule is written beside them when it is not the
+/// default; under a ceiling everywhere it changes no label.
+#[test]
+fn the_evaluation_records_an_under_roof_ground_truth() {
+    let ctx = common::gpu();
+    let mut scene = Scene::load("proc:tiny", &Default::default()).unwrap();
+    let mut scorer = default_scorer(ScoreConfig::default());
+    let (flood_dir, roof_dir) = (common::tempdir(), common::tempdir());
+    let flood = anomalies(
+        &ctx,
+        &scene,
+        &mut scorer,
+        &spin_job(2, 160, flood_dir.path(), None, 3),
+    );
+    scene.free_space = scage::scene::FreeSpaceRule::UnderRoof;
+    let roofed = anomalies(
+        &ctx,
+        &scene,
+        &mut scorer,
+        &spin_job(2, 160, roof_dir.path(), None, 3),
+    );
+    let (flood, roofed) = (
+        flood.unwrap().auroc.unwrap(),
+        roofed.unwrap().auroc.unwrap(),
+    );
+    let written = |dir: &std::path::Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(dir.join("scores.json")).unwrap()).unwrap()
+    };
+    assert!(
+        written(flood_dir.path())["auroc"]
+            .get("free_space")
+            .is_none()
+    );
+    assert_eq!(
+        written(roof_dir.path())["auroc"]["free_space"],
+        "under-roof"
+    );
+    assert_eq!(
+        (flood.positives, flood.delta_net),
+        (roofed.positives, roofed.delta_net)
+    );
+}
+
 #[test]
 fn average_precision_matches_hand_computed_rankings() {
     use scage::jobs::anomalies::average_precision;

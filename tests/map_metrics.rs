@@ -173,14 +173,28 @@ fn gt_free_space_of_a_box_room_is_its_interior() {
 /// Van Gogh room is), in bounds that reach 1.3 m past the opening and 0.2 m
 /// past the other walls, the floor and the ceiling.
 fn cut_away_room(free_space: FreeSpaceRule) -> Scene {
-    let boxes = [
-        (Vec3::new(-0.1, -0.1, -0.1), Vec3::new(2.0, 3.1, 0.0)),
-        (Vec3::new(-0.1, -0.1, 2.5), Vec3::new(2.0, 3.1, 2.6)),
-        (Vec3::new(-0.1, -0.1, 0.0), Vec3::new(0.0, 3.1, 2.5)),
-        (Vec3::new(0.0, -0.1, 0.0), Vec3::new(2.0, 0.0, 2.5)),
-        (Vec3::new(0.0, 3.0, 0.0), Vec3::new(2.0, 3.1, 2.5)),
-    ];
-    room_of_boxes("cut-away", &boxes, Vec3::new(3.3, 3.3, 2.8), free_space)
+    room_of_boxes(
+        "cut-away",
+        &CUT_AWAY_ROOM_BOXES,
+        Vec3::new(3.3, 3.3, 2.8),
+        free_space,
+    )
+}
+
+const CUT_AWAY_ROOM_BOXES: [(Vec3, Vec3); 5] = [
+    (Vec3::new(-0.1, -0.1, -0.1), Vec3::new(2.0, 3.1, 0.0)),
+    (Vec3::new(-0.1, -0.1, 2.5), Vec3::new(2.0, 3.1, 2.6)),
+    (Vec3::new(-0.1, -0.1, 0.0), Vec3::new(0.0, 3.1, 2.5)),
+    (Vec3::new(0.0, -0.1, 0.0), Vec3::new(2.0, 0.0, 2.5)),
+    (Vec3::new(0.0, 3.0, 0.0), Vec3::new(2.0, 3.1, 2.5)),
+];
+
+/// [`cut_away_room`] with a pillar 0.8 m beyond the opening, outside the
+/// roof: x 2.8–3.0, y 1.2–1.8, z 0–2 (its −X face looks into the room).
+fn cut_away_room_facing_a_pillar(free_space: FreeSpaceRule) -> Scene {
+    let mut boxes = CUT_AWAY_ROOM_BOXES.to_vec();
+    boxes.push((Vec3::new(2.8, 1.2, 0.0), Vec3::new(3.0, 1.8, 2.0)));
+    room_of_boxes("pillar", &boxes, Vec3::new(3.3, 3.3, 2.8), free_space)
 }
 
 #[test]
@@ -214,13 +228,77 @@ fn under_roof_free_space_stays_inside_a_cut_away_room() {
             .free_voxels()
             .all(|v| flood.index(v).is_some_and(|i| flood.free[i]))
     );
-    // The rule changes the free space only: the GT surface is the plain
-    // flood's, outer faces included (a face seen through the opening
-    // borders only the flood outside the roof), about twice the room's
-    // 29.5 m² of inner faces.
-    assert_eq!(roofed.surface_points, flood.surface_points);
-    let per_m2 = roofed.surface_points.len() as f32 / 29.5;
-    assert!(per_m2 > 1.8 * scage::sim::ground_truth::SURFACE_SAMPLES_PER_M2);
+    // The flood's surface holds the outer faces too, about twice the room's
+    // 29.5 m² of inner faces; under the roof only what the room sees is
+    // left (the inner faces, and the walls' 0.1 m ends at the opening).
+    let per_m2 = |gt: &GroundTruth| {
+        gt.surface_points.len() as f32 / 29.5 / scage::sim::ground_truth::SURFACE_SAMPLES_PER_M2
+    };
+    assert!(per_m2(&flood) > 1.8, "flood: {}", per_m2(&flood));
+    assert!(
+        (0.95..1.1).contains(&per_m2(&roofed)),
+        "under the roof: {}",
+        per_m2(&roofed)
+    );
+    let bits = |p: &Vec3| p.to_array().map(f32::to_bits);
+    let flood_points: std::collections::HashSet<[u32; 3]> =
+        flood.surface_points.iter().map(bits).collect();
+    assert!(
+        roofed
+            .surface_points
+            .iter()
+            .all(|p| flood_points.contains(&bits(p)))
+    );
+}
+
+#[test]
+fn under_roof_surface_is_what_the_room_sees_through_its_opening() {
+    let flood = GroundTruth::build(
+        &cut_away_room_facing_a_pillar(FreeSpaceRule::Flood),
+        0.05,
+        0,
+    )
+    .unwrap();
+    let roofed = GroundTruth::build(
+        &cut_away_room_facing_a_pillar(FreeSpaceRule::UnderRoof),
+        0.05,
+        0,
+    )
+    .unwrap();
+    let on_plane = |gt: &GroundTruth, x: f32, yz: (f32, f32, f32, f32)| {
+        gt.surface_points
+            .iter()
+            .filter(|p| {
+                (p.x - x).abs() < 1e-3
+                    && (yz.0..=yz.1).contains(&p.y)
+                    && (yz.2..=yz.3).contains(&p.z)
+            })
+            .count()
+    };
+    let samples_per = |area_m2: f32| area_m2 * scage::sim::ground_truth::SURFACE_SAMPLES_PER_M2;
+    // The pillar's face towards the room (0.6 x 2 m) borders only free
+    // space outside the roof, and the room sees it: it stays, whole.
+    let pillar_front = (1.2, 1.8, 0.0, 2.0);
+    let front = on_plane(&roofed, 2.8, pillar_front);
+    assert!(front as f32 > 0.85 * samples_per(1.2), "{front}");
+    assert_eq!(front, on_plane(&flood, 2.8, pillar_front));
+    // Its back face, and the room's outer -X face (3.2 x 2.7 m), no camera
+    // in the room sees: the flood counts them, the roofed surface does not
+    // (but for samples within a millimetre of an edge, whose sight line
+    // starts past the corner: a centimetre's band is left out).
+    let inside = |r: (f32, f32, f32, f32)| (r.0 + 0.01, r.1 - 0.01, r.2 + 0.01, r.3 - 0.01);
+    assert!(on_plane(&flood, 3.0, pillar_front) as f32 > 0.85 * samples_per(1.2));
+    assert_eq!(on_plane(&roofed, 3.0, inside(pillar_front)), 0);
+    let outer_wall = (-0.1, 3.1, -0.1, 2.6);
+    assert!(on_plane(&flood, -0.1, outer_wall) as f32 > 0.85 * samples_per(8.6));
+    assert_eq!(on_plane(&roofed, -0.1, inside(outer_wall)), 0);
+    // Its top (0.2 x 0.6 m, 2 m up) the room sees over the opening's floor.
+    let top = roofed
+        .surface_points
+        .iter()
+        .filter(|p| (p.z - 2.0).abs() < 1e-3 && p.x > 2.8)
+        .count();
+    assert!(top as f32 > 0.85 * samples_per(0.12), "{top}");
 }
 
 #[test]

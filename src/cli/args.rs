@@ -803,8 +803,8 @@ pub struct SceneArgs {
     pub scale: f32,
     /// Ground-truth free space, which coverage counts: `flood` fills from
     /// the starts; `under-roof` keeps the flood under the mesh, for a room
-    /// cut open at a side (the Van Gogh room). The GT surface (Chamfer, the
-    /// prior's labels) is the same under both.
+    /// cut open at a side (the Van Gogh room); its GT surface (Chamfer, the
+    /// prior's labels) is what a line of sight from that free space reaches.
     #[arg(long, value_enum, default_value_t = FreeSpaceRule::Flood)]
     pub free_space: FreeSpaceRule,
 }

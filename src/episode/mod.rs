@@ -151,9 +151,8 @@ pub struct EpisodeResult {
     /// episodes written before it was recorded.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub correct_coverage: Option<f64>,
-    /// The ground truth's free-space rule that coverage was measured under
-    /// (recorded only when it is not `flood`; the GT surface is the same
-    /// under both).
+    /// The ground truth's free-space rule that coverage and Chamfer were
+    /// measured under (recorded only when it is not `flood`).
     #[serde(default, skip_serializing_if = "FreeSpaceRule::is_flood")]
     pub free_space: FreeSpaceRule,
     pub surface: SurfaceMetrics,

@@ -16,7 +16,7 @@ use crate::export::ply::write_points_ply;
 use crate::export::splat::write_splat_png;
 use crate::gpu::GpuContext;
 use crate::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, SurfacePoint, VoxelState};
-use crate::scene::Scene;
+use crate::scene::{FreeSpaceRule, Scene};
 use crate::sensor::camera::{Intrinsics, Pose};
 use crate::sim::SimCamera;
 use crate::sim::ground_truth::GroundTruth;
@@ -48,6 +48,10 @@ pub struct AurocReport {
     /// P̃ points within 0.15 m of GT surface the map has not observed.
     pub positives: usize,
     pub negatives: usize,
+    /// The ground truth's free-space rule the labels come from (recorded
+    /// when it is not `flood`: it decides which surface is observable).
+    #[serde(skip_serializing_if = "FreeSpaceRule::is_flood")]
+    pub free_space: FreeSpaceRule,
     pub delta_net: f64,
     /// Baseline: fraction of unknown voxels within ±2 voxels.
     pub unknown_neighbourhood: f64,
@@ -398,6 +402,7 @@ pub fn anomalies(
         Some(AurocReport {
             positives: labels.iter().filter(|l| **l).count(),
             negatives: labels.iter().filter(|l| !**l).count(),
+            free_space: scene.free_space,
             delta_net,
             unknown_neighbourhood: auroc(&unknown, &labels),
             sparsity: auroc(&sparse, &labels),

@@ -83,8 +83,9 @@ pub enum FreeSpaceRule {
     /// side, like the Van Gogh room (a room with one wall left out), where the
     /// flood would leave through the opening and count the space behind the
     /// walls and over the ceiling (30 % of that room's flood,
-    /// docs/benchmarks.md). Not for a scan without a ceiling. It changes the
-    /// free space only: the GT surface stays the plain flood's.
+    /// docs/benchmarks.md). Not for a scan without a ceiling. The GT surface
+    /// is then what a line of sight from that free space reaches: the outer
+    /// faces drop out, the faces seen through an opening stay.
     UnderRoof,
 }
 

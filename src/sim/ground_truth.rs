@@ -11,19 +11,33 @@
 //!   through its open side.
 //! - **GT surface**: points sampled uniformly by area on the mesh, keeping
 //!   only those on the observable surface (a voxel of the plain flood next
-//!   to the sample's voxel, under either rule), so faces buried inside walls
-//!   or under objects do not count.
+//!   to the sample's voxel), so faces buried inside walls or under objects
+//!   do not count. Under [`FreeSpaceRule::UnderRoof`] a sample is kept when
+//!   it is also next to the roofed free space or in a line of sight from it
+//!   (one of [`SIGHT_DIRECTIONS`] rays reaches a roofed free voxel before
+//!   the mesh): the outer faces of a cut-away room, which no camera in the
+//!   room can see, drop out, and the faces it sees through an opening stay.
 
 use std::collections::VecDeque;
 
 use glam::{IVec3, UVec3, Vec3};
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::geom::{Aabb, floor_ivec3};
+use crate::geom::{Aabb, floor_ivec3, sphere_directions};
+use crate::scene::bvh::FlatBvh;
 use crate::scene::{FreeSpaceRule, Scene};
 
 /// Surface samples per square metre of mesh before the observability filter.
 pub const SURFACE_SAMPLES_PER_M2: f32 = 2000.0;
+
+/// Directions of the lines of sight tried from a surface sample under
+/// [`FreeSpaceRule::UnderRoof`] (a Fibonacci lattice; about 18° apart).
+pub const SIGHT_DIRECTIONS: usize = 128;
+
+/// How far off its own triangle a line of sight starts, metres (well
+/// below the 0.1 m of the thinnest walls).
+pub const SIGHT_OFFSET_M: f32 = 1e-3;
 
 /// GT free-space grid and observable surface samples of a scene.
 #[derive(Clone, Debug)]
@@ -80,15 +94,26 @@ impl GroundTruth {
             .into_iter()
             .filter(|p| gt.is_observable(*p))
             .collect();
-        // The surface stays the plain flood's: a face seen from the room
-        // through its opening borders only the flood outside the roof, and
-        // leaving it out made every such return an accuracy error (the Van
-        // Gogh room's SCAGE Chamfer went from 8.3 to 23.9, precision at 5 cm
-        // from 1.00 to 0.96; docs/benchmarks.md).
         if scene.free_space == FreeSpaceRule::UnderRoof {
             let roofs = gt.roof_heights();
             gt.free.fill(false);
             gt.flood(&seeds, Some(&roofs))?;
+            // The surface is what a line of sight from the roofed free space
+            // reaches. Keeping only samples next to it (a first version) also
+            // dropped the faces the camera sees from the room through its
+            // openings, and made every such return an accuracy error (the Van
+            // Gogh room's SCAGE Chamfer went from 8.3 to 23.9, precision at
+            // 5 cm from 1.00 to 0.96; docs/benchmarks.md).
+            let bvh = FlatBvh::build(&scene.mesh)?;
+            let directions = sphere_directions(SIGHT_DIRECTIONS);
+            let gt_ref = &gt;
+            let kept: Vec<Vec3> = gt
+                .surface_points
+                .par_iter()
+                .filter(|p| gt_ref.is_observable(**p) || gt_ref.in_sight(**p, &bvh, &directions))
+                .copied()
+                .collect();
+            gt.surface_points = kept;
         }
         // Spatial order (by voxel, z then y then x; stable, so deterministic):
         // neighbouring Chamfer queries touch the same cells and tree nodes.
@@ -225,6 +250,33 @@ impl GroundTruth {
         }
         self.free_count = self.free.iter().filter(|f| **f).count();
         Ok(())
+    }
+
+    /// True if one of `directions` from `p` reaches a GT free voxel before
+    /// it meets the mesh (or leaves the grid): `p` is in the line of sight
+    /// of some point of the free space. The ray starts [`SIGHT_OFFSET_M`]
+    /// off `p`'s own triangle and is walked in quarter-voxel steps.
+    fn in_sight(&self, p: Vec3, bvh: &FlatBvh, directions: &[Vec3]) -> bool {
+        let s = self.voxel_size_m;
+        let grid = Aabb::new(
+            self.origin.as_vec3() * s,
+            (self.origin + self.dims.as_ivec3()).as_vec3() * s,
+        );
+        directions.iter().any(|d| {
+            let origin = p + *d * SIGHT_OFFSET_M;
+            let exit = grid.exit_distance(origin, *d);
+            let end = bvh.cast_ray(origin, *d, exit).map_or(exit, |h| h.t);
+            let step = 0.25 * s;
+            let mut t = 0.0;
+            while t < end {
+                let v = floor_ivec3((origin + *d * t) / s);
+                if self.index(v).is_some_and(|i| self.free[i]) {
+                    return true;
+                }
+                t += step;
+            }
+            false
+        })
     }
 
     /// True if a GT free voxel lies next to `p`'s voxel: its 26-neighbourhood,
