@@ -451,7 +451,7 @@ fn read_json_files<T: serde::de::DeserializeOwned>(files: &[PathBuf]) -> Result<
 
 /// What a resumed bench compares in a finished episode.
 #[derive(Deserialize)]
-struct Provenance {
+pub struct Provenance {
     #[serde(default)]
     code_version: String,
     #[serde(default)]
@@ -460,13 +460,21 @@ struct Provenance {
     free_space: FreeSpaceRule,
 }
 
+/// One finished episode of a bench, as a resumed bench checks it.
+pub struct Finished<'e> {
+    pub path: PathBuf,
+    pub id: &'e EpisodeId,
+    pub provenance: Provenance,
+}
+
 /// The finished episodes of `episodes` (this shard's share) in `out_dir`
-/// and what made them.
-fn finished_provenance<'e>(
+/// and what made them, each file read once for all the resume checks
+/// (`episodes_of_other_*`).
+pub fn finished_episodes<'e>(
     episodes: &'e [EpisodeId],
     out_dir: &Path,
     shard: (usize, usize),
-) -> Result<Vec<(PathBuf, &'e EpisodeId, Provenance)>> {
+) -> Result<Vec<Finished<'e>>> {
     let mut out = Vec::new();
     for (i, id) in episodes.iter().enumerate() {
         let path = out_dir.join("episodes").join(format!("{}.json", id.key()));
@@ -474,83 +482,79 @@ fn finished_provenance<'e>(
             continue;
         }
         let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        let p: Provenance = serde_json::from_str(&text)
+        let provenance: Provenance = serde_json::from_str(&text)
             .map_err(|e| Error::invalid(path.display().to_string(), e.to_string()))?;
-        out.push((path, id, p));
+        out.push(Finished {
+            path,
+            id,
+            provenance,
+        });
     }
     Ok(out)
 }
 
-/// Finished episodes of `episodes` (this shard's share) in `out_dir` that
-/// another version of the code produced, as `(file, its version)`; an
+/// The episodes of `finished` ([`finished_episodes`]) that another version of the code produced, as `(file, its version)`; an
 /// episode written before versions were recorded reads as "not recorded".
 /// A resumed bench must not silently mix them with new episodes: a change to
 /// a policy changes its episodes, and the report would compare old and new.
-pub fn episodes_of_other_versions(
-    episodes: &[EpisodeId],
-    out_dir: &Path,
-    shard: (usize, usize),
-) -> Result<Vec<(PathBuf, String)>> {
-    Ok(finished_provenance(episodes, out_dir, shard)?
-        .into_iter()
-        .filter(|(_, _, p)| p.code_version != crate::episode::CODE_VERSION)
-        .map(|(path, _, p)| {
-            let version = match p.code_version.is_empty() {
+pub fn episodes_of_other_versions(finished: &[Finished]) -> Vec<(PathBuf, String)> {
+    finished
+        .iter()
+        .filter(|f| f.provenance.code_version != crate::episode::CODE_VERSION)
+        .map(|f| {
+            let version = match f.provenance.code_version.is_empty() {
                 true => "not recorded".to_string(),
-                false => p.code_version,
+                false => f.provenance.code_version.clone(),
             };
-            (path, version)
+            (f.path.clone(), version)
         })
-        .collect())
+        .collect()
 }
 
-/// Finished SCAGE episodes of `episodes` (this shard's share) in `out_dir`
-/// scored with other Δ-Net weights than `weights`
+/// The SCAGE episodes of `finished` ([`finished_episodes`]) scored with other Δ-Net weights than `weights`
 /// ([`crate::policy::registry::LoadedModel::describe`]), as `(file, their
 /// weights' recipe)`: a resumed bench with another `--weights` or
 /// `--ensemble-weights` must not report them under one label.
 pub fn episodes_of_other_weights(
-    episodes: &[EpisodeId],
-    out_dir: &Path,
-    shard: (usize, usize),
+    finished: &[Finished],
     weights: &serde_json::Value,
-) -> Result<Vec<(PathBuf, String)>> {
-    Ok(finished_provenance(episodes, out_dir, shard)?
-        .into_iter()
-        .filter(|(_, id, p)| {
-            id.policy.kind == PolicyKind::Scage && p.policy_config["weights"] != *weights
+) -> Vec<(PathBuf, String)> {
+    finished
+        .iter()
+        .filter(|f| {
+            f.id.policy.kind == PolicyKind::Scage
+                && f.provenance.policy_config["weights"] != *weights
         })
-        .map(|(path, _, p)| {
-            let recipe = p.policy_config["weights"]["recipe"]
+        .map(|f| {
+            let recipe = f.provenance.policy_config["weights"]["recipe"]
                 .as_str()
                 .unwrap_or("not recorded")
                 .to_string();
-            (path, recipe)
+            (f.path.clone(), recipe)
         })
-        .collect())
+        .collect()
 }
 
-/// Finished episodes of `episodes` (this shard's share) in `out_dir`
-/// measured under another ground-truth free-space rule than their suite
+/// The episodes of `finished` ([`finished_episodes`]) measured under another ground-truth free-space rule than their suite
 /// entry's (`free_space`), as `(file, their rule)`: coverage under two
 /// rules is not comparable, so a resumed bench must not mix them.
 pub fn episodes_of_other_free_space(
     suite: &Suite,
-    episodes: &[EpisodeId],
-    out_dir: &Path,
-    shard: (usize, usize),
-) -> Result<Vec<(PathBuf, FreeSpaceRule)>> {
-    Ok(finished_provenance(episodes, out_dir, shard)?
-        .into_iter()
-        .filter(|(_, id, p)| {
-            p.free_space != suite.scenes[id.scene_index].free_space.unwrap_or_default()
+    finished: &[Finished],
+) -> Vec<(PathBuf, FreeSpaceRule)> {
+    finished
+        .iter()
+        .filter(|f| {
+            f.provenance.free_space
+                != suite.scenes[f.id.scene_index]
+                    .free_space
+                    .unwrap_or_default()
         })
-        .map(|(path, _, p)| (path, p.free_space))
-        .collect())
+        .map(|f| (f.path.clone(), f.provenance.free_space))
+        .collect()
 }
 
-/// Finished episodes of `episodes` (this shard's share) in `out_dir`
-/// whose recorded policy settings differ from those the suite's
+/// The episodes of `finished` ([`finished_episodes`]) whose recorded policy settings differ from those the suite's
 /// `policy_config` gives their label now, as `(file, the first field that
 /// differs)`. Labels do not name every setting (`smooth_radius_m`,
 /// `occupied_only`, ...), so a suite edited between sittings would
@@ -558,22 +562,19 @@ pub fn episodes_of_other_free_space(
 /// checked on their own ([`episodes_of_other_weights`]); a field that only
 /// one side has (an episode from before the field existed) is no
 /// difference.
-pub fn episodes_of_other_settings(
-    suite: &Suite,
-    episodes: &[EpisodeId],
-    out_dir: &Path,
-    shard: (usize, usize),
-) -> Result<Vec<(PathBuf, String)>> {
-    Ok(finished_provenance(episodes, out_dir, shard)?
-        .into_iter()
-        .filter_map(|(path, id, mut p)| {
-            if let Some(o) = p.policy_config.as_object_mut() {
+pub fn episodes_of_other_settings(suite: &Suite, finished: &[Finished]) -> Vec<(PathBuf, String)> {
+    finished
+        .iter()
+        .filter_map(|f| {
+            let mut recorded = f.provenance.policy_config.clone();
+            if let Some(o) = recorded.as_object_mut() {
                 o.remove("weights");
             }
-            let expected = crate::policy::registry::settings_json(&id.policy, &suite.policy_config);
-            first_difference(&p.policy_config, &expected, "").map(|field| (path, field))
+            let expected =
+                crate::policy::registry::settings_json(&f.id.policy, &suite.policy_config);
+            first_difference(&recorded, &expected, "").map(|field| (f.path.clone(), field))
         })
-        .collect())
+        .collect()
 }
 
 /// The first field (as `a.b.c`) in which `recorded` and `expected` hold
@@ -631,7 +632,8 @@ mod tests {
             &episodes[2],
             r#"{"scene": "written before versions were recorded"}"#,
         );
-        let other = episodes_of_other_versions(&episodes, &out, (0, 1)).unwrap();
+        let other =
+            episodes_of_other_versions(&finished_episodes(&episodes, &out, (0, 1)).unwrap());
         let names: Vec<(String, String)> = other
             .iter()
             .map(|(p, v)| {
@@ -655,7 +657,8 @@ mod tests {
             ]
         );
         // Another shard's episodes are not this process's concern.
-        let shard_1 = episodes_of_other_versions(&episodes, &out, (0, 2)).unwrap();
+        let shard_1 =
+            episodes_of_other_versions(&finished_episodes(&episodes, &out, (0, 2)).unwrap());
         assert_eq!(shard_1.len(), 1, "{shard_1:?}");
         std::fs::remove_dir_all(&out).unwrap();
     }
@@ -689,7 +692,8 @@ mod tests {
         );
         // Frontier episodes have no weights and are never "other weights".
         write(frontier[0], serde_json::json!({"policy_config": {}}));
-        let other = episodes_of_other_weights(&episodes, &out, (0, 1), &ours).unwrap();
+        let other =
+            episodes_of_other_weights(&finished_episodes(&episodes, &out, (0, 1)).unwrap(), &ours);
         assert_eq!(
             other,
             vec![(
@@ -699,7 +703,10 @@ mod tests {
         );
         // The same recipe with an ensemble is other weights too.
         let ensemble = serde_json::json!({"recipe": "scage train --seed 0", "networks": 2});
-        let other = episodes_of_other_weights(&episodes, &out, (0, 1), &ensemble).unwrap();
+        let other = episodes_of_other_weights(
+            &finished_episodes(&episodes, &out, (0, 1)).unwrap(),
+            &ensemble,
+        );
         assert_eq!(other.len(), 2, "{other:?}");
         std::fs::remove_dir_all(&out).unwrap();
     }
@@ -722,22 +729,21 @@ mod tests {
             let body = serde_json::json!({ "policy_config": recorded });
             std::fs::write(dir.join(format!("{}.json", id.key())), body.to_string()).unwrap();
         }
-        let other = |suite: &Suite| episodes_of_other_settings(suite, &episodes, &out, (0, 1));
-        assert_eq!(other(&suite).unwrap(), vec![]);
+        let other = |suite: &Suite| {
+            episodes_of_other_settings(suite, &finished_episodes(&episodes, &out, (0, 1)).unwrap())
+        };
+        assert_eq!(other(&suite), vec![]);
         // The same label with smoothing on: no label part names it.
         suite.policy_config =
             serde_json::from_str(r#"{"scage": {"score": {"smooth_radius_m": 0.1}}}"#).unwrap();
         let scage_file = dir.join(format!("{}.json", episodes[0].key()));
         assert_eq!(
-            other(&suite).unwrap(),
+            other(&suite),
             vec![(scage_file.clone(), "score.smooth_radius_m".to_string())]
         );
         suite.policy_config = serde_json::from_str(r#"{"nbvp": {"nodes": 7}}"#).unwrap();
         let nbvp_file = dir.join(format!("{}.json", episodes[1].key()));
-        assert_eq!(
-            other(&suite).unwrap(),
-            vec![(nbvp_file, "nodes".to_string())]
-        );
+        assert_eq!(other(&suite), vec![(nbvp_file, "nodes".to_string())]);
         // An episode written before a field existed differs in no field.
         suite.policy_config = Default::default();
         let mut old = settings(&episodes[0].policy, &suite.policy_config);
@@ -747,7 +753,7 @@ mod tests {
             .remove("smooth_radius_m");
         let body = serde_json::json!({ "policy_config": old });
         std::fs::write(&scage_file, body.to_string()).unwrap();
-        assert_eq!(other(&suite).unwrap(), vec![]);
+        assert_eq!(other(&suite), vec![]);
         std::fs::remove_dir_all(&out).unwrap();
     }
 
@@ -771,7 +777,10 @@ mod tests {
         write(tiny[1], r#"{"free_space": "under-roof"}"#);
         write(default[0], r#"{"free_space": "under-roof"}"#);
         write(default[1], "{}");
-        let other = episodes_of_other_free_space(&suite, &episodes, &out, (0, 1)).unwrap();
+        let other = episodes_of_other_free_space(
+            &suite,
+            &finished_episodes(&episodes, &out, (0, 1)).unwrap(),
+        );
         let key = |id: &EpisodeId| dir.join(format!("{}.json", id.key()));
         assert_eq!(
             other,
@@ -781,7 +790,10 @@ mod tests {
             ]
         );
         suite.scenes[1].free_space = None;
-        let other = episodes_of_other_free_space(&suite, &episodes, &out, (0, 1)).unwrap();
+        let other = episodes_of_other_free_space(
+            &suite,
+            &finished_episodes(&episodes, &out, (0, 1)).unwrap(),
+        );
         assert_eq!(other.len(), 2, "{other:?}");
         assert!(other.iter().all(|(_, r)| *r == FreeSpaceRule::UnderRoof));
         std::fs::remove_dir_all(&out).unwrap();

@@ -121,7 +121,8 @@ pub fn run(
         None
     };
     let episodes = bench::plan_episodes(&suite, &policies, req.starts, req.runs);
-    let other = bench::episodes_of_other_versions(&episodes, &req.out, shard)?;
+    let finished = bench::finished_episodes(&episodes, &req.out, shard)?;
+    let other = bench::episodes_of_other_versions(&finished);
     if let Some((first, version)) = other.first()
         && !req.mixed_versions
     {
@@ -141,7 +142,7 @@ pub fn run(
             ),
         ));
     }
-    let other = bench::episodes_of_other_settings(&suite, &episodes, &req.out, shard)?;
+    let other = bench::episodes_of_other_settings(&suite, &finished);
     if let Some((first, field)) = other.first() {
         return Err(Error::invalid(
             first.display().to_string(),
@@ -154,7 +155,7 @@ pub fn run(
             ),
         ));
     }
-    let other = bench::episodes_of_other_free_space(&suite, &episodes, &req.out, shard)?;
+    let other = bench::episodes_of_other_free_space(&suite, &finished);
     if let Some((first, rule)) = other.first() {
         return Err(Error::invalid(
             first.display().to_string(),
@@ -168,8 +169,7 @@ pub fn run(
         ));
     }
     if let Some(model) = &model {
-        let other =
-            bench::episodes_of_other_weights(&episodes, &req.out, shard, &model.describe())?;
+        let other = bench::episodes_of_other_weights(&finished, &model.describe());
         if let Some((first, recipe)) = other.first() {
             return Err(Error::invalid(
                 first.display().to_string(),
