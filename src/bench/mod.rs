@@ -493,10 +493,11 @@ pub fn finished_episodes<'e>(
     Ok(out)
 }
 
-/// The episodes of `finished` ([`finished_episodes`]) that another version of the code produced, as `(file, its version)`; an
-/// episode written before versions were recorded reads as "not recorded".
-/// A resumed bench must not silently mix them with new episodes: a change to
-/// a policy changes its episodes, and the report would compare old and new.
+/// The episodes of `finished` ([`finished_episodes`]) that another version
+/// of the code produced, as `(file, its version)`; an episode written
+/// before versions were recorded reads as "not recorded". A resumed bench
+/// must not silently mix them with new episodes: a change to a policy
+/// changes its episodes, and the report would compare old and new.
 pub fn episodes_of_other_versions(finished: &[Finished]) -> Vec<(PathBuf, String)> {
     finished
         .iter()
@@ -511,7 +512,8 @@ pub fn episodes_of_other_versions(finished: &[Finished]) -> Vec<(PathBuf, String
         .collect()
 }
 
-/// The SCAGE episodes of `finished` ([`finished_episodes`]) scored with other Δ-Net weights than `weights`
+/// The SCAGE episodes of `finished` ([`finished_episodes`]) scored with
+/// other Δ-Net weights than `weights`
 /// ([`crate::policy::registry::LoadedModel::describe`]), as `(file, their
 /// weights' recipe)`: a resumed bench with another `--weights` or
 /// `--ensemble-weights` must not report them under one label.
@@ -535,9 +537,10 @@ pub fn episodes_of_other_weights(
         .collect()
 }
 
-/// The episodes of `finished` ([`finished_episodes`]) measured under another ground-truth free-space rule than their suite
-/// entry's (`free_space`), as `(file, their rule)`: coverage under two
-/// rules is not comparable, so a resumed bench must not mix them.
+/// The episodes of `finished` ([`finished_episodes`]) measured under
+/// another ground-truth free-space rule than their suite entry's
+/// (`free_space`), as `(file, their rule)`: coverage under two rules is not
+/// comparable, so a resumed bench must not mix them.
 pub fn episodes_of_other_free_space(
     suite: &Suite,
     finished: &[Finished],
@@ -554,11 +557,12 @@ pub fn episodes_of_other_free_space(
         .collect()
 }
 
-/// The episodes of `finished` ([`finished_episodes`]) whose recorded policy settings differ from those the suite's
-/// `policy_config` gives their label now, as `(file, the first field that
-/// differs)`. Labels do not name every setting (`smooth_radius_m`,
-/// `occupied_only`, ...), so a suite edited between sittings would
-/// otherwise mix two policies under one label. SCAGE's `weights` are
+/// The episodes of `finished` ([`finished_episodes`]) whose recorded
+/// policy settings differ from those the suite's `policy_config` gives
+/// their label now, as `(file, the first field that differs)`. Labels do
+/// not name every setting (`smooth_radius_m`, `occupied_only`, ...), so a
+/// suite edited between sittings would otherwise mix two policies under one
+/// label. SCAGE's `weights` are
 /// checked on their own ([`episodes_of_other_weights`]); a field that only
 /// one side has (an episode from before the field existed) is no
 /// difference.
