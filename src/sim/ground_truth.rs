@@ -25,6 +25,8 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::geom::{Aabb, floor_ivec3, sphere_directions};
+use crate::map::dda::Dda;
+use crate::map::voxel::{FIXED_PER_VOXEL, to_fixed};
 use crate::scene::bvh::FlatBvh;
 use crate::scene::{FreeSpaceRule, Scene};
 
@@ -38,6 +40,14 @@ pub const SIGHT_DIRECTIONS: usize = 128;
 /// How far off its own triangle a line of sight starts, metres (well
 /// below the 0.1 m of the thinnest walls).
 pub const SIGHT_OFFSET_M: f32 = 1e-3;
+
+/// What [`GroundTruth::in_sight`] casts against: the scene's mesh, the
+/// directions of the sight lines and the grid's world box (computed once).
+struct SightLines {
+    bvh: FlatBvh,
+    directions: Vec<Vec3>,
+    grid: Aabb,
+}
 
 /// GT free-space grid and observable surface samples of a scene.
 #[derive(Clone, Debug)]
@@ -104,13 +114,16 @@ impl GroundTruth {
             // openings, and made every such return an accuracy error (the Van
             // Gogh room's SCAGE Chamfer went from 8.3 to 23.9, precision at
             // 5 cm from 1.00 to 0.96; docs/benchmarks.md).
-            let bvh = FlatBvh::build(&scene.mesh)?;
-            let directions = sphere_directions(SIGHT_DIRECTIONS);
+            let sight = SightLines {
+                bvh: FlatBvh::build(&scene.mesh)?,
+                directions: sphere_directions(SIGHT_DIRECTIONS),
+                grid: gt.world_box(),
+            };
             let gt_ref = &gt;
             let kept: Vec<Vec3> = gt
                 .surface_points
                 .par_iter()
-                .filter(|p| gt_ref.is_observable(**p) || gt_ref.in_sight(**p, &bvh, &directions))
+                .filter(|p| gt_ref.is_observable(**p) || gt_ref.in_sight(**p, &sight))
                 .copied()
                 .collect();
             gt.surface_points = kept;
@@ -252,30 +265,45 @@ impl GroundTruth {
         Ok(())
     }
 
-    /// True if one of `directions` from `p` reaches a GT free voxel before
-    /// it meets the mesh (or leaves the grid): `p` is in the line of sight
-    /// of some point of the free space. The ray starts [`SIGHT_OFFSET_M`]
-    /// off `p`'s own triangle and is walked in quarter-voxel steps.
-    fn in_sight(&self, p: Vec3, bvh: &FlatBvh, directions: &[Vec3]) -> bool {
+    /// The grid's extent in the world frame, metres.
+    fn world_box(&self) -> Aabb {
         let s = self.voxel_size_m;
-        let grid = Aabb::new(
+        Aabb::new(
             self.origin.as_vec3() * s,
             (self.origin + self.dims.as_ivec3()).as_vec3() * s,
-        );
-        directions.iter().any(|d| {
+        )
+    }
+
+    /// True if one of `sight.directions` from `p` reaches a GT free voxel
+    /// before it meets the mesh (or leaves the grid): `p` is in the line of
+    /// sight of some point of the free space. The ray starts
+    /// [`SIGHT_OFFSET_M`] off `p`'s own triangle, and every voxel it passes
+    /// through up to the hit is tested, by the map's exact fixed-point walk
+    /// ([`Dda`], as the map's segment queries walk).
+    fn in_sight(&self, p: Vec3, sight: &SightLines) -> bool {
+        let fixed_per_m = FIXED_PER_VOXEL as f32 / self.voxel_size_m;
+        sight.directions.iter().any(|d| {
             let origin = p + *d * SIGHT_OFFSET_M;
-            let exit = grid.exit_distance(origin, *d);
-            let end = bvh.cast_ray(origin, *d, exit).map_or(exit, |h| h.t);
-            let step = 0.25 * s;
-            let mut t = 0.0;
-            while t < end {
-                let v = floor_ivec3((origin + *d * t) / s);
-                if self.index(v).is_some_and(|i| self.free[i]) {
+            let exit = sight.grid.exit_distance(origin, *d);
+            let end = sight.bvh.cast_ray(origin, *d, exit).map_or(exit, |h| h.t);
+            // The fixed-point range (about 52 km at 5 cm voxels) is far
+            // beyond any grid `build` accepts.
+            let (Some(qa), Some(qb)) = (
+                to_fixed(origin, fixed_per_m),
+                to_fixed(origin + *d * end, fixed_per_m),
+            ) else {
+                return false;
+            };
+            let mut walk = Dda::new(qa, qb);
+            loop {
+                if self.index(walk.v).is_some_and(|i| self.free[i]) {
                     return true;
                 }
-                t += step;
+                if walk.done() {
+                    return false;
+                }
+                walk.step();
             }
-            false
         })
     }
 
