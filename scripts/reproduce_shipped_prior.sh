@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# Trains the shipped default prior (assets/delta_net_fast_shift.bpk) again
+# from its documented command, with the build that made it, and checks that
+# the result is the same model: the same tensors byte for byte and the same
+# 40 logged losses as docs/bench/prior_shift_train.log.
+#
+#   usage: scripts/reproduce_shipped_prior.sh [WORK_DIR]   (default out/reproduce_prior)
+#
+# Why an old commit: from eafbd99 on, the CPU back-projection sums the pose
+# product in the order llvmpipe's kernel does (bit-identical ray ends), which
+# moves a few training-map points by a voxel; today's build observes 6230
+# training chunks where the shipped run observed 6207 and trains a model of
+# the same recipe, not the same tensors (docs/benchmarks.md, "Which change
+# moved the training data"). Any commit from 046c5f7 to a3fc0b8 makes the
+# shipped run's data; a3fc0b8 is the one checked end to end.
+#
+# Cost on the 2-core machine: a build of a3fc0b8 (about 2 min beside an
+# existing target directory, about 17 min cold; set CARGO_TARGET_DIR to
+# share one), 2-3 min of map making and about 40 min of training. The
+# training is the README's command and resumes like it (run again with the
+# same WORK_DIR). Verified on 2026-12-24 on an AMD EPYC with AVX2 and no
+# AVX-512; Burn's CPU kernels pick their SIMD width by CPU, so another CPU
+# may round differently.
+#
+# Burn writes a random id per parameter into the file's header, so the
+# header differs on every run; the check compares what follows it (the
+# tensors), after checking both headers have the same length.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+repo="$(pwd)"
+commit=a3fc0b8
+work="${1:-out/reproduce_prior}"
+mkdir -p "$work"
+work="$(cd "$work" && pwd)"
+tree="$work/scage-$commit"
+shipped="$repo/assets/delta_net_fast_shift.bpk"
+shipped_log="$repo/docs/bench/prior_shift_train.log"
+
+if [ ! -d "$tree" ]; then
+  git -C "$repo" worktree add --detach "$tree" "$commit" >&2
+fi
+echo "reproduce_shipped_prior: building $commit in $tree" >&2
+(cd "$tree" && cargo build --release --locked >&2)
+bin="${CARGO_TARGET_DIR:-$tree/target}/release/scage"
+# A shared target directory holds one scage binary: keep this one apart.
+cp "$bin" "$work/scage-$commit.bin"
+
+echo "reproduce_shipped_prior: training (log: $work/train.log)" >&2
+"$work/scage-$commit.bin" train --preset fast --steps 4000 --batch 4 --scenes 24 --seed 0 \
+  --nn-backend flex --data observed --target shift \
+  --data-cache "$work/train_cache" --out "$work/fast_shift" 2>"$work/train.log"
+
+trained="$work/fast_shift/delta_net.bpk"
+# Burnpack: 4 magic bytes, 2 version bytes, a little-endian u32 header length.
+header_end() { echo $((10 + $(od -An -tu4 -j6 -N4 "$1" | tr -d ' '))); }
+fail=0
+if [ "$(header_end "$shipped")" != "$(header_end "$trained")" ] ||
+  [ "$(stat -c%s "$shipped")" != "$(stat -c%s "$trained")" ]; then
+  echo "reproduce_shipped_prior: $trained and $shipped differ in size or header length" >&2
+  fail=1
+elif ! cmp -s -i "$(header_end "$shipped")" "$shipped" "$trained"; then
+  echo "reproduce_shipped_prior: the tensors of $trained differ from $shipped" >&2
+  fail=1
+else
+  echo "reproduce_shipped_prior: tensors equal to $shipped" >&2
+fi
+losses() { grep -o 'step [0-9]*/4000, mean loss of the last 100 steps [0-9.]*' "$1"; }
+if diff <(losses "$shipped_log") <(losses "$work/train.log") >/dev/null; then
+  echo "reproduce_shipped_prior: the $(losses "$shipped_log" | wc -l) logged losses equal $shipped_log" >&2
+else
+  echo "reproduce_shipped_prior: logged losses differ from $shipped_log" >&2
+  fail=1
+fi
+exit "$fail"
