@@ -286,8 +286,9 @@ impl GroundTruth {
             let origin = p + *d * SIGHT_OFFSET_M;
             let exit = sight.grid.exit_distance(origin, *d);
             let end = sight.bvh.cast_ray(origin, *d, exit).map_or(exit, |h| h.t);
-            // The fixed-point range (about 52 km at 5 cm voxels) is far
-            // beyond any grid `build` accepts.
+            // Beyond the map's fixed-point range (about 52 km from the
+            // origin at 5 cm voxels) no map can be built; such a sample
+            // counts as out of sight.
             let (Some(qa), Some(qb)) = (
                 to_fixed(origin, fixed_per_m),
                 to_fixed(origin + *d * end, fixed_per_m),
