@@ -11,8 +11,9 @@
 # moves a few training-map points by a voxel; today's build observes 6230
 # training chunks where the shipped run observed 6207 and trains a model of
 # the same recipe, not the same tensors (docs/benchmarks.md, "Which change
-# moved the training data"). Any commit from 046c5f7 to a3fc0b8 makes the
-# shipped run's data; a3fc0b8 is the one checked end to end.
+# moved the training data"). The commits from 046c5f7 (where the recipe
+# landed) to eafbd99's parent make the shipped run's data (each one the
+# bisect tried did); a3fc0b8 is the one checked end to end.
 #
 # Cost on the 2-core machine: a build of a3fc0b8 (about 2 min beside an
 # existing target directory, about 17 min cold; set CARGO_TARGET_DIR to
