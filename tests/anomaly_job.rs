@@ -62,6 +62,7 @@ fn run_scored(
         "anomaly_view_000.png",
         "evaluation.ply",
         "evaluation_view_000.png",
+        "evaluation_points.csv",
         "scores.json",
     ] {
         assert!(out.join(file).exists(), "{file}");
@@ -133,6 +134,31 @@ fn behind_surface_positives_are_those_whose_unseen_surface_is_on_the_far_side() 
     );
 }
 
+/// `evaluation_points.csv` has one row per P̃ point, and its columns give
+/// back the report: the positives' and the behind positives' counts, and
+/// each detector's AUROC computed again from the written values.
+fn check_points_csv(summary: &AnomalySummary, dir: &std::path::Path) {
+    use scage::jobs::anomalies::{EVALUATION_POINTS_HEADER, auroc};
+    let a = summary.auroc.expect("evaluated");
+    let text = std::fs::read_to_string(dir.join("evaluation_points.csv")).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some(EVALUATION_POINTS_HEADER));
+    let rows: Vec<Vec<f32>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), summary.points);
+    assert!(rows.iter().all(|r| r.len() == 9));
+    let labels: Vec<bool> = rows.iter().map(|r| r[7] == 1.0).collect();
+    let behind = rows.iter().filter(|r| r[8] == 1.0).count();
+    assert_eq!(labels.iter().filter(|l| **l).count(), a.positives);
+    assert_eq!(behind, a.positives_behind_surface);
+    let column = |c: usize| -> Vec<f32> { rows.iter().map(|r| r[c]).collect() };
+    assert_eq!(auroc(&column(3), &labels), a.delta_net);
+    assert_eq!(auroc(&column(5), &labels), a.unknown_neighbourhood);
+    assert_eq!(auroc(&column(6), &labels), a.sparsity);
+    assert!(column(4).iter().all(|d| *d >= 0.0), "|Δ| in metres");
+}
+
 #[test]
 fn anomaly_evaluation_runs_on_clean_and_noisy_depth() {
     let (clean_dir, noisy_dir) = (common::tempdir(), common::tempdir());
@@ -154,6 +180,9 @@ fn anomaly_evaluation_runs_on_clean_and_noisy_depth() {
         for v in [wb.delta_net, wb.sparsity, wb.unknown_neighbourhood] {
             assert!((0.0..=1.0).contains(&v), "{a:?}");
         }
+    }
+    for (s, dir) in [(&clean, clean_dir.path()), (&noisy, noisy_dir.path())] {
+        check_points_csv(s, dir);
     }
     assert!(
         clean.auroc.unwrap().smoothed.is_none(),

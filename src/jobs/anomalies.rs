@@ -393,6 +393,19 @@ pub fn anomalies(
         )?;
         let unknown = unknown_neighbourhood(&map.mirror, &positions);
         let sparse = sparsity(&positions, 0.15);
+        crate::export::write_atomic(
+            &job.out_dir.join("evaluation_points.csv"),
+            evaluation_points_csv(&EvaluatedPoints {
+                positions: &positions,
+                score: &scores.score,
+                raw_delta_m: &scores.raw,
+                unknown: &unknown,
+                sparsity: &sparse,
+                labels: &labels,
+                behind: &behind,
+            })
+            .as_bytes(),
+        )?;
         let delta_net = auroc(&scores.score, &labels);
         let smoothed = scorer.config.smooth_radius_m.map(|r| DetectorValues {
             delta_net,
@@ -463,6 +476,57 @@ impl AnomalySummary {
             networks: scorer.networks(),
         }
     }
+}
+
+/// One value per P̃ point of an evaluation, in P̃'s order.
+pub struct EvaluatedPoints<'a> {
+    /// World frame, metres.
+    pub positions: &'a [Vec3],
+    /// The policy's score s in [0, 1] (after `--combine` and normalisation).
+    pub score: &'a [f32],
+    /// |Δ| before normalisation, metres.
+    pub raw_delta_m: &'a [f32],
+    /// [`unknown_neighbourhood`].
+    pub unknown: &'a [f32],
+    /// [`sparsity`] at 0.15 m.
+    pub sparsity: &'a [f32],
+    /// Within 0.15 m of unseen GT surface ([`near_unobserved_labels`]).
+    pub labels: &'a [bool],
+    /// Positive only through surface behind it ([`behind_surface`]).
+    pub behind: &'a [bool],
+}
+
+/// Header of `evaluation_points.csv`.
+pub const EVALUATION_POINTS_HEADER: &str =
+    "x,y,z,score,raw_delta_m,unknown_neighbourhood,sparsity,positive,behind";
+
+/// `evaluation_points.csv`: one row per P̃ point with every detector's value
+/// and the labels, so other scores, fusions or metrics can be computed from
+/// an evaluation without running it again (positions in the world frame,
+/// metres; `positive` and `behind` are 0 or 1).
+pub fn evaluation_points_csv(p: &EvaluatedPoints) -> String {
+    use std::fmt::Write;
+    let mut out = String::with_capacity(64 * (p.positions.len() + 1));
+    out.push_str(EVALUATION_POINTS_HEADER);
+    out.push('\n');
+    for i in 0..p.positions.len() {
+        let x = p.positions[i];
+        writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{}",
+            x.x,
+            x.y,
+            x.z,
+            p.score[i],
+            p.raw_delta_m[i],
+            p.unknown[i],
+            p.sparsity[i],
+            p.labels[i] as u8,
+            p.behind[i] as u8
+        )
+        .expect("writing to a String");
+    }
+    out
 }
 
 /// Writes `NAME_view_NNN.png`: `positions` coloured `colors`, splatted into
