@@ -34,6 +34,7 @@ fn config(steps: u64) -> TrainConfig {
         weight_decay: 0.0,
         seed: 5,
         checkpoint_every: 2,
+        snapshot_every: None,
         recipe: "test".into(),
         source: TrainingSource::Corrupted,
         observation: ObservationRecipe::default(),
@@ -73,6 +74,69 @@ fn same_seed_same_losses_and_resume_matches_an_uninterrupted_run() {
     ] {
         assert!(a.path().join(f).exists(), "{f} missing");
     }
+}
+
+/// `snapshot_every` keeps the weights at those steps without changing the
+/// training: the losses equal a run without snapshots, the last snapshot
+/// holds the final tensors, and an earlier one records its own step.
+#[test]
+fn snapshots_keep_the_weights_at_their_steps_and_change_nothing_else() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let md = choose_device(None, NnBackend::Flex).unwrap();
+    let (plain, kept) = (common::tempdir(), common::tempdir());
+    train(&config(4), plain.path(), false, &md, None).unwrap();
+    let cfg = TrainConfig {
+        snapshot_every: Some(2),
+        ..config(4)
+    };
+    train(&cfg, kept.path(), false, &md, None).unwrap();
+    assert_eq!(losses(plain.path()), losses(kept.path()));
+    let stem = |path: &Path| -> (Vec<f32>, u64) {
+        let (model, meta) = weights::load(path, &md.device).unwrap();
+        let w = model
+            .stem
+            .weight
+            .val()
+            .to_data()
+            .try_into_vec::<f32>()
+            .unwrap();
+        (w, meta.steps)
+    };
+    let first = scage::train::snapshot_path(kept.path(), 2);
+    let last = scage::train::snapshot_path(kept.path(), 4);
+    assert!(first.ends_with("snapshots/step_000002.bpk"), "{first:?}");
+    assert_eq!(stem(&first).1, 2);
+    let (last_w, last_steps) = stem(&last);
+    assert_eq!(last_steps, 4);
+    assert_eq!(last_w, stem(&kept.path().join("delta_net.bpk")).0);
+    assert_ne!(
+        stem(&first).0,
+        last_w,
+        "two steps of training moved the weights"
+    );
+    let mut kept_files: Vec<String> = std::fs::read_dir(kept.path().join("snapshots"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    kept_files.sort();
+    assert_eq!(
+        kept_files,
+        [
+            "step_000002.bpk",
+            "step_000002.json",
+            "step_000004.bpk",
+            "step_000004.json"
+        ],
+        "each snapshot with its sidecar, nothing else"
+    );
+    let zero = TrainConfig {
+        snapshot_every: Some(0),
+        ..config(4)
+    };
+    let e = train(&zero, common::tempdir().path(), false, &md, None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("snapshot"), "{e}");
 }
 
 #[test]

@@ -607,6 +607,11 @@ pub struct TrainArgs {
     /// Write a checkpoint every K steps.
     #[arg(long, default_value_t = 100)]
     pub checkpoint_every: u64,
+    /// Also keep the weights every K steps as `snapshots/step_NNNNNN.bpk`
+    /// in --out (loadable with --weights), to choose --steps by validation
+    /// results; the training itself is the same.
+    #[arg(long)]
+    pub snapshot_every: Option<u64>,
     /// Continue from the checkpoint in --out.
     #[arg(long)]
     pub resume: bool,
@@ -1220,6 +1225,7 @@ impl TrainArgs {
             weight_decay: self.weight_decay,
             seed: self.seed,
             checkpoint_every: self.checkpoint_every,
+            snapshot_every: self.snapshot_every,
             recipe: std::env::args().collect::<Vec<_>>().join(" "),
             source: self.data,
             observation: crate::train::observed::ObservationRecipe {

@@ -45,6 +45,11 @@ pub struct TrainConfig {
     pub weight_decay: f32,
     pub seed: u64,
     pub checkpoint_every: u64,
+    /// Also keep the weights every K steps as `snapshots/step_NNNNNN.bpk`
+    /// (loadable with `--weights`), for choosing the number of steps by
+    /// validation results; `None`: none kept.
+    #[serde(default)]
+    pub snapshot_every: Option<u64>,
     /// The command line, recorded in the weights' sidecar.
     pub recipe: String,
     /// Where training pairs come from.
@@ -191,6 +196,13 @@ pub fn batch_loss(
         .div_scalar(samples.len() as f32)
 }
 
+/// Where [`TrainConfig::snapshot_every`] keeps the weights after `step` steps.
+pub fn snapshot_path(out_dir: &Path, step: u64) -> PathBuf {
+    out_dir
+        .join("snapshots")
+        .join(format!("step_{step:06}.bpk"))
+}
+
 fn checkpoint_paths(dir: &Path) -> (PathBuf, PathBuf, PathBuf) {
     (
         dir.join("checkpoint.bpk"),
@@ -228,10 +240,14 @@ pub fn train(
             "needs --data observed --target shift: it weighs the shift target's per-point error",
         ));
     }
-    if cfg.batch == 0 || cfg.steps == 0 || cfg.checkpoint_every == 0 {
+    if cfg.batch == 0
+        || cfg.steps == 0
+        || cfg.checkpoint_every == 0
+        || cfg.snapshot_every == Some(0)
+    {
         return Err(Error::invalid(
             "train",
-            "steps, batch and checkpoint interval must be positive",
+            "steps, batch, checkpoint and snapshot intervals must be positive",
         ));
     }
     let device = md.device.clone().autodiff();
@@ -326,6 +342,15 @@ pub fn train(
         state.step += 1;
         bar.set_message(format!("loss {value:.5}"));
         bar.inc(1);
+        if cfg.snapshot_every.is_some_and(|k| state.step % k == 0) {
+            let tail = &state.losses[state.losses.len().saturating_sub(50)..];
+            let recent = tail.iter().sum::<f32>() / tail.len().max(1) as f32;
+            weights::save(
+                &model,
+                &meta_for(cfg, &state, recent),
+                &snapshot_path(out_dir, state.step),
+            )?;
+        }
         if state.step % cfg.checkpoint_every == 0 || state.step == cfg.steps {
             state.seconds = seconds_before + t0.elapsed().as_secs_f64();
             write_checkpoint(
