@@ -21,22 +21,27 @@ import sys
 from pathlib import Path
 
 
-def auroc(score, label):
-    order = sorted(range(len(score)), key=lambda i: score[i])
-    ranks = [0.0] * len(score)
+def average_ranks(v):
+    """1-based ranks, ties sharing their average rank."""
+    order = sorted(range(len(v)), key=lambda i: v[i])
+    ranks = [0.0] * len(v)
     i = 0
     while i < len(order):
         j = i
-        while j + 1 < len(order) and score[order[j + 1]] == score[order[i]]:
+        while j + 1 < len(order) and v[order[j + 1]] == v[order[i]]:
             j += 1
         for k in range(i, j + 1):
             ranks[order[k]] = (i + j) / 2 + 1
         i = j + 1
+    return ranks
+
+
+def auroc(score, label):
     pos = sum(label)
     neg = len(label) - pos
     if pos == 0 or neg == 0:
         return None
-    r = sum(rk for rk, l in zip(ranks, label) if l)
+    r = sum(rk for rk, l in zip(average_ranks(score), label) if l)
     return (r - pos * (pos + 1) / 2) / (pos * neg)
 
 
@@ -46,17 +51,8 @@ def mm(v):
 
 
 def rank(v):
-    order = sorted(range(len(v)), key=lambda i: v[i])
-    r = [0.0] * len(v)
-    i = 0
-    while i < len(order):
-        j = i
-        while j + 1 < len(order) and v[order[j + 1]] == v[order[i]]:
-            j += 1
-        for k in range(i, j + 1):
-            r[order[k]] = (i + j) / 2 / max(len(v) - 1, 1)
-        i = j + 1
-    return r
+    """Average ranks scaled to [0, 1]."""
+    return [(r - 1) / max(len(v) - 1, 1) for r in average_ranks(v)]
 
 
 FUSIONS = {

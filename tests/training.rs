@@ -17,6 +17,17 @@ use scage::train::{TrainConfig, TrainState, TrainingSource, train};
 /// CPU thread pool and autodiff state, and were seen to diverge).
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
+/// The stem's weights, to compare two models' tensors.
+fn stem_weights(model: &scage::anomaly::delta_net::DeltaNet) -> Vec<f32> {
+    model
+        .stem
+        .weight
+        .val()
+        .to_data()
+        .try_into_vec::<f32>()
+        .unwrap()
+}
+
 fn config(steps: u64) -> TrainConfig {
     TrainConfig {
         model: DeltaNetConfig::new(vec![16, 32, 512], vec![1, 1, 0], vec![1, 1], vec![2, 4, 8])
@@ -93,14 +104,7 @@ fn snapshots_keep_the_weights_at_their_steps_and_change_nothing_else() {
     assert_eq!(losses(plain.path()), losses(kept.path()));
     let stem = |path: &Path| -> (Vec<f32>, u64) {
         let (model, meta) = weights::load(path, &md.device).unwrap();
-        let w = model
-            .stem
-            .weight
-            .val()
-            .to_data()
-            .try_into_vec::<f32>()
-            .unwrap();
-        (w, meta.steps)
+        (stem_weights(&model), meta.steps)
     };
     let first = scage::train::snapshot_path(kept.path(), 2);
     let last = scage::train::snapshot_path(kept.path(), 4);
@@ -148,35 +152,16 @@ fn weights_round_trip_and_bad_files_are_clear_errors() {
     let path = dir.path().join("delta_net.bpk");
     let (model, meta) = weights::load(&path, &md.device).unwrap();
     let (again, _) = weights::load(&path, &md.device).unwrap();
-    let w1: Vec<f32> = model
-        .stem
-        .weight
-        .val()
-        .to_data()
-        .try_into_vec::<f32>()
-        .unwrap();
-    let w2: Vec<f32> = again
-        .stem
-        .weight
-        .val()
-        .to_data()
-        .try_into_vec::<f32>()
-        .unwrap();
-    assert_eq!(w1, w2);
+    let w1 = stem_weights(&model);
+    assert_eq!(w1, stem_weights(&again));
     assert_eq!(meta.steps, 2);
     // A saved copy loads back identically.
     let copy = dir.path().join("copy.bpk");
     weights::save(&model, &meta, &copy).unwrap();
-    let w3: Vec<f32> = weights::load(&copy, &md.device)
-        .unwrap()
-        .0
-        .stem
-        .weight
-        .val()
-        .to_data()
-        .try_into_vec::<f32>()
-        .unwrap();
-    assert_eq!(w1, w3);
+    assert_eq!(
+        w1,
+        stem_weights(&weights::load(&copy, &md.device).unwrap().0)
+    );
 
     let e = weights::load(&dir.path().join("missing.bpk"), &md.device)
         .unwrap_err()
