@@ -343,11 +343,9 @@ pub fn train(
         bar.set_message(format!("loss {value:.5}"));
         bar.inc(1);
         if cfg.snapshot_every.is_some_and(|k| state.step % k == 0) {
-            let tail = &state.losses[state.losses.len().saturating_sub(50)..];
-            let recent = tail.iter().sum::<f32>() / tail.len().max(1) as f32;
             weights::save(
                 &model,
-                &meta_for(cfg, &state, recent),
+                &meta_for(cfg, &state, recent_loss(&state)),
                 &snapshot_path(out_dir, state.step),
             )?;
         }
@@ -380,8 +378,7 @@ pub fn train(
     bar.finish_and_clear();
     let elapsed = t0.elapsed().as_secs_f64();
     let done = (state.step - start_step).max(1) as f64;
-    let tail = &state.losses[state.losses.len().saturating_sub(50)..];
-    let final_loss = tail.iter().sum::<f32>() / tail.len().max(1) as f32;
+    let final_loss = recent_loss(&state);
     let mut meta = meta_for(cfg, &state, final_loss);
     // The calibrated score's scale, on a copy of the weights on the plain
     // (non-autodiff) device.
@@ -414,6 +411,13 @@ pub fn train(
 /// Complete training apartments the calibrated score's scale is measured on.
 pub const CALIBRATION_SCENES: usize = 4;
 
+/// Mean loss of the last 50 steps: the `final_loss` a weights sidecar
+/// records (the checkpoint's, a snapshot's and the final file's).
+fn recent_loss(state: &TrainState) -> f32 {
+    let tail = &state.losses[state.losses.len().saturating_sub(50)..];
+    tail.iter().sum::<f32>() / tail.len().max(1) as f32
+}
+
 fn meta_for(cfg: &TrainConfig, state: &TrainState, final_loss: f32) -> ModelMeta {
     ModelMeta {
         model: cfg.model.clone(),
@@ -435,8 +439,7 @@ fn write_checkpoint(
     parameters: usize,
 ) -> Result<()> {
     let (ck_model, ck_optim, ck_state) = checkpoint_paths(out_dir);
-    let tail = &state.losses[state.losses.len().saturating_sub(50)..];
-    let recent = tail.iter().sum::<f32>() / tail.len().max(1) as f32;
+    let recent = recent_loss(state);
     weights::save(model, &meta_for(cfg, state, recent), &ck_model)?;
     let tmp = ck_optim.with_extension("bpk.tmp");
     optim
