@@ -258,16 +258,15 @@ fn a_view_direction_model_trains_on_partial_maps_and_scores_with_directions() {
     assert_eq!(meta.model.in_features(), 6);
     assert_eq!(model.stem.weight.dims(), [6, meta.model.channels[0]]);
 
-    // A sidecar written before the field existed (the embedded default's)
+    // A sidecar written before the field existed (the `tiny` model's)
     // reads as positions only.
-    let sidecar = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/delta_net_fast_shift.json"),
-    )
-    .unwrap();
+    let tiny = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/delta_net_tiny.bpk");
+    let sidecar = std::fs::read_to_string(tiny.with_extension("json")).unwrap();
     assert!(!sidecar.contains("view_dir_input"));
-    let (_, old) = scage::anomaly::default_weights::load(&md.device).unwrap();
+    let (old_model, old) = weights::load(&tiny, &md.device).unwrap();
     assert!(!old.model.view_dir_input);
     assert_eq!(old.model.in_features(), 3);
+    assert_eq!(old_model.stem.weight.dims(), [3, old.model.channels[0]]);
 
     // The scorer feeds the directions: the same positions seen from the
     // other side score differently.

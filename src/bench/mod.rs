@@ -517,15 +517,22 @@ pub fn episodes_of_other_versions(finished: &[Finished]) -> Vec<(PathBuf, String
 /// ([`crate::policy::registry::LoadedModel::describe`]), as `(file, their
 /// weights' recipe)`: a resumed bench with another `--weights` or
 /// `--ensemble-weights` must not report them under one label.
+///
+/// `weights` is compared as it reads back from an episode file: serde_json
+/// (without its `float_roundtrip` feature) may parse a 17-digit float one
+/// ulp away from the value it wrote, so a loss like 0.0038457108 (f32)
+/// recorded by this very bench would otherwise read as other weights.
 pub fn episodes_of_other_weights(
     finished: &[Finished],
     weights: &serde_json::Value,
 ) -> Vec<(PathBuf, String)> {
+    let weights: serde_json::Value =
+        serde_json::from_str(&weights.to_string()).expect("a JSON value reads back");
     finished
         .iter()
         .filter(|f| {
             f.id.policy.kind == PolicyKind::Scage
-                && f.provenance.policy_config["weights"] != *weights
+                && f.provenance.policy_config["weights"] != weights
         })
         .map(|f| {
             let recipe = f.provenance.policy_config["weights"]["recipe"]
@@ -684,8 +691,14 @@ mod tests {
         let write = |id: &EpisodeId, body: serde_json::Value| {
             std::fs::write(dir.join(format!("{}.json", id.key())), body.to_string()).unwrap()
         };
-        let ours = serde_json::json!({"recipe": "scage train --seed 0", "networks": 1});
-        let theirs = serde_json::json!({"recipe": "scage train --seed 1", "networks": 1});
+        // The shipped 8000-step model's final loss, an f32 whose f64 has 17
+        // digits that serde_json reads back one ulp off: the same weights
+        // must still be the same after the round trip through the file.
+        let loss = 0.003_845_710_8_f32;
+        let ours = serde_json::json!({"recipe": "scage train --seed 0", "networks": 1,
+            "final_loss": loss});
+        let theirs = serde_json::json!({"recipe": "scage train --seed 1", "networks": 1,
+            "final_loss": loss});
         write(
             scage[0],
             serde_json::json!({"policy_config": {"weights": ours}}),
@@ -706,7 +719,8 @@ mod tests {
             )]
         );
         // The same recipe with an ensemble is other weights too.
-        let ensemble = serde_json::json!({"recipe": "scage train --seed 0", "networks": 2});
+        let ensemble = serde_json::json!({"recipe": "scage train --seed 0", "networks": 2,
+            "final_loss": loss});
         let other = episodes_of_other_weights(
             &finished_episodes(&episodes, &out, (0, 1)).unwrap(),
             &ensemble,
