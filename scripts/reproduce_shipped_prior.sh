@@ -18,11 +18,11 @@
 # share one), 2 min of map making and 8000 steps of training: 25 min alone
 # on an AMD EPYC with AVX-512, about 56-78 min on an AVX2 one. The training
 # is the README's command and resumes like it (run again with the same
-# WORK_DIR). Burn's CPU kernels pick their SIMD path by CPU: the shipped
-# file was trained on an AMD EPYC with AVX-512, and the same build and
-# command trained other tensors on an AVX2 EPYC (docs/benchmarks.md, "How
-# many steps"), so expect this check to pass only on a CPU with the same
-# SIMD features.
+# WORK_DIR). Verified on 2026-12-24 on the AMD EPYC with AVX-512 that
+# trained the file: tensors and the 80 losses equal. Burn's CPU kernels
+# pick their SIMD path by CPU, and the same build and command trained
+# other tensors on an AVX2 EPYC (docs/benchmarks.md, "How many steps"), so
+# expect this check to pass only on a CPU with the same SIMD features.
 #
 # Burn writes a random id per parameter into the file's header, so the
 # header differs on every run; the check compares what follows it (the
