@@ -512,22 +512,25 @@ pub fn episodes_of_other_versions(finished: &[Finished]) -> Vec<(PathBuf, String
         .collect()
 }
 
+/// `value` as an episode file holding it reads back, to compare with what
+/// was read from one: serde_json (without its `float_roundtrip` feature)
+/// may parse a 17-digit float one ulp away from the value it wrote, and an
+/// f32 such as 0.0038457108 prints as 17 digits, so the in-memory value of
+/// this very bench would otherwise differ from its own record.
+fn as_read_back(value: &serde_json::Value) -> serde_json::Value {
+    serde_json::from_str(&value.to_string()).expect("a JSON value reads back")
+}
+
 /// The SCAGE episodes of `finished` ([`finished_episodes`]) scored with
 /// other Δ-Net weights than `weights`
 /// ([`crate::policy::registry::LoadedModel::describe`]), as `(file, their
 /// weights' recipe)`: a resumed bench with another `--weights` or
 /// `--ensemble-weights` must not report them under one label.
-///
-/// `weights` is compared as it reads back from an episode file: serde_json
-/// (without its `float_roundtrip` feature) may parse a 17-digit float one
-/// ulp away from the value it wrote, so a loss like 0.0038457108 (f32)
-/// recorded by this very bench would otherwise read as other weights.
 pub fn episodes_of_other_weights(
     finished: &[Finished],
     weights: &serde_json::Value,
 ) -> Vec<(PathBuf, String)> {
-    let weights: serde_json::Value =
-        serde_json::from_str(&weights.to_string()).expect("a JSON value reads back");
+    let weights = as_read_back(weights);
     finished
         .iter()
         .filter(|f| {
@@ -581,8 +584,10 @@ pub fn episodes_of_other_settings(suite: &Suite, finished: &[Finished]) -> Vec<(
             if let Some(o) = recorded.as_object_mut() {
                 o.remove("weights");
             }
-            let expected =
-                crate::policy::registry::settings_json(&f.id.policy, &suite.policy_config);
+            let expected = as_read_back(&crate::policy::registry::settings_json(
+                &f.id.policy,
+                &suite.policy_config,
+            ));
             first_difference(&recorded, &expected, "").map(|field| (f.path.clone(), field))
         })
         .collect()
@@ -770,6 +775,15 @@ mod tests {
             .unwrap()
             .remove("smooth_radius_m");
         let body = serde_json::json!({ "policy_config": old });
+        std::fs::write(&scage_file, body.to_string()).unwrap();
+        assert_eq!(other(&suite), vec![]);
+        // An f32 setting whose f64 has 17 digits (serde_json reads it back
+        // one ulp off) recorded by this very suite is the same setting.
+        suite.policy_config =
+            serde_json::from_str(r#"{"scage": {"score": {"smooth_radius_m": 0.0038457108}}}"#)
+                .unwrap();
+        let recorded = settings(&episodes[0].policy, &suite.policy_config);
+        let body = serde_json::json!({ "policy_config": recorded });
         std::fs::write(&scage_file, body.to_string()).unwrap();
         assert_eq!(other(&suite), vec![]);
         std::fs::remove_dir_all(&out).unwrap();
