@@ -46,6 +46,7 @@ fn config(steps: u64) -> TrainConfig {
         seed: 5,
         checkpoint_every: 2,
         snapshot_every: None,
+        average_snapshots: None,
         recipe: "test".into(),
         source: TrainingSource::Corrupted,
         observation: ObservationRecipe::default(),
@@ -141,6 +142,53 @@ fn snapshots_keep_the_weights_at_their_steps_and_change_nothing_else() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("snapshot"), "{e}");
+}
+
+/// `average_snapshots` ships the mean of the last snapshots: the final file
+/// is the parameter-wise mean of the snapshots of its recorded steps (and
+/// not the final weights), the training itself is unchanged, and settings
+/// that cannot give those snapshots are refused by flag name.
+#[test]
+fn an_averaged_run_ships_the_mean_of_its_last_snapshots() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let md = choose_device(None, NnBackend::Flex).unwrap();
+    let dir = common::tempdir();
+    let cfg = TrainConfig {
+        snapshot_every: Some(1),
+        average_snapshots: Some(2),
+        ..config(3)
+    };
+    train(&cfg, dir.path(), false, &md, None).unwrap();
+    let (shipped, meta) = weights::load(&dir.path().join("delta_net.bpk"), &md.device).unwrap();
+    assert_eq!(meta.averaged_steps, [2, 3]);
+    assert_eq!(meta.steps, 3);
+    assert!(meta.complete_q99_m.is_some(), "the average is calibrated");
+    let snapshot = |s| {
+        weights::load(&scage::train::snapshot_path(dir.path(), s), &md.device)
+            .unwrap()
+            .0
+    };
+    let mean = scage::train::average::average(&[snapshot(2), snapshot(3)]).unwrap();
+    assert_eq!(stem_weights(&shipped), stem_weights(&mean));
+    assert_ne!(stem_weights(&shipped), stem_weights(&snapshot(3)));
+    let plain = common::tempdir();
+    train(&config(3), plain.path(), false, &md, None).unwrap();
+    assert_eq!(
+        losses(plain.path()),
+        losses(dir.path()),
+        "training unchanged"
+    );
+    for (every, k) in [(None, 2), (Some(2), 1), (Some(1), 4), (Some(1), 0)] {
+        let bad = TrainConfig {
+            snapshot_every: every,
+            average_snapshots: Some(k),
+            ..config(3)
+        };
+        let e = train(&bad, common::tempdir().path(), false, &md, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--average-snapshots"), "{every:?} {k}: {e}");
+    }
 }
 
 #[test]

@@ -28,6 +28,10 @@ pub struct ModelMeta {
     /// [`super::chunks::Normalisation::Calibrated`] (`None`: not calibrated).
     #[serde(default)]
     pub complete_q99_m: Option<f32>,
+    /// The snapshot steps whose parameter-wise mean the weights are
+    /// (`scage train --average-snapshots`); empty: the weights of `steps`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub averaged_steps: Vec<u64>,
 }
 
 /// The sidecar path of a weight file.

@@ -612,6 +612,11 @@ pub struct TrainArgs {
     /// results; the training itself is the same.
     #[arg(long)]
     pub snapshot_every: Option<u64>,
+    /// Beyond the paper: write as delta_net.bpk the parameter-wise mean of
+    /// the last K snapshots (the final step's and the K − 1 before it)
+    /// instead of the final weights; needs --snapshot-every dividing --steps.
+    #[arg(long)]
+    pub average_snapshots: Option<u64>,
     /// Continue from the checkpoint in --out.
     #[arg(long)]
     pub resume: bool,
@@ -1226,6 +1231,7 @@ impl TrainArgs {
             seed: self.seed,
             checkpoint_every: self.checkpoint_every,
             snapshot_every: self.snapshot_every,
+            average_snapshots: self.average_snapshots,
             recipe: std::env::args().collect::<Vec<_>>().join(" "),
             source: self.data,
             observation: crate::train::observed::ObservationRecipe {

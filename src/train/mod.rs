@@ -13,6 +13,7 @@ use burn::optim::{AdamWConfig, GradientsParams};
 use burn::prelude::*;
 use glam::Vec3;
 
+pub mod average;
 pub mod calibrate;
 pub mod data;
 pub mod observed;
@@ -50,6 +51,12 @@ pub struct TrainConfig {
     /// validation results; `None`: none kept.
     #[serde(default)]
     pub snapshot_every: Option<u64>,
+    /// Ship the parameter-wise mean of the last K snapshots (the one at
+    /// `steps` and the K − 1 before it, [`average`]) as `delta_net.bpk`
+    /// instead of the final weights; needs `snapshot_every` dividing
+    /// `steps`. `None`: the final weights.
+    #[serde(default)]
+    pub average_snapshots: Option<u64>,
     /// The command line, recorded in the weights' sidecar.
     pub recipe: String,
     /// Where training pairs come from.
@@ -250,6 +257,7 @@ pub fn train(
             "steps, batch, checkpoint and snapshot intervals must be positive",
         ));
     }
+    let averaged_steps = averaged_steps(cfg)?;
     let device = md.device.clone().autodiff();
     let (ck_model, ck_optim, ck_state) = checkpoint_paths(out_dir);
     let corrupted = if cfg.source == TrainingSource::Observed {
@@ -380,16 +388,30 @@ pub fn train(
     let done = (state.step - start_step).max(1) as f64;
     let final_loss = recent_loss(&state);
     let mut meta = meta_for(cfg, &state, final_loss);
-    // The calibrated score's scale, on a copy of the weights on the plain
-    // (non-autodiff) device.
-    let inference = weights::copy_to_device(&model, &cfg.model, &md.device)?;
+    // The shipped weights on the plain (non-autodiff) device, where the
+    // calibrated score's scale is measured.
+    let inference = if averaged_steps.is_empty() {
+        weights::copy_to_device(&model, &cfg.model, &md.device)?
+    } else {
+        let snapshots = averaged_steps
+            .iter()
+            .map(|&s| Ok(weights::load(&snapshot_path(out_dir, s), &md.device)?.0))
+            .collect::<Result<Vec<_>>>()?;
+        meta.averaged_steps = averaged_steps;
+        average::average(&snapshots)?
+    };
     meta.complete_q99_m = Some(calibrate::complete_q99(
         &inference,
         &meta,
         md,
         CALIBRATION_SCENES,
     )?);
-    weights::save(&model, &meta, &out_dir.join("delta_net.bpk"))?;
+    let shipped = if meta.averaged_steps.is_empty() {
+        &model
+    } else {
+        &inference
+    };
+    weights::save(shipped, &meta, &out_dir.join("delta_net.bpk"))?;
     let report = TrainReport {
         steps: state.step,
         first_loss: state.losses.first().copied().unwrap_or(f32::NAN),
@@ -418,6 +440,35 @@ fn recent_loss(state: &TrainState) -> f32 {
     tail.iter().sum::<f32>() / tail.len().max(1) as f32
 }
 
+/// The snapshot steps [`TrainConfig::average_snapshots`] averages, oldest
+/// first (empty: none), or why the settings cannot give them.
+fn averaged_steps(cfg: &TrainConfig) -> Result<Vec<u64>> {
+    let Some(k) = cfg.average_snapshots else {
+        return Ok(vec![]);
+    };
+    let flag = "--average-snapshots";
+    let every = match cfg.snapshot_every {
+        Some(e) if cfg.steps.is_multiple_of(e) => e,
+        _ => {
+            return Err(Error::invalid(
+                flag,
+                "needs --snapshot-every K with K dividing --steps (the last snapshot is the final step)",
+            ));
+        }
+    };
+    if k == 0 || k > cfg.steps / every {
+        return Err(Error::invalid(
+            flag,
+            format!(
+                "expected 1 to {} (the snapshots that --steps {} and --snapshot-every {every} keep), got {k}",
+                cfg.steps / every,
+                cfg.steps
+            ),
+        ));
+    }
+    Ok((0..k).rev().map(|j| cfg.steps - j * every).collect())
+}
+
 fn meta_for(cfg: &TrainConfig, state: &TrainState, final_loss: f32) -> ModelMeta {
     ModelMeta {
         model: cfg.model.clone(),
@@ -426,6 +477,7 @@ fn meta_for(cfg: &TrainConfig, state: &TrainState, final_loss: f32) -> ModelMeta
         recipe: cfg.recipe.clone(),
         final_loss,
         complete_q99_m: None,
+        averaged_steps: vec![],
     }
 }
 
