@@ -2,26 +2,29 @@
 # Trains the shipped default prior (assets/delta_net_fast_shift.bpk) again
 # from its documented command, with the build that made it, and checks that
 # the result is the same model: the same tensors byte for byte and the same
-# 80 logged losses as docs/bench/prior_steps8000_seed0_train.log.
+# 120 logged losses as docs/bench/prior_steps12000_seed0_train.log.
 #
 #   usage: scripts/reproduce_shipped_prior.sh [WORK_DIR]   (default out/reproduce_prior)
 #
 # Why a fixed commit: a later change to the map pipeline or the trainer may
 # move the training data or the rounding (as eafbd99 did to the previous
 # default, docs/benchmarks.md, "Which change moved the training data"); the
-# build at 777a375 is the one that trained the shipped file. Its run also
+# build at be80bed is the one that trained the shipped file (built from
+# the working tree just before that commit, with the same sources). Its run also
 # had --data-cache, --out and --snapshot-every 1000 (the sidecar's recipe),
 # none of which changes the tensors (tests/training.rs checks the snapshots).
 #
-# Cost on the 2-core machine: a build of 777a375 (a few minutes beside an
+# Cost on the 2-core machine: a build of be80bed (a few minutes beside an
 # existing target directory, about 17 min cold; set CARGO_TARGET_DIR to
-# share one), 2 min of map making and 8000 steps of training: 25 min alone
-# on an AMD EPYC with AVX-512, about 56-78 min on an AVX2 one. The training
-# is the README's command and resumes like it (run again with the same
-# WORK_DIR). Verified on 2026-12-24 on the AMD EPYC with AVX-512 that
-# trained the file: tensors and the 80 losses equal. Burn's CPU kernels
-# pick their SIMD path by CPU, and the same build and command trained
-# other tensors on an AVX2 EPYC (docs/benchmarks.md, "How many steps"), so
+# share one), 2 min of map making and 12000 steps of training: about 37 min
+# alone on an AMD EPYC with AVX-512, about 83-118 min on an AVX2 one. The
+# training is the README's command and resumes like it (run again with the
+# same WORK_DIR). Not yet run for the 12000-step file (shipped 2026-12-24,
+# twenty-fifth session); the same check passed for the 8000-step file
+# before it (`git show ca84e40:scripts/reproduce_shipped_prior.sh`), on
+# an AMD EPYC with AVX-512, the kind of CPU that trained both. Burn's CPU
+# kernels pick their SIMD path by CPU, and the same build and command trained other
+# tensors on an AVX2 EPYC (docs/benchmarks.md, "How many steps"), so
 # expect this check to pass only on a CPU with the same SIMD features.
 #
 # Burn writes a random id per parameter into the file's header, so the
@@ -30,13 +33,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repo="$(pwd)"
-commit=777a375
+commit=be80bed
 work="${1:-out/reproduce_prior}"
 mkdir -p "$work"
 work="$(cd "$work" && pwd)"
 tree="$work/scage-$commit"
 shipped="$repo/assets/delta_net_fast_shift.bpk"
-shipped_log="$repo/docs/bench/prior_steps8000_seed0_train.log"
+shipped_log="$repo/docs/bench/prior_steps12000_seed0_train.log"
 
 if [ ! -d "$tree" ]; then
   git -C "$repo" worktree add --detach "$tree" "$commit" >&2
@@ -48,7 +51,7 @@ bin="${CARGO_TARGET_DIR:-$tree/target}/release/scage"
 cp "$bin" "$work/scage-$commit.bin"
 
 echo "reproduce_shipped_prior: training (log: $work/train.log)" >&2
-"$work/scage-$commit.bin" train --preset fast --steps 8000 --batch 4 --scenes 24 --seed 0 \
+"$work/scage-$commit.bin" train --preset fast --steps 12000 --batch 4 --scenes 24 --seed 0 \
   --nn-backend flex --data observed --target shift \
   --data-cache "$work/train_cache" --out "$work/fast_shift" 2>"$work/train.log"
 
@@ -66,7 +69,7 @@ elif ! cmp -s -i "$(header_end "$shipped")" "$shipped" "$trained"; then
 else
   echo "reproduce_shipped_prior: tensors equal to $shipped" >&2
 fi
-losses() { grep -o 'step [0-9]*/8000, mean loss of the last 100 steps [0-9.]*' "$1"; }
+losses() { grep -o 'step [0-9]*/12000, mean loss of the last 100 steps [0-9.]*' "$1"; }
 if diff <(losses "$shipped_log") <(losses "$work/train.log") >/dev/null; then
   echo "reproduce_shipped_prior: the $(losses "$shipped_log" | wc -l) logged losses equal $shipped_log" >&2
 else

@@ -10,9 +10,9 @@
 //! SCAGE keeps exploring with it, where with `tiny` it stops early on most
 //! scenes; and it runs about twice as fast. With the paper's rule on clean
 //! depth it explores the proc-dev tuning suite worse than `tiny` (measured,
-//! docs/benchmarks.md, "Choosing the default prior"). Its 8000 training
+//! docs/benchmarks.md, "Choosing the default prior"). Its 12000 training
 //! steps were chosen on the validation apartments (docs/benchmarks.md,
-//! "How many steps"; 4000 until 2026-12-24).
+//! "How many steps" and "12000 steps"; 4000 until 2026-12-24, then 8000).
 
 use burn::prelude::Device;
 

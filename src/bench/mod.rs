@@ -696,7 +696,7 @@ mod tests {
         let write = |id: &EpisodeId, body: serde_json::Value| {
             std::fs::write(dir.join(format!("{}.json", id.key())), body.to_string()).unwrap()
         };
-        // The shipped 8000-step model's final loss, an f32 whose f64 has 17
+        // The 8000-step default's final loss (before 12000 steps), an f32 whose f64 has 17
         // digits that serde_json reads back one ulp off: the same weights
         // must still be the same after the round trip through the file.
         let loss = 0.003_845_710_8_f32;
