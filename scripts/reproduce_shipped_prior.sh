@@ -19,10 +19,9 @@
 # share one), 2 min of map making and 12000 steps of training: about 37 min
 # alone on an AMD EPYC with AVX-512, about 83-118 min on an AVX2 one. The
 # training is the README's command and resumes like it (run again with the
-# same WORK_DIR). Not yet run for the 12000-step file (shipped 2026-12-24,
-# twenty-fifth session); the same check passed for the 8000-step file
-# before it (`git show ca84e40:scripts/reproduce_shipped_prior.sh`), on
-# an AMD EPYC with AVX-512, the kind of CPU that trained both. Burn's CPU
+# same WORK_DIR). Verified on 2026-12-24 on the AMD EPYC with AVX-512
+# that trained the file: tensors and the 120 losses equal (45 min, partly beside a
+# CI run, with the training maps made again in its own cache). Burn's CPU
 # kernels pick their SIMD path by CPU, and the same build and command trained other
 # tensors on an AVX2 EPYC (docs/benchmarks.md, "How many steps"), so
 # expect this check to pass only on a CPU with the same SIMD features.
