@@ -10,9 +10,10 @@
 # move the training data or the rounding (as eafbd99 did to the previous
 # default, docs/benchmarks.md, "Which change moved the training data"); the
 # build at be80bed is the one that trained the shipped file (built from
-# the working tree just before that commit, with the same sources). Its run also
-# had --data-cache, --out and --snapshot-every 1000 (the sidecar's recipe),
-# none of which changes the tensors (tests/training.rs checks the snapshots).
+# the working tree just before that commit, with the same sources). Its
+# run also had --data-cache, --out and --snapshot-every 1000 (the
+# sidecar's recipe), none of which changes the tensors (tests/training.rs
+# checks the snapshots).
 #
 # Cost on the 2-core machine: a build of be80bed (a few minutes beside an
 # existing target directory, about 17 min cold; set CARGO_TARGET_DIR to
@@ -20,11 +21,12 @@
 # alone on an AMD EPYC with AVX-512, about 83-118 min on an AVX2 one. The
 # training is the README's command and resumes like it (run again with the
 # same WORK_DIR). Verified on 2026-12-24 on the AMD EPYC with AVX-512
-# that trained the file: tensors and the 120 losses equal (45 min, partly beside a
-# CI run, with the training maps made again in its own cache). Burn's CPU
-# kernels pick their SIMD path by CPU, and the same build and command trained other
-# tensors on an AVX2 EPYC (docs/benchmarks.md, "How many steps"), so
-# expect this check to pass only on a CPU with the same SIMD features.
+# that trained the file: tensors and the 120 losses equal (45 min, partly
+# beside a CI run, with the training maps made again in its own cache).
+# Burn's CPU kernels pick their SIMD path by CPU, and the same build and
+# command trained other tensors on an AVX2 EPYC (docs/benchmarks.md, "How
+# many steps"), so expect this check to pass only on a CPU with the same
+# SIMD features.
 #
 # Burn writes a random id per parameter into the file's header, so the
 # header differs on every run; the check compares what follows it (the

@@ -9,21 +9,22 @@
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::prelude::*;
 
-use crate::anomaly::delta_net::DeltaNet;
 use crate::error::{Error, Result};
 
-/// The parameter-wise mean of `models`, which must share one config; the
-/// sums run in f64 in the order given, so the result is the same on every
-/// run. The result lives on the first model's device.
-pub fn average(models: &[DeltaNet]) -> Result<DeltaNet> {
+/// The parameter-wise mean of `models` (Δ-Nets of one config, say), which
+/// must have the same parameter list; the sums run in f64 in the order
+/// given, so the result is the same on every run. The result lives on the
+/// first model's device.
+pub fn average<M: Module + Clone>(models: &[M]) -> Result<M> {
     let Some(first) = models.first() else {
         return Err(Error::invalid("average", "no models to average"));
     };
     let mut sum = Sum::default();
-    for model in models {
+    for (i, model) in models.iter().enumerate() {
         sum.index = 0;
+        sum.first = i == 0;
         model.visit(&mut sum);
-        if sum.index != sum.values.len() {
+        if sum.index != sum.values.len() || sum.extra {
             return Err(Error::invalid(
                 "average",
                 "the models have different parameter lists",
@@ -46,23 +47,36 @@ pub fn average(models: &[DeltaNet]) -> Result<DeltaNet> {
     Ok(first.clone().map(&mut replace))
 }
 
+/// The values of a float parameter, flattened.
+fn values<const D: usize>(param: &Param<Tensor<D>>) -> Vec<f32> {
+    param
+        .val()
+        .into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .expect("float parameters convert to f32")
+}
+
 /// Running sums of every float parameter, in the module's visiting order.
+/// The first model visited sets the parameter list; a later one with more
+/// parameters sets `extra`, one with fewer leaves `index` short of it.
 #[derive(Default)]
 struct Sum {
     values: Vec<Vec<f64>>,
     index: usize,
+    first: bool,
+    extra: bool,
     mismatch: bool,
 }
 
 impl ModuleVisitor for Sum {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        let data: Vec<f32> = param
-            .val()
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .expect("float parameters convert to f32");
+        let data = values(param);
         if self.index == self.values.len() {
+            if !self.first {
+                self.extra = true;
+                return;
+            }
             self.values.push(vec![0.0; data.len()]);
         }
         let acc = &mut self.values[self.index];
@@ -100,19 +114,14 @@ mod tests {
     use crate::anomaly::backend::{NnBackend, choose_device};
     use crate::anomaly::delta_net::DeltaNetConfig;
 
+    use crate::anomaly::delta_net::DeltaNet;
+
     fn flat(model: &DeltaNet) -> Vec<f32> {
         #[derive(Default)]
         struct All(Vec<f32>);
         impl ModuleVisitor for All {
             fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-                self.0.extend(
-                    param
-                        .val()
-                        .into_data()
-                        .convert::<f32>()
-                        .try_into_vec::<f32>()
-                        .unwrap(),
-                );
+                self.0.extend(values(param));
             }
         }
         let mut all = All::default();
@@ -153,8 +162,45 @@ mod tests {
             DeltaNetConfig::new(vec![16, 64, 512], vec![1, 1, 0], vec![1, 1], vec![2, 4, 8])
                 .with_patch_size(16)
                 .init_seeded(1, &md.device);
-        let e = average(&[a, wider]).unwrap_err().to_string();
+        let e = average(&[a.clone(), wider]).unwrap_err().to_string();
         assert!(e.contains("different"), "{e}");
-        assert!(average(&[]).unwrap_err().to_string().contains("no models"));
+        // One more encoder block: more parameters than the first model, in
+        // either order.
+        let deeper =
+            DeltaNetConfig::new(vec![16, 32, 512], vec![1, 2, 0], vec![1, 1], vec![2, 4, 8])
+                .with_patch_size(16)
+                .init_seeded(1, &md.device);
+        for pair in [[a.clone(), deeper.clone()], [deeper, a]] {
+            let e = average(&pair).unwrap_err().to_string();
+            assert!(e.contains("different"), "{e}");
+        }
+        assert!(
+            average::<DeltaNet>(&[])
+                .unwrap_err()
+                .to_string()
+                .contains("no models")
+        );
+    }
+
+    /// A module of loose parameters, to give two models the same leading
+    /// parameters and one more at the end.
+    #[derive(Module, Debug)]
+    struct Bag {
+        params: Vec<Param<Tensor<1>>>,
+    }
+
+    #[test]
+    fn a_model_with_extra_trailing_parameters_is_refused_in_either_order() {
+        let md = choose_device(None, NnBackend::Flex).unwrap();
+        let bag = |n: usize| Bag {
+            params: (0..n)
+                .map(|_| Param::from_tensor(Tensor::<1>::ones([3], &md.device)))
+                .collect(),
+        };
+        assert_eq!(average(&[bag(2), bag(2)]).unwrap().params.len(), 2);
+        for pair in [[bag(1), bag(2)], [bag(2), bag(1)]] {
+            let e = average(&pair).unwrap_err().to_string();
+            assert!(e.contains("different parameter lists"), "{e}");
+        }
     }
 }
