@@ -215,6 +215,13 @@ fn scage_goes_to_look_at_the_anomalous_patch() {
     assert_eq!(policy.funnel.len(), 1, "{:?}", policy.funnel);
     assert_eq!((row.iteration, row.tau), (1, 0.5));
     assert_eq!((row.clusters, row.merged_views, row.candidates), (1, 1, 1));
+    // The patch is 0.8 m × 0.8 m, so its cluster's radius is at most the
+    // half-diagonal, 0.57 m, and more than half its side.
+    assert!(
+        (0.4..0.57).contains(&row.widest_cluster_m),
+        "widest cluster {} m",
+        row.widest_cluster_m
+    );
     assert_eq!((row.paths_tried, row.chosen), (1, true));
     // Looked at once, the patch is not chosen again: at τ and at each
     // relaxed threshold its view is dropped as inspected.

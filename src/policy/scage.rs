@@ -148,6 +148,12 @@ pub struct FunnelRow {
     /// Points with s > τ.
     pub anomalous_points: usize,
     pub clusters: usize,
+    /// Radius r_k of the widest cluster, metres (0 when there is none).
+    /// The paper's clusters are connected components, so a prior that
+    /// marks more points joins them into fewer, wider ones, each with one
+    /// view aimed at its centroid (docs/benchmarks.md, "The 12000-step
+    /// default in exploration").
+    pub widest_cluster_m: f32,
     /// Views left after merging.
     pub merged_views: usize,
     /// Views dropped by validation ([`Rejections`]).
@@ -364,6 +370,7 @@ impl Policy for ScagePolicy {
                 tau,
                 anomalous_points: scores.score.iter().filter(|s| **s > tau).count(),
                 clusters: clusters.len(),
+                widest_cluster_m: clusters.iter().map(|c| c.radius_m).fold(0.0, f32::max),
                 merged_views,
                 rejected,
                 visited_or_inspected: valid - views.len(),
