@@ -238,6 +238,28 @@ fn a_bench_with_a_failed_episode_reports_it_and_exits_non_zero() {
 }
 
 #[test]
+fn bench_compare_of_a_folder_without_episodes_is_one_line_naming_it() {
+    let dir = common::tempdir();
+    let empty = dir.path().join("empty");
+    std::fs::create_dir_all(empty.join("episodes")).unwrap();
+    let e = empty.to_str().unwrap();
+    let o = scage(&["bench", "compare", e, e]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains(e) && stderr.contains("no finished episode"),
+        "{stderr}"
+    );
+    let o = scage(&["bench", "compare", e, e, "--pair", "scage"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("--pair") && stderr.contains("A_LABEL=B_LABEL"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn scene_starts_on_a_mesh_writes_a_suite_and_explore_takes_a_start_pose() {
     let dir = common::tempdir();
     let ply = dir.path().join("tiny.ply");

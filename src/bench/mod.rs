@@ -11,6 +11,7 @@
 //! on; `report.md` lists the failures and the command exits non-zero. A
 //! rerun retries only the failed episodes (finished ids are skipped).
 
+pub mod compare;
 pub mod plots;
 pub mod report;
 pub mod stats;

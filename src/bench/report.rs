@@ -184,7 +184,7 @@ fn pair_key(r: &EpisodeResult) -> PairKey {
 }
 
 /// Compares `a` with `b` on the episodes both ran among `episodes`.
-fn compare(
+pub(super) fn compare(
     episodes: &[&EpisodeResult],
     scene: &str,
     a: &str,
@@ -227,6 +227,14 @@ fn compare(
     })
 }
 
+/// The episodes of `scene`; "overall" takes them all.
+pub(super) fn of_scene<'e>(episodes: &'e [EpisodeResult], scene: &str) -> Vec<&'e EpisodeResult> {
+    episodes
+        .iter()
+        .filter(|e| scene == "overall" || e.scene == scene)
+        .collect()
+}
+
 /// Aggregates episodes per scene and policy (and overall), and compares
 /// every pair of policies per scene and overall.
 pub fn report(episodes: &[EpisodeResult]) -> Report {
@@ -246,10 +254,7 @@ pub fn report(episodes: &[EpisodeResult]) -> Report {
         .chain(scenes.iter().map(String::as_str))
         .enumerate()
     {
-        let in_scene: Vec<&EpisodeResult> = episodes
-            .iter()
-            .filter(|e| s == "overall" || e.scene == s)
-            .collect();
+        let in_scene = of_scene(episodes, s);
         let row = cells.entry(s.to_string()).or_default();
         for p in &policies {
             let rs: Vec<&EpisodeResult> = in_scene
@@ -354,7 +359,7 @@ fn rows(report: &Report) -> impl Iterator<Item = &str> {
     std::iter::once("overall").chain(report.scenes.iter().map(String::as_str))
 }
 
-fn row_name(scene: &str) -> String {
+pub(super) fn row_name(scene: &str) -> String {
     if scene == "overall" {
         "**overall**".to_string()
     } else {
@@ -432,7 +437,7 @@ pub fn markdown(report: &Report, policies: &[String], title: &str) -> String {
     s
 }
 
-fn diff_cell(d: Option<PairedDiff>, better: Better, digits: usize) -> (String, String) {
+pub(super) fn diff_cell(d: Option<PairedDiff>, better: Better, digits: usize) -> (String, String) {
     match d {
         None => ("–".into(), "–".into()),
         Some(d) => {

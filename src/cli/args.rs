@@ -58,7 +58,7 @@ pub enum Command {
     #[command(subcommand)]
     Profile(ProfileCommand),
     /// Benchmark policies over a suite (scenes × start poses × runs); resumable,
-    /// shardable; writes report.md/csv/json. `bench merge` / `bench report` below.
+    /// shardable; writes report.md/csv/json. `bench merge` / `report` / `compare` below.
     Bench(BenchArgs),
 }
 
@@ -85,6 +85,22 @@ pub enum BenchCommand {
     Report {
         #[arg(long, default_value = "out/bench")]
         out: PathBuf,
+    },
+    /// Paired differences between two bench folders (two priors, two
+    /// versions): episodes with the same scene, start and seed; prints a
+    /// markdown table per pair and scene.
+    Compare {
+        /// Folder A (a bench --out folder with episodes/).
+        a: PathBuf,
+        /// Folder B.
+        b: PathBuf,
+        /// A_LABEL=B_LABEL, repeatable (e.g. 'scage*=scage', 'scage=nbvp');
+        /// default: every policy label in both folders against itself.
+        #[arg(long = "pair")]
+        pairs: Vec<String>,
+        /// Also write the table to this markdown file.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
 }
 

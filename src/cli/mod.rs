@@ -429,6 +429,26 @@ fn profile(cli: &Cli, command: &ProfileCommand) -> Result<()> {
     Ok(())
 }
 
+/// `scage bench compare A B`: the paired table on stdout (and in `out`).
+fn bench_compare(
+    a: &std::path::Path,
+    b: &std::path::Path,
+    pairs: &[String],
+    out: Option<&std::path::Path>,
+) -> Result<()> {
+    use crate::bench::compare::{compare_folders, compare_markdown, parse_pairs};
+    let cmp = compare_folders(a, b, &parse_pairs(pairs)?)?;
+    let md = compare_markdown(&cmp, a, b);
+    if let Some(path) = out {
+        crate::export::write_atomic(path, md.as_bytes())?;
+        eprintln!("scage: wrote {}", path.display());
+    }
+    use std::io::Write;
+    // A closed pipe (e.g. `| head`) is not an error worth a panic.
+    let _ = std::io::stdout().write_all(md.as_bytes());
+    Ok(())
+}
+
 fn bench(cli: &Cli, args: &BenchArgs) -> Result<()> {
     let mut failed = 0;
     let out = match &args.command {
@@ -438,6 +458,9 @@ fn bench(cli: &Cli, args: &BenchArgs) -> Result<()> {
             out
         }
         Some(BenchCommand::Report { out }) => out,
+        Some(BenchCommand::Compare { a, b, pairs, out }) => {
+            return bench_compare(a, b, pairs, out.as_deref());
+        }
         None => {
             let req = args.run.request();
             // Bad flags are reported before the GPU is opened.
