@@ -112,9 +112,7 @@ impl ModuleMapper for Replace {
 mod tests {
     use super::*;
     use crate::anomaly::backend::{NnBackend, choose_device};
-    use crate::anomaly::delta_net::DeltaNetConfig;
-
-    use crate::anomaly::delta_net::DeltaNet;
+    use crate::anomaly::delta_net::{DeltaNet, DeltaNetConfig};
 
     fn flat(model: &DeltaNet) -> Vec<f32> {
         #[derive(Default)]
