@@ -12,7 +12,7 @@
 use std::path::Path;
 
 use super::read_episodes;
-use super::report::{Comparison, compare, diff_cell, of_scene, row_name};
+use super::report::{Comparison, compare, diff_cell, first_seen, of_scene, row_name};
 use super::stats::Better;
 use crate::episode::EpisodeResult;
 use crate::error::{Error, Result};
@@ -32,17 +32,6 @@ pub fn parse_pairs(specs: &[String]) -> Result<Vec<(String, String)>> {
             )),
         })
         .collect()
-}
-
-/// The policy labels of `eps` in first-seen order.
-fn labels(eps: &[EpisodeResult]) -> Vec<String> {
-    let mut out: Vec<String> = Vec::new();
-    for e in eps {
-        if !out.contains(&e.policy) {
-            out.push(e.policy.clone());
-        }
-    }
-    out
 }
 
 /// How a label of folder A or B is shown: `A:scage`, `B:nbvp`.
@@ -72,6 +61,7 @@ pub fn compare_episodes(
     a_name: &str,
     b_name: &str,
 ) -> Result<Vec<Comparison>> {
+    let labels = |eps| first_seen(eps, |e| &e.policy);
     let (la, lb) = (labels(a_eps), labels(b_eps));
     let pairs: Vec<(String, String)> = if pairs.is_empty() {
         let common: Vec<(String, String)> = la
@@ -112,12 +102,7 @@ pub fn compare_episodes(
     let tag =
         |side: &str, eps: &[EpisodeResult]| edited(eps, |e| e.policy = tagged(side, &e.policy));
     let all: Vec<EpisodeResult> = tag("A", a_eps).into_iter().chain(tag("B", b_eps)).collect();
-    let mut scenes: Vec<String> = Vec::new();
-    for e in a_eps {
-        if !scenes.contains(&e.scene) {
-            scenes.push(e.scene.clone());
-        }
-    }
+    let scenes = first_seen(a_eps, |e| &e.scene);
     let mut out = Vec::new();
     for (pi, (a, b)) in pairs.iter().enumerate() {
         let (ta, tb) = (tagged("A", a), tagged("B", b));

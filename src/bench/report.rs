@@ -227,6 +227,21 @@ pub(super) fn compare(
     })
 }
 
+/// The distinct values of `field` over `episodes`, in first-seen order
+/// (the order of the tables' rows and columns).
+pub(super) fn first_seen(
+    episodes: &[EpisodeResult],
+    field: impl Fn(&EpisodeResult) -> &String,
+) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for e in episodes {
+        if !out.contains(field(e)) {
+            out.push(field(e).clone());
+        }
+    }
+    out
+}
+
 /// The episodes of `scene`; "overall" takes them all.
 pub(super) fn of_scene<'e>(episodes: &'e [EpisodeResult], scene: &str) -> Vec<&'e EpisodeResult> {
     episodes
@@ -238,16 +253,8 @@ pub(super) fn of_scene<'e>(episodes: &'e [EpisodeResult], scene: &str) -> Vec<&'
 /// Aggregates episodes per scene and policy (and overall), and compares
 /// every pair of policies per scene and overall.
 pub fn report(episodes: &[EpisodeResult]) -> Report {
-    let mut policies: Vec<String> = Vec::new();
-    let mut scenes: Vec<String> = Vec::new();
-    for e in episodes {
-        if !policies.contains(&e.policy) {
-            policies.push(e.policy.clone());
-        }
-        if !scenes.contains(&e.scene) {
-            scenes.push(e.scene.clone());
-        }
-    }
+    let policies = first_seen(episodes, |e| &e.policy);
+    let scenes = first_seen(episodes, |e| &e.scene);
     let mut cells: BTreeMap<String, BTreeMap<String, Cell>> = BTreeMap::new();
     let mut pairs = Vec::new();
     for (si, s) in std::iter::once("overall")

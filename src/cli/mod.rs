@@ -33,13 +33,16 @@ fn gpu(cli: &Cli) -> Result<GpuContext> {
 }
 
 fn print_json<T: serde::Serialize>(value: &T) {
+    print_text(&format!(
+        "{}\n",
+        serde_json::to_string_pretty(value).expect("serialisable")
+    ));
+}
+
+fn print_text(text: &str) {
     use std::io::Write;
     // A closed pipe (e.g. `| head`) is not an error worth a panic.
-    let _ = writeln!(
-        std::io::stdout(),
-        "{}",
-        serde_json::to_string_pretty(value).expect("serialisable")
-    );
+    let _ = std::io::stdout().write_all(text.as_bytes());
 }
 
 /// Runs one parsed command.
@@ -443,9 +446,7 @@ fn bench_compare(
         crate::export::write_atomic(path, md.as_bytes())?;
         eprintln!("scage: wrote {}", path.display());
     }
-    use std::io::Write;
-    // A closed pipe (e.g. `| head`) is not an error worth a panic.
-    let _ = std::io::stdout().write_all(md.as_bytes());
+    print_text(&md);
     Ok(())
 }
 
