@@ -272,6 +272,68 @@ fn the_shift_target_points_at_unseen_surface_and_vanishes_where_the_map_is_compl
 }
 
 #[test]
+fn the_unseen_share_target_is_long_beside_a_large_unseen_area_and_short_beside_a_small_hole() {
+    use scage::train::observed::{shift_by_unseen_share, shift_towards_unseen};
+    // A 4 m × 4 m floor at 5 cm. The map saw x < 2 m except the 4 × 4
+    // samples from (1.0, 1.0) to (1.15, 1.15); the half x ≥ 2 m is unseen.
+    // With seen_m 6 cm the hole's rim counts as seen, so its unseen core is
+    // 2 × 2 samples from x = 1.05, and the nearest unseen sample is 10 cm
+    // from (0.95, 1.05), as x = 2.05 is from (1.95, 2.0).
+    let floor: Vec<Vec3> = (0..80)
+        .flat_map(|i| (0..80).map(move |j| Vec3::new(i as f32 * 0.05, j as f32 * 0.05, 0.0)))
+        .collect();
+    let in_hole = |p: &Vec3| (0.975..1.175).contains(&p.x) && (0.975..1.175).contains(&p.y);
+    let seen: Vec<Vec3> = floor
+        .iter()
+        .copied()
+        .filter(|p| p.x < 2.0 && !in_hole(p))
+        .collect();
+    let (seen_m, radius) = (0.06, 0.32);
+    let share = shift_by_unseen_share(&floor, &seen, seen_m, radius);
+    let nearest = shift_towards_unseen(&floor, &seen, seen_m, radius);
+    assert_eq!(share.len(), seen.len());
+    let at = |x: f32, y: f32| {
+        seen.iter()
+            .position(|p| (p.x - x).abs() < 1e-3 && (p.y - y).abs() < 1e-3)
+            .unwrap()
+    };
+    // Beside the unseen half: the part of the ball beyond x = 2.05 (a
+    // little under a third of its weight) is unseen.
+    let border = share[at(1.95, 2.0)].length();
+    assert!(
+        (0.2 * radius..0.45 * radius).contains(&border),
+        "|Δ*| beside the unseen half {border}"
+    );
+    // Beside the small hole: a small share, though the hole is as near.
+    let hole = share[at(0.95, 1.05)].length();
+    assert!(
+        hole > 0.0 && hole < 0.15 * radius && hole < border / 3.0,
+        "|Δ*| beside the hole {hole}, beside the half {border}"
+    );
+    // The nearest-sample target cannot tell the two apart.
+    let (a, b) = (
+        nearest[at(1.95, 2.0)].length(),
+        nearest[at(0.95, 1.05)].length(),
+    );
+    assert!((a - b).abs() < 1e-4, "{a} against {b}");
+    for (s, n) in share.iter().zip(&nearest) {
+        // Same direction as the nearest-sample target, never longer than the radius.
+        assert!(s.length() <= radius + 1e-5);
+        if *n == Vec3::ZERO {
+            assert_eq!(*s, Vec3::ZERO);
+        } else {
+            assert!(s.normalize().dot(n.normalize()) > 0.9999, "{s} against {n}");
+        }
+    }
+    // A complete map has nothing to move towards.
+    assert!(
+        shift_by_unseen_share(&floor, &floor, 0.05, 0.3)
+            .iter()
+            .all(|s| *s == Vec3::ZERO)
+    );
+}
+
+#[test]
 fn a_shift_sample_carries_one_shift_per_input_point_turned_with_the_chunk() {
     use scage::train::observed::ObservedTarget;
     let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();

@@ -598,12 +598,15 @@ pub struct TrainArgs {
     /// an observed point (0: the whole complete surface in the chunk's radius).
     #[arg(long, default_value_t = 0.0)]
     pub target_margin: f32,
-    /// Observed data: surface (the paper's Chamfer to the complete surface)
-    /// or shift (beyond the paper: per-point shift towards the nearest
-    /// unseen ground-truth surface, mean squared error).
+    /// Observed data: surface (the paper's Chamfer to the complete surface),
+    /// shift (beyond the paper: per-point shift towards the nearest unseen
+    /// ground-truth surface, mean squared error) or unseen-share (shift's
+    /// direction, its length the radius × the unseen share of the surface
+    /// within the radius).
     #[arg(long, value_enum, default_value = "surface")]
     pub target: crate::train::observed::ObservedTarget,
-    /// Shift target: reach of the shift, metres (|Δ*| = radius − distance).
+    /// Shift targets: reach of the shift, metres (shift: |Δ*| = radius −
+    /// distance; unseen-share: the ball whose unseen share sets |Δ*|).
     #[arg(long, default_value_t = 0.3)]
     pub shift_radius: f32,
     /// Beyond the paper: feed each point's unit direction towards the

@@ -114,7 +114,7 @@ pub struct Sample {
     pub target: Vec<Vec3>,
     /// A per-point target shift, one per input point (chunk frame, metres):
     /// trained by mean squared error instead of Chamfer
-    /// ([`crate::train::observed::ObservedTarget::Shift`]).
+    /// ([`crate::train::observed::ObservedTarget::is_shift`]).
     pub target_shift: Option<Vec<Vec3>>,
     /// Per input point, the weight of its error in a shift target's loss
     /// (empty: all 1).

@@ -239,12 +239,11 @@ pub fn train(
         ));
     }
     if cfg.observation.depth_weighted_loss
-        && (cfg.source != TrainingSource::Observed
-            || cfg.observation.target != observed::ObservedTarget::Shift)
+        && (cfg.source != TrainingSource::Observed || !cfg.observation.target.is_shift())
     {
         return Err(Error::invalid(
             "--depth-weighted-loss",
-            "needs --data observed --target shift: it weighs the shift target's per-point error",
+            "needs --data observed --target shift or unseen-share: it weighs a shift target's per-point error",
         ));
     }
     if cfg.batch == 0
@@ -512,7 +511,7 @@ fn write_checkpoint(
 
 /// What the loss of `cfg` is, for the loss curve's title.
 fn loss_name(cfg: &TrainConfig) -> &'static str {
-    let shift = cfg.observation.target == observed::ObservedTarget::Shift;
+    let shift = cfg.observation.target.is_shift();
     match (cfg.source, shift) {
         (TrainingSource::Corrupted, _) | (_, false) => "bidirectional Chamfer, m²",
         (TrainingSource::Observed, true) => "mean squared error of Δ, m²",

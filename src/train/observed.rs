@@ -141,6 +141,26 @@ pub enum ObservedTarget {
     /// learns "unseen surface is near" directly instead of as a by-product
     /// of reconstruction error (which also fires on thin structures).
     Shift,
+    /// Beyond the paper: [`ObservedTarget::Shift`]'s direction, with the
+    /// length `shift_radius_m` × the unseen share of the surface within
+    /// `shift_radius_m` of the point (each sample weighted by
+    /// `shift_radius_m − d`), so |Δ| says how much is missing nearby, not
+    /// only how near the nearest missing sample is: the border of an unseen
+    /// room or wall scores higher than the thin shadow of a chair leg.
+    /// Why: min-max normalisation and τ = 0.5 keep points whose |Δ| is half
+    /// the largest. With `Shift` that is every point within about half the
+    /// radius of any unseen sample, whose connected components chain along
+    /// every shadow border (docs/benchmarks.md, "The 12000-step default in
+    /// exploration").
+    UnseenShare,
+}
+
+impl ObservedTarget {
+    /// Whether the target is a per-point shift trained by mean squared
+    /// error (else Chamfer to a surface).
+    pub fn is_shift(self) -> bool {
+        matches!(self, Self::Shift | Self::UnseenShare)
+    }
 }
 
 /// A GT surface sample counts as seen when a P̃ point lies within this
@@ -345,8 +365,9 @@ pub struct PartialMap {
     pub seen_from: Vec<Vec3>,
     /// Chunks with at least `min_chunk_points` members.
     pub chunks: Vec<Chunk>,
-    /// Per point, the target shift of [`ObservedTarget::Shift`] (world
-    /// frame, metres); empty for the surface target.
+    /// Per point, the target shift of [`ObservedTarget::Shift`] or
+    /// [`ObservedTarget::UnseenShare`] (world frame, metres); empty for the
+    /// surface target.
     pub shift: Vec<Vec3>,
 }
 
@@ -380,6 +401,53 @@ pub fn shift_towards_unseen(
             }
             let u = Vec3::from_array(unseen[n.item as usize]);
             (u - *p) / d * (radius_m - d)
+        })
+        .collect()
+}
+
+/// Per point of `points`, the direction of [`shift_towards_unseen`] with
+/// length `radius_m` × the unseen share of the surface near the point: over
+/// the samples of `surface` within `radius_m`, each weighted by
+/// `radius_m − d`, the weight of those that no point covers within `seen_m`
+/// over the weight of all. Zero where no unseen sample is within `radius_m`.
+/// `surface` is voxel-downsampled like P̃, so a share is one of area.
+pub fn shift_by_unseen_share(
+    surface: &[Vec3],
+    points: &[Vec3],
+    seen_m: f32,
+    radius_m: f32,
+) -> Vec<Vec3> {
+    let towards = shift_towards_unseen(surface, points, seen_m, radius_m);
+    let unseen = crate::sim::ground_truth::unseen_samples(surface, points, seen_m);
+    if unseen.is_empty() {
+        return towards;
+    }
+    let all: Vec<[f32; 3]> = surface.iter().map(|p| p.to_array()).collect();
+    let all = ImmutableKdTree::<f32, 3>::new_from_slice(&all).expect("non-empty");
+    let unseen = ImmutableKdTree::<f32, 3>::new_from_slice(&unseen).expect("non-empty");
+    let weight = |tree: &ImmutableKdTree<f32, 3>, p: Vec3| -> f32 {
+        tree.query(&p.to_array())
+            .within::<SquaredEuclidean<f32>>(radius_m * radius_m)
+            .unsorted()
+            .execute()
+            .iter()
+            .map(|n| radius_m - n.distance.sqrt())
+            .sum()
+    };
+    points
+        .iter()
+        .zip(towards)
+        .map(|(&p, t)| {
+            if t == Vec3::ZERO {
+                return t;
+            }
+            let total = weight(&all, p);
+            let share = if total > 0.0 {
+                (weight(&unseen, p) / total).min(1.0)
+            } else {
+                0.0
+            };
+            t.normalize_or_zero() * radius_m * share
         })
         .collect()
 }
@@ -583,6 +651,12 @@ impl ObservedData {
                     if noisy { SEEN_NOISY_M } else { SEEN_CLEAN_M },
                     r.shift_radius_m,
                 ),
+                ObservedTarget::UnseenShare => shift_by_unseen_share(
+                    &cloud.points,
+                    &points,
+                    if noisy { SEEN_NOISY_M } else { SEEN_CLEAN_M },
+                    r.shift_radius_m,
+                ),
             };
             self.maps.push(PartialMap {
                 scene: scene_index,
@@ -728,7 +802,7 @@ impl ObservedData {
             .iter()
             .map(|&m| frame.direction(view_dir(map.points[m], map.seen_from[m])))
             .collect();
-        if self.recipe.target == ObservedTarget::Shift {
+        if self.recipe.target.is_shift() {
             // The shift turns and mirrors with the chunk: move the shifted
             // points into the chunk frame and subtract.
             let moved: Vec<Vec3> = chunk
