@@ -151,7 +151,9 @@ pub enum ObservedTarget {
     /// the largest. With `Shift` that is every point within about half the
     /// radius of any unseen sample, whose connected components chain along
     /// every shadow border (docs/benchmarks.md, "The 12000-step default in
-    /// exploration").
+    /// exploration"). Measured on proc-dev and the validation apartments
+    /// (section "An unseen-share training target"): no better exploration
+    /// and a lower AUROC, so not the shipped recipe.
     UnseenShare,
 }
 
