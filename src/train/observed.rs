@@ -373,6 +373,50 @@ pub struct PartialMap {
     pub shift: Vec<Vec3>,
 }
 
+/// The samples of a ground-truth surface that no map point covers within
+/// `seen_m`, with their k-d tree: what both shift targets point at.
+struct UnseenSurface {
+    samples: Vec<[f32; 3]>,
+    tree: ImmutableKdTree<f32, 3>,
+}
+
+impl UnseenSurface {
+    /// None when there are no map points or every sample is seen (then
+    /// every target shift is zero).
+    fn new(surface: &[Vec3], points: &[Vec3], seen_m: f32) -> Option<Self> {
+        if points.is_empty() {
+            return None;
+        }
+        let samples = crate::sim::ground_truth::unseen_samples(surface, points, seen_m);
+        if samples.is_empty() {
+            return None;
+        }
+        let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&samples).expect("non-empty");
+        Some(Self { samples, tree })
+    }
+
+    /// Per point, the shift towards the nearest unseen sample with length
+    /// `radius_m − d` ([`shift_towards_unseen`]).
+    fn shift_towards(&self, points: &[Vec3], radius_m: f32) -> Vec<Vec3> {
+        points
+            .iter()
+            .map(|p| {
+                let n = self
+                    .tree
+                    .query(&p.to_array())
+                    .nearest_one::<SquaredEuclidean<f32>>()
+                    .execute();
+                let d = n.distance.sqrt();
+                if d >= radius_m || d == 0.0 {
+                    return Vec3::ZERO;
+                }
+                let u = Vec3::from_array(self.samples[n.item as usize]);
+                (u - *p) / d * (radius_m - d)
+            })
+            .collect()
+    }
+}
+
 /// Per point of `points`, the shift towards the nearest sample of
 /// `surface` that no point of `points` covers within `seen_m`: length
 /// `radius_m − d` at distance `d`, zero when none is nearer than `radius_m`.
@@ -382,29 +426,10 @@ pub fn shift_towards_unseen(
     seen_m: f32,
     radius_m: f32,
 ) -> Vec<Vec3> {
-    if points.is_empty() {
-        return Vec::new();
+    match UnseenSurface::new(surface, points, seen_m) {
+        Some(unseen) => unseen.shift_towards(points, radius_m),
+        None => vec![Vec3::ZERO; points.len()],
     }
-    let unseen = crate::sim::ground_truth::unseen_samples(surface, points, seen_m);
-    if unseen.is_empty() {
-        return vec![Vec3::ZERO; points.len()];
-    }
-    let tree = ImmutableKdTree::<f32, 3>::new_from_slice(&unseen).expect("non-empty");
-    points
-        .iter()
-        .map(|p| {
-            let n = tree
-                .query(&p.to_array())
-                .nearest_one::<SquaredEuclidean<f32>>()
-                .execute();
-            let d = n.distance.sqrt();
-            if d >= radius_m || d == 0.0 {
-                return Vec3::ZERO;
-            }
-            let u = Vec3::from_array(unseen[n.item as usize]);
-            (u - *p) / d * (radius_m - d)
-        })
-        .collect()
 }
 
 /// Per point of `points`, the direction of [`shift_towards_unseen`] with
@@ -419,14 +444,11 @@ pub fn shift_by_unseen_share(
     seen_m: f32,
     radius_m: f32,
 ) -> Vec<Vec3> {
-    let towards = shift_towards_unseen(surface, points, seen_m, radius_m);
-    let unseen = crate::sim::ground_truth::unseen_samples(surface, points, seen_m);
-    if unseen.is_empty() {
-        return towards;
-    }
+    let Some(unseen) = UnseenSurface::new(surface, points, seen_m) else {
+        return vec![Vec3::ZERO; points.len()];
+    };
     let all: Vec<[f32; 3]> = surface.iter().map(|p| p.to_array()).collect();
     let all = ImmutableKdTree::<f32, 3>::new_from_slice(&all).expect("non-empty");
-    let unseen = ImmutableKdTree::<f32, 3>::new_from_slice(&unseen).expect("non-empty");
     let weight = |tree: &ImmutableKdTree<f32, 3>, p: Vec3| -> f32 {
         tree.query(&p.to_array())
             .within::<SquaredEuclidean<f32>>(radius_m * radius_m)
@@ -438,14 +460,14 @@ pub fn shift_by_unseen_share(
     };
     points
         .iter()
-        .zip(towards)
+        .zip(unseen.shift_towards(points, radius_m))
         .map(|(&p, t)| {
             if t == Vec3::ZERO {
                 return t;
             }
             let total = weight(&all, p);
             let share = if total > 0.0 {
-                (weight(&unseen, p) / total).min(1.0)
+                (weight(&unseen.tree, p) / total).min(1.0)
             } else {
                 0.0
             };
