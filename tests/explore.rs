@@ -518,6 +518,44 @@ fn aligned_noisy_frames_are_scaled_onto_the_map_and_named_so() {
 }
 
 #[test]
+fn carved_noisy_episodes_hold_less_wrongly_occupied_coverage_and_are_named_so() {
+    let ctx = common::gpu();
+    let cfg = EpisodeConfig {
+        step_budget: Some(30),
+        seed: 5,
+        ..Default::default()
+    };
+    let episode = |label: &str| {
+        let spec = PolicySpec::parse(label).unwrap();
+        run_spec(&ctx, &tiny(), 0, &spec, None, &cfg, None)
+            .unwrap()
+            .0
+    };
+    let plain = episode("frontier*");
+    let carved = episode("frontier+carve*");
+    assert_eq!(carved.policy, "frontier+carve*");
+    // Coverage that is not correct: occupied voxels in GT free space away
+    // from any surface, the band noisy depth puts in front of walls.
+    let wrong = |e: &scage::episode::EpisodeResult| e.coverage - e.correct_coverage.unwrap();
+    eprintln!(
+        "plain {:.4} − {:.4}, carved {:.4} − {:.4}",
+        plain.coverage,
+        plain.correct_coverage.unwrap(),
+        carved.coverage,
+        carved.correct_coverage.unwrap()
+    );
+    assert!(wrong(&plain) > 0.005, "{}", wrong(&plain));
+    assert!(
+        wrong(&carved) < 0.5 * wrong(&plain),
+        "{} against {}",
+        wrong(&carved),
+        wrong(&plain)
+    );
+    // Same seed, same episode.
+    assert_eq!(trajectory(&episode("frontier+carve*")), trajectory(&carved));
+}
+
+#[test]
 fn scage_cal_scores_with_the_calibrated_normalisation_under_its_own_name() {
     let shift =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/delta_net_fast_shift.bpk");

@@ -360,6 +360,13 @@ pub struct ExploreArgs {
     /// With --align-depth: largest |z_map / z_frame − 1| of a sample.
     #[arg(long, default_value_t = crate::map::depth_align::DepthAlignConfig::default().max_rel_error)]
     pub align_gate: f32,
+    /// Map with the carving sensor model: a miss lowers a voxel's occupancy
+    /// twice as much as a hit raises it (hit 0.6, miss 0.3 against
+    /// OctoMap's 0.7, 0.4), so the band that depth noise puts in front of
+    /// surfaces is carved away (label suffix +carve, beyond the paper; for
+    /// --noise).
+    #[arg(long)]
+    pub carve: bool,
     /// The box the robot is told to explore, xmin,ymin,zmin,xmax,ymax,zmax
     /// in metres (default: the scene's explorable bounds). Planners take the
     /// floor height and their grid's extent from it.
@@ -510,6 +517,7 @@ impl NextViewArgs {
                 blind_cones: false,
                 relocate_views: false,
                 align_depth: false,
+                carve: self.map.carve,
             },
             configs: self.policy_configs()?,
             robot: episode.robot,
@@ -655,15 +663,23 @@ pub struct MapConfigArgs {
     /// Refuse to grow the GPU map beyond this many MiB.
     #[arg(long, default_value_t = 2048)]
     pub max_map_mib: u64,
+    /// The carving sensor model: a miss lowers a voxel's occupancy twice as
+    /// much as a hit raises it (hit 0.6, miss 0.3 against OctoMap's 0.7,
+    /// 0.4), so the band that depth noise puts in front of surfaces is
+    /// carved away. For depth estimates and other noisy depth (beyond the
+    /// paper; label suffix +carve).
+    #[arg(long)]
+    pub carve: bool,
 }
 
 impl MapConfigArgs {
     pub fn config(&self) -> crate::map::MapConfig {
-        crate::map::MapConfig {
+        let map = crate::map::MapConfig {
             voxel_size_m: self.voxel,
             max_gpu_bytes: self.max_map_mib << 20,
             ..Default::default()
-        }
+        };
+        if self.carve { map.carving() } else { map }
     }
 }
 
@@ -1189,6 +1205,7 @@ impl ExploreArgs {
             blind_cones: self.blind_cones,
             relocate_views: self.relocate_views,
             align_depth: self.align_depth,
+            carve: self.carve,
         }
     }
 

@@ -775,6 +775,9 @@ pub fn run_spec(
     if spec.align_depth && cfg.depth_align.is_none() {
         cfg.depth_align = Some(DepthAlignConfig::default());
     }
+    if spec.carve {
+        cfg.map = cfg.map.carving();
+    }
     let mut policy = make_policy(spec, model, &cfg.policies)?;
     let (mut result, map) = run_episode(
         ctx,

@@ -62,6 +62,11 @@ impl Default for MapConfig {
     }
 }
 
+/// Hit probability of the carving sensor model ([`MapConfig::carving`]).
+pub const CARVE_PROB_HIT: f32 = 0.6;
+/// Miss probability of the carving sensor model ([`MapConfig::carving`]).
+pub const CARVE_PROB_MISS: f32 = 0.3;
+
 /// ln(p / (1 - p)) in 1/1024 units, rounded.
 pub fn logodds_fixed(p: f32) -> i32 {
     ((p / (1.0 - p)).ln() * LOGODDS_SCALE).round() as i32
@@ -132,6 +137,33 @@ impl MapConfig {
             ));
         }
         Ok(())
+    }
+
+    /// The same map with the carving sensor model (beyond the paper; label
+    /// suffix `+carve`): a miss lowers the log-odds twice as much as a hit
+    /// raises them ([`CARVE_PROB_HIT`] 0.6 → +0.41, [`CARVE_PROB_MISS`]
+    /// 0.3 → −0.85), the reverse of OctoMap's defaults (+0.85, −0.41).
+    ///
+    /// Why: with OctoMap's model a voxel that frames hit stays occupied as
+    /// long as no more than about two frames per hit passed through it.
+    /// A depth estimate whose scale is off by a few per cent per frame hits
+    /// voxels two and three in front of a wall about as often as later
+    /// frames pass through them, so the wall grows a band of occupied
+    /// voxels into free space (on noisy `proc:dev-large`, 200 NBVP steps:
+    /// 2.5 % of the free space occupied two or more voxels from any
+    /// surface, against none on exact depth) and narrows doorways. With
+    /// misses weighing double, a voxel must be hit in more than two of
+    /// every three frames that reach it to stay occupied: the band is
+    /// carved (0.75 %), and more of a wall's surface voxels read free (36 %
+    /// against 11 % on exact depth). Chosen by that reasoning for noisy depth, and
+    /// measured on proc-dev (docs/benchmarks.md, "A carving sensor model
+    /// for noisy depth"); not tuned further.
+    pub fn carving(self) -> Self {
+        Self {
+            prob_hit: CARVE_PROB_HIT,
+            prob_miss: CARVE_PROB_MISS,
+            ..self
+        }
     }
 
     /// Fixed-point units per metre (16 per voxel).

@@ -76,6 +76,11 @@ pub struct PolicySpec {
     /// integrated (`+align`, last before `*`; beyond the paper,
     /// [`crate::map::depth_align`]).
     pub align_depth: bool,
+    /// Any policy mapping with the carving sensor model (`+carve`, after
+    /// `+align`, last before `*`; beyond the paper,
+    /// [`crate::map::MapConfig::carving`]): misses outweigh hits, for noisy
+    /// depth.
+    pub carve: bool,
 }
 
 /// Discount of the second target when a bench names `scage+lookahead`.
@@ -105,6 +110,7 @@ impl PolicySpec {
             blind_cones: false,
             relocate_views: false,
             align_depth: false,
+            carve: false,
         }
     }
 
@@ -113,20 +119,22 @@ impl PolicySpec {
     /// (the calibrated score), then `+blend` (chunk values blended by depth),
     /// then `+split` (wide clusters split), then `+blind` (blind cones
     /// left out) and then `+relocate` (invalid views moved); any policy
-    /// then optionally with `+align` (frames scaled onto the map) and a
-    /// trailing `*` (noisy depth).
+    /// then optionally with `+align` (frames scaled onto the map), then
+    /// `+carve` (the carving sensor model) and a trailing `*` (noisy depth).
     pub fn parse(label: &str) -> Result<Self> {
         let bad = || {
             Error::invalid(
                 "--policies",
                 format!(
-                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out), then +relocate (invalid views moved), any policy then with +align (frames scaled onto the map) and a trailing * for noisy depth"
+                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out), then +relocate (invalid views moved), any policy then with +align (frames scaled onto the map), then +carve (misses outweigh hits in the map) and a trailing * for noisy depth"
                 ),
             )
         };
         let mut s = label.trim();
         let noisy = s.ends_with('*');
         s = s.trim_end_matches('*');
+        let carve = s.ends_with("+carve");
+        s = s.trim_end_matches("+carve");
         let align_depth = s.ends_with("+align");
         s = s.trim_end_matches("+align");
         let relocate_views = s.ends_with("+relocate");
@@ -180,6 +188,7 @@ impl PolicySpec {
             blind_cones,
             relocate_views,
             align_depth,
+            carve,
         })
     }
 
@@ -347,6 +356,9 @@ pub fn effective_label(spec: &PolicySpec, configs: &PolicyConfigs) -> String {
     if spec.align_depth {
         label.push_str("+align");
     }
+    if spec.carve {
+        label.push_str("+carve");
+    }
     if spec.noisy {
         label.push('*');
     }
@@ -426,7 +438,9 @@ mod tests {
             "scage*",
             "scage[s/d]+lookahead",
             "scage+cal+blend+split+blind+relocate+align*",
+            "scage+cal+blend+split+blind+relocate+align+carve*",
             "nbvp+align*",
+            "nbvp+carve*",
             "frontier",
         ] {
             let spec = PolicySpec::parse(l).unwrap();
@@ -494,5 +508,21 @@ mod tests {
         assert!(!PolicySpec::parse("nbvp*").unwrap().align_depth);
         assert!(PolicySpec::parse("scage+align+blind").is_err());
         assert!(PolicySpec::parse("nbvp*+align").is_err());
+        // +carve too, after +align.
+        for label in [
+            "scage+split+blind+align+carve*",
+            "nbvp+carve*",
+            "frontier+carve",
+            "scage+carve",
+        ] {
+            let spec = PolicySpec::parse(label).unwrap();
+            assert!(spec.carve, "{label}");
+            assert_eq!(spec.align_depth, label.contains("+align"), "{label}");
+            assert_eq!(spec.noisy, label.ends_with('*'), "{label}");
+            assert_eq!(spec.label(), label);
+        }
+        assert!(!PolicySpec::parse("nbvp+align*").unwrap().carve);
+        assert!(PolicySpec::parse("nbvp+carve+align").is_err());
+        assert!(PolicySpec::parse("scage+carve+blind").is_err());
     }
 }

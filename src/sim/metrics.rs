@@ -48,25 +48,37 @@ pub fn correct_coverage(gt: &GroundTruth, map: &dyn MapView) -> f64 {
     if gt.free_count == 0 {
         return 0.0;
     }
-    let near_surface = |v: IVec3| {
-        (-1..=1).any(|dz| {
-            (-1..=1).any(|dy| {
-                (-1..=1).any(|dx| {
-                    gt.index(v + IVec3::new(dx, dy, dz))
-                        .is_none_or(|k| gt.surface[k])
-                })
-            })
-        })
-    };
     let correct = gt
         .free_voxels()
         .filter(|v| match map.state(*v) {
             VoxelState::Free => true,
-            VoxelState::Occupied => near_surface(*v),
+            VoxelState::Occupied => is_near_surface(gt, *v),
             VoxelState::Unknown => false,
         })
         .count();
     correct as f64 / gt.free_count as f64
+}
+
+/// Number of GT free voxels the map holds occupied more than one voxel from
+/// any GT surface voxel: observed, but not correctly ([`correct_coverage`]).
+/// Noisy depth puts them in the air and in a band in front of walls.
+pub fn occupied_off_surface(gt: &GroundTruth, map: &dyn MapView) -> usize {
+    gt.free_voxels()
+        .filter(|v| map.state(*v) == VoxelState::Occupied && !is_near_surface(gt, *v))
+        .count()
+}
+
+/// Whether a GT surface voxel (or the grid's edge) lies in the
+/// 26-neighbourhood of `v` or at `v`.
+fn is_near_surface(gt: &GroundTruth, v: IVec3) -> bool {
+    (-1..=1).any(|dz| {
+        (-1..=1).any(|dy| {
+            (-1..=1).any(|dx| {
+                gt.index(v + IVec3::new(dx, dy, dz))
+                    .is_none_or(|k| gt.surface[k])
+            })
+        })
+    })
 }
 
 /// Chamfer and related surface metrics.
