@@ -155,9 +155,13 @@ impl MapConfig {
     /// misses weighing double, a voxel must be hit in more than two of
     /// every three frames that reach it to stay occupied: the band is
     /// carved (0.75 %), and more of a wall's surface voxels read free (36 %
-    /// against 11 % on exact depth). Chosen by that reasoning for noisy depth, and
-    /// measured on proc-dev (docs/benchmarks.md, "A carving sensor model
-    /// for noisy depth"); not tuned further.
+    /// against 11 % on exact depth). Chosen by that reasoning for noisy
+    /// depth, not tuned. On proc-dev (the tuning suite) it removes about
+    /// 85 % of the band in both NBVP and `scage+split+blind` but neither
+    /// explores better: no paired difference is significant, and
+    /// `scage+split+blind+carve*` loses 2.8 points of coverage (n.s.;
+    /// docs/benchmarks.md, "A carving sensor model for noisy depth"). An
+    /// option for a more correct map, not a default.
     pub fn carving(self) -> Self {
         Self {
             prob_hit: CARVE_PROB_HIT,
