@@ -5,10 +5,10 @@
 
 mod common;
 
-use common::assert_same_map;
+use common::{assert_same_map, cpu_map};
 
 use glam::{IVec3, Vec3, Vec4};
-use scage::map::{CpuVoxelMap, GpuVoxelMap, MapConfig, VoxelState};
+use scage::map::{GpuVoxelMap, MapConfig, VoxelState};
 use scage::scene::Scene;
 use scage::scene::bvh::FlatBvh;
 use scage::sensor::back_project::{RAY_HIT, back_project_cpu};
@@ -26,16 +26,6 @@ fn wall_frames(ranges_m: &[f32]) -> (Vec<Vec4>, Vec<Vec3>) {
         .map(|r| Vec4::new(*r, 0.02, 0.02, RAY_HIT))
         .collect();
     (ends, vec![Vec3::ZERO; ranges_m.len()])
-}
-
-fn cpu_map(config: MapConfig, ends: &[Vec4], origins: &[Vec3]) -> CpuVoxelMap {
-    let mut map = CpuVoxelMap::new(config).unwrap();
-    let per = ends.len() / origins.len();
-    for (f, o) in origins.iter().enumerate() {
-        map.integrate_frame(&ends[f * per..(f + 1) * per], *o)
-            .unwrap();
-    }
-    map
 }
 
 #[test]

@@ -10,6 +10,7 @@ use glam::Vec3;
 use scage::anomaly::backend::{NnBackend, choose_device};
 use scage::bench::{self, Suite};
 use scage::episode::{EpisodeConfig, EpisodeResult, RobotConfig, Start, run_episode, run_spec};
+use scage::gpu::GpuContext;
 use scage::policy::PolicyKind;
 use scage::policy::registry::{LoadedModel, PolicySpec, make_policy};
 use scage::scene::Scene;
@@ -127,6 +128,20 @@ fn an_episode_records_the_free_space_rule_it_was_measured_under() {
     // A procedural apartment has a ceiling over all of its rooms: the same
     // free space, so the same coverage.
     assert_eq!(flood.coverage, roofed.coverage);
+}
+
+/// A 30-step episode of the model-free policy `label` on `tiny`, seed 5,
+/// from its first start.
+fn tiny_30_step_episode(ctx: &GpuContext, label: &str) -> EpisodeResult {
+    let cfg = EpisodeConfig {
+        step_budget: Some(30),
+        seed: 5,
+        ..Default::default()
+    };
+    let spec = PolicySpec::parse(label).unwrap();
+    run_spec(ctx, &tiny(), 0, &spec, None, &cfg, None)
+        .unwrap()
+        .0
 }
 
 fn trajectory(r: &EpisodeResult) -> String {
@@ -472,17 +487,7 @@ fn policy_labels_parse_and_round_trip() {
 #[test]
 fn aligned_noisy_frames_are_scaled_onto_the_map_and_named_so() {
     let ctx = common::gpu();
-    let cfg = EpisodeConfig {
-        step_budget: Some(30),
-        seed: 5,
-        ..Default::default()
-    };
-    let episode = |label: &str| {
-        let spec = PolicySpec::parse(label).unwrap();
-        run_spec(&ctx, &tiny(), 0, &spec, None, &cfg, None)
-            .unwrap()
-            .0
-    };
+    let episode = |label: &str| tiny_30_step_episode(&ctx, label);
     let plain = episode("frontier*");
     let aligned = episode("frontier+align*");
     assert_eq!(aligned.policy, "frontier+align*");
@@ -520,17 +525,7 @@ fn aligned_noisy_frames_are_scaled_onto_the_map_and_named_so() {
 #[test]
 fn carved_noisy_episodes_hold_less_wrongly_occupied_coverage_and_are_named_so() {
     let ctx = common::gpu();
-    let cfg = EpisodeConfig {
-        step_budget: Some(30),
-        seed: 5,
-        ..Default::default()
-    };
-    let episode = |label: &str| {
-        let spec = PolicySpec::parse(label).unwrap();
-        run_spec(&ctx, &tiny(), 0, &spec, None, &cfg, None)
-            .unwrap()
-            .0
-    };
+    let episode = |label: &str| tiny_30_step_episode(&ctx, label);
     let plain = episode("frontier*");
     let carved = episode("frontier+carve*");
     assert_eq!(carved.policy, "frontier+carve*");

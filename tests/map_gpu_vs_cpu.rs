@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::assert_same_map;
+use common::{assert_same_map, cpu_map};
 
 use glam::{Vec3, Vec4};
 use scage::map::hash_table::{TableLimits, shard_slots};
@@ -57,16 +57,6 @@ fn growing_config(discretize: bool) -> MapConfig {
         discretize,
         ..Default::default()
     }
-}
-
-fn cpu_map(config: MapConfig, ends: &[Vec4], origins: &[Vec3]) -> CpuVoxelMap {
-    let mut map = CpuVoxelMap::new(config).unwrap();
-    let per = ends.len() / origins.len();
-    for (f, o) in origins.iter().enumerate() {
-        map.integrate_frame(&ends[f * per..(f + 1) * per], *o)
-            .unwrap();
-    }
-    map
 }
 
 #[test]

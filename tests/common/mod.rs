@@ -4,8 +4,9 @@
 
 use std::path::PathBuf;
 
+use glam::{Vec3, Vec4};
 use scage::gpu::GpuContext;
-use scage::map::CpuVoxelMap;
+use scage::map::{CpuVoxelMap, MapConfig};
 
 /// The GPU context for tests. Panics (fails the test) when no adapter exists:
 /// tests never skip for lack of a GPU; install `mesa-vulkan-drivers`.
@@ -59,6 +60,18 @@ pub fn small_model_on_flex() -> (
 /// A temporary folder removed on drop.
 pub fn tempdir() -> tempfile::TempDir {
     tempfile::tempdir().expect("temp dir")
+}
+
+/// The CPU twin's map of `ends`, integrated frame by frame: `ends` holds
+/// `origins.len()` frames of equal length, frame `f` seen from `origins[f]`.
+pub fn cpu_map(config: MapConfig, ends: &[Vec4], origins: &[Vec3]) -> CpuVoxelMap {
+    let mut map = CpuVoxelMap::new(config).unwrap();
+    let per = ends.len() / origins.len();
+    for (f, o) in origins.iter().enumerate() {
+        map.integrate_frame(&ends[f * per..(f + 1) * per], *o)
+            .unwrap();
+    }
+    map
 }
 
 /// Asserts two maps are equal: observed voxel states, P̃ sums, raw block words.
