@@ -61,9 +61,9 @@ fn gpu_back_projection_matches_cpu_twin() {
                 } else {
                     free += 1
                 }
-                // On llvmpipe the twin sums the pose product in the kernel's
+                // On lavapipe the twin sums the pose product in the kernel's
                 // order, bit for bit; another compiler may round differently.
-                let tol = if ctx.is_software() {
+                let tol = if ctx.float_exact_twins() {
                     0.0
                 } else {
                     1e-5 * (1.0 + c.truncate().length())

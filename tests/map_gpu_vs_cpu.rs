@@ -257,8 +257,8 @@ fn gpu_frame_integration_matches_cpu_on_rendered_depth() {
     gpu.integrate_frames(&ctx, &frames, true).unwrap();
     let ends = back_project_cpu(&frames, true).unwrap();
     let cpu = cpu_map(MapConfig::default(), &ends, &origins);
-    if ctx.is_software() {
-        // On llvmpipe the back-projection twins are bit-identical, so the maps are equal.
+    if ctx.float_exact_twins() {
+        // On lavapipe the back-projection twins are bit-identical, so the maps are equal.
         assert_same_map(&gpu.mirror, &cpu);
         return;
     }
@@ -303,13 +303,13 @@ fn robot_map_on_the_cpu_twin_equals_the_gpu_map() {
             t.sort_by_key(|b| (b.z, b.y, b.x));
         }
         assert!(!touched[1].is_empty());
-        if ctx.is_software() {
+        if ctx.float_exact_twins() {
             assert_eq!(touched[0], touched[1]);
         }
     }
     assert!(cpu.mirror().observed_voxels().len() > 1000);
-    if !ctx.is_software() {
-        return; // the back-projection twins are bit-identical on llvmpipe only
+    if !ctx.float_exact_twins() {
+        return; // the back-projection twins are bit-identical on lavapipe only
     }
     assert_same_map(gpu.mirror(), cpu.mirror());
     assert_eq!(gpu.mirror().surface_points(), cpu.mirror().surface_points());

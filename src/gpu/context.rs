@@ -141,6 +141,17 @@ impl GpuContext {
         self.info.device_type == wgpu::DeviceType::Cpu
     }
 
+    /// True where the kernels' float arithmetic equals their CPU twins' bit
+    /// for bit: lavapipe (llvmpipe through Vulkan) compiles naga's SPIR-V
+    /// without fusing `a * b + c` into one rounding, and the twins sum in the
+    /// kernels' order. Through GL the same llvmpipe gets naga's GLSL, which
+    /// its compiler may fuse (a back-projected point then differs by one
+    /// ulp), and hardware compilers round as they like; tests compare those
+    /// within a tolerance.
+    pub fn float_exact_twins(&self) -> bool {
+        self.is_software() && self.info.backend == wgpu::Backend::Vulkan
+    }
+
     /// One line naming the adapter, e.g. `llvmpipe (LLVM 15.0.6, 256 bits) [Vulkan, Cpu]`.
     pub fn describe(&self) -> String {
         describe_adapter(&self.info)
