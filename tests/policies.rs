@@ -241,6 +241,72 @@ fn scage_goes_to_look_at_the_anomalous_patch() {
     );
 }
 
+/// Scores set by hand: 1 on the +X wall beside the doorway of
+/// `room_map(true)` (its known part, north of the unknown opening), else 0.
+struct BesideDoorway;
+
+impl PointScorer for BesideDoorway {
+    fn score_points(&mut self, points: &[SurfacePoint]) -> scage::Result<AnomalyScores> {
+        let score: Vec<f32> = points
+            .iter()
+            .map(|p| {
+                let q = p.position;
+                (q.x > 1.9 && (1.0..1.8).contains(&q.y) && (0.6..1.4).contains(&q.z)) as u8 as f32
+            })
+            .collect();
+        Ok(AnomalyScores {
+            raw: score.clone(),
+            score,
+            ..Default::default()
+        })
+    }
+}
+
+#[test]
+fn with_require_gain_a_view_that_sees_nothing_unknown_is_no_target() {
+    let map = room_map(false);
+    let gain_of = |t: &Target| {
+        let k = Intrinsics::from_fov(32, 32, Intrinsics::default().hfov_rad(), 5.0);
+        info_gain_cpu(&map, &[t.pose.world_from_camera()], &k).unwrap()[0].volume_m3
+    };
+    // In the closed room every wall is seen: the paper's SCAGE still goes
+    // to look at the patch, from where nothing unknown is in view.
+    let mut paper = ScagePolicy::new(Box::new(WallPatch), ScageConfig::default());
+    let t = choose(&mut paper, &map, 5).expect("the paper's SCAGE takes the view");
+    assert_eq!(gain_of(&t), 0.0);
+    assert_eq!(paper.funnel[0].no_gain, 0);
+    // With require_gain it is dropped at τ and at each relaxed threshold,
+    // counted as no_gain, and the iteration has no target.
+    let cfg = ScageConfig {
+        require_gain: true,
+        ..ScageConfig::default()
+    };
+    let mut gaining = ScagePolicy::new(Box::new(WallPatch), cfg.clone());
+    assert_eq!(gaining.name(), "scage+gain");
+    assert!(choose(&mut gaining, &map, 5).is_none());
+    assert_eq!(gaining.funnel.len(), 1 + cfg.relaxed_taus.len());
+    assert!(
+        gaining
+            .funnel
+            .iter()
+            .all(|r| r.no_gain == 1 && r.candidates == 0 && !r.chosen),
+        "{:?}",
+        gaining.funnel
+    );
+    // A view that does see unknown space (the doorway beside the patch) is
+    // taken by both, the same one.
+    let open = room_map(true);
+    let mut paper = ScagePolicy::new(Box::new(BesideDoorway), ScageConfig::default());
+    let mut gaining = ScagePolicy::new(Box::new(BesideDoorway), cfg);
+    let a = choose(&mut paper, &open, 5).expect("a target beside the doorway");
+    let b = choose(&mut gaining, &open, 5).expect("the same target with require_gain");
+    assert_eq!(a.pose, b.pose);
+    let k = Intrinsics::from_fov(32, 32, Intrinsics::default().hfov_rad(), 5.0);
+    let g = info_gain_cpu(&open, &[b.pose.world_from_camera()], &k).unwrap()[0].volume_m3;
+    assert!(g > 0.0, "gain {g}");
+    assert_eq!(gaining.funnel[0].no_gain, 0);
+}
+
 #[test]
 fn dumped_anomalies_list_the_scored_points_clusters_and_the_chosen_view() {
     let map = room_map(false);

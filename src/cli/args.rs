@@ -326,6 +326,11 @@ pub struct ExploreArgs {
     /// beyond the paper (which drops such views).
     #[arg(long)]
     pub relocate_views: bool,
+    /// SCAGE takes no view whose information gain is zero as a target,
+    /// going on to the relaxed thresholds instead: policy scage+gain,
+    /// beyond the paper (whose utility g·s̄/d is 0 for such a view).
+    #[arg(long)]
+    pub require_gain: bool,
     /// Index of the scene's start pose (a mesh without listed starts gets
     /// 3 sampled ones, as `scage scene starts` prints them).
     #[arg(long, default_value_t = 0)]
@@ -516,6 +521,7 @@ impl NextViewArgs {
                 split_clusters: false,
                 blind_cones: false,
                 relocate_views: false,
+                require_gain: false,
                 align_depth: false,
                 carve: self.map.carve,
             },
@@ -1204,6 +1210,7 @@ impl ExploreArgs {
             split_clusters: self.split_clusters,
             blind_cones: self.blind_cones,
             relocate_views: self.relocate_views,
+            require_gain: self.require_gain,
             align_depth: self.align_depth,
             carve: self.carve,
         }

@@ -72,6 +72,10 @@ pub struct PolicySpec {
     /// the same anchor (`scage+relocate`, beyond the paper, which drops
     /// it; [`crate::plan::views::ViewConfig::relocate`]).
     pub relocate_views: bool,
+    /// SCAGE taking no view that sees nothing unknown as a target
+    /// (`scage+gain`, after `+relocate`; beyond the paper,
+    /// [`ScageConfig::require_gain`]).
+    pub require_gain: bool,
     /// Any policy with each frame scaled onto the map before it is
     /// integrated (`+align`, last before `*`; beyond the paper,
     /// [`crate::map::depth_align`]).
@@ -109,6 +113,7 @@ impl PolicySpec {
             split_clusters: false,
             blind_cones: false,
             relocate_views: false,
+            require_gain: false,
             align_depth: false,
             carve: false,
         }
@@ -118,7 +123,8 @@ impl PolicySpec {
     /// `scage[g/d]`, `scage+lookahead`, SCAGE's then optionally with `+cal`
     /// (the calibrated score), then `+blend` (chunk values blended by depth),
     /// then `+split` (wide clusters split), then `+blind` (blind cones
-    /// left out) and then `+relocate` (invalid views moved); any policy
+    /// left out), then `+relocate` (invalid views moved) and then `+gain`
+    /// (views that see nothing unknown are no targets); any policy
     /// then optionally with `+align` (frames scaled onto the map), then
     /// `+carve` (the carving sensor model) and a trailing `*` (noisy depth).
     pub fn parse(label: &str) -> Result<Self> {
@@ -126,7 +132,7 @@ impl PolicySpec {
             Error::invalid(
                 "--policies",
                 format!(
-                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out), then +relocate (invalid views moved), any policy then with +align (frames scaled onto the map), then +carve (misses outweigh hits in the map) and a trailing * for noisy depth"
+                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out), then +relocate (invalid views moved), then +gain (views that see nothing unknown are no targets), any policy then with +align (frames scaled onto the map), then +carve (misses outweigh hits in the map) and a trailing * for noisy depth"
                 ),
             )
         };
@@ -137,6 +143,8 @@ impl PolicySpec {
         s = s.trim_end_matches("+carve");
         let align_depth = s.ends_with("+align");
         s = s.trim_end_matches("+align");
+        let require_gain = s.ends_with("+gain");
+        s = s.trim_end_matches("+gain");
         let relocate_views = s.ends_with("+relocate");
         s = s.trim_end_matches("+relocate");
         let blind_cones = s.ends_with("+blind");
@@ -173,6 +181,7 @@ impl PolicySpec {
                 || split_clusters
                 || blind_cones
                 || relocate_views
+                || require_gain
                 || utility != UtilityKind::GSOverD)
         {
             return Err(bad());
@@ -187,6 +196,7 @@ impl PolicySpec {
             split_clusters,
             blind_cones,
             relocate_views,
+            require_gain,
             align_depth,
             carve,
         })
@@ -323,6 +333,7 @@ pub fn scage_config(spec: &PolicySpec, configs: &PolicyConfigs) -> ScageConfig {
     let mut views = configs.scage.views;
     views.relocate |= spec.relocate_views;
     ScageConfig {
+        require_gain: configs.scage.require_gain || spec.require_gain,
         cluster,
         views,
         utility: spec.utility,
@@ -416,6 +427,7 @@ mod tests {
             "scage",
             "scage+split+blind*",
             "scage+blend",
+            "scage+gain",
             "frontier",
             "nbvp",
         ] {
@@ -439,6 +451,8 @@ mod tests {
             "scage[s/d]+lookahead",
             "scage+cal+blend+split+blind+relocate+align*",
             "scage+cal+blend+split+blind+relocate+align+carve*",
+            "scage+split+blind+relocate+gain+align+carve*",
+            "scage+gain",
             "nbvp+align*",
             "nbvp+carve*",
             "frontier",
@@ -493,6 +507,11 @@ mod tests {
         );
         assert!(PolicySpec::parse("scage+relocate+blind").is_err());
         assert!(PolicySpec::parse("frontier+relocate").is_err());
+        let gain = PolicySpec::parse("scage+split+relocate+gain*").unwrap();
+        assert!(gain.require_gain && gain.relocate_views && gain.split_clusters && gain.noisy);
+        assert!(!PolicySpec::parse("scage+relocate").unwrap().require_gain);
+        assert!(PolicySpec::parse("scage+gain+relocate").is_err());
+        assert!(PolicySpec::parse("nbvp+gain").is_err());
         // +align is a mapping option: every policy takes it, last before *.
         for label in [
             "scage+split+blind+align*",

@@ -59,6 +59,15 @@ pub struct ScageConfig {
     /// the rest ([`crate::plan::blind_cone`]). 0.3 m is the shift prior's
     /// target radius; set by that reasoning, not tuned.
     pub blind_cone_margin_m: Option<f32>,
+    /// Beyond the paper (false, the default: off): a valid view whose
+    /// information gain is zero (no unknown voxel in its gain grid) is no
+    /// target; when none with gain is left at τ, the relaxed thresholds are
+    /// tried, as when none is valid. Under the paper's `u = g·s̄/d` such a
+    /// view has utility 0, and when every view has 0 the paper's ranking
+    /// leaves the choice to the order of the clusters, which on proc-dev
+    /// sent the robot metres away to look at seen wall (`plan_NNN.json`,
+    /// docs/benchmarks.md, "Views that see nothing unknown").
+    pub require_gain: bool,
 }
 
 impl Default for ScageConfig {
@@ -77,6 +86,7 @@ impl Default for ScageConfig {
             score: ScoreConfig::default(),
             surface: SurfaceFilter::default(),
             blind_cone_margin_m: None,
+            require_gain: false,
         }
     }
 }
@@ -160,6 +170,8 @@ pub struct FunnelRow {
     pub rejected: Rejections,
     /// Valid views dropped as near a visited view or an inspected anchor.
     pub visited_or_inspected: usize,
+    /// Views dropped for zero information gain ([`ScageConfig::require_gain`]).
+    pub no_gain: usize,
     /// Views left for ranking.
     pub candidates: usize,
     /// RRT* attempts, and whether one found a path.
@@ -247,6 +259,7 @@ pub fn scage_label(cfg: &ScageConfig) -> String {
         (cfg.cluster.max_radius_m.is_some(), "+split"),
         (cfg.blind_cone_margin_m.is_some(), "+blind"),
         (cfg.views.relocate, "+relocate"),
+        (cfg.require_gain, "+gain"),
     ];
     for (on, part) in parts {
         if on {
@@ -336,11 +349,20 @@ impl Policy for ScagePolicy {
         }
 
         let floor = ctx.floor_z();
+        let k = ctx.sensor;
+        let grid_k = Intrinsics::from_fov(
+            self.cfg.gain_grid,
+            self.cfg.gain_grid,
+            k.hfov_rad(),
+            k.max_depth_m,
+        );
         let mut views = Vec::new();
+        let mut gains = Vec::new();
         let mut clusters_used = Vec::new();
         let mut tau_used = self.cfg.cluster.tau;
         // τ first; only when every view of A = {s > τ} is visited, unreachable
-        // or invalid, the relaxed thresholds (lower anomaly, still ranked by s̄).
+        // or invalid (or, with `require_gain`, sees nothing unknown), the
+        // relaxed thresholds (lower anomaly, still ranked by s̄).
         for tau in
             std::iter::once(self.cfg.cluster.tau).chain(self.cfg.relaxed_taus.iter().copied())
         {
@@ -365,6 +387,26 @@ impl Policy for ScagePolicy {
                         .iter()
                         .all(|a| a.distance(v.anchor) > self.cfg.inspected_radius_m)
             });
+            let unvisited = views.len();
+            ctx.clock.lap(Stage::Views);
+            let poses: Vec<_> = views.iter().map(|v| v.pose.world_from_camera()).collect();
+            gains = match poses.is_empty() {
+                true => Vec::new(),
+                false => ctx
+                    .gain
+                    .gains(&poses, &grid_k)?
+                    .iter()
+                    .map(|g| g.volume_m3)
+                    .collect(),
+            };
+            ctx.clock.lap(Stage::Gain);
+            if self.cfg.require_gain {
+                (views, gains) = views
+                    .into_iter()
+                    .zip(gains)
+                    .filter(|(_, g)| *g > 0.0)
+                    .unzip();
+            }
             self.funnel.push(FunnelRow {
                 iteration: ctx.iteration,
                 tau,
@@ -373,7 +415,8 @@ impl Policy for ScagePolicy {
                 widest_cluster_m: clusters.iter().map(|c| c.radius_m).fold(0.0, f32::max),
                 merged_views,
                 rejected,
-                visited_or_inspected: valid - views.len(),
+                visited_or_inspected: valid - unvisited,
+                no_gain: unvisited - views.len(),
                 candidates: views.len(),
                 ..FunnelRow::default()
             });
@@ -383,7 +426,6 @@ impl Policy for ScagePolicy {
                 break;
             }
         }
-        ctx.clock.lap(Stage::Views);
         if views.is_empty() {
             if let Some(dir) = ctx.dump_dir {
                 write_plan_dump(dir, ctx.iteration, tau_used, &clusters_used, &[])?;
@@ -392,23 +434,12 @@ impl Policy for ScagePolicy {
             return Ok(None);
         }
 
-        let k = ctx.sensor;
-        let grid_k = Intrinsics::from_fov(
-            self.cfg.gain_grid,
-            self.cfg.gain_grid,
-            k.hfov_rad(),
-            k.max_depth_m,
-        );
-        let poses: Vec<_> = views.iter().map(|v| v.pose.world_from_camera()).collect();
-        let gains = ctx.gain.gains(&poses, &grid_k)?;
-        ctx.clock.lap(Stage::Gain);
-
         let scored: Vec<Scored> = views
             .iter()
             .zip(&gains)
             .map(|(v, g)| Scored {
                 position: v.pose.position,
-                gain_m3: g.volume_m3,
+                gain_m3: *g,
                 mean_score: v.mean_score,
             })
             .collect();
