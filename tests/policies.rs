@@ -170,20 +170,14 @@ fn nbvp_stops_when_nothing_is_unknown_nearby() {
     assert!(choose(&mut policy, &map, 3).is_none());
 }
 
-/// Scores set by hand: 1 on the points of the −Y wall near x = 0, else 0.
-struct WallPatch;
+/// Scores set by hand: 1 on the P̃ points its predicate holds for, else 0.
+struct Patch(fn(Vec3) -> bool);
 
-impl PointScorer for WallPatch {
+impl PointScorer for Patch {
     fn score_points(&mut self, points: &[SurfacePoint]) -> scage::Result<AnomalyScores> {
         let score: Vec<f32> = points
             .iter()
-            .map(|p| {
-                let on_patch = p.position.y < -1.9 && p.position.x.abs() < 0.4 && {
-                    let z = p.position.z;
-                    (0.6..1.4).contains(&z)
-                };
-                on_patch as u8 as f32
-            })
+            .map(|p| self.0(p.position) as u8 as f32)
             .collect();
         Ok(AnomalyScores {
             raw: score.clone(),
@@ -193,11 +187,22 @@ impl PointScorer for WallPatch {
     }
 }
 
+/// The −Y wall near x = 0.
+fn on_wall_patch(q: Vec3) -> bool {
+    q.y < -1.9 && q.x.abs() < 0.4 && (0.6..1.4).contains(&q.z)
+}
+
+/// The +X wall beside the doorway of `room_map(true)` (its known part,
+/// north of the unknown opening).
+fn beside_doorway(q: Vec3) -> bool {
+    q.x > 1.9 && (1.0..1.8).contains(&q.y) && (0.6..1.4).contains(&q.z)
+}
+
 #[test]
 fn scage_goes_to_look_at_the_anomalous_patch() {
     let map = room_map(false);
     assert!(!map.surface_points().is_empty());
-    let mut policy = ScagePolicy::new(Box::new(WallPatch), ScageConfig::default());
+    let mut policy = ScagePolicy::new(Box::new(Patch(on_wall_patch)), ScageConfig::default());
     let t = choose(&mut policy, &map, 5).expect("a SCAGE target");
     assert_path_is_safe(&t, &map);
     // One cluster, on the −Y wall: the view stands off it (in front of the
@@ -241,39 +246,20 @@ fn scage_goes_to_look_at_the_anomalous_patch() {
     );
 }
 
-/// Scores set by hand: 1 on the +X wall beside the doorway of
-/// `room_map(true)` (its known part, north of the unknown opening), else 0.
-struct BesideDoorway;
-
-impl PointScorer for BesideDoorway {
-    fn score_points(&mut self, points: &[SurfacePoint]) -> scage::Result<AnomalyScores> {
-        let score: Vec<f32> = points
-            .iter()
-            .map(|p| {
-                let q = p.position;
-                (q.x > 1.9 && (1.0..1.8).contains(&q.y) && (0.6..1.4).contains(&q.z)) as u8 as f32
-            })
-            .collect();
-        Ok(AnomalyScores {
-            raw: score.clone(),
-            score,
-            ..Default::default()
-        })
-    }
+/// Information gain of `t`'s view on `map`, m³ (the policy's 32 × 32 grid).
+fn gain_of(map: &CpuVoxelMap, t: &Target) -> f64 {
+    let k = Intrinsics::from_fov(32, 32, Intrinsics::default().hfov_rad(), 5.0);
+    info_gain_cpu(map, &[t.pose.world_from_camera()], &k).unwrap()[0].volume_m3
 }
 
 #[test]
 fn with_require_gain_a_view_that_sees_nothing_unknown_is_no_target() {
     let map = room_map(false);
-    let gain_of = |t: &Target| {
-        let k = Intrinsics::from_fov(32, 32, Intrinsics::default().hfov_rad(), 5.0);
-        info_gain_cpu(&map, &[t.pose.world_from_camera()], &k).unwrap()[0].volume_m3
-    };
     // In the closed room every wall is seen: the paper's SCAGE still goes
     // to look at the patch, from where nothing unknown is in view.
-    let mut paper = ScagePolicy::new(Box::new(WallPatch), ScageConfig::default());
+    let mut paper = ScagePolicy::new(Box::new(Patch(on_wall_patch)), ScageConfig::default());
     let t = choose(&mut paper, &map, 5).expect("the paper's SCAGE takes the view");
-    assert_eq!(gain_of(&t), 0.0);
+    assert_eq!(gain_of(&map, &t), 0.0);
     assert_eq!(paper.funnel[0].no_gain, 0);
     // With require_gain it is dropped at τ and at each relaxed threshold,
     // counted as no_gain, and the iteration has no target.
@@ -281,7 +267,7 @@ fn with_require_gain_a_view_that_sees_nothing_unknown_is_no_target() {
         require_gain: true,
         ..ScageConfig::default()
     };
-    let mut gaining = ScagePolicy::new(Box::new(WallPatch), cfg.clone());
+    let mut gaining = ScagePolicy::new(Box::new(Patch(on_wall_patch)), cfg.clone());
     assert_eq!(gaining.name(), "scage+gain");
     assert!(choose(&mut gaining, &map, 5).is_none());
     assert_eq!(gaining.funnel.len(), 1 + cfg.relaxed_taus.len());
@@ -296,13 +282,12 @@ fn with_require_gain_a_view_that_sees_nothing_unknown_is_no_target() {
     // A view that does see unknown space (the doorway beside the patch) is
     // taken by both, the same one.
     let open = room_map(true);
-    let mut paper = ScagePolicy::new(Box::new(BesideDoorway), ScageConfig::default());
-    let mut gaining = ScagePolicy::new(Box::new(BesideDoorway), cfg);
+    let mut paper = ScagePolicy::new(Box::new(Patch(beside_doorway)), ScageConfig::default());
+    let mut gaining = ScagePolicy::new(Box::new(Patch(beside_doorway)), cfg);
     let a = choose(&mut paper, &open, 5).expect("a target beside the doorway");
     let b = choose(&mut gaining, &open, 5).expect("the same target with require_gain");
     assert_eq!(a.pose, b.pose);
-    let k = Intrinsics::from_fov(32, 32, Intrinsics::default().hfov_rad(), 5.0);
-    let g = info_gain_cpu(&open, &[b.pose.world_from_camera()], &k).unwrap()[0].volume_m3;
+    let g = gain_of(&open, &b);
     assert!(g > 0.0, "gain {g}");
     assert_eq!(gaining.funnel[0].no_gain, 0);
 }
@@ -311,7 +296,7 @@ fn with_require_gain_a_view_that_sees_nothing_unknown_is_no_target() {
 fn dumped_anomalies_list_the_scored_points_clusters_and_the_chosen_view() {
     let map = room_map(false);
     let dir = tempfile::tempdir().unwrap();
-    let mut policy = ScagePolicy::new(Box::new(WallPatch), ScageConfig::default());
+    let mut policy = ScagePolicy::new(Box::new(Patch(on_wall_patch)), ScageConfig::default());
     let t = choose_dumping(&mut policy, &map, 5, Some(dir.path())).expect("a SCAGE target");
     // The scored P̃, one vertex per surface point.
     let ply = std::fs::read(dir.path().join("anomaly_001.ply")).unwrap();
@@ -356,18 +341,17 @@ fn dumped_anomalies_list_the_scored_points_clusters_and_the_chosen_view() {
 }
 
 /// Raw scores set by hand: 1 on the floor within 1 m of the robot (the disk
-/// a level camera never sees), 0.6 on the −Y wall patch of [`WallPatch`].
+/// a level camera never sees), 0.6 on the −Y wall patch ([`on_wall_patch`]).
 struct FloorUnderRobotAndWallPatch;
 
 impl PointScorer for FloorUnderRobotAndWallPatch {
     fn score_points(&mut self, points: &[SurfacePoint]) -> scage::Result<AnomalyScores> {
-        let patch = WallPatch.score_points(points)?.raw;
         let raw: Vec<f32> = points
             .iter()
-            .zip(patch)
-            .map(|(p, on_patch)| {
+            .map(|p| {
                 let under_robot =
                     p.position.z < 0.1 && p.position.truncate().distance(ROBOT.truncate()) < 1.0;
+                let on_patch = on_wall_patch(p.position) as u8 as f32;
                 if under_robot { 1.0 } else { 0.6 * on_patch }
             })
             .collect();
