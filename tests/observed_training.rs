@@ -521,3 +521,114 @@ fn balanced_noise_draws_noisy_maps_by_the_noise_fraction_not_by_their_chunks() {
         b.sample(5, 17).unwrap().input
     );
 }
+
+#[test]
+fn outside_blind_cones_drops_the_floor_under_the_camera_and_keeps_the_rest() {
+    use scage::sensor::camera::Pose;
+    use scage::train::observed::outside_blind_cones;
+    // Floor x, y in [-4, 4] at 10 cm, and a wall at x = 4 up to 2 m.
+    let mut surface: Vec<Vec3> = (-40..=40)
+        .flat_map(|i| (-40..=40).map(move |j| Vec3::new(i as f32 * 0.1, j as f32 * 0.1, 0.0)))
+        .collect();
+    surface.extend((0..=20).map(|k| Vec3::new(4.0, 0.0, k as f32 * 0.1)));
+    let camera = Pose::new(Vec3::new(0.0, 0.0, 1.2), 0.0, 0.0);
+    let kept = outside_blind_cones(&surface, &[camera], 0.3);
+    // A level camera 1.2 m up with a 77.32° vertical FOV misses the floor
+    // within 1.2 / tan(38.66°) = 1.50 m; with the 0.3 m margin, 1.80 m.
+    let reach = 1.2 / (77.32f32.to_radians() / 2.0).tan() + 0.3;
+    for p in &surface {
+        let horizontal = p.truncate().length();
+        let expect_kept = p.z > 0.0 || horizontal >= reach;
+        // Away from the cone's rim, where float rounding decides.
+        if (horizontal - reach).abs() > 0.02 {
+            assert_eq!(kept.contains(p), expect_kept, "{p}");
+        }
+    }
+    assert!(kept.len() < surface.len() && !kept.is_empty());
+    // No camera, nothing blind.
+    assert_eq!(outside_blind_cones(&surface, &[], 0.3), surface);
+}
+
+#[test]
+fn a_blind_cone_target_points_only_at_unseen_surface_outside_the_maps_blind_cones() {
+    use scage::train::observed::ObservedTarget;
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    let shift_recipe = |blind: Option<f32>| ObservationRecipe {
+        maps_per_scene: 3,
+        frames: [4, 8],
+        noise_fraction: 0.0,
+        target: ObservedTarget::Shift,
+        blind_target_margin_m: blind,
+        ..recipe(0.0)
+    };
+    let plain = data(&scene, shift_recipe(None), None);
+    let blind = data(&scene, shift_recipe(Some(0.3)), None);
+    let tan_half = (77.32f32.to_radians() / 2.0).tan();
+    // The unseen sample a shift points at: |Δ*| = radius − d along it.
+    let aim = |p: Vec3, s: Vec3| p + s.normalize() * (0.3 - s.length());
+    let in_a_cone = |q: Vec3, cams: &[Vec3]| {
+        cams.iter().any(|c| {
+            let dz = (q.z - c.z).abs();
+            dz >= 0.3 && q.truncate().distance(c.truncate()) < dz / tan_half + 0.3 - 0.01
+        })
+    };
+    let (mut plain_into_cones, mut changed) = (0, 0);
+    for (a, b) in plain.maps.iter().zip(&blind.maps) {
+        // The target does not change the map or where it was seen from.
+        assert_eq!(a.points, b.points);
+        assert_eq!(a.poses, b.poses);
+        assert!(!b.poses.is_empty());
+        let cams: Vec<Vec3> = b.poses.iter().map(|p| p.position).collect();
+        for ((p, sa), sb) in a.points.iter().zip(&a.shift).zip(&b.shift) {
+            if *sb != Vec3::ZERO {
+                assert!(
+                    !in_a_cone(aim(*p, *sb), &cams),
+                    "{p} aims into a blind cone"
+                );
+            }
+            if *sa != Vec3::ZERO && in_a_cone(aim(*p, *sa), &cams) {
+                plain_into_cones += 1;
+            }
+            changed += (sa != sb) as usize;
+        }
+    }
+    // Without it, the floor under the camera is a target (the test can fail).
+    assert!(
+        plain_into_cones > 0 && changed > 0,
+        "{plain_into_cones} {changed}"
+    );
+}
+
+#[test]
+fn a_cached_map_gets_the_same_blind_cone_target_as_a_fresh_one() {
+    use scage::train::observed::ObservedTarget;
+    let scene = Scene::load("proc:tiny", &LoadOptions::default()).unwrap();
+    let r = ObservationRecipe {
+        target: ObservedTarget::Shift,
+        blind_target_margin_m: Some(0.3),
+        ..recipe(0.5)
+    };
+    let dir = common::tempdir();
+    let fresh = data(&scene, r, Some(dir.path()));
+    let cached = data(&scene, r, Some(dir.path()));
+    assert_eq!(walk(dir.path()).len(), 2);
+    for (a, b) in fresh.maps.iter().zip(&cached.maps) {
+        assert_eq!(a.points, b.points);
+        // The poses are drawn again for a cached map: the same draws.
+        assert_eq!(a.poses, b.poses);
+        assert_eq!(a.shift, b.shift);
+    }
+    // Only shift targets take the margin.
+    let surface = ObservationRecipe {
+        target: ObservedTarget::Surface,
+        ..r
+    };
+    let err = ObservedData::new(surface, score(), 0.05)
+        .err()
+        .expect("surface target with a blind margin")
+        .to_string();
+    assert!(
+        err.contains("blind_target_margin_m") && err.contains("shift"),
+        "{err}"
+    );
+}

@@ -623,6 +623,12 @@ pub struct TrainArgs {
     /// distance; unseen-share: the ball whose unseen share sets |Δ*|).
     #[arg(long, default_value_t = 0.3)]
     pub shift_radius: f32,
+    /// Shift targets, beyond the paper: unseen surface inside the level
+    /// camera's blind cones along the map's own trajectory, widened by
+    /// this many metres, is not a target (the floor a ground robot never
+    /// sees under itself; `scage+blind` leaves the same out at scoring).
+    #[arg(long, value_name = "M")]
+    pub blind_target_margin: Option<f32>,
     /// Beyond the paper: feed each point's unit direction towards the
     /// sensor that saw it to the network beside its position (observed
     /// data only; complete surface has no sensor).
@@ -1287,6 +1293,7 @@ impl TrainArgs {
                 target: self.target,
                 shift_radius_m: self.shift_radius,
                 depth_weighted_loss: self.depth_weighted_loss,
+                blind_target_margin_m: self.blind_target_margin,
                 ..Default::default()
             },
             observation_cache: Some(self.data_cache.clone()),
@@ -1434,6 +1441,7 @@ mod tests {
         assert_eq!(defaults.frames, [1, 24]);
         assert_eq!(defaults.step_m, 0.25);
         assert!(!defaults.balance_noise);
+        assert_eq!(defaults.blind_target_margin_m, None);
         assert_eq!(
             defaults.trajectory,
             crate::train::observed::MapTrajectory::Walk
@@ -1446,6 +1454,8 @@ mod tests {
             "--map-trajectory",
             "frontier",
             "--balance-noise",
+            "--blind-target-margin",
+            "0.3",
         ])
         .unwrap()
         .config()
@@ -1457,6 +1467,7 @@ mod tests {
             crate::train::observed::MapTrajectory::Frontier
         );
         assert!(r.balance_noise);
+        assert_eq!(r.blind_target_margin_m, Some(0.3));
         for bad in ["0,10", "10,5", "7", "a,b"] {
             let e = train_args(&["--map-frames", bad])
                 .err()

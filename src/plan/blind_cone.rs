@@ -102,6 +102,10 @@ pub fn in_blind_cones(
         .collect()
 }
 
+/// Surface within this height of the camera is never in its blind cone
+/// (walls beside the path), metres.
+pub const BLIND_CONE_MIN_DZ_M: f32 = 0.3;
+
 /// Side of the horizontal grid cells the cameras are bucketed in, metres.
 const GRID_CELL_M: f32 = 1.0;
 

@@ -14,7 +14,7 @@ use crate::export::depth_png::turbo;
 use crate::export::ply::write_points_ply;
 use crate::export::write_atomic;
 use crate::map::surface_filter::SurfaceFilter;
-use crate::plan::blind_cone::{DrivenPath, in_blind_cones};
+use crate::plan::blind_cone::{BLIND_CONE_MIN_DZ_M, DrivenPath, in_blind_cones};
 use crate::plan::cluster::{Cluster, ClusterConfig, cluster_anomalies};
 use crate::plan::rrt_star::{RrtConfig, plan_path};
 use crate::plan::utility::{Scored, UtilityKind, rank};
@@ -93,9 +93,6 @@ impl Default for ScageConfig {
 
 /// Spacing of the driven-path samples whose blind cones are tested, metres.
 const DRIVEN_PATH_SPACING_M: f32 = 0.25;
-/// Surface within this height of the camera is never in its blind cone
-/// (walls beside the path), metres.
-const BLIND_CONE_MIN_DZ_M: f32 = 0.3;
 
 /// Scores with the `blind` points set to 0. Under min-max the scale is
 /// taken over the other points' raw |Δ| (the same [`normalise`] as the

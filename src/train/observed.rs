@@ -29,6 +29,7 @@ use crate::episode::{EpisodeConfig, Start, run_episode};
 use crate::error::{Error, Result};
 use crate::gpu::GpuContext;
 use crate::map::{CpuVoxelMap, MapConfig, view_dir};
+use crate::plan::blind_cone::{BLIND_CONE_MIN_DZ_M, in_blind_cones};
 use crate::policy::registry::make_policy;
 use crate::policy::{PolicyKind, PolicySpec};
 use crate::scene::Scene;
@@ -89,6 +90,19 @@ pub struct ObservationRecipe {
     /// and noisy maps, whose speckle adds P̃ points, hold about three times
     /// the chunks of clean ones: 76 % of the shipped recipe's chunks.
     pub balance_noise: bool,
+    /// Beyond the paper (None, the default: off). Shift targets: ground-truth
+    /// surface inside the level camera's blind cones along the map's own
+    /// trajectory, widened by this margin in metres, is not a target
+    /// ([`crate::plan::blind_cone::in_blind_cones`], the test `scage+blind`
+    /// applies at scoring time). The robot drives with its camera level,
+    /// so a disk of floor of about 1.5 m radius around every position it
+    /// passed is never seen; a prior that points at it sends the paper's
+    /// loop back over the floor it drove on (docs/benchmarks.md, "The
+    /// sensor's blind cones"). With this, the prior is taught that such a
+    /// disk is not missing surface, and the paper's policy is left as it
+    /// is. 0.3 m, the shift radius, by the same reasoning as `+blind`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub blind_target_margin_m: Option<f32>,
 }
 
 /// Where the poses of a training partial map come from.
@@ -189,6 +203,7 @@ impl Default for ObservationRecipe {
             depth_weighted_loss: false,
             trajectory: MapTrajectory::Walk,
             balance_noise: false,
+            blind_target_margin_m: None,
         }
     }
 }
@@ -223,10 +238,20 @@ impl ObservationRecipe {
             ("pitch_deg", self.pitch_deg),
             ("target_margin_m", self.target_margin_m),
             ("shift_radius_m", self.shift_radius_m),
+            (
+                "blind_target_margin_m",
+                self.blind_target_margin_m.unwrap_or(0.0),
+            ),
         ] {
             if !v.is_finite() || v < 0.0 {
                 return bad(field, format!("{v}: expected a finite value >= 0"));
             }
+        }
+        if self.blind_target_margin_m.is_some() && !self.target.is_shift() {
+            return bad(
+                "blind_target_margin_m",
+                "applies to shift targets: expected target shift or unseen-share".into(),
+            );
         }
         Ok(())
     }
@@ -306,6 +331,27 @@ pub fn frontier_poses(
         .collect())
 }
 
+/// The samples of `surface` outside the level camera's blind cones at the
+/// positions of `poses`, widened by `margin_m`
+/// ([`ObservationRecipe::blind_target_margin_m`]; the same test and
+/// constants as `scage+blind`).
+pub fn outside_blind_cones(surface: &[Vec3], poses: &[Pose], margin_m: f32) -> Vec<Vec3> {
+    let cameras: Vec<Vec3> = poses.iter().map(|p| p.position).collect();
+    let blind = in_blind_cones(
+        surface,
+        &cameras,
+        Intrinsics::default().vfov_rad(),
+        margin_m,
+        BLIND_CONE_MIN_DZ_M,
+    );
+    surface
+        .iter()
+        .zip(blind)
+        .filter(|(_, b)| !b)
+        .map(|(p, _)| *p)
+        .collect()
+}
+
 /// P̃ positions and where each was seen from.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ObservedPoints {
@@ -365,6 +411,9 @@ pub struct PartialMap {
     /// Per point, the mean sensor position its returns came from (world
     /// frame, metres; `SurfacePoint::seen_from`).
     pub seen_from: Vec<Vec3>,
+    /// The camera poses the map was seen from; empty for a map read from
+    /// the cache unless the recipe's blind-cone target needed them again.
+    pub poses: Vec<Pose>,
     /// Chunks with at least `min_chunk_points` members.
     pub chunks: Vec<Chunk>,
     /// Per point, the target shift of [`ObservedTarget::Shift`] or
@@ -513,6 +562,7 @@ fn cache_path(
         shift_radius_m: _,
         depth_weighted_loss: _,
         balance_noise: _,
+        blind_target_margin_m: _,
         trajectory,
     } = *recipe;
     let mut key = serde_json::json!({
@@ -622,35 +672,39 @@ impl ObservedData {
                 Some(p) => read_points(p)?,
                 None => None,
             };
+            // A cached map needs its poses again only for the blind-cone
+            // target; they come from the same generator draws, in the same order.
+            let poses = if cached.is_none() || r.blind_target_margin_m.is_some() {
+                let starts = match &mut starts {
+                    Some(s) => s,
+                    None => starts.insert(sample_starts(
+                        scene,
+                        &bvh,
+                        r.maps_per_scene,
+                        seed,
+                        &Default::default(),
+                    )?),
+                };
+                let frames = rng.random_range(r.frames[0]..=r.frames[1]);
+                let spin = rng.random_bool(r.spin_fraction as f64);
+                match r.trajectory {
+                    MapTrajectory::Walk => trajectory(&bvh, starts[k], frames, spin, &r, &mut rng),
+                    MapTrajectory::Frontier => {
+                        let ctx = episodes.ok_or_else(|| {
+                            Error::invalid(
+                                "--map-trajectory",
+                                "frontier runs the frontier policy's episodes and needs a GPU context (a CPU rasteriser such as llvmpipe will do)",
+                            )
+                        })?;
+                        frontier_poses(ctx, scene, starts[k], frames, seed ^ k as u64)?
+                    }
+                }
+            } else {
+                Vec::new()
+            };
             let observed = match cached {
                 Some(observed) => observed,
                 None => {
-                    let starts = match &mut starts {
-                        Some(s) => s,
-                        None => starts.insert(sample_starts(
-                            scene,
-                            &bvh,
-                            r.maps_per_scene,
-                            seed,
-                            &Default::default(),
-                        )?),
-                    };
-                    let frames = rng.random_range(r.frames[0]..=r.frames[1]);
-                    let spin = rng.random_bool(r.spin_fraction as f64);
-                    let poses = match r.trajectory {
-                        MapTrajectory::Walk => {
-                            trajectory(&bvh, starts[k], frames, spin, &r, &mut rng)
-                        }
-                        MapTrajectory::Frontier => {
-                            let ctx = episodes.ok_or_else(|| {
-                                Error::invalid(
-                                    "--map-trajectory",
-                                    "frontier runs the frontier policy's episodes and needs a GPU context (a CPU rasteriser such as llvmpipe will do)",
-                                )
-                            })?;
-                            frontier_poses(ctx, scene, starts[k], frames, seed ^ k as u64)?
-                        }
-                    };
                     let noise = noisy.then(|| (DepthNoise::default(), rng.random::<u64>()));
                     let observed = observe(&bvh, &poses, map_config, noise)?;
                     if let Some(p) = &path {
@@ -667,16 +721,20 @@ impl ObservedData {
                 .into_iter()
                 .filter(|c| c.members.len() >= r.min_chunk_points)
                 .collect();
+            let surface = match r.blind_target_margin_m {
+                Some(margin) => outside_blind_cones(&cloud.points, &poses, margin),
+                None => cloud.points.clone(),
+            };
             let shift = match r.target {
                 ObservedTarget::Surface => Vec::new(),
                 ObservedTarget::Shift => shift_towards_unseen(
-                    &cloud.points,
+                    &surface,
                     &points,
                     if noisy { SEEN_NOISY_M } else { SEEN_CLEAN_M },
                     r.shift_radius_m,
                 ),
                 ObservedTarget::UnseenShare => shift_by_unseen_share(
-                    &cloud.points,
+                    &surface,
                     &points,
                     if noisy { SEEN_NOISY_M } else { SEEN_CLEAN_M },
                     r.shift_radius_m,
@@ -687,6 +745,7 @@ impl ObservedData {
                 noisy,
                 points,
                 seen_from,
+                poses,
                 chunks,
                 shift,
             });
