@@ -2,6 +2,7 @@
 """Share of anomalous points near the driven path, from an episode folder.
 
 usage: scripts/blind_share.py EPISODE_DIR [EPISODE_DIR ...]
+       scripts/blind_share.py --map STEPS_CSV N ANOMALY_DIR [ANOMALY_DIR ...]
 
 EPISODE_DIR is the --out of `scage explore --dump-anomalies`: it reads
 anomalies/anomaly_NNN.ply (P̃ coloured by score with the turbo map) and
@@ -11,6 +12,11 @@ ceiling (highest 2 % − 0.15 m), and the share on floor or ceiling within
 1.8 m / 2.0 m (horizontally) of any position of the whole trajectory: the
 level camera's blind disks plus a margin (docs/benchmarks.md, "The sensor's
 blind cones"). The score is recovered from the colour, so it is approximate.
+
+With --map, each ANOMALY_DIR is the --out of one `scage anomalies` run (its
+anomaly.ply) whose map was made from the first N poses of STEPS_CSV, as
+scripts/prior_eval.sh makes its frontier maps: the same shares for one map
+scored by different weights.
 Needs numpy.
 """
 import csv
@@ -46,20 +52,35 @@ def scores(v):
     return s
 
 
+def shares(label, v, path):
+    high = scores(v) > 0.5
+    z = v['z']
+    floor = z < np.percentile(z, 2) + 0.15
+    ceiling = z > np.percentile(z, 98) - 0.15
+    xy = np.stack([v['x'], v['y']], 1)
+    near = np.full(len(v), np.inf)
+    for p in path[::5]:
+        near = np.minimum(near, np.linalg.norm(xy - p, axis=1))
+    blind = (floor & (near < 1.8)) | (ceiling & (near < 2.0))
+    n = max(1, high.sum())
+    print(f'{label} above τ {high.sum()}: floor {(high & floor).sum() / n:.2f}, '
+          f'ceiling {(high & ceiling).sum() / n:.2f}, near the path {(high & blind).sum() / n:.2f}')
+
+
+def positions(steps_csv, upto=None):
+    rows = [r for r in csv.DictReader(open(steps_csv)) if upto is None or int(r['step']) <= upto]
+    return np.array([[float(r['x_m']), float(r['y_m'])] for r in rows])
+
+
+if sys.argv[1:2] == ['--map']:
+    if len(sys.argv) < 5:
+        sys.exit('usage: scripts/blind_share.py --map STEPS_CSV N ANOMALY_DIR [ANOMALY_DIR ...]')
+    path = positions(sys.argv[2], int(sys.argv[3]))
+    for d in sys.argv[4:]:
+        shares(d, read_ply(f'{d}/anomaly.ply'), path)
+    sys.exit(0)
+
 for episode in sys.argv[1:]:
-    rows = list(csv.DictReader(open(f'{episode}/steps.csv')))
-    path = np.array([[float(r['x_m']), float(r['y_m'])] for r in rows])
+    path = positions(f'{episode}/steps.csv')
     for ply in sorted(glob.glob(f'{episode}/anomalies/anomaly_*.ply'))[::3]:
-        v = read_ply(ply)
-        high = scores(v) > 0.5
-        z = v['z']
-        floor = z < np.percentile(z, 2) + 0.15
-        ceiling = z > np.percentile(z, 98) - 0.15
-        xy = np.stack([v['x'], v['y']], 1)
-        near = np.full(len(v), np.inf)
-        for p in path[::5]:
-            near = np.minimum(near, np.linalg.norm(xy - p, axis=1))
-        blind = (floor & (near < 1.8)) | (ceiling & (near < 2.0))
-        n = max(1, high.sum())
-        print(f'{episode} {ply[-7:-4]} above τ {high.sum()}: floor {(high & floor).sum() / n:.2f}, '
-              f'ceiling {(high & ceiling).sum() / n:.2f}, near the path {(high & blind).sum() / n:.2f}')
+        shares(f'{episode} {ply[-7:-4]}', read_ply(ply), path)
