@@ -365,13 +365,8 @@ pub struct ExploreArgs {
     /// With --align-depth: largest |z_map / z_frame − 1| of a sample.
     #[arg(long, default_value_t = crate::map::depth_align::DepthAlignConfig::default().max_rel_error)]
     pub align_gate: f32,
-    /// Map with the carving sensor model: a miss lowers a voxel's occupancy
-    /// twice as much as a hit raises it (hit 0.6, miss 0.3 against
-    /// OctoMap's 0.7, 0.4), so the band that depth noise puts in front of
-    /// surfaces is carved away (label suffix +carve, beyond the paper; for
-    /// --noise).
-    #[arg(long)]
-    pub carve: bool,
+    #[command(flatten)]
+    pub sensor_model: SensorModelArgs,
     /// The box the robot is told to explore, xmin,ymin,zmin,xmax,ymax,zmax
     /// in metres (default: the scene's explorable bounds). Planners take the
     /// floor height and their grid's extent from it.
@@ -523,7 +518,7 @@ impl NextViewArgs {
                 relocate_views: false,
                 require_gain: false,
                 align_depth: false,
-                carve: self.map.carve,
+                carve: self.map.sensor_model.carve,
             },
             configs: self.policy_configs()?,
             robot: episode.robot,
@@ -675,11 +670,18 @@ pub struct MapConfigArgs {
     /// Refuse to grow the GPU map beyond this many MiB.
     #[arg(long, default_value_t = 2048)]
     pub max_map_mib: u64,
+    #[command(flatten)]
+    pub sensor_model: SensorModelArgs,
+}
+
+/// The map's sensor model, shared by `map`, `explore` and `next-view`.
+#[derive(Args, Clone)]
+pub struct SensorModelArgs {
     /// The carving sensor model: a miss lowers a voxel's occupancy twice as
     /// much as a hit raises it (hit 0.6, miss 0.3 against OctoMap's 0.7,
     /// 0.4), so the band that depth noise puts in front of surfaces is
-    /// carved away. For depth estimates and other noisy depth (beyond the
-    /// paper; label suffix +carve).
+    /// carved away. For depth estimates and other noisy depth such as
+    /// --noise (beyond the paper; label suffix +carve).
     #[arg(long)]
     pub carve: bool,
 }
@@ -691,7 +693,11 @@ impl MapConfigArgs {
             max_gpu_bytes: self.max_map_mib << 20,
             ..Default::default()
         };
-        if self.carve { map.carving() } else { map }
+        if self.sensor_model.carve {
+            map.carving()
+        } else {
+            map
+        }
     }
 }
 
@@ -1218,7 +1224,7 @@ impl ExploreArgs {
             relocate_views: self.relocate_views,
             require_gain: self.require_gain,
             align_depth: self.align_depth,
-            carve: self.carve,
+            carve: self.sensor_model.carve,
         }
     }
 
@@ -1433,6 +1439,22 @@ mod tests {
             bad.contains("--policy-config") && bad.contains("relocat"),
             "{bad}"
         );
+    }
+
+    #[test]
+    fn carve_means_the_carving_sensor_model_in_explore_map_and_next_view() {
+        assert!(!explore_args(&[]).unwrap().spec().carve);
+        assert!(explore_args(&["--carve"]).unwrap().spec().carve);
+        let carving = crate::map::MapConfig::default().carving();
+        for sub in ["map", "next-view"] {
+            let config = |extra: &[&str]| match command(sub, extra).unwrap() {
+                Command::Map(m) => m.map.config(),
+                Command::NextView(n) => n.map.config(),
+                _ => unreachable!("parsed `{sub}`"),
+            };
+            assert_eq!(config(&[]), crate::map::MapConfig::default(), "{sub}");
+            assert_eq!(config(&["--carve"]), carving, "{sub}");
+        }
     }
 
     #[test]
