@@ -721,20 +721,26 @@ impl ObservedData {
                 .into_iter()
                 .filter(|c| c.members.len() >= r.min_chunk_points)
                 .collect();
-            let surface = match r.blind_target_margin_m {
-                Some(margin) => outside_blind_cones(&cloud.points, &poses, margin),
-                None => cloud.points.clone(),
+            // The target surface: the whole cloud, or (blind-cone target) a
+            // filtered copy; the default path copies nothing.
+            let outside_cones;
+            let surface: &[Vec3] = match r.blind_target_margin_m {
+                Some(margin) => {
+                    outside_cones = outside_blind_cones(&cloud.points, &poses, margin);
+                    &outside_cones
+                }
+                None => &cloud.points,
             };
             let shift = match r.target {
                 ObservedTarget::Surface => Vec::new(),
                 ObservedTarget::Shift => shift_towards_unseen(
-                    &surface,
+                    surface,
                     &points,
                     if noisy { SEEN_NOISY_M } else { SEEN_CLEAN_M },
                     r.shift_radius_m,
                 ),
                 ObservedTarget::UnseenShare => shift_by_unseen_share(
-                    &surface,
+                    surface,
                     &points,
                     if noisy { SEEN_NOISY_M } else { SEEN_CLEAN_M },
                     r.shift_radius_m,
