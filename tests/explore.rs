@@ -450,6 +450,8 @@ fn policy_labels_parse_and_round_trip() {
         "scage+relocate*",
         "nbvp+align*",
         "scage+split+blind+align*",
+        "scage+blindmask",
+        "scage+split+blindmask+relocate*",
     ] {
         assert_eq!(PolicySpec::parse(label).unwrap().label(), label);
     }
@@ -466,6 +468,8 @@ fn policy_labels_parse_and_round_trip() {
         "scage+cal+lookahead",
         "scage+blind+cal",
         "frontier+blind",
+        "frontier+blindmask",
+        "scage+blindmask+split",
         "nbvp+split",
         "scage+blind+split",
         "scage+relocate+split",
@@ -581,6 +585,12 @@ fn scage_cal_scores_with_the_calibrated_normalisation_under_its_own_name() {
     let blind = policy("scage+cal+blind").unwrap();
     assert_eq!(blind.name(), "scage+cal+blind");
     assert_eq!(blind.config_json()["blind_cone_margin_m"], 0.3f32 as f64);
+    // The default records no blind_cone_keep_scale, so old episodes' settings stay equal.
+    assert!(blind.config_json().get("blind_cone_keep_scale").is_none());
+    let mask = policy("scage+blindmask").unwrap();
+    assert_eq!(mask.name(), "scage+blindmask");
+    assert_eq!(mask.config_json()["blind_cone_margin_m"], 0.3f32 as f64);
+    assert_eq!(mask.config_json()["blind_cone_keep_scale"], true);
     assert!(paper.config_json()["cluster"]["max_radius_m"].is_null());
     let split = policy("scage+split").unwrap();
     assert_eq!(split.name(), "scage+split");

@@ -396,6 +396,32 @@ fn the_blind_cone_option_leaves_the_floor_under_the_robot_out_of_the_anomalies()
     assert_eq!(blind.funnel[0].clusters, 1, "{:?}", blind.funnel);
 }
 
+#[test]
+fn blindmask_sets_the_blind_points_to_zero_under_the_scale_of_all_points() {
+    use scage::anomaly::chunks::Normalisation;
+    use scage::policy::scage::without_blind;
+    // The blind point holds the largest |Δ|, as the floor under the robot did.
+    let raw = [1.0, 2.0, 3.0, 10.0];
+    let blind = [false, false, false, true];
+    let score = scage::anomaly::chunks::normalise(&raw, Normalisation::MinMax, None).unwrap();
+    let close = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+    // +blind: min-max over the other three, so the strongest of them is 1.
+    let rescaled = without_blind(&raw, &score, &blind, Normalisation::MinMax, false).unwrap();
+    assert!(close(&rescaled, &[0.0, 0.5, 1.0, 0.0]), "{rescaled:?}");
+    // +blindmask: the scale of all four stays, so none of the rest reaches τ = 0.5.
+    let masked = without_blind(&raw, &score, &blind, Normalisation::MinMax, true).unwrap();
+    assert!(
+        close(&masked, &[0.0, 1.0 / 9.0, 2.0 / 9.0, 0.0]),
+        "{masked:?}"
+    );
+    // A calibrated score is absolute: masked either way.
+    let calibrated = [0.1, 0.2, 0.3, 0.9];
+    for keep in [false, true] {
+        let s = without_blind(&raw, &calibrated, &blind, Normalisation::Calibrated, keep).unwrap();
+        assert!(close(&s, &[0.1, 0.2, 0.3, 0.0]), "{s:?}");
+    }
+}
+
 /// A candidate view for an anchor on the +X wall at the given normal, with
 /// the sensor seen toward the robot (−X).
 fn wall_view(normal: Vec3, sensor_dir: Vec3) -> CandidateView {

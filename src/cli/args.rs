@@ -113,7 +113,8 @@ pub struct BenchRunArgs {
     /// scage+lookahead, SCAGE's with, in this order, +cal (calibrated score),
     /// +blend (a point's |Δ| blended over its chunks by depth instead of the
     /// largest), +split (anomaly clusters wider than 1 m split into balls)
-    /// and +blind (the blind cones of the driven path left out), all
+    /// and +blind (the blind cones of the driven path left out) or +blindmask
+    /// (the same points set to 0 under the scale of all of P̃), all
     /// beyond the paper; a trailing * runs it on noisy depth (e.g. scage*,
     /// scage+blend+blind*).
     #[arg(long, default_value = "scage,frontier,nbvp")]
@@ -314,6 +315,11 @@ pub struct ExploreArgs {
     /// out of the anomalies: policy scage+blind, beyond the paper.
     #[arg(long)]
     pub blind_cones: bool,
+    /// With the blind cones left out, keep the min-max scale over all of P̃
+    /// and only set the blind points to 0: policy scage+blindmask, a
+    /// diagnostic twin of scage+blind (implies --blind-cones).
+    #[arg(long)]
+    pub blind_keep_scale: bool,
     /// SCAGE splits anomaly clusters wider than 1 m into balls around their
     /// strongest points, so each view looks at a local anomaly from about
     /// 1.25 m: policy scage+split, beyond the paper.
@@ -515,6 +521,7 @@ impl NextViewArgs {
                 blend_chunks: false,
                 split_clusters: false,
                 blind_cones: false,
+                blind_keep_scale: false,
                 relocate_views: false,
                 require_gain: false,
                 align_depth: false,
@@ -1220,7 +1227,8 @@ impl ExploreArgs {
                 == Some(crate::anomaly::chunks::Normalisation::Calibrated),
             blend_chunks: self.scoring.combine == Some(crate::anomaly::chunks::Combine::Weighted),
             split_clusters: self.split_clusters,
-            blind_cones: self.blind_cones,
+            blind_cones: self.blind_cones || self.blind_keep_scale,
+            blind_keep_scale: self.blind_keep_scale,
             relocate_views: self.relocate_views,
             require_gain: self.require_gain,
             align_depth: self.align_depth,
@@ -1455,6 +1463,17 @@ mod tests {
             assert_eq!(config(&[]), crate::map::MapConfig::default(), "{sub}");
             assert_eq!(config(&["--carve"]), carving, "{sub}");
         }
+    }
+
+    #[test]
+    fn blind_keep_scale_runs_scage_blindmask() {
+        let spec = |extra: &[&str]| explore_args(extra).unwrap().spec().label();
+        assert_eq!(spec(&["--blind-cones"]), "scage+blind");
+        assert_eq!(spec(&["--blind-keep-scale"]), "scage+blindmask");
+        assert_eq!(
+            spec(&["--blind-cones", "--blind-keep-scale"]),
+            "scage+blindmask"
+        );
     }
 
     #[test]

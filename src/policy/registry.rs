@@ -68,6 +68,10 @@ pub struct PolicySpec {
     /// the anomalies (`scage+blind`, beyond the paper;
     /// [`crate::plan::blind_cone`]).
     pub blind_cones: bool,
+    /// SCAGE masking the blind cones but keeping the min-max scale over all
+    /// of P̃ (`scage+blindmask`, in `+blind`'s place; a diagnostic twin of
+    /// it, [`ScageConfig::blind_cone_keep_scale`]). Implies `blind_cones`.
+    pub blind_keep_scale: bool,
     /// SCAGE moving a view that fails validation to a fallback position on
     /// the same anchor (`scage+relocate`, beyond the paper, which drops
     /// it; [`crate::plan::views::ViewConfig::relocate`]).
@@ -112,6 +116,7 @@ impl PolicySpec {
             blend_chunks: false,
             split_clusters: false,
             blind_cones: false,
+            blind_keep_scale: false,
             relocate_views: false,
             require_gain: false,
             align_depth: false,
@@ -123,7 +128,8 @@ impl PolicySpec {
     /// `scage[g/d]`, `scage+lookahead`, SCAGE's then optionally with `+cal`
     /// (the calibrated score), then `+blend` (chunk values blended by depth),
     /// then `+split` (wide clusters split), then `+blind` (blind cones
-    /// left out), then `+relocate` (invalid views moved) and then `+gain`
+    /// left out) or `+blindmask` (masked, the scale kept), then
+    /// `+relocate` (invalid views moved) and then `+gain`
     /// (views that see nothing unknown are no targets); any policy
     /// then optionally with `+align` (frames scaled onto the map), then
     /// `+carve` (the carving sensor model) and a trailing `*` (noisy depth).
@@ -132,7 +138,7 @@ impl PolicySpec {
             Error::invalid(
                 "--policies",
                 format!(
-                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out), then +relocate (invalid views moved), then +gain (views that see nothing unknown are no targets), any policy then with +align (frames scaled onto the map), then +carve (misses outweigh hits in the map) and a trailing * for noisy depth"
+                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out) or +blindmask (masked, the scale kept), then +relocate (invalid views moved), then +gain (views that see nothing unknown are no targets), any policy then with +align (frames scaled onto the map), then +carve (misses outweigh hits in the map) and a trailing * for noisy depth"
                 ),
             )
         };
@@ -147,8 +153,12 @@ impl PolicySpec {
         s = s.trim_end_matches("+gain");
         let relocate_views = s.ends_with("+relocate");
         s = s.trim_end_matches("+relocate");
-        let blind_cones = s.ends_with("+blind");
-        s = s.trim_end_matches("+blind");
+        let blind_keep_scale = s.ends_with("+blindmask");
+        s = s.trim_end_matches("+blindmask");
+        let blind_cones = blind_keep_scale || s.ends_with("+blind");
+        if !blind_keep_scale {
+            s = s.trim_end_matches("+blind");
+        }
         let split_clusters = s.ends_with("+split");
         s = s.trim_end_matches("+split");
         let blend_chunks = s.ends_with("+blend");
@@ -195,6 +205,7 @@ impl PolicySpec {
             blend_chunks,
             split_clusters,
             blind_cones,
+            blind_keep_scale,
             relocate_views,
             require_gain,
             align_depth,
@@ -333,6 +344,7 @@ pub fn scage_config(spec: &PolicySpec, configs: &PolicyConfigs) -> ScageConfig {
     let mut views = configs.scage.views;
     views.relocate |= spec.relocate_views;
     ScageConfig {
+        blind_cone_keep_scale: configs.scage.blind_cone_keep_scale || spec.blind_keep_scale,
         require_gain: configs.scage.require_gain || spec.require_gain,
         cluster,
         views,
@@ -452,6 +464,7 @@ mod tests {
             "scage+cal+blend+split+blind+relocate+align*",
             "scage+cal+blend+split+blind+relocate+align+carve*",
             "scage+split+blind+relocate+gain+align+carve*",
+            "scage+split+blindmask*",
             "scage+gain",
             "nbvp+align*",
             "nbvp+carve*",
@@ -492,6 +505,13 @@ mod tests {
         assert_eq!(blend.label(), "scage+cal+blend+blind*");
         assert!(!ablation("scage+blend") && PolicySpec::parse("frontier+blend").is_err());
         assert!(PolicySpec::parse("scage+blind+blend").is_err());
+        let mask = PolicySpec::parse("scage+split+blindmask").unwrap();
+        assert!(mask.blind_keep_scale && mask.blind_cones && mask.split_clusters);
+        assert!(!PolicySpec::parse("scage+blind").unwrap().blind_keep_scale);
+        let cfg = scage_config(&mask, &PolicyConfigs::default());
+        assert!(cfg.blind_cone_keep_scale && cfg.blind_cone_margin_m.is_some());
+        assert!(PolicySpec::parse("scage+blind+blindmask").is_err());
+        assert!(PolicySpec::parse("nbvp+blindmask").is_err());
         let split = PolicySpec::parse("scage+blend+split+blind*").unwrap();
         assert!(split.split_clusters && split.blend_chunks && split.blind_cones);
         assert_eq!(split.label(), "scage+blend+split+blind*");

@@ -59,6 +59,14 @@ pub struct ScageConfig {
     /// the rest ([`crate::plan::blind_cone`]). 0.3 m is the shift prior's
     /// target radius; set by that reasoning, not tuned.
     pub blind_cone_margin_m: Option<f32>,
+    /// With `blind_cone_margin_m`: the min-max scale stays the one taken
+    /// over all of P̃ and the blind points are only set to 0 (label
+    /// `+blindmask`; false, the default, is `+blind`'s rescale over the
+    /// rest). A diagnostic twin of `+blind`: whether its gain comes from the
+    /// zeros or from the rest's scale, which rises when the blind floor held
+    /// the largest |Δ|.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub blind_cone_keep_scale: bool,
     /// Beyond the paper (false, the default: off): a valid view whose
     /// information gain is zero (no unknown voxel in its gain grid) is no
     /// target; when none with gain is left at τ, the relaxed thresholds are
@@ -86,6 +94,7 @@ impl Default for ScageConfig {
             score: ScoreConfig::default(),
             surface: SurfaceFilter::default(),
             blind_cone_margin_m: None,
+            blind_cone_keep_scale: false,
             require_gain: false,
         }
     }
@@ -96,20 +105,19 @@ const DRIVEN_PATH_SPACING_M: f32 = 0.25;
 
 /// Scores with the `blind` points set to 0. Under min-max the scale is
 /// taken over the other points' raw |Δ| (the same [`normalise`] as the
-/// scorer's), so the blind floor does not set it; a calibrated score is
-/// absolute and only masked.
-fn without_blind(
+/// scorer's), so the blind floor does not set it, unless `keep_scale`
+/// (`+blindmask`): then the scores over all of P̃ are only masked, as a
+/// calibrated score, which is absolute, always is.
+pub fn without_blind(
     raw: &[f32],
     score: &[f32],
     blind: &[bool],
     normalisation: Normalisation,
+    keep_scale: bool,
 ) -> Result<Vec<f32>> {
     Ok(match normalisation {
-        Normalisation::Calibrated => score
-            .iter()
-            .zip(blind)
-            .map(|(s, b)| if *b { 0.0 } else { *s })
-            .collect(),
+        _ if keep_scale => mask(score, blind),
+        Normalisation::Calibrated => mask(score, blind),
         Normalisation::MinMax => {
             let kept: Vec<f32> = raw
                 .iter()
@@ -127,6 +135,14 @@ fn without_blind(
                 .collect()
         }
     })
+}
+
+fn mask(score: &[f32], blind: &[bool]) -> Vec<f32> {
+    score
+        .iter()
+        .zip(blind)
+        .map(|(s, b)| if *b { 0.0 } else { *s })
+        .collect()
 }
 
 /// What SCAGE's scoring did over an episode.
@@ -254,7 +270,14 @@ pub fn scage_label(cfg: &ScageConfig) -> String {
             "+blend",
         ),
         (cfg.cluster.max_radius_m.is_some(), "+split"),
-        (cfg.blind_cone_margin_m.is_some(), "+blind"),
+        (
+            cfg.blind_cone_margin_m.is_some() && !cfg.blind_cone_keep_scale,
+            "+blind",
+        ),
+        (
+            cfg.blind_cone_margin_m.is_some() && cfg.blind_cone_keep_scale,
+            "+blindmask",
+        ),
         (cfg.views.relocate, "+relocate"),
         (cfg.require_gain, "+gain"),
     ];
@@ -327,6 +350,7 @@ impl Policy for ScagePolicy {
                 &scores.score,
                 &blind,
                 self.cfg.score.normalisation,
+                self.cfg.blind_cone_keep_scale,
             )?;
         }
         ctx.clock.lap(Stage::Anomaly);
