@@ -321,10 +321,11 @@ pub struct PolicyConfigs {
 }
 
 /// The SCAGE settings `spec` runs with under `configs`: the file's or
-/// suite's settings with the label's options on top (a label's `+blend`
+/// suite's settings with the label's options on top. A label's `+blend`
 /// sets the chunk combination, its `+split` and `+blind` the defaults of
-/// radius and margin where the settings name none, its utility and
-/// lookahead override the settings').
+/// radius and margin where the settings name none, and its utility and
+/// lookahead override the settings'. A setting that keeps the blind-cone
+/// scale switches the cones on, as `+blindmask` does.
 pub fn scage_config(spec: &PolicySpec, configs: &PolicyConfigs) -> ScageConfig {
     let mut score = configs.scage.score;
     if spec.calibrated {
@@ -336,7 +337,8 @@ pub fn scage_config(spec: &PolicySpec, configs: &PolicyConfigs) -> ScageConfig {
     let blind_cone_margin_m = configs
         .scage
         .blind_cone_margin_m
-        .or(spec.blind_cones.then_some(DEFAULT_BLIND_CONE_MARGIN_M));
+        .or((spec.blind_cones || configs.scage.blind_cone_keep_scale)
+            .then_some(DEFAULT_BLIND_CONE_MARGIN_M));
     let mut cluster = configs.scage.cluster;
     cluster.max_radius_m = cluster
         .max_radius_m
@@ -484,6 +486,15 @@ mod tests {
         assert_eq!(scage_config(&named, &c).cluster.max_radius_m, Some(0.7));
         let nbvp = PolicySpec::parse("nbvp").unwrap();
         assert_eq!(effective_label(&nbvp, &c), "nbvp");
+        // Keeping the scale means masking the blind cones, at the label's margin.
+        let mut keep = PolicyConfigs::default();
+        keep.scage.blind_cone_keep_scale = true;
+        let paper = PolicySpec::parse("scage").unwrap();
+        assert_eq!(effective_label(&paper, &keep), "scage+blindmask");
+        assert_eq!(
+            scage_config(&paper, &keep).blind_cone_margin_m,
+            Some(DEFAULT_BLIND_CONE_MARGIN_M)
+        );
     }
 
     #[test]
