@@ -334,11 +334,11 @@ pub fn scage_config(spec: &PolicySpec, configs: &PolicyConfigs) -> ScageConfig {
     if spec.blend_chunks {
         score.combine = Combine::Weighted;
     }
+    let blind_cone_keep_scale = configs.scage.blind_cone_keep_scale || spec.blind_keep_scale;
     let blind_cone_margin_m = configs
         .scage
         .blind_cone_margin_m
-        .or((spec.blind_cones || configs.scage.blind_cone_keep_scale)
-            .then_some(DEFAULT_BLIND_CONE_MARGIN_M));
+        .or((spec.blind_cones || blind_cone_keep_scale).then_some(DEFAULT_BLIND_CONE_MARGIN_M));
     let mut cluster = configs.scage.cluster;
     cluster.max_radius_m = cluster
         .max_radius_m
@@ -346,7 +346,7 @@ pub fn scage_config(spec: &PolicySpec, configs: &PolicyConfigs) -> ScageConfig {
     let mut views = configs.scage.views;
     views.relocate |= spec.relocate_views;
     ScageConfig {
-        blind_cone_keep_scale: configs.scage.blind_cone_keep_scale || spec.blind_keep_scale,
+        blind_cone_keep_scale,
         require_gain: configs.scage.require_gain || spec.require_gain,
         cluster,
         views,

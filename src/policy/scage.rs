@@ -271,12 +271,11 @@ pub fn scage_label(cfg: &ScageConfig) -> String {
         ),
         (cfg.cluster.max_radius_m.is_some(), "+split"),
         (
-            cfg.blind_cone_margin_m.is_some() && !cfg.blind_cone_keep_scale,
-            "+blind",
-        ),
-        (
-            cfg.blind_cone_margin_m.is_some() && cfg.blind_cone_keep_scale,
-            "+blindmask",
+            cfg.blind_cone_margin_m.is_some(),
+            match cfg.blind_cone_keep_scale {
+                true => "+blindmask",
+                false => "+blind",
+            },
         ),
         (cfg.views.relocate, "+relocate"),
         (cfg.require_gain, "+gain"),
