@@ -390,4 +390,21 @@ fn the_feature_pca_is_written_as_images_of_the_anomaly_views() {
         let colours: std::collections::HashSet<[u8; 3]> = pca.pixels().map(|p| p.0).collect();
         assert!(colours.len() > 20, "view {view}: {} colours", colours.len());
     }
+    // A level the model lacks names the flag and the levels it has, before
+    // any view is rendered or file written.
+    let levels = scorer.meta.model.levels();
+    let empty = common::tempdir();
+    let bad = AnomalyJob {
+        evaluate: false,
+        pca_level: Some(levels),
+        ..spin_job(2, 120, empty.path(), None, 0)
+    };
+    let e = anomalies(&ctx, &scene, &mut scorer, &bad)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("--pca-level") && e.contains(&format!("0 to {}", levels - 1)),
+        "{e}"
+    );
+    assert_eq!(std::fs::read_dir(empty.path()).unwrap().count(), 0);
 }

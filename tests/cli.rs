@@ -165,6 +165,8 @@ fn bad_input_is_a_one_line_error() {
             "2",
         ],
         vec!["scene", "starts", "--scene", "proc:tiny", "-n", "0"],
+        vec!["explore", "--scene", "proc:tiny", "--steps", "0"],
+        vec!["bench", "--suite", "proc-dev", "--steps", "0"],
         vec![
             "--adapter",
             "no-such-gpu-xyz",

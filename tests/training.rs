@@ -215,6 +215,14 @@ fn weights_round_trip_and_bad_files_are_clear_errors() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("missing.bpk"), "{e}");
+    // Weights without their sidecar name both files.
+    let lone = dir.path().join("lone.bpk");
+    std::fs::copy(&path, &lone).unwrap();
+    let e = weights::load(&lone, &md.device).unwrap_err().to_string();
+    assert!(
+        e.contains("lone.bpk") && e.contains("lone.json") && e.contains("sidecar"),
+        "{e}"
+    );
     let bytes = std::fs::read(&path).unwrap();
     let cut = dir.path().join("cut.bpk");
     std::fs::write(&cut, &bytes[..bytes.len() / 3]).unwrap();

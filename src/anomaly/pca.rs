@@ -13,6 +13,21 @@ use super::serialize::Order;
 use crate::error::{Error, Result};
 use crate::map::SurfacePoint;
 
+/// An error naming `--pca-level` unless the scorer's model has `level`.
+pub fn check_level(scorer: &AnomalyScorer, level: usize) -> Result<()> {
+    let levels = scorer.meta.model.levels();
+    if level >= levels {
+        return Err(Error::invalid(
+            "--pca-level",
+            format!(
+                "{level}; the model has levels 0 to {} (0 = finest)",
+                levels - 1
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Per-point encoder features at `level` (0 = finest, L-1 = the latent).
 pub fn encoder_features(
     scorer: &AnomalyScorer,
@@ -20,12 +35,7 @@ pub fn encoder_features(
     level: usize,
 ) -> Result<Vec<Vec<f32>>> {
     let cfg = &scorer.meta.model;
-    if level >= cfg.levels() {
-        return Err(Error::invalid(
-            "--level",
-            format!("{level}; the model has levels 0..{}", cfg.levels()),
-        ));
-    }
+    check_level(scorer, level)?;
     let device = &scorer.device.device;
     let positions: Vec<Vec3> = points.iter().map(|p| p.position).collect();
     let chunks = tiled_chunks(&positions, scorer.config.chunk_points, scorer.config.cell_m);

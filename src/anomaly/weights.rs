@@ -115,7 +115,17 @@ pub fn copy_to_device(model: &DeltaNet, cfg: &DeltaNetConfig, device: &Device) -
 pub fn load(path: &Path, device: &Device) -> Result<(DeltaNet, ModelMeta)> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let mp = meta_path(path);
-    let text = std::fs::read_to_string(&mp).map_err(|e| Error::io(&mp, e))?;
+    let text = std::fs::read_to_string(&mp).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => Error::invalid(
+            path.display().to_string(),
+            format!(
+                "its sidecar {} (the model's config) is missing; a weight file is NAME.bpk \
+                 beside NAME.json, as `scage train` writes them",
+                mp.display()
+            ),
+        ),
+        _ => Error::io(&mp, e),
+    })?;
     let meta = parse_meta(&text, &mp.display().to_string())?;
     apply(meta, bytes, &path.display().to_string(), device)
 }

@@ -140,6 +140,12 @@ impl Suite {
             },
         )?;
         if let Some(b) = e.step_budget {
+            if b == 0 {
+                return Err(Error::invalid(
+                    format!("suite {}: scene {}: step_budget", self.name, e.scene),
+                    "0; expected at least 1 step",
+                ));
+            }
             scene.step_budget = b;
         }
         scene.free_space = e.free_space.unwrap_or_default();
@@ -678,6 +684,19 @@ mod tests {
             episodes_of_other_versions(&finished_episodes(&episodes, &out, (0, 2)).unwrap());
         assert_eq!(shard_1.len(), 1, "{shard_1:?}");
         std::fs::remove_dir_all(&out).unwrap();
+    }
+
+    #[test]
+    fn a_zero_step_budget_in_a_suite_is_an_error_naming_it() {
+        let mut suite = Suite::of_scenes("mine".into(), ["proc:tiny".to_string()].into_iter());
+        suite.scenes[0].step_budget = Some(0);
+        let e = suite.scene(&suite.scenes[0]).unwrap_err().to_string();
+        assert!(
+            e.contains("suite mine") && e.contains("proc:tiny") && e.contains("step_budget"),
+            "{e}"
+        );
+        suite.scenes[0].step_budget = Some(7);
+        assert_eq!(suite.scene(&suite.scenes[0]).unwrap().step_budget, 7);
     }
 
     #[test]

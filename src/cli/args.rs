@@ -1242,6 +1242,9 @@ impl ExploreArgs {
     }
 
     pub fn episode_config(&self) -> Result<crate::episode::EpisodeConfig> {
+        if self.steps == Some(0) {
+            return Err(Error::invalid("--steps", "0; expected at least 1 frame"));
+        }
         Ok(crate::episode::EpisodeConfig {
             step_budget: self.steps,
             seed: self.seed,

@@ -9,7 +9,7 @@ use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use serde::Serialize;
 
 use crate::anomaly::chunks::{AnomalyScorer, ScoreConfig, smooth_over_neighbours};
-use crate::anomaly::pca::{encoder_features, pca_rgb};
+use crate::anomaly::pca::{check_level, encoder_features, pca_rgb};
 use crate::error::Result;
 use crate::export::depth_png::turbo;
 use crate::export::ply::write_points_ply;
@@ -343,6 +343,10 @@ pub fn anomalies(
     scorer: &mut AnomalyScorer,
     job: &AnomalyJob,
 ) -> Result<AnomalySummary> {
+    // Before the map is built: a bad level should not cost the views.
+    if let Some(level) = job.pca_level {
+        check_level(scorer, level)?;
+    }
     let poses = if job.poses.is_empty() {
         partial_views(scene, job.spin)
     } else {

@@ -114,6 +114,9 @@ pub fn run(
     if req.starts == 0 || req.runs == 0 {
         return Err(Error::invalid("--starts/--runs", "expected at least 1"));
     }
+    if req.steps == Some(0) {
+        return Err(Error::invalid("--steps", "0; expected at least 1 frame"));
+    }
     let shard = req.shard()?;
     let model = if policies.iter().any(|p| p.kind == PolicyKind::Scage) {
         Some(load_model()?)
