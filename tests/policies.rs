@@ -292,6 +292,52 @@ fn with_require_gain_a_view_that_sees_nothing_unknown_is_no_target() {
     assert_eq!(gaining.funnel[0].no_gain, 0);
 }
 
+/// `+frontier`: when the view SCAGE chose sees less unknown volume than
+/// the threshold, the iteration takes the frontier policy's target; at or
+/// above it, or with no frontier to go to, SCAGE's own.
+#[test]
+fn with_a_frontier_fallback_a_view_that_sees_too_little_gives_way_to_a_frontier() {
+    let open = room_map(true);
+    let with_fallback = |gain_m3: f64| ScageConfig {
+        frontier_fallback_gain_m3: Some(gain_m3),
+        ..ScageConfig::default()
+    };
+    // The paper's SCAGE looks at the patch on the −Y wall, away from the
+    // doorway: its view sees little or nothing unknown.
+    let mut paper = ScagePolicy::new(Box::new(Patch(on_wall_patch)), ScageConfig::default());
+    let own = choose(&mut paper, &open, 5).expect("the paper's SCAGE takes the view");
+    let g = gain_of(&open, &own);
+    assert!(g < 1.0, "the wall patch's view sees {g} m³");
+    // The frontier policy alone, same seed: toward the doorway, turning there.
+    let mut frontier = FrontierPolicy::new(FrontierConfig::default());
+    let door = choose(&mut frontier, &open, 5).expect("a frontier target");
+    // Above the view's gain: the frontier's target, flagged in the funnel.
+    let mut falling = ScagePolicy::new(Box::new(Patch(on_wall_patch)), with_fallback(g + 0.5));
+    assert_eq!(falling.name(), "scage+frontier");
+    let t = choose(&mut falling, &open, 5).expect("the frontier's target");
+    assert_eq!((t.pose, t.look_around), (door.pose, true));
+    assert_eq!(t.path, door.path);
+    assert!(falling.funnel[0].frontier_fallback, "{:?}", falling.funnel);
+    let json = falling.stats_json();
+    assert_eq!(json["funnel"][0]["frontier_fallback"], true);
+    // At the view's gain: SCAGE's own view, no flag (and none written).
+    let mut keeping = ScagePolicy::new(Box::new(Patch(on_wall_patch)), with_fallback(g));
+    let kept = choose(&mut keeping, &open, 5).expect("SCAGE's view");
+    assert_eq!((kept.pose, kept.look_around), (own.pose, false));
+    assert!(!keeping.funnel[0].frontier_fallback);
+    assert!(
+        paper.stats_json()["funnel"][0]
+            .get("frontier_fallback")
+            .is_none()
+    );
+    // In the closed room there is no frontier: SCAGE's view, however little
+    // it sees, stays the target.
+    let closed = room_map(false);
+    let mut nowhere = ScagePolicy::new(Box::new(Patch(on_wall_patch)), with_fallback(1e9));
+    let t = choose(&mut nowhere, &closed, 5).expect("SCAGE's own view");
+    assert!(!t.look_around && !nowhere.funnel[0].frontier_fallback);
+}
+
 #[test]
 fn dumped_anomalies_list_the_scored_points_clusters_and_the_chosen_view() {
     let map = room_map(false);

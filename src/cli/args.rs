@@ -337,6 +337,11 @@ pub struct ExploreArgs {
     /// beyond the paper (whose utility g·s̄/d is 0 for such a view).
     #[arg(long)]
     pub require_gain: bool,
+    /// When the view SCAGE chose would see less than 1 m³ of unknown
+    /// volume, or it finds none, SCAGE takes the frontier policy's target
+    /// for that iteration: policy scage+frontier, beyond the paper.
+    #[arg(long)]
+    pub frontier_fallback: bool,
     /// Index of the scene's start pose (a mesh without listed starts gets
     /// 3 sampled ones, as `scage scene starts` prints them).
     #[arg(long, default_value_t = 0)]
@@ -524,6 +529,7 @@ impl NextViewArgs {
                 blind_keep_scale: false,
                 relocate_views: false,
                 require_gain: false,
+                frontier_fallback: false,
                 align_depth: false,
                 carve: self.map.sensor_model.carve,
             },
@@ -1231,6 +1237,7 @@ impl ExploreArgs {
             blind_keep_scale: self.blind_keep_scale,
             relocate_views: self.relocate_views,
             require_gain: self.require_gain,
+            frontier_fallback: self.frontier_fallback,
             align_depth: self.align_depth,
             carve: self.sensor_model.carve,
         }
@@ -1476,6 +1483,10 @@ mod tests {
         assert_eq!(
             spec(&["--blind-cones", "--blind-keep-scale"]),
             "scage+blindmask"
+        );
+        assert_eq!(
+            spec(&["--split-clusters", "--blind-cones", "--frontier-fallback"]),
+            "scage+split+blind+frontier"
         );
     }
 

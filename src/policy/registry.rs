@@ -80,6 +80,11 @@ pub struct PolicySpec {
     /// (`scage+gain`, after `+relocate`; beyond the paper,
     /// [`ScageConfig::require_gain`]).
     pub require_gain: bool,
+    /// SCAGE taking the frontier policy's target when its own view would
+    /// see less than [`DEFAULT_FRONTIER_FALLBACK_GAIN_M3`] of unknown volume
+    /// (`scage+frontier`, after `+gain`; beyond the paper,
+    /// [`ScageConfig::frontier_fallback_gain_m3`]).
+    pub frontier_fallback: bool,
     /// Any policy with each frame scaled onto the map before it is
     /// integrated (`+align`, last before `*`; beyond the paper,
     /// [`crate::map::depth_align`]).
@@ -105,6 +110,13 @@ pub const DEFAULT_BLIND_CONE_MARGIN_M: f32 = 0.3;
 /// that reasoning and not varied; proc-dev, docs/benchmarks.md).
 pub const DEFAULT_SPLIT_RADIUS_M: f32 = 1.0;
 
+/// Least unknown volume SCAGE's chosen view must see when a label names
+/// `+frontier` and the suite's `policy_config` sets none, m³ (set by
+/// reasoning from the plan dumps of one noisy proc-dev episode, between its
+/// stalled views' 0–0.5 m³ and the 8–60 m³ of views that revealed rooms;
+/// not varied).
+pub const DEFAULT_FRONTIER_FALLBACK_GAIN_M3: f64 = 1.0;
+
 impl PolicySpec {
     pub fn new(kind: PolicyKind) -> Self {
         Self {
@@ -119,6 +131,7 @@ impl PolicySpec {
             blind_keep_scale: false,
             relocate_views: false,
             require_gain: false,
+            frontier_fallback: false,
             align_depth: false,
             carve: false,
         }
@@ -129,8 +142,9 @@ impl PolicySpec {
     /// (the calibrated score), then `+blend` (chunk values blended by depth),
     /// then `+split` (wide clusters split), then `+blind` (blind cones
     /// left out) or `+blindmask` (masked, the scale kept), then
-    /// `+relocate` (invalid views moved) and then `+gain`
-    /// (views that see nothing unknown are no targets); any policy
+    /// `+relocate` (invalid views moved), then `+gain`
+    /// (views that see nothing unknown are no targets) and then `+frontier`
+    /// (the frontier policy's target when SCAGE's sees too little); any policy
     /// then optionally with `+align` (frames scaled onto the map), then
     /// `+carve` (the carving sensor model) and a trailing `*` (noisy depth).
     pub fn parse(label: &str) -> Result<Self> {
@@ -138,7 +152,7 @@ impl PolicySpec {
             Error::invalid(
                 "--policies",
                 format!(
-                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out) or +blindmask (masked, the scale kept), then +relocate (invalid views moved), then +gain (views that see nothing unknown are no targets), any policy then with +align (frames scaled onto the map), then +carve (misses outweigh hits in the map) and a trailing * for noisy depth"
+                    "{label:?}; expected scage, frontier, nbvp, scage[s|s/d|g/d], scage+lookahead, SCAGE's optionally with +cal (calibrated score), then +blend (chunk values blended by depth), then +split (wide clusters split), then +blind (blind cones left out) or +blindmask (masked, the scale kept), then +relocate (invalid views moved), then +gain (views that see nothing unknown are no targets), then +frontier (frontier's target when SCAGE's view sees too little), any policy then with +align (frames scaled onto the map), then +carve (misses outweigh hits in the map) and a trailing * for noisy depth"
                 ),
             )
         };
@@ -149,6 +163,8 @@ impl PolicySpec {
         s = s.trim_end_matches("+carve");
         let align_depth = s.ends_with("+align");
         s = s.trim_end_matches("+align");
+        let frontier_fallback = s.ends_with("+frontier");
+        s = s.trim_end_matches("+frontier");
         let require_gain = s.ends_with("+gain");
         s = s.trim_end_matches("+gain");
         let relocate_views = s.ends_with("+relocate");
@@ -192,6 +208,7 @@ impl PolicySpec {
                 || blind_cones
                 || relocate_views
                 || require_gain
+                || frontier_fallback
                 || utility != UtilityKind::GSOverD)
         {
             return Err(bad());
@@ -208,6 +225,7 @@ impl PolicySpec {
             blind_keep_scale,
             relocate_views,
             require_gain,
+            frontier_fallback,
             align_depth,
             carve,
         })
@@ -348,6 +366,9 @@ pub fn scage_config(spec: &PolicySpec, configs: &PolicyConfigs) -> ScageConfig {
     ScageConfig {
         blind_cone_keep_scale,
         require_gain: configs.scage.require_gain || spec.require_gain,
+        frontier_fallback_gain_m3: configs.scage.frontier_fallback_gain_m3.or(spec
+            .frontier_fallback
+            .then_some(DEFAULT_FRONTIER_FALLBACK_GAIN_M3)),
         cluster,
         views,
         utility: spec.utility,
@@ -405,7 +426,7 @@ pub fn make_policy(
             // scoring call some steps into the episode.
             normalise(&[], cfg.score.normalisation, m.meta.complete_q99_m)?;
             let scorer = m.scorer(cfg.score);
-            Box::new(ScagePolicy::new(Box::new(scorer), cfg))
+            Box::new(ScagePolicy::new(Box::new(scorer), cfg).with_frontier_config(configs.frontier))
         }
         PolicyKind::Frontier => Box::new(FrontierPolicy::new(configs.frontier)),
         PolicyKind::Nbvp => Box::new(NbvpPolicy::new(configs.nbvp)),
@@ -442,6 +463,7 @@ mod tests {
             "scage+split+blind*",
             "scage+blend",
             "scage+gain",
+            "scage+split+blind+frontier",
             "frontier",
             "nbvp",
         ] {
@@ -468,6 +490,8 @@ mod tests {
             "scage+split+blind+relocate+gain+align+carve*",
             "scage+split+blindmask*",
             "scage+gain",
+            "scage+split+blind+gain+frontier*",
+            "scage+frontier",
             "nbvp+align*",
             "nbvp+carve*",
             "frontier",
@@ -494,6 +518,16 @@ mod tests {
         assert_eq!(
             scage_config(&paper, &keep).blind_cone_margin_m,
             Some(DEFAULT_BLIND_CONE_MARGIN_M)
+        );
+        // A fallback threshold in the settings runs, and is named, +frontier;
+        // the settings' threshold wins over the label's default.
+        let mut fallback = PolicyConfigs::default();
+        fallback.scage.frontier_fallback_gain_m3 = Some(2.5);
+        assert_eq!(effective_label(&paper, &fallback), "scage+frontier");
+        let named = PolicySpec::parse("scage+frontier").unwrap();
+        assert_eq!(
+            scage_config(&named, &fallback).frontier_fallback_gain_m3,
+            Some(2.5)
         );
     }
 
@@ -543,6 +577,15 @@ mod tests {
         assert!(!PolicySpec::parse("scage+relocate").unwrap().require_gain);
         assert!(PolicySpec::parse("scage+gain+relocate").is_err());
         assert!(PolicySpec::parse("nbvp+gain").is_err());
+        let fallback = PolicySpec::parse("scage+split+blind+frontier*").unwrap();
+        assert!(fallback.frontier_fallback && fallback.blind_cones && !fallback.require_gain);
+        assert_eq!(
+            scage_config(&fallback, &PolicyConfigs::default()).frontier_fallback_gain_m3,
+            Some(DEFAULT_FRONTIER_FALLBACK_GAIN_M3)
+        );
+        assert!(PolicySpec::parse("scage+frontier+gain").is_err());
+        assert!(PolicySpec::parse("nbvp+frontier").is_err());
+        assert!(PolicySpec::parse("frontier+frontier").is_err());
         // +align is a mapping option: every policy takes it, last before *.
         for label in [
             "scage+split+blind+align*",

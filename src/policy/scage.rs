@@ -7,6 +7,7 @@
 
 use glam::Vec3;
 
+use super::frontier::{FrontierConfig, FrontierPolicy};
 use super::{PlanContext, PlanOverlay, Policy, RankedView, Stage, Target};
 use crate::anomaly::chunks::{Normalisation, PointScorer, ScoreConfig, normalise};
 use crate::error::Result;
@@ -76,6 +77,18 @@ pub struct ScageConfig {
     /// sent the robot metres away to look at seen wall (`plan_NNN.json`,
     /// docs/benchmarks.md, "Views that see nothing unknown").
     pub require_gain: bool,
+    /// Beyond the paper (None, the default: off; label `+frontier`): when
+    /// the view SCAGE chose would see less unknown volume than this, m³, or
+    /// SCAGE finds no target, the iteration takes the frontier policy's
+    /// target instead (with the suite's frontier settings). SCAGE's low-gain
+    /// view still counts as visited. Why: on noisy proc-dev maps the
+    /// filtered variant spent six iterations in a row driving 4–9 m to
+    /// views of 0–0.5 m³ while the unseen half of `dev-large` lay behind a
+    /// door (docs/benchmarks.md, "A frontier fallback"). The label's 1 m³ is
+    /// set by that reasoning, between those and the 8–60 m³ of the views
+    /// that revealed rooms, not tuned.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frontier_fallback_gain_m3: Option<f64>,
 }
 
 impl Default for ScageConfig {
@@ -96,6 +109,7 @@ impl Default for ScageConfig {
             blind_cone_margin_m: None,
             blind_cone_keep_scale: false,
             require_gain: false,
+            frontier_fallback_gain_m3: None,
         }
     }
 }
@@ -190,6 +204,10 @@ pub struct FunnelRow {
     /// RRT* attempts, and whether one found a path.
     pub paths_tried: usize,
     pub chosen: bool,
+    /// The iteration took the frontier policy's target instead
+    /// ([`ScageConfig::frontier_fallback_gain_m3`]).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub frontier_fallback: bool,
 }
 
 /// One anomaly cluster as `plan_NNN.json` lists it (`--dump-anomalies`);
@@ -251,6 +269,9 @@ pub struct ScagePolicy {
     /// Camera positions the robot drove through, kept only when
     /// `blind_cone_margin_m` is set.
     driven: Option<DrivenPath>,
+    /// The frontier policy asked when SCAGE's choice sees too little,
+    /// present only with `frontier_fallback_gain_m3`.
+    fallback: Option<FrontierPolicy>,
 }
 
 /// The label of the SCAGE variant `cfg` runs (`scage`, `scage[s/d]`,
@@ -279,6 +300,7 @@ pub fn scage_label(cfg: &ScageConfig) -> String {
         ),
         (cfg.views.relocate, "+relocate"),
         (cfg.require_gain, "+gain"),
+        (cfg.frontier_fallback_gain_m3.is_some(), "+frontier"),
     ];
     for (on, part) in parts {
         if on {
@@ -303,31 +325,24 @@ impl ScagePolicy {
             visited: Vec::new(),
             inspected: Vec::new(),
             driven,
+            fallback: None,
         }
-    }
-}
-
-impl Policy for ScagePolicy {
-    fn name(&self) -> &str {
-        &self.name
+        .with_frontier_config(FrontierConfig::default())
     }
 
-    fn config_json(&self) -> serde_json::Value {
-        let mut v = serde_json::to_value(&self.cfg).expect("policy configs serialise");
-        let weights = self.scorer.describe();
-        if !weights.is_null() {
-            v["weights"] = weights;
-        }
-        v
+    /// The frontier settings of the fallback (`+frontier`; a suite's
+    /// `policy_config.frontier`). Without `frontier_fallback_gain_m3` there
+    /// is no fallback and this changes nothing.
+    pub fn with_frontier_config(mut self, frontier: FrontierConfig) -> Self {
+        self.fallback = self
+            .cfg
+            .frontier_fallback_gain_m3
+            .map(|_| FrontierPolicy::new(frontier));
+        self
     }
 
-    fn stats_json(&self) -> serde_json::Value {
-        let mut v = serde_json::to_value(self.stats).expect("stats serialise");
-        v["funnel"] = serde_json::to_value(&self.funnel).expect("funnel rows serialise");
-        v
-    }
-
-    fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {
+    /// SCAGE's own choice: the paper's loop and the options of `cfg`.
+    fn scage_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {
         ctx.clock.restart();
         let points = self.cfg.surface.apply(ctx.map.surface_points(), ctx.map);
         if points.is_empty() {
@@ -526,9 +541,6 @@ impl Policy for ScagePolicy {
             ranked,
         };
         Ok(chosen.map(|(v, path)| {
-            if let Some(driven) = &mut self.driven {
-                driven.add_polyline(&path);
-            }
             self.visited.push(v.pose.position);
             self.inspected.push(v.anchor);
             Target {
@@ -539,4 +551,55 @@ impl Policy for ScagePolicy {
             }
         }))
     }
+}
+
+impl Policy for ScagePolicy {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn config_json(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(&self.cfg).expect("policy configs serialise");
+        let weights = self.scorer.describe();
+        if !weights.is_null() {
+            v["weights"] = weights;
+        }
+        v
+    }
+
+    fn stats_json(&self) -> serde_json::Value {
+        let mut v = serde_json::to_value(self.stats).expect("stats serialise");
+        v["funnel"] = serde_json::to_value(&self.funnel).expect("funnel rows serialise");
+        v
+    }
+
+    fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {
+        let mut target = self.scage_target(ctx)?;
+        let seen_m3 = target.as_ref().map_or(0.0, chosen_gain_m3);
+        if let (Some(min_gain), Some(frontier)) =
+            (self.cfg.frontier_fallback_gain_m3, self.fallback.as_mut())
+            && seen_m3 < min_gain
+            && let Some(f) = frontier.next_target(ctx)?
+        {
+            if let Some(row) = self.funnel.last_mut() {
+                row.frontier_fallback = true;
+            }
+            target = Some(f);
+        }
+        if let (Some(t), Some(driven)) = (&target, &mut self.driven) {
+            driven.add_polyline(&t.path);
+        }
+        Ok(target)
+    }
+}
+
+/// The information gain of the view a SCAGE target goes to (the ranked
+/// view RRT* reached), m³; 0 when the target names none.
+fn chosen_gain_m3(target: &Target) -> f64 {
+    target
+        .overlay
+        .ranked
+        .iter()
+        .find(|v| v.path_found == Some(true))
+        .map_or(0.0, |v| v.gain_m3)
 }
