@@ -113,7 +113,7 @@ pub const DEFAULT_SPLIT_RADIUS_M: f32 = 1.0;
 /// Least unknown volume SCAGE's chosen view must see when a label names
 /// `+frontier` and the suite's `policy_config` sets none, m³ (set by
 /// reasoning from the plan dumps of one noisy proc-dev episode, between its
-/// stalled views' 0–0.5 m³ and the 8–60 m³ of views that revealed rooms;
+/// stalled views' 0–0.5 m³ and the 8–58 m³ of views that revealed rooms;
 /// not varied).
 pub const DEFAULT_FRONTIER_FALLBACK_GAIN_M3: f64 = 1.0;
 

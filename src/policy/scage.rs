@@ -82,10 +82,10 @@ pub struct ScageConfig {
     /// SCAGE finds no target, the iteration takes the frontier policy's
     /// target instead (with the suite's frontier settings). SCAGE's low-gain
     /// view still counts as visited. Why: on noisy proc-dev maps the
-    /// filtered variant spent six iterations in a row driving 4–9 m to
+    /// filtered variant spent six iterations in a row driving 0.8–9 m to
     /// views of 0–0.5 m³ while the unseen half of `dev-large` lay behind a
     /// door (docs/benchmarks.md, "A frontier fallback"). The label's 1 m³ is
-    /// set by that reasoning, between those and the 8–60 m³ of the views
+    /// set by that reasoning, between those and the 8–58 m³ of the views
     /// that revealed rooms, not tuned.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub frontier_fallback_gain_m3: Option<f64>,
@@ -269,9 +269,9 @@ pub struct ScagePolicy {
     /// Camera positions the robot drove through, kept only when
     /// `blind_cone_margin_m` is set.
     driven: Option<DrivenPath>,
-    /// The frontier policy asked when SCAGE's choice sees too little,
-    /// present only with `frontier_fallback_gain_m3`.
-    fallback: Option<FrontierPolicy>,
+    /// The frontier policy asked when SCAGE's choice sees too little
+    /// (only with `frontier_fallback_gain_m3`).
+    fallback: FrontierPolicy,
 }
 
 /// The label of the SCAGE variant `cfg` runs (`scage`, `scage[s/d]`,
@@ -325,24 +325,21 @@ impl ScagePolicy {
             visited: Vec::new(),
             inspected: Vec::new(),
             driven,
-            fallback: None,
+            fallback: FrontierPolicy::new(FrontierConfig::default()),
         }
-        .with_frontier_config(FrontierConfig::default())
     }
 
     /// The frontier settings of the fallback (`+frontier`; a suite's
     /// `policy_config.frontier`). Without `frontier_fallback_gain_m3` there
     /// is no fallback and this changes nothing.
     pub fn with_frontier_config(mut self, frontier: FrontierConfig) -> Self {
-        self.fallback = self
-            .cfg
-            .frontier_fallback_gain_m3
-            .map(|_| FrontierPolicy::new(frontier));
+        self.fallback = FrontierPolicy::new(frontier);
         self
     }
 
-    /// SCAGE's own choice: the paper's loop and the options of `cfg`.
-    fn scage_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {
+    /// SCAGE's own choice (the paper's loop and the options of `cfg`), with
+    /// the information gain of the chosen view, m³.
+    fn scage_target(&mut self, ctx: &mut PlanContext) -> Result<Option<(Target, f64)>> {
         ctx.clock.restart();
         let points = self.cfg.surface.apply(ctx.map.surface_points(), ctx.map);
         if points.is_empty() {
@@ -500,7 +497,7 @@ impl ScagePolicy {
                 path_found: None,
             })
             .collect();
-        let mut chosen: Option<(CandidateView, Vec<Vec3>)> = None;
+        let mut chosen: Option<(CandidateView, Vec<Vec3>, f64)> = None;
         let mut paths_tried = 0;
         for (i, (k, _)) in order.iter().enumerate().take(self.cfg.paths_tried) {
             paths_tried += 1;
@@ -516,7 +513,7 @@ impl ScagePolicy {
             );
             ranked[i].path_found = Some(path.is_some());
             if let Some(path) = path {
-                chosen = Some((v, path));
+                chosen = Some((v, path, scored[*k].gain_m3));
                 break;
             }
             // Unreachable now: do not try it again.
@@ -540,15 +537,16 @@ impl ScagePolicy {
             branch: Vec::new(),
             ranked,
         };
-        Ok(chosen.map(|(v, path)| {
+        Ok(chosen.map(|(v, path, gain_m3)| {
             self.visited.push(v.pose.position);
             self.inspected.push(v.anchor);
-            Target {
+            let target = Target {
                 pose: v.pose,
                 path,
                 look_around: false,
                 overlay,
-            }
+            };
+            (target, gain_m3)
         }))
     }
 }
@@ -574,12 +572,13 @@ impl Policy for ScagePolicy {
     }
 
     fn next_target(&mut self, ctx: &mut PlanContext) -> Result<Option<Target>> {
-        let mut target = self.scage_target(ctx)?;
-        let seen_m3 = target.as_ref().map_or(0.0, chosen_gain_m3);
-        if let (Some(min_gain), Some(frontier)) =
-            (self.cfg.frontier_fallback_gain_m3, self.fallback.as_mut())
+        let (mut target, seen_m3) = match self.scage_target(ctx)? {
+            Some((t, gain_m3)) => (Some(t), gain_m3),
+            None => (None, 0.0),
+        };
+        if let Some(min_gain) = self.cfg.frontier_fallback_gain_m3
             && seen_m3 < min_gain
-            && let Some(f) = frontier.next_target(ctx)?
+            && let Some(f) = self.fallback.next_target(ctx)?
         {
             if let Some(row) = self.funnel.last_mut() {
                 row.frontier_fallback = true;
@@ -591,15 +590,4 @@ impl Policy for ScagePolicy {
         }
         Ok(target)
     }
-}
-
-/// The information gain of the view a SCAGE target goes to (the ranked
-/// view RRT* reached), m³; 0 when the target names none.
-fn chosen_gain_m3(target: &Target) -> f64 {
-    target
-        .overlay
-        .ranked
-        .iter()
-        .find(|v| v.path_found == Some(true))
-        .map_or(0.0, |v| v.gain_m3)
 }
